@@ -1,0 +1,55 @@
+cmake_minimum_required(VERSION 3.25)
+project(tinviz VERSION 0.1.0 LANGUAGES CXX)
+
+# Options carry the project prefix so they never collide with a parent project's.
+option(TINVIZ_WARNINGS_AS_ERRORS "Treat compiler warnings as errors (CI turns this on)" OFF)
+option(TINVIZ_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TINVIZ_BUILD_BENCH "Build the benchmarks" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_package(PkgConfig REQUIRED)
+# OpenImageIO through pkg-config: Debian 12's CMake config names /usr/include/opencv4, which
+# only exists when OpenCV's headers are installed.
+pkg_check_modules(OpenImageIO REQUIRED IMPORTED_TARGET OpenImageIO)
+find_package(TIFF REQUIRED)
+find_package(pugixml CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(fmt CONFIG REQUIRED)
+find_package(spdlog CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+# One target carries the warning flags for every tinviz target.
+add_library(tinviz_warnings INTERFACE)
+target_compile_options(tinviz_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+  -Wno-sign-conversion $<$<BOOL:${TINVIZ_WARNINGS_AS_ERRORS}>:-Werror>)
+add_library(tinviz::warnings ALIAS tinviz_warnings)
+
+# Precise floating point everywhere: the reference is the oracle that kernels are compared
+# against, and fast math would change its results from one compiler version to the next.
+add_library(tinviz_fp INTERFACE)
+target_compile_options(tinviz_fp INTERFACE -fno-fast-math -ffp-contract=off)
+add_library(tinviz::fp ALIAS tinviz_fp)
+
+# kernels/ holds the OpenCL C sources and the header they share with host and reference.
+add_library(tinviz_shared INTERFACE)
+target_include_directories(tinviz_shared INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
+add_library(tinviz::shared ALIAS tinviz_shared)
+
+add_subdirectory(host)
+add_subdirectory(reference)
+add_subdirectory(host/cli)
+
+if(TINVIZ_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(TINVIZ_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,83 @@
+// tinviz: multicolour confocal stacks seen in 3-D.
+#include <cstdio>
+#include <exception>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "host/cli/commands.h"
+#include "host/error.h"
+#include "host/phantom.h"
+
+namespace tinviz::cli {
+
+void addInputOptions(CLI::App& command, InputOptions& options) {
+    command.add_option("inputs", options.paths,
+                       "Stacks: multi-page TIFFs (one channel each), ImageJ hyperstacks, OME-TIFFs, "
+                       "or folders / glob patterns of numbered sections");
+    command.add_option("--spacing", options.spacing, "Voxel spacing X,Y,Z in µm (overrides the files)")
+        ->delimiter(',')
+        ->expected(3);
+    command.add_flag("--demo", options.demo,
+                     "Use the built-in synthetic three-channel phantom instead of files");
+}
+
+std::array<double, 3> threeNumbers(const std::vector<double>& v, const char* flag) {
+    if (v.size() != 3) throw Error(std::string(flag) + ": expected three comma-separated numbers X,Y,Z");
+    return {v[0], v[1], v[2]};
+}
+
+LoadedStacks loadInputs(const InputOptions& options) {
+    if (options.demo == !options.paths.empty())
+        throw Error(options.demo ? "give either input files or --demo, not both"
+                                 : "no input: give one or more stacks, or --demo");
+    if (options.demo) {
+        LoadedStacks loaded;
+        PhantomOptions phantom;
+        if (!options.spacing.empty()) {
+            const auto s = threeNumbers(options.spacing, "--spacing");
+            phantom.spacing_um = s;
+        }
+        loaded.volume = makePhantom(phantom);
+        loaded.inputs.push_back({"demo", "phantom", 3, true});
+        return loaded;
+    }
+    LoadOptions load;
+    if (!options.spacing.empty()) {
+        const auto s = threeNumbers(options.spacing, "--spacing");
+        for (double x : s)
+            if (!(x > 0)) throw Error("--spacing: every spacing must be positive");
+        load.spacing_um = s;
+    }
+    return loadStacks(options.paths, load);
+}
+
+}  // namespace tinviz::cli
+
+int main(int argc, char** argv) {
+    auto logger = spdlog::stderr_color_mt("tinviz");
+    logger->set_pattern("tinviz: %l: %v");
+    spdlog::set_default_logger(logger);
+
+    CLI::App app{"tinviz: multicolour laser-confocal stacks in 3-D, all channels at once"};
+    app.require_subcommand(1);
+    app.set_version_flag("--version", "tinviz 0.1.0");
+    tinviz::cli::addRenderCommand(app);
+    tinviz::cli::addInfoCommand(app);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        // Help and version are "errors" with exit code 0 that print to stdout.
+        if (e.get_exit_code() == 0) return app.exit(e);
+        std::fprintf(stderr, "tinviz: error: %s\n", e.what());
+        return 2;
+    } catch (const tinviz::Error& e) {
+        std::fprintf(stderr, "tinviz: error: %s\n", e.what());
+        return 1;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "tinviz: error: %s\n", e.what());
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,130 @@
+// tinviz render: one frame, every channel and the combined image.
+#include <chrono>
+#include <filesystem>
+#include <memory>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "host/cli/commands.h"
+#include "host/error.h"
+#include "host/image_io.h"
+#include "host/phantom.h"
+#include "host/scene.h"
+#include "reference/reference_caster.h"
+
+namespace tinviz::cli {
+
+namespace {
+
+struct RenderOptions {
+    InputOptions input;
+    std::string out_dir;
+    std::string backend = "reference";
+    std::string scene_file;
+    std::optional<int> width, height;
+    std::vector<double> eye, look_at, up, background;
+    std::optional<double> fov, step, early_termination;
+    std::string shading, classification;
+    std::vector<std::string> formats{"png"};
+};
+
+// Command-line flags win over the scene file, which wins over the defaults.
+Scene buildScene(const RenderOptions& o) {
+    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file)
+                : o.input.demo           ? phantomScene()
+                                         : Scene{};
+    auto vec = [](const std::vector<double>& v, const char* flag) {
+        const auto a = threeNumbers(v, flag);
+        return Vec3{a[0], a[1], a[2]};
+    };
+    if (o.width) scene.render.width = *o.width;
+    if (o.height) scene.render.height = *o.height;
+    if (!o.eye.empty()) scene.camera.eye = vec(o.eye, "--eye");
+    if (!o.look_at.empty()) scene.camera.look_at = vec(o.look_at, "--look-at"), scene.camera.direction.reset();
+    if (!o.up.empty()) scene.camera.up = vec(o.up, "--up");
+    if (o.fov) scene.camera.fov_deg = *o.fov, scene.camera.eye_distance_px.reset();
+    if (o.step) scene.render.step_um = *o.step;
+    if (o.early_termination) scene.render.termination_tau = *o.early_termination;
+    if (!o.shading.empty()) scene.lighting.shading = o.shading == "on";
+    if (!o.classification.empty())
+        scene.render.classification = o.classification == "pre" ? Classification::Pre : Classification::Post;
+    if (!o.background.empty()) {
+        const auto b = threeNumbers(o.background, "--background");
+        scene.render.background = {float(b[0]), float(b[1]), float(b[2])};
+    }
+    return scene;
+}
+
+void run(const RenderOptions& o) {
+    // Everything that can fail on input is checked before anything is written.
+    Scene scene = buildScene(o);
+    const LoadedStacks loaded = loadInputs(o.input);
+    const Volume& volume = loaded.volume;
+    const RenderSetup setup = resolveScene(scene, volume);
+
+    const auto start = std::chrono::steady_clock::now();
+    const RenderResult result = renderReference(volume, setup);
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+
+    std::vector<const Image*> views;
+    std::vector<std::string> labels;
+    for (int c = 0; c < setup.channel_count(); ++c) {
+        views.push_back(&result.channels[c]);
+        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[c]));
+    }
+    views.push_back(&result.combined);
+    labels.push_back("combined");
+    const Image tiles = mosaic(views, labels);
+
+    std::filesystem::create_directories(o.out_dir);
+    std::vector<std::pair<std::string, const Image*>> files;
+    for (const std::string& format : o.formats) {
+        const std::string ext = format == "tiff" ? "tif" : format;
+        for (int c = 0; c < setup.channel_count(); ++c)
+            files.emplace_back(fmt::format("{}/channel-{}.{}", o.out_dir, c, ext), &result.channels[c]);
+        files.emplace_back(fmt::format("{}/combined.{}", o.out_dir, ext), &result.combined);
+        files.emplace_back(fmt::format("{}/mosaic.{}", o.out_dir, ext), &tiles);
+    }
+    writeImagesAtomically(files);
+    fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with the {} backend in {:.1f} ms -> {}\n",
+               setup.channel_count(), volume.size[0], volume.size[1], volume.size[2], setup.camera.width,
+               setup.camera.height, o.backend, ms, o.out_dir);
+}
+
+}  // namespace
+
+void addRenderCommand(CLI::App& app) {
+    auto opts = std::make_shared<RenderOptions>();
+    CLI::App* cmd = app.add_subcommand("render", "Ray cast all channels: channel-<i>, combined and mosaic images");
+    addInputOptions(*cmd, opts->input);
+    cmd->add_option("-o,--output", opts->out_dir, "Output folder")->required();
+    cmd->add_option("--backend", opts->backend, "Renderer: reference (scalar, one thread)")
+        ->check(CLI::IsMember({"reference"}))
+        ->capture_default_str();
+    cmd->add_option("--scene", opts->scene_file, "Scene file (JSON): channels, camera, lighting, render, background");
+    cmd->add_option("--width", opts->width, "Image width in pixels (default 512)")->check(CLI::Range(1, 16384));
+    cmd->add_option("--height", opts->height, "Image height in pixels (default 512)")->check(CLI::Range(1, 16384));
+    cmd->add_option("--eye", opts->eye, "Eye position X,Y,Z in µm")->delimiter(',')->expected(3);
+    cmd->add_option("--look-at", opts->look_at, "Point looked at X,Y,Z in µm (default: the centre)")
+        ->delimiter(',')->expected(3);
+    cmd->add_option("--up", opts->up, "Up direction X,Y,Z (default 0,-1,0: image rows follow +y)")
+        ->delimiter(',')->expected(3);
+    cmd->add_option("--fov", opts->fov, "Vertical field of view in degrees (default 30)")->check(CLI::Range(0.001, 179.9));
+    cmd->add_option("--step", opts->step, "Sampling step along rays in µm (default: half the smallest spacing)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--shading", opts->shading, "Phong shading, light at the eye")->check(CLI::IsMember({"on", "off"}));
+    cmd->add_option("--classification", opts->classification,
+                    "post: interpolate then classify (default); pre: classify vertices (the paper)")
+        ->check(CLI::IsMember({"post", "pre"}));
+    cmd->add_option("--early-termination", opts->early_termination,
+                    "Stop a ray when every channel's transmittance is below this (0 = off, exact)")
+        ->check(CLI::Range(0.0, 0.999));
+    cmd->add_option("--background", opts->background, "Background colour R,G,B in [0,1]")->delimiter(',')->expected(3);
+    cmd->add_option("--format", opts->formats, "Image formats: png, tiff (16-bit), exr (float); comma-separated")
+        ->delimiter(',')
+        ->check(CLI::IsMember({"png", "tiff", "exr"}));
+    cmd->callback([opts] { run(*opts); });
+}
+
+}  // namespace tinviz::cli

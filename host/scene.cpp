@@ -1,0 +1,316 @@
+#include "host/scene.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "host/error.h"
+
+namespace tinviz {
+
+using nlohmann::json;
+
+namespace {
+
+// Reads typed fields out of one JSON object, naming the field in every error and refusing
+// keys it does not know (a misspelt key would otherwise be silently ignored).
+class FieldReader {
+public:
+    FieldReader(const json& object, std::string path, std::string origin)
+        : object_(object), path_(std::move(path)), origin_(std::move(origin)) {
+        if (!object_.is_object()) fail(path_, "expected an object");
+    }
+
+    [[noreturn]] void fail(const std::string& field, const std::string& problem) const {
+        throw Error(fmt::format("{}: {}: {}", origin_, field, problem));
+    }
+    std::string field(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
+
+    const json* find(const char* key) {
+        known_.insert(key);
+        auto it = object_.find(key);
+        return it == object_.end() ? nullptr : &*it;
+    }
+
+    std::optional<double> number(const char* key, double lo, double hi) {
+        const json* v = find(key);
+        if (!v) return std::nullopt;
+        if (!v->is_number()) fail(field(key), "expected a number");
+        const double x = v->get<double>();
+        if (!std::isfinite(x) || x < lo || x > hi)
+            fail(field(key), fmt::format("{} is outside [{}, {}]", x, lo, hi));
+        return x;
+    }
+    std::optional<bool> boolean(const char* key) {
+        const json* v = find(key);
+        if (!v) return std::nullopt;
+        if (v->is_boolean()) return v->get<bool>();
+        if (v->is_string() && (*v == "on" || *v == "off")) return *v == "on";
+        fail(field(key), "expected true/false (or \"on\"/\"off\")");
+    }
+    std::optional<std::string> string(const char* key) {
+        const json* v = find(key);
+        if (!v) return std::nullopt;
+        if (!v->is_string()) fail(field(key), "expected a string");
+        return v->get<std::string>();
+    }
+    template <std::size_t N>
+    std::optional<std::array<double, N>> numbers(const char* key, double lo, double hi) {
+        const json* v = find(key);
+        if (!v) return std::nullopt;
+        if (!v->is_array() || v->size() != N)
+            fail(field(key), fmt::format("expected an array of {} numbers", N));
+        std::array<double, N> out{};
+        for (std::size_t i = 0; i < N; ++i) {
+            if (!(*v)[i].is_number()) fail(field(key), fmt::format("element {} is not a number", i));
+            out[i] = (*v)[i].get<double>();
+            if (!std::isfinite(out[i]) || out[i] < lo || out[i] > hi)
+                fail(field(key), fmt::format("element {} = {} is outside [{}, {}]", i, out[i], lo, hi));
+        }
+        return out;
+    }
+    std::optional<Rgb> color(const char* key) {
+        auto c = numbers<3>(key, 0.0, 1.0);
+        if (!c) return std::nullopt;
+        return Rgb{float((*c)[0]), float((*c)[1]), float((*c)[2])};
+    }
+    void refuseUnknown() const {
+        for (auto it = object_.begin(); it != object_.end(); ++it)
+            if (!known_.count(it.key())) fail(field(it.key().c_str()), "unknown field");
+    }
+
+private:
+    const json& object_;
+    std::string path_;
+    std::string origin_;
+    std::set<std::string> known_;
+};
+
+constexpr double kHuge = 1e9;
+
+ChannelSettings parseChannel(const json& j, const std::string& path, const std::string& origin) {
+    FieldReader r(j, path, origin);
+    ChannelSettings c;
+    c.name = r.string("name");
+    c.color = r.color("color");
+    c.window = r.numbers<2>("window", 0, 65535);
+    if (c.window && !((*c.window)[0] < (*c.window)[1]))
+        r.fail(r.field("window"), "low must be below high");
+    if (auto p = r.numbers<2>("auto_window", 0, 100)) {
+        if (!((*p)[0] < (*p)[1])) r.fail(r.field("auto_window"), "low percentile must be below high");
+        c.auto_window_percentiles = *p;
+    }
+    if (const json* t = r.find("transfer")) {
+        FieldReader tr(*t, r.field("transfer"), origin);
+        if (auto ramp = tr.numbers<2>("ramp", 0, 1)) {
+            if ((*ramp)[0] > (*ramp)[1]) tr.fail(tr.field("ramp"), "from must not exceed to");
+            c.transfer.from = (*ramp)[0];
+            c.transfer.to = (*ramp)[1];
+        }
+        if (auto m = tr.number("max_opacity", 0, 1)) c.transfer.max_opacity = *m;
+        tr.refuseUnknown();
+    }
+    if (auto v = r.boolean("visible")) c.visible = *v;
+    r.refuseUnknown();
+    return c;
+}
+
+std::optional<Vec3> vec3(FieldReader& r, const char* key) {
+    auto v = r.numbers<3>(key, -kHuge, kHuge);
+    if (!v) return std::nullopt;
+    return Vec3{(*v)[0], (*v)[1], (*v)[2]};
+}
+
+// nlohmann reports a byte offset; people want line and column.
+std::string lineColumn(const std::string& text, std::size_t byte) {
+    std::size_t line = 1, column = 1;
+    for (std::size_t i = 0; i < std::min(byte, text.size()); ++i) {
+        if (text[i] == '\n') ++line, column = 1;
+        else ++column;
+    }
+    return fmt::format("line {}, column {}", line, column);
+}
+
+}  // namespace
+
+Scene parseScene(const std::string& text, const std::string& origin) {
+    json root;
+    try {
+        root = json::parse(text);
+    } catch (const json::parse_error& e) {
+        // e.what() is "[json.exception.parse_error.101] parse error at line..., ...: detail"
+        std::string what = e.what();
+        const auto colon = what.rfind(": ");
+        throw Error(fmt::format("{}: JSON syntax error at {}: {}", origin,
+                                lineColumn(text, e.byte == 0 ? 0 : e.byte - 1),
+                                colon == std::string::npos ? what : what.substr(colon + 2)));
+    }
+    FieldReader r(root, "", origin);
+    Scene scene;
+    if (const json* channels = r.find("channels")) {
+        if (!channels->is_array()) r.fail("channels", "expected an array of channel objects");
+        if (channels->size() > TZ_MAX_CHANNELS)
+            r.fail("channels", fmt::format("at most {} channels are supported", TZ_MAX_CHANNELS));
+        for (std::size_t i = 0; i < channels->size(); ++i)
+            scene.channels.push_back(parseChannel((*channels)[i], fmt::format("channels[{}]", i), origin));
+    }
+    if (const json* cam = r.find("camera")) {
+        FieldReader c(*cam, "camera", origin);
+        scene.camera.eye = vec3(c, "eye");
+        scene.camera.look_at = vec3(c, "look_at");
+        scene.camera.direction = vec3(c, "direction");
+        scene.camera.up = vec3(c, "up");
+        scene.camera.fov_deg = c.number("fov_deg", 1e-3, 179.9);
+        scene.camera.eye_distance_px = c.number("eye_distance_px", 1e-3, kHuge);
+        if (scene.camera.look_at && scene.camera.direction)
+            c.fail("camera", "give look_at or direction, not both");
+        if (scene.camera.fov_deg && scene.camera.eye_distance_px)
+            c.fail("camera", "give fov_deg or eye_distance_px, not both");
+        c.refuseUnknown();
+    }
+    if (const json* light = r.find("lighting")) {
+        FieldReader l(*light, "lighting", origin);
+        auto& s = scene.lighting;
+        if (auto v = l.boolean("shading")) s.shading = *v;
+        if (auto v = l.number("ambient", 0, 1)) s.ambient = *v;
+        if (auto v = l.number("diffuse", 0, 1)) s.diffuse = *v;
+        if (auto v = l.number("specular", 0, 1)) s.specular = *v;
+        if (auto v = l.number("shininess", 0, 1000)) s.shininess = *v;
+        l.refuseUnknown();
+    }
+    if (const json* render = r.find("render")) {
+        FieldReader g(*render, "render", origin);
+        auto& s = scene.render;
+        if (auto v = g.number("width", 1, 16384)) s.width = int(*v);
+        if (auto v = g.number("height", 1, 16384)) s.height = int(*v);
+        s.step_um = g.number("step_um", 1e-6, kHuge);
+        s.opacity_unit_um = g.number("opacity_unit_um", 1e-6, kHuge);
+        if (auto v = g.string("classification")) {
+            if (*v == "post") s.classification = Classification::Post;
+            else if (*v == "pre") s.classification = Classification::Pre;
+            else g.fail(g.field("classification"), "expected \"post\" or \"pre\", got \"" + *v + "\"");
+        }
+        if (auto v = g.number("early_termination", 0, 0.999)) s.termination_tau = *v;
+        g.refuseUnknown();
+    }
+    if (auto bg = r.color("background")) scene.render.background = *bg;
+    r.refuseUnknown();
+    return scene;
+}
+
+Scene loadScene(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error(path + ": cannot open scene file");
+    std::stringstream text;
+    text << in.rdbuf();
+    return parseScene(text.str(), path);
+}
+
+int tableEntries(SampleType type) {
+    // 8-bit data: one entry per value, as in the paper. 16-bit data: 4096 entries over the
+    // window, read with linear interpolation (chosen in docs/decisions.md).
+    return type == SampleType::UInt8 ? 256 : 4096;
+}
+
+Rgb defaultChannelColor(int channel) {
+    static const Rgb fiji[] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0.8f, 0.8f, 0.8f},
+                               {0, 1, 1}, {1, 0, 1}, {1, 1, 0}, {1, 0.5f, 0}};
+    return fiji[channel % 8];
+}
+
+RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
+    const int channel_count = int(volume.channels.size());
+    if (channel_count < 1) throw Error("volume has no channels");
+    if (channel_count > TZ_MAX_CHANNELS)
+        throw Error(fmt::format("volume has {} channels; at most {} can be rendered together",
+                                channel_count, TZ_MAX_CHANNELS));
+    if (int(scene.channels.size()) > channel_count)
+        throw Error(fmt::format("scene: channels: the scene describes {} channels but the volume has {}",
+                                scene.channels.size(), channel_count));
+
+    RenderSetup setup;
+    TzRenderParams& p = setup.params;
+    const auto& r = scene.render;
+    const auto& sp = volume.spacing_um;
+    const double min_spacing = std::min({sp[0], sp[1], sp[2]});
+    for (int a = 0; a < 3; ++a) {
+        p.spacing_um[a] = float(sp[a]);
+        p.size[a] = volume.size[a];
+        p.background[a] = r.background[a];
+    }
+    p.size[3] = channel_count;
+    p.step_um = float(r.step_um.value_or(0.5 * min_spacing));
+    p.opacity_unit_um = float(r.opacity_unit_um.value_or(min_spacing));
+    p.termination_tau = float(r.termination_tau);
+    p.classification = r.classification == Classification::Pre ? TZ_PRE_CLASSIFICATION
+                                                                : TZ_POST_CLASSIFICATION;
+    const auto& l = scene.lighting;
+    p.shading = l.shading ? 1 : 0;
+    p.ambient = float(l.ambient);
+    p.diffuse = float(l.diffuse);
+    p.specular = float(l.specular);
+    p.shininess = float(l.shininess);
+
+    const int entries = tableEntries(volume.sample_type);
+    for (int c = 0; c < channel_count; ++c) {
+        const ChannelSettings s = c < int(scene.channels.size()) ? scene.channels[c] : ChannelSettings{};
+        TzChannelParams& ch = p.channels[c];
+        const Rgb color = s.color.value_or(defaultChannelColor(c));
+        for (int k = 0; k < 3; ++k) ch.color[k] = color[k];
+        std::array<double, 2> window;
+        if (s.window) {
+            window = *s.window;
+        } else {
+            const auto& [lo_p, hi_p] = s.auto_window_percentiles;
+            const auto stats = channelStats(volume, c, {lo_p, hi_p});
+            window = {stats.percentile(lo_p), stats.percentile(hi_p)};
+            if (window[1] <= window[0]) window[1] = window[0] + 1;  // a flat channel
+        }
+        ch.window_low = float(window[0]);
+        ch.window_high = float(window[1]);
+        ch.lut_offset = int(setup.tables.size());
+        ch.lut_size = entries;
+        const RampTransfer& t = s.transfer;
+        for (int i = 0; i < entries; ++i) {
+            const double u = double(i) / (entries - 1);
+            double ramp = t.to > t.from ? (u - t.from) / (t.to - t.from) : (u >= t.from ? 1 : 0);
+            ramp = std::clamp(ramp, 0.0, 1.0);
+            setup.tables.push_back(s.visible ? float(t.max_opacity * ramp) : 0.0f);
+        }
+        setup.channel_names.push_back(s.name.value_or(volume.channels[c].name));
+    }
+
+    // Camera: whatever the user gave, defaults for the rest; by default the whole box is
+    // framed from a slightly oblique viewpoint so that depth is visible.
+    const auto& cs = scene.camera;
+    const int w = r.width, h = r.height;
+    double fov = cs.fov_deg.value_or(30.0);
+    if (cs.eye_distance_px) fov = fovFromEyeDistance(*cs.eye_distance_px, h);
+    const auto ext = volume.extentUm();
+    const Vec3 extent{ext[0], ext[1], ext[2]};
+    const Vec3 centre = 0.5 * extent;
+    const Vec3 up = cs.up.value_or(Vec3{0, -1, 0});
+    const Vec3 default_direction{0.25, 0.5, 1.0};
+    if (cs.eye) {
+        const Vec3 target = cs.look_at ? *cs.look_at
+                          : cs.direction ? *cs.eye + *cs.direction
+                                         : centre;
+        setup.view = Camera::lookAt(*cs.eye, target, up, fov, "camera");
+    } else {
+        const Vec3 dir = cs.direction.value_or(default_direction);
+        if (!(length(dir) > 0)) throw Error("camera: direction has zero length");
+        setup.view = frameBox(extent, dir, up, fov, w, h);
+        if (cs.look_at)  // framed distance, aimed at the requested point
+            setup.view = Camera::lookAt(*cs.look_at - length(setup.view.eye - centre) * normalize(dir),
+                                        *cs.look_at, up, fov, "camera");
+    }
+    setup.camera = viewingPyramid(setup.view, w, h);
+    return setup;
+}
+
+}  // namespace tinviz

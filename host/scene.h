@@ -1,0 +1,98 @@
+#pragma once
+// A scene: everything that, with a volume, decides a rendered frame — channels' colours,
+// display windows and transfer functions, the camera, lighting, step, background.
+//
+// A Scene holds what the user said (from `--scene FILE.json` and command-line flags); every
+// unset value gets its default when the scene is resolved against a volume, which yields the
+// RenderSetup that both casters consume. docs/scene-format.md describes the JSON.
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "host/camera.h"
+#include "host/volume.h"
+#include "tinviz_shared.h"
+
+namespace tinviz {
+
+using Rgb = std::array<float, 3>;
+
+// Opacity as a ramp across the display window: 0 below `from`, rising linearly to
+// `max_opacity` at `to` (both fractions of the window), constant above. The Bezier curves of
+// the classification issue fill the same lookup table.
+struct RampTransfer {
+    double from = 0.15;
+    double to = 1.0;
+    double max_opacity = 0.5;
+};
+
+struct ChannelSettings {
+    std::optional<std::string> name;
+    std::optional<Rgb> color;
+    std::optional<std::array<double, 2>> window;  // data values; default: percentiles below
+    std::array<double, 2> auto_window_percentiles{0.5, 99.8};
+    RampTransfer transfer;
+    bool visible = true;
+};
+
+struct CameraSettings {
+    std::optional<Vec3> eye;        // µm
+    std::optional<Vec3> look_at;    // µm; default: the volume's centre
+    std::optional<Vec3> direction;  // alternative to look_at
+    std::optional<Vec3> up;
+    std::optional<double> fov_deg;
+    std::optional<double> eye_distance_px;  // alternative to fov_deg (the pyramid's height)
+};
+
+struct LightingSettings {
+    bool shading = true;
+    double ambient = 0.3;
+    double diffuse = 0.7;
+    double specular = 0.25;
+    double shininess = 20;
+};
+
+enum class Classification { Post, Pre };
+
+struct RenderSettings {
+    int width = 512;
+    int height = 512;
+    std::optional<double> step_um;          // default: half the smallest voxel spacing
+    std::optional<double> opacity_unit_um;  // default: the smallest voxel spacing
+    Classification classification = Classification::Post;
+    double termination_tau = 1.0 / 512;     // 0 = off (exact)
+    Rgb background{0, 0, 0};
+};
+
+struct Scene {
+    std::vector<ChannelSettings> channels;  // may be shorter than the volume's channel list
+    CameraSettings camera;
+    LightingSettings lighting;
+    RenderSettings render;
+};
+
+// Parses a scene file. Errors name the file and the field, or the line and column of a JSON
+// syntax error.
+Scene loadScene(const std::string& path);
+Scene parseScene(const std::string& json_text, const std::string& origin);
+
+// The lookup-table resolution for a channel of the given sample type.
+int tableEntries(SampleType type);
+
+// Fiji's default channel colours, in order: red, green, blue, grey, cyan, magenta, yellow.
+Rgb defaultChannelColor(int channel);
+
+// A resolved frame: the parameters, camera and lookup tables both casters read.
+struct RenderSetup {
+    TzRenderParams params{};
+    TzCamera camera{};
+    Camera view;
+    std::vector<float> tables;               // all channels' lookup tables, back to back
+    std::vector<std::string> channel_names;
+    int channel_count() const { return params.size[3]; }
+};
+
+RenderSetup resolveScene(const Scene& scene, const Volume& volume);
+
+}  // namespace tinviz

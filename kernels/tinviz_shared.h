@@ -1,0 +1,264 @@
+/* tinviz_shared.h — what the host, the scalar reference caster and the OpenCL kernels share.
+ *
+ * This header compiles as OpenCL C (1.2+) and as C++20. It holds
+ *   1. the plain structs that cross the host/kernel boundary (fixed-width scalars, explicit
+ *      padding, no float3/size_t/bool/enums; the host static_asserts their layout), and
+ *   2. the maths the reference and the kernels must agree on, written once: ray–box
+ *      intersection, trilinear interpolation (METHOD E3), its analytic gradient (E4),
+ *      lookup-table classification, step-length opacity correction, Phong shading with the
+ *      light at the eye, and per-sample compositing (E5, E6).
+ * Section numbers E1…E9 refer to ../shared/METHOD.md.
+ */
+#ifndef TINVIZ_SHARED_H
+#define TINVIZ_SHARED_H
+
+#if defined(__OPENCL_C_VERSION__)
+#define TZ_GLOBAL __global
+#define TZ_INLINE inline
+typedef int tz_int32;
+typedef uint tz_uint32;
+#define tz_sqrt(x) sqrt(x)
+#define tz_pow(x, y) pow(x, y)
+#define tz_floor(x) floor(x)
+#define tz_fabs(x) fabs(x)
+#define tz_fmin(x, y) fmin(x, y)
+#define tz_fmax(x, y) fmax(x, y)
+#else
+#include <cmath>
+#include <cstdint>
+#define TZ_GLOBAL
+#define TZ_INLINE inline
+typedef std::int32_t tz_int32;
+typedef std::uint32_t tz_uint32;
+#define tz_sqrt(x) std::sqrt(x)
+#define tz_pow(x, y) std::pow(x, y)
+#define tz_floor(x) std::floor(x)
+#define tz_fabs(x) std::fabs(x)
+#define tz_fmin(x, y) std::fmin(x, y)
+#define tz_fmax(x, y) std::fmax(x, y)
+#endif
+
+/* The most channels one render handles. The paper had three; its future work asks for more. */
+#define TZ_MAX_CHANNELS 8
+
+/* Classification order (TzRenderParams.classification). */
+#define TZ_POST_CLASSIFICATION 0 /* interpolate the value, then classify (default) */
+#define TZ_PRE_CLASSIFICATION 1  /* classify the 8 vertices, interpolate opacity (the paper) */
+
+/* ---------------------------------------------------------------------------------------
+ * Structs crossing the host/kernel boundary. All members are 4-byte scalars; arrays of 4
+ * keep vectors 16-byte aligned in every compiler's layout.
+ * ------------------------------------------------------------------------------------- */
+
+/* The perspective viewing pyramid, precomputed per frame (the paper's "ray template"):
+ * the ray through continuous image position (px, py), px ∈ [0, width], py ∈ [0, height],
+ * py downwards, has direction
+ *   forward + (2·px/width − 1)·right + (1 − 2·py/height)·up
+ * where right and up are already scaled by tan(fov/2)·aspect and tan(fov/2). */
+typedef struct TzCamera {
+    float eye[4];     /* µm, world space; [3] unused */
+    float forward[4]; /* unit view direction */
+    float right[4];   /* image +x half-extent at unit distance */
+    float up[4];      /* image −y half-extent at unit distance (image rows go down) */
+    tz_int32 width;
+    tz_int32 height;
+    tz_int32 pad0;
+    tz_int32 pad1;
+} TzCamera;
+
+/* One channel's classification: a colour, a display window over the data values, and a
+ * lookup table of opacities over that window (opacity per `opacity_unit_um` of path). */
+typedef struct TzChannelParams {
+    float color[4];       /* linear RGB in [0,1]; [3] unused */
+    float window_low;     /* data value mapped to table entry 0 */
+    float window_high;    /* data value mapped to the last table entry */
+    tz_int32 lut_offset;  /* first entry of this channel's table in the shared table buffer */
+    tz_int32 lut_size;    /* entries, >= 2 */
+} TzChannelParams;
+
+typedef struct TzRenderParams {
+    float background[4];        /* RGB seen where rays leave the volume (E7, E8) */
+    float spacing_um[4];        /* voxel spacing x, y, z */
+    tz_int32 size[4];           /* voxels x, y, z; [3] = channel count */
+    float step_um;              /* fixed distance between samples along a ray */
+    float opacity_unit_um;      /* path length that table opacities refer to */
+    float termination_tau;      /* stop when every channel's transmittance is below; 0 = off */
+    tz_int32 classification;    /* TZ_POST_CLASSIFICATION or TZ_PRE_CLASSIFICATION */
+    float ambient;              /* Phong coefficients; light is white, at the eye */
+    float diffuse;
+    float specular;
+    float shininess;            /* specular exponent */
+    tz_int32 shading;           /* 0 = unshaded (colour · opacity), 1 = Phong */
+    tz_int32 pad0;
+    tz_int32 pad1;
+    tz_int32 pad2;
+    TzChannelParams channels[TZ_MAX_CHANNELS];
+} TzRenderParams;
+
+/* ---------------------------------------------------------------------------------------
+ * Shared maths.
+ * ------------------------------------------------------------------------------------- */
+
+/* The unit direction of the ray through continuous image position (px, py) (see TzCamera);
+ * pixel (i, j) is sampled at its centre (i + 0.5, j + 0.5). */
+TZ_INLINE void tz_ray_direction(const TzCamera* camera, float px, float py, float dir[3]) {
+    const float sx = 2.0f * px / (float)camera->width - 1.0f;
+    const float sy = 1.0f - 2.0f * py / (float)camera->height;
+    float len2 = 0.0f;
+    for (int a = 0; a < 3; ++a) {
+        dir[a] = camera->forward[a] + sx * camera->right[a] + sy * camera->up[a];
+        len2 += dir[a] * dir[a];
+    }
+    const float inv_len = 1.0f / tz_sqrt(len2);
+    for (int a = 0; a < 3; ++a) dir[a] *= inv_len;
+}
+
+/* Ray against the box [0, box_max] (the box spanned by the voxel centres). On a hit returns
+ * 1 and the parametric interval [t_enter, t_exit]; t_enter may be negative when the eye is
+ * inside the box, and callers clamp it to 0 so that sampling starts at the eye. */
+TZ_INLINE int tz_intersect_box(const float origin[3], const float dir[3], const float box_max[3],
+                               float* t_enter, float* t_exit) {
+    float t0 = -1e30f;
+    float t1 = 1e30f;
+    for (int a = 0; a < 3; ++a) {
+        if (dir[a] == 0.0f) {
+            /* Parallel to this slab: inside it or a miss. */
+            if (origin[a] < 0.0f || origin[a] > box_max[a]) return 0;
+            continue;
+        }
+        const float inv = 1.0f / dir[a];
+        float ta = (0.0f - origin[a]) * inv;
+        float tb = (box_max[a] - origin[a]) * inv;
+        if (ta > tb) {
+            const float swap = ta;
+            ta = tb;
+            tb = swap;
+        }
+        t0 = tz_fmax(t0, ta);
+        t1 = tz_fmin(t1, tb);
+    }
+    *t_enter = t0;
+    *t_exit = t1;
+    return t0 <= t1 ? 1 : 0;
+}
+
+/* E3: trilinear interpolation in a cell. v holds the vertex values in the paper's labels:
+ * v0=(0,0,0) v1=(1,0,0) v2=(0,1,0) v3=(0,0,1) v4=(1,0,1) v5=(0,1,1) v6=(1,1,0) v7=(1,1,1);
+ * (x, y, z) are the local coordinates in [0,1]^3. */
+TZ_INLINE float tz_trilinear(const float v[8], float x, float y, float z) {
+    const float ix = 1.0f - x;
+    const float iy = 1.0f - y;
+    const float iz = 1.0f - z;
+    return v[0] * ix * iy * iz + v[1] * x * iy * iz + v[2] * ix * y * iz + v[3] * ix * iy * z +
+           v[4] * x * iy * z + v[5] * ix * y * z + v[6] * x * y * iz + v[7] * x * y * z;
+}
+
+/* E4: the analytic gradient of E3, in cell units (value change per cell edge). */
+TZ_INLINE void tz_trilinear_gradient(const float v[8], float x, float y, float z, float g[3]) {
+    g[0] = (1.0f - y) * (v[1] - v[0] + z * (v[4] - v[3] + v[0] - v[1])) +
+           y * (v[6] - v[2] + z * (v[7] - v[5] + v[2] - v[6]));
+    g[1] = (1.0f - x) * (v[2] - v[0] + z * (v[5] - v[3] + v[0] - v[2])) +
+           x * (v[6] - v[1] + z * (v[7] - v[4] + v[1] - v[6]));
+    g[2] = (1.0f - x) * (v[3] - v[0] + y * (v[5] - v[2] + v[0] - v[3])) +
+           x * (v[4] - v[1] + y * (v[7] - v[6] + v[1] - v[4]));
+}
+
+/* Position of a data value across a channel's display window, clamped to [0, 1]. */
+TZ_INLINE float tz_window(float value, float low, float high) {
+    const float u = (value - low) / (high - low);
+    return tz_fmin(tz_fmax(u, 0.0f), 1.0f);
+}
+
+/* Classification: the table is sampled at u = i/(n−1) and read with linear interpolation
+ * between entries, so 8-bit tables (256 entries over the window) and coarser 16-bit tables
+ * are both exact at their nodes and continuous between them. */
+TZ_INLINE float tz_lookup(TZ_GLOBAL const float* table, tz_int32 size, float u) {
+    const float f = u * (float)(size - 1);
+    tz_int32 i = (tz_int32)tz_floor(f);
+    if (i > size - 2) i = size - 2;
+    if (i < 0) i = 0;
+    const float w = f - (float)i;
+    return table[i] * (1.0f - w) + table[i + 1] * w;
+}
+
+/* Opacity correction for the step: a table opacity a refers to a path of opacity_unit_um,
+ * so a step of step_um transmits (1 − a)^(step/unit). */
+TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
+    if (a <= 0.0f) return 0.0f;
+    if (a >= 1.0f) return 1.0f;
+    return 1.0f - tz_pow(1.0f - a, step_over_unit);
+}
+
+/* Phong with one white point light at the eye (the "miner's lamp"): light, view and half
+ * vectors all equal −dir, so the diffuse and specular terms both depend on |n·dir| only.
+ * The test is two-sided because in fluorescence data a surface is seen from either side.
+ * grad_um is the gradient in physical units; a zero gradient (a homogeneous region) has no
+ * normal and is lit as if it faced the lamp, so uniform interiors are not darkened.
+ * Returns the factor applied to the channel colour, and the additive white specular term. */
+TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambient, float diffuse,
+                        float specular, float shininess, float* colour_factor,
+                        float* specular_term) {
+    const float len2 = grad_um[0] * grad_um[0] + grad_um[1] * grad_um[1] + grad_um[2] * grad_um[2];
+    float cos_theta = 1.0f;
+    if (len2 > 1e-20f) {
+        const float inv_len = 1.0f / tz_sqrt(len2);
+        cos_theta = tz_fabs((grad_um[0] * dir[0] + grad_um[1] * dir[1] + grad_um[2] * dir[2]) *
+                            inv_len);
+        cos_theta = tz_fmin(cos_theta, 1.0f);
+    }
+    *colour_factor = ambient + diffuse * cos_theta;
+    *specular_term = specular * tz_pow(cos_theta, shininess);
+}
+
+/* Per-sample compositing of all channels (E5, E6), front to back.
+ * alpha[l]: step-corrected opacity of channel l at the sample; rgb[l*3..]: its (shaded)
+ * colour; tau[l]: its transmittance so far; composite[l*3..]: its image so far.
+ * Intensity[l] = rgb[l]·alpha[l] (E5). The combined image is merged at voxel level (E6) with
+ *   Percentage[l] = alpha[l] / Σ_m alpha[m],
+ * channel l's share of the classified material (opacity) at this sample; where nothing is
+ * classified the sample adds nothing. With one channel the combined image equals the
+ * channel's image. */
+TZ_INLINE void tz_composite_sample(tz_int32 channel_count, const float alpha[TZ_MAX_CHANNELS],
+                                   const float rgb[3 * TZ_MAX_CHANNELS],
+                                   float tau[TZ_MAX_CHANNELS],
+                                   float composite[3 * TZ_MAX_CHANNELS], float combined[3]) {
+    float alpha_sum = 0.0f;
+    for (tz_int32 l = 0; l < channel_count; ++l) alpha_sum += alpha[l];
+    if (alpha_sum <= 0.0f) return;
+    const float inv_sum = 1.0f / alpha_sum;
+    for (tz_int32 l = 0; l < channel_count; ++l) {
+        if (alpha[l] <= 0.0f) continue;
+        const float weight = alpha[l] * tau[l];
+        const float percentage = alpha[l] * inv_sum;
+        for (int c = 0; c < 3; ++c) {
+            const float contribution = rgb[3 * l + c] * weight;
+            composite[3 * l + c] += contribution;
+            combined[c] += contribution * percentage;
+        }
+        tau[l] *= 1.0f - alpha[l];
+    }
+}
+
+/* E7, E8: where the ray leaves the volume it meets the background. */
+TZ_INLINE void tz_composite_background(tz_int32 channel_count, const float background[3],
+                                       const float tau[TZ_MAX_CHANNELS],
+                                       float composite[3 * TZ_MAX_CHANNELS], float combined[3]) {
+    float min_tau = 1.0f;
+    for (tz_int32 l = 0; l < channel_count; ++l) {
+        min_tau = tz_fmin(min_tau, tau[l]);
+        for (int c = 0; c < 3; ++c) composite[3 * l + c] += background[c] * tau[l];
+    }
+    for (int c = 0; c < 3; ++c) combined[c] += background[c] * min_tau;
+}
+
+#ifdef __cplusplus
+#include <cstddef>
+static_assert(sizeof(TzCamera) == 80, "TzCamera layout must match the OpenCL side");
+static_assert(sizeof(TzChannelParams) == 32, "TzChannelParams layout must match");
+static_assert(offsetof(TzChannelParams, lut_offset) == 24, "TzChannelParams layout must match");
+static_assert(offsetof(TzRenderParams, step_um) == 48, "TzRenderParams layout must match");
+static_assert(offsetof(TzRenderParams, channels) == 96, "TzRenderParams layout must match");
+static_assert(sizeof(TzRenderParams) == 96 + 32 * TZ_MAX_CHANNELS, "TzRenderParams layout");
+#endif
+
+#endif /* TINVIZ_SHARED_H */

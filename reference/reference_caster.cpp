@@ -1,0 +1,121 @@
+#include "reference/reference_caster.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tinviz {
+
+namespace {
+
+// The eight vertex values of cell (i, j, k) of one channel, in the paper's labels (E3).
+void fetchCell(const Volume& volume, int channel, int i, int j, int k, float v[8]) {
+    const auto at = [&](int di, int dj, int dk) {
+        return float(volume.at(channel, i + di, j + dj, k + dk));
+    };
+    v[0] = at(0, 0, 0);
+    v[1] = at(1, 0, 0);
+    v[2] = at(0, 1, 0);
+    v[3] = at(0, 0, 1);
+    v[4] = at(1, 0, 1);
+    v[5] = at(0, 1, 1);
+    v[6] = at(1, 1, 0);
+    v[7] = at(1, 1, 1);
+}
+
+}  // namespace
+
+RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
+                           const float dir[3]) {
+    const TzRenderParams& p = setup.params;
+    const int channels = p.size[3];
+    RayResult ray;
+    for (int l = 0; l < channels; ++l) ray.tau[l] = 1.0f;
+
+    float box_max[3];
+    for (int a = 0; a < 3; ++a) box_max[a] = float(p.size[a] - 1) * p.spacing_um[a];
+    float t_enter = 0, t_exit = 0;
+    ray.hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
+
+    if (ray.hit) {
+        // An eye inside the volume starts sampling at the eye itself.
+        const float t_start = std::max(t_enter, 0.0f);
+        ray.first_t = t_start;
+        const float step_over_unit = p.step_um / p.opacity_unit_um;
+        float alpha[TZ_MAX_CHANNELS];
+        float rgb[3 * TZ_MAX_CHANNELS];
+        // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
+        // step) keeps the positions exact on long rays.
+        for (int k = 0;; ++k) {
+            const float t = t_start + float(k) * p.step_um;
+            if (t > t_exit) break;
+            ++ray.samples;
+
+            // Grid coordinates of the sample; the cell and its local coordinates (E3).
+            int cell[3];
+            float local[3];
+            for (int a = 0; a < 3; ++a) {
+                const float g = (origin[a] + t * dir[a]) / p.spacing_um[a];
+                cell[a] = std::clamp(int(std::floor(g)), 0, p.size[a] - 2);
+                local[a] = std::clamp(g - float(cell[a]), 0.0f, 1.0f);
+            }
+
+            for (int l = 0; l < channels; ++l) {
+                const TzChannelParams& ch = p.channels[l];
+                const float* table = setup.tables.data() + ch.lut_offset;
+                float v[8];
+                fetchCell(volume, l, cell[0], cell[1], cell[2], v);
+
+                float unit_alpha;
+                if (p.classification == TZ_PRE_CLASSIFICATION) {
+                    // The paper: classify the vertices, interpolate their opacities.
+                    float a8[8];
+                    for (int n = 0; n < 8; ++n)
+                        a8[n] = tz_lookup(table, ch.lut_size, tz_window(v[n], ch.window_low, ch.window_high));
+                    unit_alpha = tz_trilinear(a8, local[0], local[1], local[2]);
+                } else {
+                    const float value = tz_trilinear(v, local[0], local[1], local[2]);
+                    unit_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
+                }
+                alpha[l] = tz_correct_opacity(unit_alpha, step_over_unit);
+
+                float factor = 1.0f, spec = 0.0f;
+                if (p.shading && alpha[l] > 0.0f) {
+                    float g[3];
+                    tz_trilinear_gradient(v, local[0], local[1], local[2], g);
+                    for (int a = 0; a < 3; ++a) g[a] /= p.spacing_um[a];  // cell units → per µm
+                    tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
+                }
+                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = ch.color[c] * factor + spec;
+            }
+
+            tz_composite_sample(channels, alpha, rgb, ray.tau, ray.composite, ray.combined);
+
+            if (p.termination_tau > 0.0f &&
+                *std::max_element(ray.tau, ray.tau + channels) < p.termination_tau)
+                break;
+        }
+    }
+    tz_composite_background(channels, p.background, ray.tau, ray.composite, ray.combined);
+    return ray;
+}
+
+RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
+    const int w = setup.camera.width, h = setup.camera.height;
+    const int channels = setup.channel_count();
+    RenderResult result;
+    result.channels.assign(std::size_t(channels), Image(w, h));
+    result.combined = Image(w, h);
+    for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+            float dir[3];
+            tz_ray_direction(&setup.camera, float(x) + 0.5f, float(y) + 0.5f, dir);
+            const RayResult ray = castReferenceRay(volume, setup, setup.camera.eye, dir);
+            for (int l = 0; l < channels; ++l)
+                std::copy_n(ray.composite + 3 * l, 3, result.channels[l].pixel(x, y));
+            std::copy_n(ray.combined, 3, result.combined.pixel(x, y));
+        }
+    }
+    return result;
+}
+
+}  // namespace tinviz

@@ -1,0 +1,27 @@
+#pragma once
+// The scalar reference ray caster: one thread, no acceleration structures, written to be read
+// next to ../shared/METHOD.md. Every faster renderer is checked against it.
+#include "host/image_io.h"
+#include "host/scene.h"
+#include "host/volume.h"
+
+namespace tinviz {
+
+// What one ray gathered; the per-pixel images are made of these.
+struct RayResult {
+    float composite[3 * TZ_MAX_CHANNELS] = {};  // per channel RGB, background included (E5, E7)
+    float combined[3] = {};                     // voxel-level merge, background included (E6, E8)
+    float tau[TZ_MAX_CHANNELS] = {};            // transmittance left per channel
+    bool hit = false;                           // did the ray meet the volume's box
+    float first_t = 0;                          // ray parameter (µm) of the first sample
+    int samples = 0;                            // samples taken
+};
+
+// Casts one ray from `origin` along unit `dir` (µm, world space).
+RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
+                           const float dir[3]);
+
+// Renders every pixel of the frame the setup describes.
+RenderResult renderReference(const Volume& volume, const RenderSetup& setup);
+
+}  // namespace tinviz

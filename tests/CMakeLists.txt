@@ -1,0 +1,27 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# The real confocal stacks live beside the project, never inside it; tests that need them
+# skip with a message when the folder is absent.
+set(TINVIZ_SHARED_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real confocal stacks")
+
+function(tinviz_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main tinviz::warnings)
+  target_compile_definitions(${name} PRIVATE
+    TINVIZ_SHARED_DATA_DIR="${TINVIZ_SHARED_DATA_DIR}"
+    TINVIZ_CLI_PATH="$<TARGET_FILE:tinviz>"
+    TINVIZ_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test-tmp")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endfunction()
+
+tinviz_add_test(loader_test SOURCES loader_test.cpp LIBS tinviz::io TIFF::TIFF)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/reference_test.cpp)
+  tinviz_add_test(reference_test SOURCES shared_math_test.cpp camera_test.cpp reference_test.cpp
+    LIBS tinviz::reference)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.cpp)
+  tinviz_add_test(cli_test SOURCES cli_test.cpp LIBS tinviz::io nlohmann_json::nlohmann_json)
+  add_dependencies(cli_test tinviz)
+endif()

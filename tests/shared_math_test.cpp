@@ -1,0 +1,163 @@
+// Analytic tests of the maths in kernels/tinviz_shared.h, which the reference and the kernels
+// share: a bug here would be invisible to a kernel-versus-reference comparison.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tinviz_shared.h"
+
+namespace {
+
+// Vertex local coordinates in the paper's labels v0..v7.
+constexpr float kVertex[8][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1},
+                                 {1, 0, 1}, {0, 1, 1}, {1, 1, 0}, {1, 1, 1}};
+constexpr float kValues[8] = {0.1f, 0.9f, 0.35f, 0.6f, 0.05f, 0.75f, 0.5f, 0.2f};
+
+TEST(Trilinear, ReproducesVertexValues) {
+    for (int n = 0; n < 8; ++n)
+        EXPECT_FLOAT_EQ(tz_trilinear(kValues, kVertex[n][0], kVertex[n][1], kVertex[n][2]), kValues[n])
+            << "vertex v" << n;
+}
+
+TEST(Trilinear, IsLinearAlongEveryEdge) {
+    // The 12 edges as vertex pairs (a, b) that differ in one coordinate.
+    const int edges[12][2] = {{0, 1}, {2, 6}, {3, 4}, {5, 7}, {0, 2}, {1, 6},
+                              {3, 5}, {4, 7}, {0, 3}, {1, 4}, {2, 5}, {6, 7}};
+    for (const auto& e : edges) {
+        for (float t : {0.0f, 0.25f, 0.5f, 0.8f, 1.0f}) {
+            float p[3];
+            for (int a = 0; a < 3; ++a) p[a] = kVertex[e[0]][a] * (1 - t) + kVertex[e[1]][a] * t;
+            const float expected = kValues[e[0]] * (1 - t) + kValues[e[1]] * t;
+            EXPECT_NEAR(tz_trilinear(kValues, p[0], p[1], p[2]), expected, 1e-6f)
+                << "edge v" << e[0] << "-v" << e[1] << " t=" << t;
+        }
+    }
+}
+
+TEST(Trilinear, AnalyticGradientMatchesFiniteDifferences) {
+    // The field is linear along each axis for fixed other coordinates, so central differences
+    // are exact up to rounding.
+    const float h = 1e-3f;
+    for (float x : {0.1f, 0.5f, 0.77f})
+        for (float y : {0.2f, 0.63f})
+            for (float z : {0.05f, 0.5f, 0.9f}) {
+                float g[3];
+                tz_trilinear_gradient(kValues, x, y, z, g);
+                const float fd[3] = {
+                    (tz_trilinear(kValues, x + h, y, z) - tz_trilinear(kValues, x - h, y, z)) / (2 * h),
+                    (tz_trilinear(kValues, x, y + h, z) - tz_trilinear(kValues, x, y - h, z)) / (2 * h),
+                    (tz_trilinear(kValues, x, y, z + h) - tz_trilinear(kValues, x, y, z - h)) / (2 * h)};
+                for (int a = 0; a < 3; ++a)
+                    EXPECT_NEAR(g[a], fd[a], 2e-3f) << "axis " << a << " at " << x << "," << y << "," << z;
+            }
+}
+
+TEST(Trilinear, HomogeneousCellHasNoGradient) {
+    const float v[8] = {3, 3, 3, 3, 3, 3, 3, 3};
+    float g[3];
+    tz_trilinear_gradient(v, 0.3f, 0.6f, 0.2f, g);
+    EXPECT_EQ(g[0], 0.0f);
+    EXPECT_EQ(g[1], 0.0f);
+    EXPECT_EQ(g[2], 0.0f);
+}
+
+TEST(RayBox, HitFromOutsideInsideAndMiss) {
+    const float box[3] = {10, 20, 30};
+    float t0, t1;
+    const float outside[3] = {5, 10, -10}, along_z[3] = {0, 0, 1};
+    ASSERT_TRUE(tz_intersect_box(outside, along_z, box, &t0, &t1));
+    EXPECT_FLOAT_EQ(t0, 10);
+    EXPECT_FLOAT_EQ(t1, 40);
+
+    const float inside[3] = {5, 10, 12};
+    ASSERT_TRUE(tz_intersect_box(inside, along_z, box, &t0, &t1));
+    EXPECT_LT(t0, 0);  // the caller starts at the eye
+    EXPECT_FLOAT_EQ(t1, 18);
+
+    const float beside[3] = {-1, 10, -10};
+    EXPECT_FALSE(tz_intersect_box(beside, along_z, box, &t0, &t1));
+
+    const float diagonal[3] = {1 / std::sqrt(3.0f), 1 / std::sqrt(3.0f), 1 / std::sqrt(3.0f)};
+    const float corner[3] = {-1, -1, -1};
+    ASSERT_TRUE(tz_intersect_box(corner, diagonal, box, &t0, &t1));
+    EXPECT_NEAR(t0, std::sqrt(3.0f), 1e-5f);
+    EXPECT_NEAR(t1, 11 * std::sqrt(3.0f), 1e-4f);  // leaves through x = 10
+}
+
+TEST(Classification, WindowAndTableLookup) {
+    EXPECT_FLOAT_EQ(tz_window(150, 100, 200), 0.5f);
+    EXPECT_FLOAT_EQ(tz_window(50, 100, 200), 0.0f);
+    EXPECT_FLOAT_EQ(tz_window(250, 100, 200), 1.0f);
+    const float table[5] = {0.0f, 0.1f, 0.4f, 0.5f, 1.0f};
+    EXPECT_FLOAT_EQ(tz_lookup(table, 5, 0.0f), 0.0f);
+    EXPECT_FLOAT_EQ(tz_lookup(table, 5, 0.5f), 0.4f);    // a node
+    EXPECT_FLOAT_EQ(tz_lookup(table, 5, 0.625f), 0.45f); // halfway between nodes 2 and 3
+    EXPECT_FLOAT_EQ(tz_lookup(table, 5, 1.0f), 1.0f);
+}
+
+TEST(Classification, OpacityCorrectionForStepLength) {
+    // Two half steps must transmit what one full step does.
+    const float a = 0.3f;
+    const float half = tz_correct_opacity(a, 0.5f);
+    EXPECT_NEAR((1 - half) * (1 - half), 1 - a, 1e-6f);
+    EXPECT_FLOAT_EQ(tz_correct_opacity(a, 1.0f), a);
+    EXPECT_EQ(tz_correct_opacity(0.0f, 0.7f), 0.0f);
+    EXPECT_EQ(tz_correct_opacity(1.0f, 0.7f), 1.0f);
+}
+
+TEST(Shading, LightAtTheEye) {
+    const float dir[3] = {0, 0, 1};
+    float factor, spec;
+    const float facing[3] = {0, 0, -5};  // gradient along the ray: surface faces the lamp
+    tz_phong(facing, dir, 0.2f, 0.7f, 0.4f, 10.0f, &factor, &spec);
+    EXPECT_FLOAT_EQ(factor, 0.9f);
+    EXPECT_FLOAT_EQ(spec, 0.4f);
+    const float grazing[3] = {3, 0, 0};  // surface seen edge-on
+    tz_phong(grazing, dir, 0.2f, 0.7f, 0.4f, 10.0f, &factor, &spec);
+    EXPECT_FLOAT_EQ(factor, 0.2f);
+    EXPECT_FLOAT_EQ(spec, 0.0f);
+    const float oblique[3] = {1, 0, 1};  // 45°
+    tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2.0f, &factor, &spec);
+    EXPECT_NEAR(factor, 0.2f + 0.7f / std::sqrt(2.0f), 1e-6f);
+    EXPECT_NEAR(spec, 0.4f * 0.5f, 1e-6f);
+}
+
+TEST(Compositing, OneChannelCombinedEqualsChannel) {
+    float tau[TZ_MAX_CHANNELS] = {1}, composite[3 * TZ_MAX_CHANNELS] = {}, combined[3] = {};
+    const float rgb[3 * TZ_MAX_CHANNELS] = {1.0f, 0.5f, 0.25f};
+    for (float a : {0.2f, 0.5f, 0.1f}) {
+        const float alpha[TZ_MAX_CHANNELS] = {a};
+        tz_composite_sample(1, alpha, rgb, tau, composite, combined);
+    }
+    const float expected_tau = 0.8f * 0.5f * 0.9f;
+    EXPECT_FLOAT_EQ(tau[0], expected_tau);
+    for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(composite[c], rgb[c] * (1 - expected_tau), 1e-6f);
+        EXPECT_FLOAT_EQ(combined[c], composite[c]);
+    }
+}
+
+TEST(Compositing, CombinedWeighsChannelsByTheirShareOfMaterial) {
+    float tau[TZ_MAX_CHANNELS] = {1, 1}, composite[3 * TZ_MAX_CHANNELS] = {}, combined[3] = {};
+    const float rgb[3 * TZ_MAX_CHANNELS] = {1, 0, 0, 0, 1, 0};
+    const float alpha[TZ_MAX_CHANNELS] = {0.3f, 0.1f};
+    tz_composite_sample(2, alpha, rgb, tau, composite, combined);
+    // Percentage = 0.75 and 0.25: Intensity · Tau · Percentage.
+    EXPECT_FLOAT_EQ(combined[0], 0.3f * 0.75f);
+    EXPECT_FLOAT_EQ(combined[1], 0.1f * 0.25f);
+    EXPECT_FLOAT_EQ(combined[2], 0.0f);
+    EXPECT_FLOAT_EQ(composite[0], 0.3f);
+    EXPECT_FLOAT_EQ(composite[3 + 1], 0.1f);
+    EXPECT_FLOAT_EQ(tau[0], 0.7f);
+    EXPECT_FLOAT_EQ(tau[1], 0.9f);
+
+    // E7/E8: each channel sees the background through its own Tau, the combined image
+    // through the smallest.
+    const float bg[3] = {0.5f, 0.5f, 0.5f};
+    tz_composite_background(2, bg, tau, composite, combined);
+    EXPECT_FLOAT_EQ(composite[0], 0.3f + 0.5f * 0.7f);
+    EXPECT_FLOAT_EQ(composite[4], 0.1f + 0.5f * 0.9f);
+    EXPECT_FLOAT_EQ(combined[2], 0.5f * 0.7f);
+}
+
+}  // namespace
