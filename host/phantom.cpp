@@ -135,6 +135,8 @@ Scene phantomScene() {
         ChannelSettings ch;
         ch.name = names[c];
         ch.color = colours[c];
+        // The membrane is thin but wraps everything: kept faint so the inside shows through.
+        if (c == 0) ch.transfer = {0.25, 1.0, 0.12};
         scene.channels.push_back(ch);
     }
     return scene;

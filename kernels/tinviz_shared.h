@@ -193,19 +193,22 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
  * vectors all equal −dir, so the diffuse and specular terms both depend on |n·dir| only.
  * The test is two-sided because in fluorescence data a surface is seen from either side.
  * grad_um is the gradient in physical units; a zero gradient (a homogeneous region) has no
- * normal and is lit as if it faced the lamp, so uniform interiors are not darkened.
+ * normal: it gets the full diffuse light (uniform interiors are not darkened) but no
+ * highlight, which belongs to surfaces.
  * Returns the factor applied to the channel colour, and the additive white specular term. */
 TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambient, float diffuse,
                         float specular, float shininess, float* colour_factor,
                         float* specular_term) {
     const float len2 = grad_um[0] * grad_um[0] + grad_um[1] * grad_um[1] + grad_um[2] * grad_um[2];
-    float cos_theta = 1.0f;
-    if (len2 > 1e-20f) {
-        const float inv_len = 1.0f / tz_sqrt(len2);
-        cos_theta = tz_fabs((grad_um[0] * dir[0] + grad_um[1] * dir[1] + grad_um[2] * dir[2]) *
-                            inv_len);
-        cos_theta = tz_fmin(cos_theta, 1.0f);
+    if (!(len2 > 1e-20f)) {
+        *colour_factor = ambient + diffuse;
+        *specular_term = 0.0f; /* highlights belong to surfaces */
+        return;
     }
+    const float inv_len = 1.0f / tz_sqrt(len2);
+    float cos_theta =
+        tz_fabs((grad_um[0] * dir[0] + grad_um[1] * dir[1] + grad_um[2] * dir[2]) * inv_len);
+    cos_theta = tz_fmin(cos_theta, 1.0f);
     *colour_factor = ambient + diffuse * cos_theta;
     *specular_term = specular * tz_pow(cos_theta, shininess);
 }

@@ -120,6 +120,10 @@ TEST(Shading, LightAtTheEye) {
     tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2.0f, &factor, &spec);
     EXPECT_NEAR(factor, 0.2f + 0.7f / std::sqrt(2.0f), 1e-6f);
     EXPECT_NEAR(spec, 0.4f * 0.5f, 1e-6f);
+    const float none[3] = {0, 0, 0};  // homogeneous: full diffuse, no highlight
+    tz_phong(none, dir, 0.2f, 0.7f, 0.4f, 2.0f, &factor, &spec);
+    EXPECT_FLOAT_EQ(factor, 0.9f);
+    EXPECT_FLOAT_EQ(spec, 0.0f);
 }
 
 TEST(Compositing, OneChannelCombinedEqualsChannel) {
