@@ -24,6 +24,18 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(fmt CONFIG REQUIRED)
 find_package(spdlog CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenCL REQUIRED)
+find_package(OpenCLHeaders REQUIRED)
+find_package(OpenCLHeadersCpp REQUIRED)
+
+# The OpenCL C++ bindings, configured once for every target: exceptions on, OpenCL 1.2 as
+# both target and minimum, so any 1.2+ device works. (Debian 12's opencl.hpp also fails to
+# compile with target 3.0 and minimum 1.2: getContextPlatformVersion is missing.)
+add_library(tinviz_opencl INTERFACE)
+target_compile_definitions(tinviz_opencl INTERFACE CL_HPP_ENABLE_EXCEPTIONS
+  CL_HPP_TARGET_OPENCL_VERSION=120 CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_TARGET_OPENCL_VERSION=120)
+target_link_libraries(tinviz_opencl INTERFACE OpenCL::OpenCL OpenCL::HeadersCpp)
+add_library(tinviz::opencl ALIAS tinviz_opencl)
 
 # One target carries the warning flags for every tinviz target.
 add_library(tinviz_warnings INTERFACE)

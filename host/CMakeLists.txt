@@ -16,8 +16,32 @@ add_library(tinviz_host
   scene.cpp
   camera.cpp
   image_io.cpp
+  acceleration.cpp
 )
 add_library(tinviz::host ALIAS tinviz_host)
 target_link_libraries(tinviz_host
   PUBLIC tinviz::io tinviz::shared fmt::fmt PkgConfig::OpenImageIO nlohmann_json::nlohmann_json
   PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog)
+
+# tinviz::opencl_renderer — the OpenCL host layer and the renderer that drives kernels/.
+set(TINVIZ_KERNEL_FILES
+  ${CMAKE_SOURCE_DIR}/kernels/tinviz_shared.h
+  ${CMAKE_SOURCE_DIR}/kernels/raycast.cl)
+set(TINVIZ_EMBEDDED_KERNELS ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)
+add_custom_command(
+  OUTPUT ${TINVIZ_EMBEDDED_KERNELS}
+  COMMAND ${CMAKE_COMMAND} "-DFILES=${TINVIZ_KERNEL_FILES}" -DOUTPUT=${TINVIZ_EMBEDDED_KERNELS}
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${TINVIZ_KERNEL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernels"
+  VERBATIM)
+add_library(tinviz_opencl_renderer
+  opencl/opencl_error.cpp
+  opencl/devices.cpp
+  opencl/program_cache.cpp
+  opencl/opencl_renderer.cpp
+  ${TINVIZ_EMBEDDED_KERNELS})
+add_library(tinviz::opencl_renderer ALIAS tinviz_opencl_renderer)
+target_link_libraries(tinviz_opencl_renderer
+  PUBLIC tinviz::host tinviz::opencl
+  PRIVATE tinviz::warnings spdlog::spdlog)

@@ -95,6 +95,24 @@ typedef struct TzRenderParams {
     TzChannelParams channels[TZ_MAX_CHANNELS];
 } TzRenderParams;
 
+/* Where the accelerated casters find their encodings (METHOD §6): the bricked layout's
+ * padded sizes and the offsets of its lookup tables G, H, I (E9) in one table buffer, the
+ * cell grid of the distance field and homogeneous flags, and the distance field's unit. */
+typedef struct TzGridParams {
+    tz_int32 padded_size[4];  /* voxels per axis, multiples of the brick edge; [3] unused */
+    tz_int32 table_offset[4]; /* first entry of G, H, I in the brick-table buffer; [3] unused */
+    tz_int32 cells[4];        /* cells per axis (voxels − 1); [3] unused */
+    float distance_unit_um;   /* a distance-field value D frees D · unit µm around its cell */
+    tz_int32 brick_edge;
+    tz_int32 pad0;
+    tz_int32 pad1;
+} TzGridParams;
+
+/* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */
+#define TZ_SKIP_EMPTY_SPACE 1u     /* jump the distance field's free radius */
+#define TZ_HOMOGENEOUS_CELLS 2u    /* no interpolation or gradient in homogeneous cells */
+#define TZ_EARLY_TERMINATION 4u    /* honour TzRenderParams.termination_tau */
+
 /* ---------------------------------------------------------------------------------------
  * Shared maths.
  * ------------------------------------------------------------------------------------- */
@@ -262,6 +280,8 @@ static_assert(offsetof(TzChannelParams, lut_offset) == 24, "TzChannelParams layo
 static_assert(offsetof(TzRenderParams, step_um) == 48, "TzRenderParams layout must match");
 static_assert(offsetof(TzRenderParams, channels) == 96, "TzRenderParams layout must match");
 static_assert(sizeof(TzRenderParams) == 96 + 32 * TZ_MAX_CHANNELS, "TzRenderParams layout");
+static_assert(sizeof(TzGridParams) == 64, "TzGridParams layout must match");
+static_assert(offsetof(TzGridParams, distance_unit_um) == 48, "TzGridParams layout must match");
 #endif
 
 #endif /* TINVIZ_SHARED_H */

@@ -52,11 +52,11 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
 
             // Grid coordinates of the sample; the cell and its local coordinates (E3).
             int cell[3];
-            float local[3];
+            float frac[3];
             for (int a = 0; a < 3; ++a) {
                 const float g = (origin[a] + t * dir[a]) / p.spacing_um[a];
                 cell[a] = std::clamp(int(std::floor(g)), 0, p.size[a] - 2);
-                local[a] = std::clamp(g - float(cell[a]), 0.0f, 1.0f);
+                frac[a] = std::clamp(g - float(cell[a]), 0.0f, 1.0f);
             }
 
             for (int l = 0; l < channels; ++l) {
@@ -71,9 +71,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     float a8[8];
                     for (int n = 0; n < 8; ++n)
                         a8[n] = tz_lookup(table, ch.lut_size, tz_window(v[n], ch.window_low, ch.window_high));
-                    unit_alpha = tz_trilinear(a8, local[0], local[1], local[2]);
+                    unit_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
                 } else {
-                    const float value = tz_trilinear(v, local[0], local[1], local[2]);
+                    const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
                     unit_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
                 }
                 alpha[l] = tz_correct_opacity(unit_alpha, step_over_unit);
@@ -81,7 +81,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 float factor = 1.0f, spec = 0.0f;
                 if (p.shading && alpha[l] > 0.0f) {
                     float g[3];
-                    tz_trilinear_gradient(v, local[0], local[1], local[2], g);
+                    tz_trilinear_gradient(v, frac[0], frac[1], frac[2], g);
                     for (int a = 0; a < 3; ++a) g[a] /= p.spacing_um[a];  // cell units → per µm
                     tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
                 }

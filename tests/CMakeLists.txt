@@ -16,7 +16,8 @@ function(tinviz_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
 
-tinviz_add_test(loader_test SOURCES loader_test.cpp LIBS tinviz::io TIFF::TIFF)
+tinviz_add_test(loader_test SOURCES loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
+tinviz_add_test(acceleration_test SOURCES acceleration_test.cpp LIBS tinviz::host)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/reference_test.cpp)
   tinviz_add_test(reference_test SOURCES shared_math_test.cpp camera_test.cpp reference_test.cpp
     LIBS tinviz::reference)
@@ -25,3 +26,6 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.cpp)
   tinviz_add_test(cli_test SOURCES cli_test.cpp LIBS tinviz::host TIFF::TIFF nlohmann_json::nlohmann_json)
   add_dependencies(cli_test tinviz)
 endif()
+tinviz_add_test(opencl_test SOURCES opencl_test.cpp image_compare.cpp
+  LIBS tinviz::opencl_renderer tinviz::reference)
+target_include_directories(opencl_test PRIVATE ${CMAKE_SOURCE_DIR})

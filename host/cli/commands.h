@@ -14,15 +14,16 @@ namespace tinviz::cli {
 // Inputs every command that reads a volume shares.
 struct InputOptions {
     std::vector<std::string> paths;
-    std::vector<double> spacing;  // --spacing X,Y,Z
+    std::string spacing;  // --spacing X,Y,Z
     bool demo = false;
 };
 
 void addInputOptions(CLI::App& command, InputOptions& options);
 LoadedStacks loadInputs(const InputOptions& options);
 
-// "X,Y,Z" flags arrive as vectors; this checks the count and names the flag.
-std::array<double, 3> threeNumbers(const std::vector<double>& v, const char* flag);
+// Parses an "X,Y,Z" flag value, naming the flag when it is not three numbers. (Values are
+// taken as one string: CLI11's vector options would swallow a following positional input.)
+std::array<double, 3> threeNumbers(const std::string& text, const char* flag);
 
 void addRenderCommand(CLI::App& app);
 void addInfoCommand(CLI::App& app);

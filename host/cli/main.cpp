@@ -1,5 +1,9 @@
 // tinviz: multicolour confocal stacks seen in 3-D.
+#include <cmath>
 #include <cstdio>
+#include <sstream>
+
+#include <fmt/format.h>
 #include <exception>
 
 #include <CLI/CLI.hpp>
@@ -16,16 +20,30 @@ void addInputOptions(CLI::App& command, InputOptions& options) {
     command.add_option("inputs", options.paths,
                        "Stacks: multi-page TIFFs (one channel each), ImageJ hyperstacks, OME-TIFFs, "
                        "or folders / glob patterns of numbered sections");
-    command.add_option("--spacing", options.spacing, "Voxel spacing X,Y,Z in µm (overrides the files)")
-        ->delimiter(',')
-        ->expected(3);
+    command.add_option("--spacing", options.spacing, "Voxel spacing X,Y,Z in µm (overrides the files)");
     command.add_flag("--demo", options.demo,
                      "Use the built-in synthetic three-channel phantom instead of files");
 }
 
-std::array<double, 3> threeNumbers(const std::vector<double>& v, const char* flag) {
-    if (v.size() != 3) throw Error(std::string(flag) + ": expected three comma-separated numbers X,Y,Z");
-    return {v[0], v[1], v[2]};
+std::array<double, 3> threeNumbers(const std::string& text, const char* flag) {
+    std::array<double, 3> v{};
+    std::istringstream in(text);
+    std::string item;
+    int n = 0;
+    while (std::getline(in, item, ',')) {
+        std::size_t used = 0;
+        double x = 0;
+        try {
+            x = std::stod(item, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        if (n == 3 || used == 0 || used != item.size() || !std::isfinite(x))
+            throw Error(fmt::format("{} {}: expected three comma-separated numbers X,Y,Z", flag, text));
+        v[n++] = x;
+    }
+    if (n != 3) throw Error(fmt::format("{} {}: expected three comma-separated numbers X,Y,Z", flag, text));
+    return v;
 }
 
 LoadedStacks loadInputs(const InputOptions& options) {

@@ -23,7 +23,7 @@ struct RenderOptions {
     std::string backend = "reference";
     std::string scene_file;
     std::optional<int> width, height;
-    std::vector<double> eye, look_at, up, background;
+    std::string eye, look_at, up, background;  // "X,Y,Z"
     std::optional<double> fov, step, early_termination;
     std::string shading, classification;
     std::vector<std::string> formats{"png"};
@@ -34,7 +34,7 @@ Scene buildScene(const RenderOptions& o) {
     Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file)
                 : o.input.demo           ? phantomScene()
                                          : Scene{};
-    auto vec = [](const std::vector<double>& v, const char* flag) {
+    auto vec = [](const std::string& v, const char* flag) {
         const auto a = threeNumbers(v, flag);
         return Vec3{a[0], a[1], a[2]};
     };
@@ -105,11 +105,9 @@ void addRenderCommand(CLI::App& app) {
     cmd->add_option("--scene", opts->scene_file, "Scene file (JSON): channels, camera, lighting, render, background");
     cmd->add_option("--width", opts->width, "Image width in pixels (default 512)")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", opts->height, "Image height in pixels (default 512)")->check(CLI::Range(1, 16384));
-    cmd->add_option("--eye", opts->eye, "Eye position X,Y,Z in µm")->delimiter(',')->expected(3);
-    cmd->add_option("--look-at", opts->look_at, "Point looked at X,Y,Z in µm (default: the centre)")
-        ->delimiter(',')->expected(3);
-    cmd->add_option("--up", opts->up, "Up direction X,Y,Z (default 0,-1,0: image rows follow +y)")
-        ->delimiter(',')->expected(3);
+    cmd->add_option("--eye", opts->eye, "Eye position X,Y,Z in µm");
+    cmd->add_option("--look-at", opts->look_at, "Point looked at X,Y,Z in µm (default: the centre)");
+    cmd->add_option("--up", opts->up, "Up direction X,Y,Z (default 0,-1,0: image rows follow +y)");
     cmd->add_option("--fov", opts->fov, "Vertical field of view in degrees (default 30)")->check(CLI::Range(0.001, 179.9));
     cmd->add_option("--step", opts->step, "Sampling step along rays in µm (default: half the smallest spacing)")
         ->check(CLI::PositiveNumber);
@@ -120,9 +118,10 @@ void addRenderCommand(CLI::App& app) {
     cmd->add_option("--early-termination", opts->early_termination,
                     "Stop a ray when every channel's transmittance is below this (0 = off, exact)")
         ->check(CLI::Range(0.0, 0.999));
-    cmd->add_option("--background", opts->background, "Background colour R,G,B in [0,1]")->delimiter(',')->expected(3);
+    cmd->add_option("--background", opts->background, "Background colour R,G,B in [0,1]");
     cmd->add_option("--format", opts->formats, "Image formats: png, tiff (16-bit), exr (float); comma-separated")
         ->delimiter(',')
+        ->allow_extra_args(false)  // one token, so a following input file is not swallowed
         ->check(CLI::IsMember({"png", "tiff", "exr"}));
     cmd->callback([opts] { run(*opts); });
 }

@@ -1,0 +1,203 @@
+#include "host/opencl/opencl_renderer.h"
+
+#include <chrono>
+
+#include <CL/opencl.hpp>
+#include <fmt/format.h>
+
+#include "host/acceleration.h"
+#include "host/error.h"
+#include "host/opencl/opencl_error.h"
+#include "host/opencl/program_cache.h"
+
+namespace tinviz {
+
+namespace {
+
+double msSince(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+std::string mib(std::uint64_t bytes) { return fmt::format("{:.1f} MiB", double(bytes) / (1 << 20)); }
+
+// What decides emptiness: if none of it changed, the distance field is still valid.
+struct ClassificationKey {
+    std::vector<float> tables;
+    std::vector<std::array<float, 2>> windows;
+    bool operator==(const ClassificationKey&) const = default;
+};
+
+ClassificationKey classificationKey(const RenderSetup& setup) {
+    ClassificationKey key{setup.tables, {}};
+    for (int l = 0; l < setup.channel_count(); ++l)
+        key.windows.push_back({setup.params.channels[l].window_low, setup.params.channels[l].window_high});
+    return key;
+}
+
+}  // namespace
+
+struct OpenClRenderer::State {
+    const Volume& volume;
+    OpenClOptions options;
+    DeviceInfo device;
+    cl::Context context;
+    cl::CommandQueue queue;
+    BuiltProgram program;
+    cl::Kernel kernel;
+    TzGridParams grid{};
+    CellGrid cells;
+    cl::Buffer voxels, brick_tables, homogeneous, distance, tables, params, grid_buffer;
+    cl::Buffer channel_images, combined_image;
+    int image_width = 0, image_height = 0;
+    std::optional<ClassificationKey> classified;
+    FrameTimes times;
+
+    State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
+
+    template <typename T>
+    cl::Buffer upload(const std::vector<T>& data, const char* what) {
+        const std::uint64_t bytes = data.size() * sizeof(T);
+        const std::uint64_t limit = options.max_buffer_bytes ? std::min(options.max_buffer_bytes, device.max_allocation)
+                                                             : device.max_allocation;
+        if (bytes > limit)
+            throw Error(fmt::format("{} needs {} on the device, but {} allows at most {} per buffer "
+                                    "(use --backend reference, or crop the volume)",
+                                    what, mib(bytes), device.name, mib(limit)));
+        return cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, std::max<std::size_t>(bytes, sizeof(T)),
+                          const_cast<T*>(data.data()));
+    }
+
+    template <typename Sample>
+    cl::Buffer uploadVoxels(const BrickLayout& layout) {
+        // Channels interleaved per voxel: one bricked address serves every channel.
+        const std::size_t channels = volume.channels.size();
+        const std::uint64_t bytes = layout.paddedVoxelCount() * channels * sizeof(Sample);
+        if (bytes > device.global_memory)
+            throw Error(fmt::format("the volume needs {} on the device, but {} has {} of memory "
+                                    "(use --backend reference, or crop the volume)",
+                                    mib(bytes), device.name, mib(device.global_memory)));
+        std::vector<Sample> interleaved(layout.paddedVoxelCount() * channels, Sample(0));
+        for (std::size_t l = 0; l < channels; ++l) {
+            const auto bricked = brickChannel(volume, int(l), layout);
+            for (std::size_t a = 0; a < bricked.size(); ++a) interleaved[a * channels + l] = Sample(bricked[a]);
+        }
+        return upload(interleaved, "the volume");
+    }
+
+    void classify(const RenderSetup& setup) {
+        const auto start = std::chrono::steady_clock::now();
+        const auto occupied = occupiedCells(volume, setup);
+        const auto field = distanceField(occupied, cells, volume.spacing_um, grid.distance_unit_um);
+        distance = upload(field, "the distance field");
+        tables = upload(setup.tables, "the lookup tables");
+        classified = classificationKey(setup);
+        times.classify_ms = msSince(start);
+    }
+};
+
+OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& options)
+    : state_(std::make_unique<State>(volume, options)) {
+    State& s = *state_;
+    const int channels = int(volume.channels.size());
+    if (channels < 1 || channels > TZ_MAX_CHANNELS)
+        throw Error(fmt::format("the OpenCL renderer handles 1 to {} channels, not {}", TZ_MAX_CHANNELS, channels));
+    s.device = selectDevice(options.device);
+    try {
+        s.context = cl::Context(s.device.device);
+        s.queue = cl::CommandQueue(s.context, s.device.device, CL_QUEUE_PROFILING_ENABLE);
+        const std::string build_options =
+            fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
+                        volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
+        s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
+        s.kernel = cl::Kernel(s.program.program, "tz_raycast");
+
+        const BrickLayout layout = BrickLayout::make(volume.size, options.brick_edge);
+        s.voxels = volume.sample_type == SampleType::UInt8 ? s.uploadVoxels<std::uint8_t>(layout)
+                                                           : s.uploadVoxels<std::uint16_t>(layout);
+        std::vector<std::uint32_t> brick_tables = layout.g;
+        brick_tables.insert(brick_tables.end(), layout.h.begin(), layout.h.end());
+        brick_tables.insert(brick_tables.end(), layout.i.begin(), layout.i.end());
+        s.brick_tables = s.upload(brick_tables, "the brick tables");
+        s.homogeneous = s.upload(homogeneousCellFlags(volume), "the homogeneous-cell flags");
+
+        for (int a = 0; a < 3; ++a) {
+            s.grid.padded_size[a] = layout.padded_size[a];
+            s.grid.cells[a] = volume.size[a] - 1;
+            s.cells.cells[a] = volume.size[a] - 1;
+        }
+        s.grid.table_offset[0] = 0;
+        s.grid.table_offset[1] = int(layout.g.size());
+        s.grid.table_offset[2] = int(layout.g.size() + layout.h.size());
+        s.grid.brick_edge = options.brick_edge;
+        s.grid.distance_unit_um = float(std::min({volume.spacing_um[0], volume.spacing_um[1], volume.spacing_um[2]}));
+        s.grid_buffer = cl::Buffer(s.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof s.grid, &s.grid);
+        s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
+    } catch (const cl::Error& e) {
+        throw Error(describeClError(e, "setting up the OpenCL renderer on " + s.device.name));
+    }
+}
+
+OpenClRenderer::~OpenClRenderer() = default;
+
+RenderResult OpenClRenderer::render(const RenderSetup& setup) {
+    State& s = *state_;
+    const auto start = std::chrono::steady_clock::now();
+    const int w = setup.camera.width, h = setup.camera.height, channels = setup.channel_count();
+    if (channels != int(s.volume.channels.size()))
+        throw Error("internal: the render setup's channel count differs from the uploaded volume's");
+    try {
+        s.times.classify_ms = 0;
+        if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
+        if (w != s.image_width || h != s.image_height) {
+            const std::size_t pixels = std::size_t(w) * std::size_t(h);
+            s.channel_images = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float) * std::size_t(channels));
+            s.combined_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float));
+            s.image_width = w;
+            s.image_height = h;
+        }
+        s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &setup.params);
+
+        int arg = 0;
+        s.kernel.setArg(arg++, s.voxels);
+        s.kernel.setArg(arg++, s.brick_tables);
+        s.kernel.setArg(arg++, s.tables);
+        s.kernel.setArg(arg++, s.distance);
+        s.kernel.setArg(arg++, s.homogeneous);
+        s.kernel.setArg(arg++, s.params);
+        s.kernel.setArg(arg++, s.grid_buffer);
+        s.kernel.setArg(arg++, setup.camera);
+        s.kernel.setArg(arg++, cl_uint(s.options.accelerations));
+        s.kernel.setArg(arg++, s.channel_images);
+        s.kernel.setArg(arg++, s.combined_image);
+
+        // The global size is rounded up to whole work-groups; the kernel ignores the excess.
+        const auto [lx, ly] = s.options.local_size;
+        const cl::NDRange global(std::size_t((w + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
+        cl::Event event;
+        s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
+                                     nullptr, &event);
+
+        RenderResult result;
+        result.channels.assign(std::size_t(channels), Image(w, h));
+        result.combined = Image(w, h);
+        const std::size_t plane_bytes = std::size_t(w) * std::size_t(h) * 3 * sizeof(float);
+        for (int l = 0; l < channels; ++l)
+            s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, plane_bytes * std::size_t(l), plane_bytes,
+                                      result.channels[l].rgb.data());
+        s.queue.enqueueReadBuffer(s.combined_image, CL_TRUE, 0, plane_bytes, result.combined.rgb.data());
+        s.times.kernel_ms = double(event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                   event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
+        s.times.frame_ms = msSince(start);
+        return result;
+    } catch (const cl::Error& e) {
+        throw Error(describeClError(e, "rendering on " + s.device.name));
+    }
+}
+
+void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
+const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
+double OpenClRenderer::programBuildMs() const { return state_->program.build_ms; }
+bool OpenClRenderer::programFromCache() const { return state_->program.from_cache; }
+const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
+
+}  // namespace tinviz

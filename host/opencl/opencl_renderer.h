@@ -1,0 +1,52 @@
+#pragma once
+// The OpenCL renderer: uploads the bricked, channel-interleaved volume, the homogeneous-cell
+// flags, the distance field and the lookup tables, and launches kernels/raycast.cl with one
+// work-item per pixel. It produces what the reference caster produces, faster.
+#include <array>
+#include <memory>
+#include <string>
+
+#include "host/image_io.h"
+#include "host/opencl/devices.h"
+#include "host/scene.h"
+#include "host/volume.h"
+
+namespace tinviz {
+
+struct OpenClOptions {
+    std::string device;        // --device: "", N, cpu, gpu or a name substring
+    int brick_edge = 8;        // E9's C
+    unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
+    std::array<int, 2> local_size{8, 8};
+    std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
+};
+
+struct FrameTimes {
+    double kernel_ms = 0;       // the ray casting kernel itself (profiling events)
+    double frame_ms = 0;        // parameters up, kernel, images back
+    double classify_ms = 0;     // occupancy + distance field + tables, when they were rebuilt
+};
+
+class OpenClRenderer {
+public:
+    OpenClRenderer(const Volume& volume, const OpenClOptions& options);
+    ~OpenClRenderer();
+    OpenClRenderer(const OpenClRenderer&) = delete;
+    OpenClRenderer& operator=(const OpenClRenderer&) = delete;
+
+    // Renders one frame. The distance field and tables are rebuilt only when the setup's
+    // classification (windows, tables) differs from the previous frame's.
+    RenderResult render(const RenderSetup& setup);
+
+    void setAccelerations(unsigned accelerations);
+    const DeviceInfo& device() const;
+    double programBuildMs() const;     // first-frame cost: compile or cache load
+    bool programFromCache() const;
+    const FrameTimes& lastFrame() const;
+
+private:
+    struct State;
+    std::unique_ptr<State> state_;
+};
+
+}  // namespace tinviz

@@ -1,0 +1,163 @@
+/* raycast.cl — the multichannel ray casting kernel: one work-item per pixel.
+ *
+ * All channels share the ray, the cell lookup and the trilinear weights (METHOD §5); only
+ * classification, shading and accumulation are per channel. It computes what
+ * reference/reference_caster.cpp computes, sample for sample, using the same shared maths
+ * (tinviz_shared.h); the accelerations only leave out samples that contribute nothing.
+ *
+ * Compile-time parameters (defaults make the file compile on its own):
+ *   TZ_CHANNELS   channel count (1..TZ_MAX_CHANNELS); fixed per program so the per-channel
+ *                 loops unroll and the private arrays stay in registers
+ *   TZ_SAMPLE_T   uchar for 8-bit data, ushort for 16-bit
+ */
+#include "tinviz_shared.h"
+
+#ifndef TZ_CHANNELS
+#define TZ_CHANNELS 3
+#endif
+#ifndef TZ_SAMPLE_T
+#define TZ_SAMPLE_T ushort
+#endif
+
+/* Voxels are bricked (E9) and interleaved by channel: one address serves all channels. */
+kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
+                       global const float* tables, global const uchar* distance_field,
+                       global const uint* homogeneous_flags, constant TzRenderParams* params,
+                       constant TzGridParams* grid, const TzCamera camera,
+                       const uint accelerations, global float* channel_images,
+                       global float* combined_image) {
+    const int x = (int)get_global_id(0);
+    const int y = (int)get_global_id(1);
+    if (x >= camera.width || y >= camera.height) return;
+
+    float dir[3];
+    tz_ray_direction(&camera, (float)x + 0.5f, (float)y + 0.5f, dir);
+    const float origin[3] = {camera.eye[0], camera.eye[1], camera.eye[2]};
+
+    float tau[TZ_MAX_CHANNELS];
+    float composite[3 * TZ_MAX_CHANNELS];
+    float combined[3] = {0.0f, 0.0f, 0.0f};
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        tau[l] = 1.0f;
+        composite[3 * l] = composite[3 * l + 1] = composite[3 * l + 2] = 0.0f;
+    }
+
+    const float spacing[3] = {params->spacing_um[0], params->spacing_um[1], params->spacing_um[2]};
+    const float box_max[3] = {(float)(params->size[0] - 1) * spacing[0],
+                              (float)(params->size[1] - 1) * spacing[1],
+                              (float)(params->size[2] - 1) * spacing[2]};
+    float t_enter = 0.0f, t_exit = 0.0f;
+    const int hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
+
+    if (hit) {
+        const float t_start = fmax(t_enter, 0.0f);
+        const float step = params->step_um;
+        const float step_over_unit = step / params->opacity_unit_um;
+        const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
+        const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
+        const float termination =
+            (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
+        global const uint* G = brick_tables + grid->table_offset[0];
+        global const uint* H = brick_tables + grid->table_offset[1];
+        global const uint* I = brick_tables + grid->table_offset[2];
+
+        for (int k = 0;; ++k) {
+            const float t = t_start + (float)k * step;
+            if (t > t_exit) break;
+
+            int cell[3];
+            float frac[3];
+            for (int a = 0; a < 3; ++a) {
+                const float g = (origin[a] + t * dir[a]) / spacing[a];
+                cell[a] = clamp((int)floor(g), 0, params->size[a] - 2);
+                frac[a] = clamp(g - (float)cell[a], 0.0f, 1.0f);
+            }
+            const int cell_index =
+                (cell[2] * grid->cells[1] + cell[1]) * grid->cells[0] + cell[0];
+
+            if (skip_empty) {
+                const uint free_cells = distance_field[cell_index];
+                if (free_cells > 0u) {
+                    /* Every point closer than free_cells·unit to this sample lies in cells
+                     * that classify to zero opacity in every channel, so the samples strictly
+                     * inside that radius add nothing: jump over them. */
+                    const float free_um = (float)free_cells * grid->distance_unit_um;
+                    const int jump = (int)ceil(free_um / step) - 1;
+                    if (jump > 0) k += jump;
+                    continue;
+                }
+            }
+
+            const int homogeneous =
+                use_homogeneous && ((homogeneous_flags[cell_index >> 5] >> (cell_index & 31)) & 1u);
+
+            /* The 8 vertex addresses (E9), in the paper's labels v0..v7. */
+            const uint g0 = G[cell[0]], g1 = G[cell[0] + 1];
+            const uint h0 = H[cell[1]], h1 = H[cell[1] + 1];
+            const uint i0 = I[cell[2]], i1 = I[cell[2] + 1];
+            const uint address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                                     g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+
+            float alpha[TZ_MAX_CHANNELS];
+            float rgb[3 * TZ_MAX_CHANNELS];
+            for (int l = 0; l < TZ_CHANNELS; ++l) {
+                constant const TzChannelParams* ch = &params->channels[l];
+                global const float* table = tables + ch->lut_offset;
+                float v[8];
+                float unit_alpha;
+                if (homogeneous) {
+                    /* All vertices equal in every channel: the value is v0, no gradient. */
+                    const float value = (float)voxels[address[0] * TZ_CHANNELS + l];
+                    for (int n = 0; n < 8; ++n) v[n] = value;
+                    unit_alpha = tz_lookup(table, ch->lut_size,
+                                           tz_window(value, ch->window_low, ch->window_high));
+                } else {
+                    for (int n = 0; n < 8; ++n) v[n] = (float)voxels[address[n] * TZ_CHANNELS + l];
+                    if (params->classification == TZ_PRE_CLASSIFICATION) {
+                        float a8[8];
+                        for (int n = 0; n < 8; ++n)
+                            a8[n] = tz_lookup(table, ch->lut_size,
+                                              tz_window(v[n], ch->window_low, ch->window_high));
+                        unit_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
+                    } else {
+                        const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
+                        unit_alpha = tz_lookup(table, ch->lut_size,
+                                               tz_window(value, ch->window_low, ch->window_high));
+                    }
+                }
+                alpha[l] = tz_correct_opacity(unit_alpha, step_over_unit);
+
+                float factor = 1.0f, spec = 0.0f;
+                if (params->shading && alpha[l] > 0.0f) {
+                    float grad[3] = {0.0f, 0.0f, 0.0f};
+                    if (!homogeneous) {
+                        tz_trilinear_gradient(v, frac[0], frac[1], frac[2], grad);
+                        for (int a = 0; a < 3; ++a) grad[a] /= spacing[a];
+                    }
+                    tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
+                             params->shininess, &factor, &spec);
+                }
+                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = ch->color[c] * factor + spec;
+            }
+
+            tz_composite_sample(TZ_CHANNELS, alpha, rgb, tau, composite, combined);
+
+            if (termination > 0.0f) {
+                float max_tau = 0.0f;
+                for (int l = 0; l < TZ_CHANNELS; ++l) max_tau = fmax(max_tau, tau[l]);
+                if (max_tau < termination) break;
+            }
+        }
+    }
+
+    const float background[3] = {params->background[0], params->background[1],
+                                 params->background[2]};
+    tz_composite_background(TZ_CHANNELS, background, tau, composite, combined);
+
+    const int pixel = y * camera.width + x;
+    const int plane = camera.width * camera.height;
+    for (int l = 0; l < TZ_CHANNELS; ++l)
+        for (int c = 0; c < 3; ++c)
+            channel_images[(l * plane + pixel) * 3 + c] = composite[3 * l + c];
+    for (int c = 0; c < 3; ++c) combined_image[pixel * 3 + c] = combined[c];
+}

@@ -1,0 +1,309 @@
+// Conformance of the OpenCL kernels with the reference caster, and the OpenCL host layer.
+// The device comes from TINVIZ_TEST_DEVICE (same syntax as --device; default: tinviz's
+// default choice) and is printed. Without any OpenCL platform the tests skip, by name.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "host/error.h"
+#include "host/opencl/devices.h"
+#include "host/opencl/opencl_renderer.h"
+#include "host/opencl/program_cache.h"
+#include "host/phantom.h"
+#include "host/stack_loader.h"
+#include "reference/reference_caster.h"
+#include "tests/image_compare.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace tinviz;
+
+std::string testDevice() {
+    const char* env = std::getenv("TINVIZ_TEST_DEVICE");
+    return env ? env : "";
+}
+
+// Why a test cannot run here, or "" when OpenCL is usable.
+std::string openClUnavailable() {
+    static const std::string reason = [] {
+        try {
+            const DeviceInfo d = selectDevice(testDevice());
+            std::printf("[ opencl   ] device %d: %s (%s, %s)\n", d.index, d.name.c_str(), d.platform.c_str(),
+                        d.version.c_str());
+            return std::string();
+        } catch (const Error& e) {
+            return std::string(e.what());
+        }
+    }();
+    return reason;
+}
+
+#define REQUIRE_OPENCL()                                                                                  \
+    if (const std::string why = openClUnavailable(); !why.empty())                                       \
+    GTEST_SKIP() << "no OpenCL device: " << why
+
+std::string data(const char* file) { return std::string(TINVIZ_SHARED_DATA_DIR) + "/" + file; }
+
+// A synthetic volume with `channels` channels of overlapping blobs, for channel counts the
+// real data lacks.
+Volume blobs(int channels, SampleType type) {
+    Volume v;
+    v.size = {37, 29, 17};  // deliberately not multiples of the brick edge
+    v.spacing_um = {0.3, 0.3, 0.9};
+    v.sample_type = type;
+    const double peak = type == SampleType::UInt8 ? 250 : 4000;
+    for (int c = 0; c < channels; ++c) {
+        Channel ch;
+        ch.name = fmt::format("blob{}", c);
+        ch.voxels.resize(v.voxelCount());
+        const double cx = 8 + 3.0 * c, cy = 10 + 2.0 * (c % 3), cz = 8 - c % 2;
+        for (int z = 0; z < v.size[2]; ++z)
+            for (int y = 0; y < v.size[1]; ++y)
+                for (int x = 0; x < v.size[0]; ++x) {
+                    const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 4 * (z - cz) * (z - cz);
+                    const double plateau = x > 30 && y > 20 ? 0.5 : 0.0;  // a flat block: homogeneous cells
+                    ch.voxels[v.index(x, y, z)] = std::uint16_t(peak * std::max(plateau, std::exp(-d2 / 30)));
+                }
+        v.channels.push_back(std::move(ch));
+    }
+    return v;
+}
+
+struct Specimen {
+    std::string name;
+    Volume volume;
+    Scene scene;
+};
+
+// The specimens of the matrix, loaded once.
+const Specimen* specimen(const std::string& name) {
+    static std::map<std::string, std::unique_ptr<Specimen>> cache;
+    auto it = cache.find(name);
+    if (it != cache.end()) return it->second.get();
+    auto s = std::make_unique<Specimen>();
+    s->name = name;
+    if (name == "phantom") {
+        PhantomOptions o;
+        o.size = {96, 96, 24};
+        o.spacing_um = {0.5, 0.5, 1.6};
+        s->volume = makePhantom(o);
+        s->scene = phantomScene();
+    } else if (name == "mesc") {
+        if (!fs::exists(data("mesc-spindle-3ch.tif"))) return nullptr;
+        s->volume = loadStacks({data("mesc-spindle-3ch.tif")}).volume;
+    } else if (name == "coloc") {
+        if (!fs::exists(data("coloc-green.tif"))) return nullptr;
+        s->volume = loadStacks({data("coloc-green.tif"), data("coloc-red.tif")}).volume;
+    } else if (name == "blobs1") {
+        s->volume = blobs(1, SampleType::UInt8);
+    } else if (name == "blobs5") {
+        s->volume = blobs(5, SampleType::UInt16);
+    }
+    return (cache[name] = std::move(s)).get();
+}
+
+OpenClRenderer& rendererFor(const std::string& name, const Volume& volume) {
+    static std::map<std::string, std::unique_ptr<OpenClRenderer>> cache;
+    auto& r = cache[name];
+    if (!r) {
+        OpenClOptions o;
+        o.device = testDevice();
+        r = std::make_unique<OpenClRenderer>(volume, o);
+    }
+    return *r;
+}
+
+enum class View { Outside, Grazing, Inside };
+
+struct Case {
+    std::string specimen;
+    View view;
+    Classification classification;
+    bool shading;
+};
+
+std::string caseName(const Case& c) {
+    const char* views[] = {"outside", "grazing", "inside"};
+    return fmt::format("{}_{}_{}_{}", c.specimen, views[int(c.view)],
+                       c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat");
+}
+
+RenderSetup setupFor(const Specimen& s, const Case& c) {
+    Scene scene = s.scene;
+    scene.render.width = 61;  // not multiples of any work-group size
+    scene.render.height = 47;
+    scene.render.classification = c.classification;
+    scene.lighting.shading = c.shading;
+    const auto e = s.volume.extentUm();
+    if (c.view == View::Grazing) {
+        // Eye level with the top face, looking across it: rays graze the box.
+        scene.camera.eye = Vec3{-0.5 * e[0], 0.5 * e[1], 0.98 * e[2]};
+        scene.camera.look_at = Vec3{e[0], 0.5 * e[1], 0.98 * e[2]};
+        scene.camera.up = Vec3{0, 0, -1};
+        scene.camera.fov_deg = 40;
+    } else if (c.view == View::Inside) {
+        scene.camera.eye = Vec3{0.45 * e[0], 0.4 * e[1], 0.5 * e[2]};
+        scene.camera.look_at = Vec3{0.9 * e[0], 0.8 * e[1], 0.6 * e[2]};
+        scene.camera.fov_deg = 75;
+    }
+    return resolveScene(scene, s.volume);
+}
+
+void expectConforms(const RenderResult& reference, const RenderResult& result, const std::string& name) {
+    ASSERT_EQ(reference.channels.size(), result.channels.size());
+    for (std::size_t l = 0; l < reference.channels.size(); ++l) {
+        const auto c = test::compareImages(reference.channels[l], result.channels[l], fmt::format("{}_c{}", name, l));
+        EXPECT_TRUE(c.passed) << c.report;
+    }
+    const auto c = test::compareImages(reference.combined, result.combined, name + "_combined");
+    EXPECT_TRUE(c.passed) << c.report;
+}
+
+class Conformance : public testing::TestWithParam<Case> {};
+
+TEST_P(Conformance, OpenClMatchesTheReference) {
+    REQUIRE_OPENCL();
+    const Case& c = GetParam();
+    const Specimen* s = specimen(c.specimen);
+    if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+    const RenderSetup setup = setupFor(*s, c);
+    const RenderResult reference = renderReference(s->volume, setup);
+    double energy = 0;
+    for (float v : reference.combined.rgb) energy += v;
+    ASSERT_GT(energy, 1.0) << "the reference rendered nothing: the scene tests nothing";
+
+    OpenClRenderer& renderer = rendererFor(c.specimen, s->volume);
+    constexpr unsigned kAll = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
+    renderer.setAccelerations(kAll);
+    const RenderResult accelerated = renderer.render(setup);
+    expectConforms(reference, accelerated, caseName(c));
+    // Each acceleration alone switched off must not change the image either.
+    for (unsigned off : {TZ_SKIP_EMPTY_SPACE, TZ_HOMOGENEOUS_CELLS, TZ_EARLY_TERMINATION}) {
+        renderer.setAccelerations(kAll & ~off);
+        const RenderResult without = renderer.render(setup);
+        expectConforms(accelerated, without, fmt::format("{}_without{}", caseName(c), off));
+    }
+}
+
+std::vector<Case> matrix() {
+    std::vector<Case> cases;
+    for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
+        for (View v : {View::Outside, View::Grazing, View::Inside})
+            for (Classification k : {Classification::Post, Classification::Pre})
+                for (bool shading : {true, false}) cases.push_back({s, v, k, shading});
+    return cases;
+}
+
+INSTANTIATE_TEST_SUITE_P(Matrix, Conformance, testing::ValuesIn(matrix()),
+                         [](const testing::TestParamInfo<Case>& param) { return caseName(param.param); });
+
+TEST(OpenClRenderer, SkippingHelpsAndKeepsTheImage) {
+    REQUIRE_OPENCL();
+    // A transfer function that hides the vesicles and DNA leaves only the membrane; hiding
+    // everything makes the whole volume skippable and the image pure background.
+    const Specimen* s = specimen("phantom");
+    Scene scene = s->scene;
+    scene.render.width = scene.render.height = 32;
+    for (auto& ch : scene.channels) ch.visible = false;
+    scene.render.background = {0.1f, 0.2f, 0.3f};
+    const RenderSetup setup = resolveScene(scene, s->volume);
+    OpenClRenderer& r = rendererFor("phantom", s->volume);
+    r.setAccelerations(TZ_SKIP_EMPTY_SPACE);
+    const RenderResult result = r.render(setup);
+    for (std::size_t i = 0; i < result.combined.rgb.size(); i += 3) {
+        ASSERT_FLOAT_EQ(result.combined.rgb[i], 0.1f);
+        ASSERT_FLOAT_EQ(result.combined.rgb[i + 2], 0.3f);
+    }
+    EXPECT_GT(r.lastFrame().classify_ms, 0.0) << "changing the transfer functions must rebuild the distance field";
+}
+
+TEST(OpenClHost, DevicesAreListedAndChosen) {
+    REQUIRE_OPENCL();
+    const auto devices = listDevices();
+    ASSERT_FALSE(devices.empty());
+    for (const auto& d : devices) {
+        EXPECT_FALSE(d.name.empty());
+        EXPECT_GT(d.compute_units, 0u);
+        EXPECT_GT(d.max_allocation, 0u);
+    }
+    EXPECT_EQ(selectDevice("0").name, devices[0].name);
+    EXPECT_EQ(selectDevice(devices[0].name.substr(0, 4)).index, 0);
+    try {
+        selectDevice("no-such-device-anywhere");
+        FAIL() << "an unknown device was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("valid devices: 0 = "), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(selectDevice("99"), Error);
+}
+
+TEST(OpenClHost, KernelSourcesAreCompleteAndBuildErrorsCarryTheLog) {
+    REQUIRE_OPENCL();
+    const std::string source = kernelSource("raycast.cl");
+    EXPECT_EQ(source.find("#include \"tinviz_shared.h\""), std::string::npos);
+    EXPECT_NE(source.find("tz_composite_sample"), std::string::npos);
+    const DeviceInfo device = selectDevice(testDevice());
+    cl::Context context(device.device);
+    try {
+        buildProgram(context, device, "raycast.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=no_such_type");
+        FAIL() << "a broken build succeeded";
+    } catch (const Error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("raycast.cl"), std::string::npos);
+        EXPECT_NE(what.find("-DTZ_SAMPLE_T=no_such_type"), std::string::npos);
+        EXPECT_NE(what.find("build log:"), std::string::npos);
+        EXPECT_NE(what.find("no_such_type"), what.rfind("-DTZ_SAMPLE_T=no_such_type")) << "no log text";
+    }
+}
+
+TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
+    REQUIRE_OPENCL();
+    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "program-cache";
+    fs::remove_all(dir);
+    setenv("TINVIZ_KERNEL_CACHE", dir.c_str(), 1);
+    const DeviceInfo device = selectDevice(testDevice());
+    cl::Context context(device.device);
+    const std::string options = "-DTZ_CHANNELS=2 -DTZ_SAMPLE_T=uchar";
+    const BuiltProgram first = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_FALSE(first.from_cache);
+    const BuiltProgram second = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_TRUE(second.from_cache);
+    // Corrupt every entry: the next build must notice, rebuild and still work.
+    int entries = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        std::ofstream(e.path(), std::ios::binary | std::ios::trunc) << "garbage";
+        ++entries;
+    }
+    EXPECT_EQ(entries, 1);
+    const BuiltProgram third = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_FALSE(third.from_cache);
+    cl::Kernel kernel(third.program, "tz_raycast");
+    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 11u);
+    unsetenv("TINVIZ_KERNEL_CACHE");
+}
+
+TEST(OpenClHost, OversizedVolumeIsAClearError) {
+    REQUIRE_OPENCL();
+    // A buffer cap below the volume's size stands in for a small device: the renderer must
+    // refuse with the sizes, not crash or fail inside the driver.
+    OpenClOptions o;
+    o.device = testDevice();
+    o.max_buffer_bytes = 64 * 1024;
+    const Volume v = blobs(5, SampleType::UInt16);  // 40×32×24 padded × 5 × 2 bytes ≈ 300 KiB
+    try {
+        OpenClRenderer r(v, o);
+        FAIL() << "an oversized volume was accepted";
+    } catch (const Error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("the volume needs 0.3 MiB"), std::string::npos) << what;
+        EXPECT_NE(what.find("at most 0.1 MiB per buffer"), std::string::npos) << what;
+    }
+}
+
+}  // namespace
