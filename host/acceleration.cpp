@@ -342,10 +342,11 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
         const std::uint16_t max_value = voxels.empty() ? 0 : *std::max_element(voxels.begin(), voxels.end());
         const ReachableEntries entries(ch, table, max_value);
         if (!entries.any()) continue;  // a fully transparent channel occupies nothing
+        const std::uint8_t channel_bit = std::uint8_t(1u << l);
         forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
             std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
             for (std::size_t c = 0; c < layer; ++c)
-                out[c] = std::uint8_t(out[c] | (entries.reachesNonZero(mn[c], mx[c]) ? 1 : 0));
+                out[c] = std::uint8_t(out[c] | (entries.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
         });
     }
     return occupied;

@@ -42,8 +42,10 @@ struct CellGrid {
 // equal in every channel (no interpolation or gradient needed there).
 std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume);
 
-// Cells where some channel may classify to a non-zero opacity under the setup's windows and
-// tables (conservative: a cell is empty only if every table entry its values can reach is 0).
+// Per cell, a mask of the channels that may classify to a non-zero opacity there under the
+// setup's windows and tables: bit l for channel l (TZ_MAX_CHANNELS <= 8 fits a byte).
+// Conservative: a channel's bit is clear only if every table entry its values in the cell
+// can reach is 0, so a caster may skip that channel there without changing the image.
 std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup);
 
 // Distance field: for every cell, floor(d / unit_um) clamped to 255, where d is the smallest

@@ -180,7 +180,10 @@ Scene parseScene(const std::string& text, const std::string& origin) {
         if (auto v = l.number("ambient", 0, 1)) s.ambient = *v;
         if (auto v = l.number("diffuse", 0, 1)) s.diffuse = *v;
         if (auto v = l.number("specular", 0, 1)) s.specular = *v;
-        if (auto v = l.number("shininess", 0, 1000)) s.shininess = *v;
+        if (auto v = l.number("shininess", 0, 256)) {
+            if (*v != std::floor(*v)) l.fail(l.field("shininess"), "expected an integer exponent");
+            s.shininess = int(*v);
+        }
         l.refuseUnknown();
     }
     if (const json* render = r.find("render")) {
@@ -254,7 +257,7 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
     p.ambient = float(l.ambient);
     p.diffuse = float(l.diffuse);
     p.specular = float(l.specular);
-    p.shininess = float(l.shininess);
+    p.shininess = l.shininess;
 
     const int entries = tableEntries(volume.sample_type);
     for (int c = 0; c < channel_count; ++c) {
@@ -273,17 +276,22 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
         }
         ch.window_low = float(window[0]);
         ch.window_high = float(window[1]);
-        ch.lut_offset = int(setup.tables.size());
+        ch.lut_offset = int(setup.unit_tables.size());
         ch.lut_size = entries;
         const RampTransfer& t = s.transfer;
         for (int i = 0; i < entries; ++i) {
             const double u = double(i) / (entries - 1);
             double ramp = t.to > t.from ? (u - t.from) / (t.to - t.from) : (u >= t.from ? 1 : 0);
             ramp = std::clamp(ramp, 0.0, 1.0);
-            setup.tables.push_back(s.visible ? float(t.max_opacity * ramp) : 0.0f);
+            setup.unit_tables.push_back(s.visible ? float(t.max_opacity * ramp) : 0.0f);
         }
         setup.channel_names.push_back(s.name.value_or(volume.channels[c].name));
     }
+    // The casters read opacity per step: correcting each entry once here spares every
+    // sample a pow(). Both casters interpolate the corrected entries alike.
+    const float step_over_unit = p.step_um / p.opacity_unit_um;
+    setup.tables.reserve(setup.unit_tables.size());
+    for (float a : setup.unit_tables) setup.tables.push_back(tz_correct_opacity(a, step_over_unit));
 
     // Camera: whatever the user gave, defaults for the rest; by default the whole box is
     // framed from a slightly oblique viewpoint so that depth is visible.

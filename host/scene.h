@@ -50,7 +50,7 @@ struct LightingSettings {
     double ambient = 0.3;
     double diffuse = 0.7;
     double specular = 0.25;
-    double shininess = 20;
+    int shininess = 20;  // an integer exponent
 };
 
 enum class Classification { Post, Pre };
@@ -88,7 +88,11 @@ struct RenderSetup {
     TzRenderParams params{};
     TzCamera camera{};
     Camera view;
-    std::vector<float> tables;               // all channels' lookup tables, back to back
+    // All channels' lookup tables, back to back: `unit_tables` as classified (opacity per
+    // opacity_unit_um, what decides emptiness), `tables` corrected for the step (what the
+    // casters read).
+    std::vector<float> unit_tables;
+    std::vector<float> tables;
     std::vector<std::string> channel_names;
     int channel_count() const { return params.size[3]; }
 };

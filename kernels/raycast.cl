@@ -22,7 +22,7 @@
 /* Voxels are bricked (E9) and interleaved by channel: one address serves all channels. */
 kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
                        global const float* tables, global const uchar* distance_field,
-                       global const uint* homogeneous_flags, constant TzRenderParams* params,
+                       global const uchar* channel_masks, global const uint* homogeneous_flags, constant TzRenderParams* params,
                        constant TzGridParams* grid, const TzCamera camera,
                        const uint accelerations, global float* channel_images,
                        global float* combined_image) {
@@ -52,7 +52,6 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
     if (hit) {
         const float t_start = fmax(t_enter, 0.0f);
         const float step = params->step_um;
-        const float step_over_unit = step / params->opacity_unit_um;
         const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
@@ -75,7 +74,10 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
             const int cell_index =
                 (cell[2] * grid->cells[1] + cell[1]) * grid->cells[0] + cell[0];
 
+            /* Channels that cannot contribute in this cell (all when skipping is off). */
+            uint active = (1u << TZ_CHANNELS) - 1u;
             if (skip_empty) {
+                active = channel_masks[cell_index];
                 const uint free_cells = distance_field[cell_index];
                 if (free_cells > 0u) {
                     /* Every point closer than free_cells·unit to this sample lies in cells
@@ -86,6 +88,7 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     if (jump > 0) k += jump;
                     continue;
                 }
+                if (active == 0u) continue; /* near material, but none in this cell */
             }
 
             const int homogeneous =
@@ -101,15 +104,19 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
             float alpha[TZ_MAX_CHANNELS];
             float rgb[3 * TZ_MAX_CHANNELS];
             for (int l = 0; l < TZ_CHANNELS; ++l) {
+                if (((active >> l) & 1u) == 0u) {
+                    alpha[l] = 0.0f; /* classified transparent everywhere in this cell */
+                    continue;
+                }
                 constant const TzChannelParams* ch = &params->channels[l];
                 global const float* table = tables + ch->lut_offset;
                 float v[8];
-                float unit_alpha;
+                float step_alpha;
                 if (homogeneous) {
                     /* All vertices equal in every channel: the value is v0, no gradient. */
                     const float value = (float)voxels[address[0] * TZ_CHANNELS + l];
                     for (int n = 0; n < 8; ++n) v[n] = value;
-                    unit_alpha = tz_lookup(table, ch->lut_size,
+                    step_alpha = tz_lookup(table, ch->lut_size,
                                            tz_window(value, ch->window_low, ch->window_high));
                 } else {
                     for (int n = 0; n < 8; ++n) v[n] = (float)voxels[address[n] * TZ_CHANNELS + l];
@@ -118,14 +125,14 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         for (int n = 0; n < 8; ++n)
                             a8[n] = tz_lookup(table, ch->lut_size,
                                               tz_window(v[n], ch->window_low, ch->window_high));
-                        unit_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
+                        step_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
                     } else {
                         const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
-                        unit_alpha = tz_lookup(table, ch->lut_size,
+                        step_alpha = tz_lookup(table, ch->lut_size,
                                                tz_window(value, ch->window_low, ch->window_high));
                     }
                 }
-                alpha[l] = tz_correct_opacity(unit_alpha, step_over_unit);
+                alpha[l] = step_alpha; /* the tables hold opacity per step */
 
                 float factor = 1.0f, spec = 0.0f;
                 if (params->shading && alpha[l] > 0.0f) {

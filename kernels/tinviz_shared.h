@@ -67,7 +67,9 @@ typedef struct TzCamera {
 } TzCamera;
 
 /* One channel's classification: a colour, a display window over the data values, and a
- * lookup table of opacities over that window (opacity per `opacity_unit_um` of path). */
+ * lookup table of opacities over that window. The table the casters read is already
+ * corrected for the step length (tz_correct_opacity, applied per entry on the host), so no
+ * sample pays for a pow(). */
 typedef struct TzChannelParams {
     float color[4];       /* linear RGB in [0,1]; [3] unused */
     float window_low;     /* data value mapped to table entry 0 */
@@ -81,13 +83,13 @@ typedef struct TzRenderParams {
     float spacing_um[4];        /* voxel spacing x, y, z */
     tz_int32 size[4];           /* voxels x, y, z; [3] = channel count */
     float step_um;              /* fixed distance between samples along a ray */
-    float opacity_unit_um;      /* path length that table opacities refer to */
+    float opacity_unit_um;      /* path length the user's opacities refer to (informative) */
     float termination_tau;      /* stop when every channel's transmittance is below; 0 = off */
     tz_int32 classification;    /* TZ_POST_CLASSIFICATION or TZ_PRE_CLASSIFICATION */
     float ambient;              /* Phong coefficients; light is white, at the eye */
     float diffuse;
     float specular;
-    float shininess;            /* specular exponent */
+    tz_int32 shininess;         /* specular exponent, an integer: evaluated by squaring */
     tz_int32 shading;           /* 0 = unshaded (colour · opacity), 1 = Phong */
     tz_int32 pad0;
     tz_int32 pad1;
@@ -109,7 +111,8 @@ typedef struct TzGridParams {
 } TzGridParams;
 
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */
-#define TZ_SKIP_EMPTY_SPACE 1u     /* jump the distance field's free radius */
+#define TZ_SKIP_EMPTY_SPACE 1u     /* jump the distance field's free radius; skip channels
+                                      * that are transparent in the whole cell */
 #define TZ_HOMOGENEOUS_CELLS 2u    /* no interpolation or gradient in homogeneous cells */
 #define TZ_EARLY_TERMINATION 4u    /* honour TzRenderParams.termination_tau */
 
@@ -199,8 +202,8 @@ TZ_INLINE float tz_lookup(TZ_GLOBAL const float* table, tz_int32 size, float u) 
     return table[i] * (1.0f - w) + table[i + 1] * w;
 }
 
-/* Opacity correction for the step: a table opacity a refers to a path of opacity_unit_um,
- * so a step of step_um transmits (1 − a)^(step/unit). */
+/* Opacity correction for the step: an opacity a given for a path of opacity_unit_um lets a
+ * step of step_um transmit (1 − a)^(step/unit). Applied to table entries on the host. */
 TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
     if (a <= 0.0f) return 0.0f;
     if (a >= 1.0f) return 1.0f;
@@ -214,8 +217,19 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
  * normal: it gets the full diffuse light (uniform interiors are not darkened) but no
  * highlight, which belongs to surfaces.
  * Returns the factor applied to the channel colour, and the additive white specular term. */
+TZ_INLINE float tz_pow_int(float x, tz_int32 n) {
+    /* x^n by repeated squaring: exact to a few ulp, and far cheaper than pow() per sample. */
+    float result = 1.0f;
+    while (n > 0) {
+        if (n & 1) result *= x;
+        x *= x;
+        n >>= 1;
+    }
+    return result;
+}
+
 TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambient, float diffuse,
-                        float specular, float shininess, float* colour_factor,
+                        float specular, tz_int32 shininess, float* colour_factor,
                         float* specular_term) {
     const float len2 = grad_um[0] * grad_um[0] + grad_um[1] * grad_um[1] + grad_um[2] * grad_um[2];
     if (!(len2 > 1e-20f)) {
@@ -228,7 +242,7 @@ TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambien
         tz_fabs((grad_um[0] * dir[0] + grad_um[1] * dir[1] + grad_um[2] * dir[2]) * inv_len);
     cos_theta = tz_fmin(cos_theta, 1.0f);
     *colour_factor = ambient + diffuse * cos_theta;
-    *specular_term = specular * tz_pow(cos_theta, shininess);
+    *specular_term = specular * tz_pow_int(cos_theta, shininess);
 }
 
 /* Per-sample compositing of all channels (E5, E6), front to back.

@@ -40,7 +40,6 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         // An eye inside the volume starts sampling at the eye itself.
         const float t_start = std::max(t_enter, 0.0f);
         ray.first_t = t_start;
-        const float step_over_unit = p.step_um / p.opacity_unit_um;
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
@@ -65,18 +64,18 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 float v[8];
                 fetchCell(volume, l, cell[0], cell[1], cell[2], v);
 
-                float unit_alpha;
+                float step_alpha;  // the tables hold opacity per step (see resolveScene)
                 if (p.classification == TZ_PRE_CLASSIFICATION) {
                     // The paper: classify the vertices, interpolate their opacities.
                     float a8[8];
                     for (int n = 0; n < 8; ++n)
                         a8[n] = tz_lookup(table, ch.lut_size, tz_window(v[n], ch.window_low, ch.window_high));
-                    unit_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
+                    step_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
                 } else {
                     const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
-                    unit_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
+                    step_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
                 }
-                alpha[l] = tz_correct_opacity(unit_alpha, step_over_unit);
+                alpha[l] = step_alpha;
 
                 float factor = 1.0f, spec = 0.0f;
                 if (p.shading && alpha[l] > 0.0f) {

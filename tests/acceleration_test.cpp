@@ -253,8 +253,9 @@ std::vector<std::uint8_t> bruteOccupancy(const Volume& v, const RenderSetup& set
     for (int k = 0; k < grid.cells[2]; ++k)
         for (int j = 0; j < grid.cells[1]; ++j)
             for (int i = 0; i < grid.cells[0]; ++i) {
-                bool any = false;
-                for (int l = 0; l < setup.channel_count() && !any; ++l) {
+                std::uint8_t mask = 0;
+                for (int l = 0; l < setup.channel_count(); ++l) {
+                    bool any = false;
                     const TzChannelParams& ch = setup.params.channels[l];
                     const float* table = setup.tables.data() + ch.lut_offset;
                     float values[8], alphas[8];
@@ -271,8 +272,9 @@ std::vector<std::uint8_t> bruteOccupancy(const Volume& v, const RenderSetup& set
                                             tz_window(tz_trilinear(values, x, y, z), ch.window_low, ch.window_high));
                         any = alpha != 0.0f;
                     }
+                    if (any) mask = std::uint8_t(mask | (1u << l));
                 }
-                occupied[grid.index(i, j, k)] = any ? 1 : 0;
+                occupied[grid.index(i, j, k)] = mask;
             }
     return occupied;
 }
@@ -291,19 +293,19 @@ Volume smoothVolume(std::array<int, 3> size, int channels, int max_value, unsign
                       max_value > 255 ? SampleType::UInt16 : SampleType::UInt8);
 }
 
-// Compares occupancy with brute force: always a superset; equal when `tight`.
+// Compares occupancy masks with brute force: every channel brute force finds is in the mask
+// (a superset); equal when `tight`.
 void checkOccupancy(const Volume& v, const RenderSetup& setup, bool tight, const std::string& what) {
     const std::vector<std::uint8_t> occupied = occupiedCells(v, setup);
     const std::vector<std::uint8_t> brute = bruteOccupancy(v, setup);
     ASSERT_EQ(occupied.size(), brute.size()) << what;
     int occupied_count = 0, brute_count = 0, mismatches = 0;
     for (std::size_t c = 0; c < brute.size(); ++c) {
-        if (brute[c]) {
-            ASSERT_EQ(occupied[c], 1) << what << ": cell " << c << " can classify non-zero";
-        }
+        ASSERT_EQ(occupied[c] & brute[c], brute[c]) << what << ": cell " << c << " can classify non-zero in a channel "
+                                                    << "its mask leaves out";
         if (tight && occupied[c] != brute[c]) ++mismatches;
-        occupied_count += occupied[c];
-        brute_count += brute[c];
+        occupied_count += occupied[c] != 0;
+        brute_count += brute[c] != 0;
     }
     EXPECT_EQ(mismatches, 0) << what;
     // The volumes are made to have both empty and occupied cells.
@@ -352,7 +354,11 @@ TEST(OccupiedCells, AnyChannelOccupies) {
     const RenderSetup second = makeSetup(v, {{0.5f, 255.5f, transparent}, {0.5f, 255.5f, stepTable(256, 180)}}, 0);
     const auto o_both = occupiedCells(v, both), o_first = occupiedCells(v, first);
     const auto o_second = occupiedCells(v, second);
-    for (std::size_t c = 0; c < o_both.size(); ++c) EXPECT_EQ(o_both[c], o_first[c] | o_second[c]);
+    for (std::size_t c = 0; c < o_both.size(); ++c) {
+        EXPECT_EQ(o_both[c], o_first[c] | o_second[c]);
+        EXPECT_TRUE(o_first[c] == 0 || o_first[c] == 1) << "channel 0 is bit 0";
+        EXPECT_TRUE(o_second[c] == 0 || o_second[c] == 2) << "channel 1 is bit 1";
+    }
     EXPECT_NE(o_first, o_second);
 
     const auto none = occupiedCells(v, makeSetup(v, {{0, 255, transparent}, {0, 255, transparent}}, 0));

@@ -284,7 +284,7 @@ TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
     const BuiltProgram third = buildProgram(context, device, "raycast.cl", options);
     EXPECT_FALSE(third.from_cache);
     cl::Kernel kernel(third.program, "tz_raycast");
-    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 11u);
+    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 12u);
     unsetenv("TINVIZ_KERNEL_CACHE");
 }
 

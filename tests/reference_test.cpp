@@ -33,7 +33,8 @@ Volume makeVolume(std::array<int, 3> size, std::array<double, 3> spacing, int ch
 }
 
 // A scene whose classification is exact: window [0, 100], opacity ramping linearly from 0 at
-// value 0 to max_opacity at 100, no shading, exact (no early termination).
+// value 0 to max_opacity at 100, no shading, exact (no early termination). Values that are
+// multiples of 20 fall on table nodes (f = v · 2.55), where the step-corrected table is exact.
 Scene linearScene(int channels, double max_opacity, double step_um) {
     Scene s;
     for (int c = 0; c < channels; ++c) {
@@ -57,11 +58,11 @@ RayResult castAlongZ(const Volume& v, const RenderSetup& setup, float x, float y
 }
 
 TEST(ReferenceCaster, ConstantSlabHasClosedFormTransmittance) {
-    // 11 sections 1 µm apart: the ray crosses 10 µm of material with unit opacity a = 0.4·0.5.
-    const Volume v = makeVolume({4, 4, 11}, {1, 1, 1}, 1, [](int, int, int, int) { return 50; });
+    // 11 sections 1 µm apart: the ray crosses 10 µm of material with unit opacity a = 0.5·0.4.
+    const Volume v = makeVolume({4, 4, 11}, {1, 1, 1}, 1, [](int, int, int, int) { return 40; });
     const double a = 0.2;
     for (double step : {1.0, 0.5, 0.25, 0.1}) {
-        const RenderSetup setup = resolveScene(linearScene(1, 0.4, step), v);
+        const RenderSetup setup = resolveScene(linearScene(1, 0.5, step), v);
         const RayResult ray = castAlongZ(v, setup, 1.5f, 1.5f);
         ASSERT_TRUE(ray.hit);
         const int n = int(std::floor(10.0 / step + 1e-6)) + 1;  // samples at 0, step, …, 10
@@ -82,8 +83,8 @@ TEST(ReferenceCaster, ConstantSlabHasClosedFormTransmittance) {
 
 TEST(ReferenceCaster, AnisotropicSpacingLivesInPhysicalSpace) {
     // Sections 4 µm apart: 5 sections make a 16 µm thick slab.
-    const Volume v = makeVolume({3, 3, 5}, {0.5, 0.5, 4}, 1, [](int, int, int, int) { return 50; });
-    const RenderSetup setup = resolveScene(linearScene(1, 0.2, 0.5), v);
+    const Volume v = makeVolume({3, 3, 5}, {0.5, 0.5, 4}, 1, [](int, int, int, int) { return 40; });
+    const RenderSetup setup = resolveScene(linearScene(1, 0.25, 0.5), v);
     const RayResult ray = castAlongZ(v, setup, 0.5f, 0.5f, -3);
     EXPECT_FLOAT_EQ(ray.first_t, 3.0f);
     EXPECT_EQ(ray.samples, 33);  // 0, 0.5, …, 16
@@ -91,8 +92,8 @@ TEST(ReferenceCaster, AnisotropicSpacingLivesInPhysicalSpace) {
 }
 
 TEST(ReferenceCaster, CameraInsideTheVolumeStartsAtTheEye) {
-    const Volume v = makeVolume({4, 4, 21}, {1, 1, 1}, 1, [](int, int, int, int) { return 50; });
-    const RenderSetup setup = resolveScene(linearScene(1, 0.4, 0.5), v);
+    const Volume v = makeVolume({4, 4, 21}, {1, 1, 1}, 1, [](int, int, int, int) { return 40; });
+    const RenderSetup setup = resolveScene(linearScene(1, 0.5, 0.5), v);
     const RayResult ray = castAlongZ(v, setup, 1.5f, 1.5f, 12.25f);
     ASSERT_TRUE(ray.hit);
     EXPECT_EQ(ray.first_t, 0.0f);
@@ -106,8 +107,8 @@ TEST(ReferenceCaster, CameraInsideTheVolumeStartsAtTheEye) {
 
 TEST(ReferenceCaster, BackgroundShowsThroughEmptySpaceWithMinimumTau) {
     // Channel 0 is a constant slab, channel 1 is empty (classified transparent).
-    const Volume v = makeVolume({4, 4, 11}, {1, 1, 1}, 2, [](int c, int, int, int) { return c == 0 ? 50 : 0; });
-    Scene s = linearScene(2, 0.4, 0.5);
+    const Volume v = makeVolume({4, 4, 11}, {1, 1, 1}, 2, [](int c, int, int, int) { return c == 0 ? 40 : 0; });
+    Scene s = linearScene(2, 0.5, 0.5);
     s.render.background = {0.2f, 0.4f, 0.6f};
     const RenderSetup setup = resolveScene(s, v);
     const RayResult ray = castAlongZ(v, setup, 1.5f, 1.5f);
@@ -143,8 +144,9 @@ TEST(ReferenceCaster, EarlyTerminationStopsOnlyWhenInvisible) {
 
 TEST(ReferenceCaster, PreAndPostClassificationAgreeOnLinearDataAndDifferOnSteps) {
     // Values rise linearly along x; a linear transfer function commutes with interpolation.
+    // (Step = opacity unit, so the step correction leaves the linear table linear.)
     const Volume v = makeVolume({11, 3, 3}, {1, 1, 1}, 1, [](int, int x, int, int) { return 10 * x; });
-    Scene s = linearScene(1, 0.6, 0.25);
+    Scene s = linearScene(1, 0.6, 1.0);
     for (float x : {0.3f, 2.5f, 7.75f}) {
         s.render.classification = Classification::Post;
         const RayResult post = castAlongZ(v, resolveScene(s, v), x, 1.0f);
@@ -161,8 +163,7 @@ TEST(ReferenceCaster, PreAndPostClassificationAgreeOnLinearDataAndDifferOnSteps)
     s.render.classification = Classification::Pre;
     const RayResult pre = castAlongZ(v, resolveScene(s, v), 4.5f, 1.0f);   // half of vertex 5's
     EXPECT_FLOAT_EQ(post.tau[0], 1.0f);
-    const double alpha = 1 - std::pow(1 - 0.3, 0.25);
-    EXPECT_NEAR(pre.tau[0], std::pow(1 - alpha, 9), 1e-5);  // 9 samples over 2 µm
+    EXPECT_NEAR(pre.tau[0], std::pow(1 - 0.3, 3), 1e-5);  // 3 samples over 2 µm
 }
 
 TEST(ReferenceCaster, PhongShadingFollowsTheGradient) {

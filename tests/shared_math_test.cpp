@@ -109,21 +109,27 @@ TEST(Shading, LightAtTheEye) {
     const float dir[3] = {0, 0, 1};
     float factor, spec;
     const float facing[3] = {0, 0, -5};  // gradient along the ray: surface faces the lamp
-    tz_phong(facing, dir, 0.2f, 0.7f, 0.4f, 10.0f, &factor, &spec);
+    tz_phong(facing, dir, 0.2f, 0.7f, 0.4f, 10, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.9f);
     EXPECT_FLOAT_EQ(spec, 0.4f);
     const float grazing[3] = {3, 0, 0};  // surface seen edge-on
-    tz_phong(grazing, dir, 0.2f, 0.7f, 0.4f, 10.0f, &factor, &spec);
+    tz_phong(grazing, dir, 0.2f, 0.7f, 0.4f, 10, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.2f);
     EXPECT_FLOAT_EQ(spec, 0.0f);
     const float oblique[3] = {1, 0, 1};  // 45°
-    tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2.0f, &factor, &spec);
+    tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2, &factor, &spec);
     EXPECT_NEAR(factor, 0.2f + 0.7f / std::sqrt(2.0f), 1e-6f);
     EXPECT_NEAR(spec, 0.4f * 0.5f, 1e-6f);
     const float none[3] = {0, 0, 0};  // homogeneous: full diffuse, no highlight
-    tz_phong(none, dir, 0.2f, 0.7f, 0.4f, 2.0f, &factor, &spec);
+    tz_phong(none, dir, 0.2f, 0.7f, 0.4f, 2, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.9f);
     EXPECT_FLOAT_EQ(spec, 0.0f);
+}
+
+TEST(Shading, IntegerPowerBySquaring) {
+    for (int n : {0, 1, 2, 5, 20, 64, 255})
+        for (float x : {0.0f, 0.3f, 0.9f, 1.0f})
+            EXPECT_NEAR(tz_pow_int(x, n), std::pow(x, float(n)), 1e-6f * (1 + std::pow(x, float(n)))) << x << "^" << n;
 }
 
 TEST(Compositing, OneChannelCombinedEqualsChannel) {

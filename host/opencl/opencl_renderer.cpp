@@ -20,15 +20,17 @@ double msSince(std::chrono::steady_clock::time_point start) {
 
 std::string mib(std::uint64_t bytes) { return fmt::format("{:.1f} MiB", double(bytes) / (1 << 20)); }
 
-// What decides emptiness: if none of it changed, the distance field is still valid.
+// What decides emptiness: if none of it changed, the distance field is still valid. (The
+// step-corrected tables are zero exactly where the unit tables are, so a new step alone
+// re-uploads the tables but keeps the field.)
 struct ClassificationKey {
-    std::vector<float> tables;
+    std::vector<float> unit_tables;
     std::vector<std::array<float, 2>> windows;
     bool operator==(const ClassificationKey&) const = default;
 };
 
 ClassificationKey classificationKey(const RenderSetup& setup) {
-    ClassificationKey key{setup.tables, {}};
+    ClassificationKey key{setup.unit_tables, {}};
     for (int l = 0; l < setup.channel_count(); ++l)
         key.windows.push_back({setup.params.channels[l].window_low, setup.params.channels[l].window_high});
     return key;
@@ -46,9 +48,10 @@ struct OpenClRenderer::State {
     cl::Kernel kernel;
     TzGridParams grid{};
     CellGrid cells;
-    cl::Buffer voxels, brick_tables, homogeneous, distance, tables, params, grid_buffer;
+    cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     int image_width = 0, image_height = 0;
+    std::size_t tables_bytes = 0;
     std::optional<ClassificationKey> classified;
     FrameTimes times;
 
@@ -86,10 +89,10 @@ struct OpenClRenderer::State {
 
     void classify(const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
-        const auto occupied = occupiedCells(volume, setup);
-        const auto field = distanceField(occupied, cells, volume.spacing_um, grid.distance_unit_um);
+        const auto masks = occupiedCells(volume, setup);
+        const auto field = distanceField(masks, cells, volume.spacing_um, grid.distance_unit_um);
         distance = upload(field, "the distance field");
-        tables = upload(setup.tables, "the lookup tables");
+        channel_masks = upload(masks, "the channel masks");
         classified = classificationKey(setup);
         times.classify_ms = msSince(start);
     }
@@ -156,12 +159,20 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.image_height = h;
         }
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &setup.params);
+        // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
+        const std::size_t table_bytes = setup.tables.size() * sizeof(float);
+        if (s.tables_bytes != table_bytes) {
+            s.tables = cl::Buffer(s.context, CL_MEM_READ_ONLY, table_bytes);
+            s.tables_bytes = table_bytes;
+        }
+        s.queue.enqueueWriteBuffer(s.tables, CL_FALSE, 0, table_bytes, setup.tables.data());
 
         int arg = 0;
         s.kernel.setArg(arg++, s.voxels);
         s.kernel.setArg(arg++, s.brick_tables);
         s.kernel.setArg(arg++, s.tables);
         s.kernel.setArg(arg++, s.distance);
+        s.kernel.setArg(arg++, s.channel_masks);
         s.kernel.setArg(arg++, s.homogeneous);
         s.kernel.setArg(arg++, s.params);
         s.kernel.setArg(arg++, s.grid_buffer);
