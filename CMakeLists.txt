@@ -4,7 +4,6 @@ project(tinviz VERSION 0.1.0 LANGUAGES CXX)
 # Options carry the project prefix so they never collide with a parent project's.
 option(TINVIZ_WARNINGS_AS_ERRORS "Treat compiler warnings as errors (CI turns this on)" OFF)
 option(TINVIZ_BUILD_TESTS "Build the GoogleTest suite" ON)
-option(TINVIZ_BUILD_BENCH "Build the benchmarks" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -56,12 +55,10 @@ add_library(tinviz::shared ALIAS tinviz_shared)
 
 add_subdirectory(host)
 add_subdirectory(reference)
+add_subdirectory(bench)
 add_subdirectory(host/cli)
 
 if(TINVIZ_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
-endif()
-if(TINVIZ_BUILD_BENCH)
-  add_subdirectory(bench)
 endif()

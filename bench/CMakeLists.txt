@@ -1,4 +1,4 @@
-find_package(benchmark REQUIRED)
-add_executable(tinviz_bench reference_bench.cpp)
-target_link_libraries(tinviz_bench PRIVATE tinviz::reference benchmark::benchmark tinviz::warnings)
-set_target_properties(tinviz_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# The frame-time benchmark behind `tinviz bench`.
+add_library(tinviz_bench frame_benchmark.cpp)
+add_library(tinviz::bench ALIAS tinviz_bench)
+target_link_libraries(tinviz_bench PUBLIC tinviz::opencl_renderer tinviz::reference PRIVATE tinviz::warnings)

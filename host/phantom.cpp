@@ -136,7 +136,7 @@ Scene phantomScene() {
         ch.name = names[c];
         ch.color = colours[c];
         // The membrane is thin but wraps everything: kept faint so the inside shows through.
-        if (c == 0) ch.transfer = {0.25, 1.0, 0.12};
+        ch.transfer = c == 0 ? RampTransfer{0.25, 1.0, 0.12} : RampTransfer{0.15, 1.0, 0.5};
         scene.channels.push_back(ch);
     }
     return scene;

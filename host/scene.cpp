@@ -220,7 +220,15 @@ int tableEntries(SampleType type) {
     return type == SampleType::UInt8 ? 256 : 4096;
 }
 
-Rgb defaultChannelColor(int channel) {
+Rgb defaultChannelColor(int channel, const std::string& name) {
+    std::string lower = name;
+    std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    static const std::pair<const char*, Rgb> named[] = {
+        {"green", {0, 1, 0}},  {"red", {1, 0, 0}},     {"blue", {0, 0, 1}},   {"cyan", {0, 1, 1}},
+        {"magenta", {1, 0, 1}}, {"yellow", {1, 1, 0}}, {"orange", {1, 0.5f, 0}}, {"gray", {0.8f, 0.8f, 0.8f}},
+        {"grey", {0.8f, 0.8f, 0.8f}}};
+    for (const auto& [word, rgb] : named)
+        if (lower.find(word) != std::string::npos) return rgb;
     static const Rgb fiji[] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0.8f, 0.8f, 0.8f},
                                {0, 1, 1}, {1, 0, 1}, {1, 1, 0}, {1, 0.5f, 0}};
     return fiji[channel % 8];
@@ -263,14 +271,14 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
     for (int c = 0; c < channel_count; ++c) {
         const ChannelSettings s = c < int(scene.channels.size()) ? scene.channels[c] : ChannelSettings{};
         TzChannelParams& ch = p.channels[c];
-        const Rgb color = s.color.value_or(defaultChannelColor(c));
+        const Rgb color = s.color.value_or(defaultChannelColor(c, volume.channels[c].name));
         for (int k = 0; k < 3; ++k) ch.color[k] = color[k];
         std::array<double, 2> window;
+        const auto& [lo_p, hi_p] = s.auto_window_percentiles;
+        const auto stats = channelStats(volume, c, {lo_p, hi_p, 95});
         if (s.window) {
             window = *s.window;
         } else {
-            const auto& [lo_p, hi_p] = s.auto_window_percentiles;
-            const auto stats = channelStats(volume, c, {lo_p, hi_p});
             window = {stats.percentile(lo_p), stats.percentile(hi_p)};
             if (window[1] <= window[0]) window[1] = window[0] + 1;  // a flat channel
         }
@@ -279,9 +287,11 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
         ch.lut_offset = int(setup.unit_tables.size());
         ch.lut_size = entries;
         const RampTransfer& t = s.transfer;
+        const double from = t.from.value_or(
+            std::clamp((stats.percentile(95) - window[0]) / (window[1] - window[0]), 0.0, std::min(t.to, 0.95)));
         for (int i = 0; i < entries; ++i) {
             const double u = double(i) / (entries - 1);
-            double ramp = t.to > t.from ? (u - t.from) / (t.to - t.from) : (u >= t.from ? 1 : 0);
+            double ramp = t.to > from ? (u - from) / (t.to - from) : (u >= from ? 1 : 0);
             ramp = std::clamp(ramp, 0.0, 1.0);
             setup.unit_tables.push_back(s.visible ? float(t.max_opacity * ramp) : 0.0f);
         }

@@ -22,7 +22,10 @@ using Rgb = std::array<float, 3>;
 // `max_opacity` at `to` (both fractions of the window), constant above. The Bezier curves of
 // the classification issue fill the same lookup table.
 struct RampTransfer {
-    double from = 0.15;
+    // Default: where the channel's 95th percentile sits in the window, so that about the
+    // brightest 5 % of voxels get opacity — confocal structures are usually a minority of
+    // the field, and background and camera noise stay transparent even in sparse channels.
+    std::optional<double> from;
     double to = 1.0;
     double max_opacity = 0.5;
 };
@@ -80,8 +83,9 @@ Scene parseScene(const std::string& json_text, const std::string& origin);
 // The lookup-table resolution for a channel of the given sample type.
 int tableEntries(SampleType type);
 
-// Fiji's default channel colours, in order: red, green, blue, grey, cyan, magenta, yellow.
-Rgb defaultChannelColor(int channel);
+// A channel's default colour: the colour its name mentions (e.g. "coloc-green", "DAPI-blue"),
+// else Fiji's default order by index: red, green, blue, grey, cyan, magenta, yellow, orange.
+Rgb defaultChannelColor(int channel, const std::string& name = "");
 
 // A resolved frame: the parameters, camera and lookup tables both casters read.
 struct RenderSetup {

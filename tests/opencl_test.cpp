@@ -100,10 +100,15 @@ const Specimen* specimen(const std::string& name) {
     } else if (name == "coloc") {
         if (!fs::exists(data("coloc-green.tif"))) return nullptr;
         s->volume = loadStacks({data("coloc-green.tif"), data("coloc-red.tif")}).volume;
-    } else if (name == "blobs1") {
-        s->volume = blobs(1, SampleType::UInt8);
-    } else if (name == "blobs5") {
-        s->volume = blobs(5, SampleType::UInt16);
+    } else if (name == "blobs1" || name == "blobs5") {
+        const int channels = name == "blobs1" ? 1 : 5;
+        s->volume = blobs(channels, channels == 1 ? SampleType::UInt8 : SampleType::UInt16);
+        // The blobs' tails, not only their cores, must be seen from the grazing camera.
+        for (int c = 0; c < channels; ++c) {
+            ChannelSettings ch;
+            ch.transfer = {0.05, 1.0, 0.5};
+            s->scene.channels.push_back(ch);
+        }
     }
     return (cache[name] = std::move(s)).get();
 }
@@ -127,6 +132,11 @@ struct Case {
     Classification classification;
     bool shading;
 };
+
+std::string caseName(const Case& c);
+
+// Readable test parameters in gtest's output, instead of a byte dump.
+void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
     const char* views[] = {"outside", "grazing", "inside"};

@@ -234,6 +234,7 @@ TEST(Scene, JsonErrorsNameTheFieldOrPosition) {
     ASSERT_EQ(ok.channels.size(), 1u);
     EXPECT_EQ((*ok.channels[0].window)[1], 200);
     EXPECT_EQ(ok.channels[0].transfer.from, 0.2);
+    EXPECT_FALSE(parseScene("{}", "s.json").channels.size());
     EXPECT_FALSE(ok.lighting.shading);
     EXPECT_EQ(ok.render.width, 64);
     EXPECT_EQ(ok.render.classification, Classification::Pre);

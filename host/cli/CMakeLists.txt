@@ -1,5 +1,6 @@
-add_executable(tinviz main.cpp render_command.cpp info_command.cpp)
-target_link_libraries(tinviz PRIVATE tinviz::host tinviz::reference CLI11::CLI11 spdlog::spdlog
+add_executable(tinviz main.cpp render_command.cpp info_command.cpp devices_command.cpp bench_command.cpp)
+target_link_libraries(tinviz PRIVATE tinviz::host tinviz::reference tinviz::opencl_renderer tinviz::bench
+  CLI11::CLI11 spdlog::spdlog
   tinviz::warnings)
 # The CLI lands at build/tinviz, where the README says it is.
 set_target_properties(tinviz PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

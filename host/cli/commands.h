@@ -27,5 +27,7 @@ std::array<double, 3> threeNumbers(const std::string& text, const char* flag);
 
 void addRenderCommand(CLI::App& app);
 void addInfoCommand(CLI::App& app);
+void addDevicesCommand(CLI::App& app);
+void addBenchCommand(CLI::App& app);
 
 }  // namespace tinviz::cli

@@ -83,6 +83,8 @@ int main(int argc, char** argv) {
     app.set_version_flag("--version", "tinviz 0.1.0");
     tinviz::cli::addRenderCommand(app);
     tinviz::cli::addInfoCommand(app);
+    tinviz::cli::addDevicesCommand(app);
+    tinviz::cli::addBenchCommand(app);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

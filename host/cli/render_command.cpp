@@ -9,6 +9,7 @@
 #include "host/cli/commands.h"
 #include "host/error.h"
 #include "host/image_io.h"
+#include "host/opencl/opencl_renderer.h"
 #include "host/phantom.h"
 #include "host/scene.h"
 #include "reference/reference_caster.h"
@@ -20,7 +21,8 @@ namespace {
 struct RenderOptions {
     InputOptions input;
     std::string out_dir;
-    std::string backend = "reference";
+    std::string backend = "opencl";
+    std::string device;
     std::string scene_file;
     std::optional<int> width, height;
     std::string eye, look_at, up, background;  // "X,Y,Z"
@@ -63,9 +65,22 @@ void run(const RenderOptions& o) {
     const Volume& volume = loaded.volume;
     const RenderSetup setup = resolveScene(scene, volume);
 
-    const auto start = std::chrono::steady_clock::now();
-    const RenderResult result = renderReference(volume, setup);
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    RenderResult result;
+    std::string backend = "reference";
+    double ms = 0;
+    if (o.backend == "opencl") {
+        OpenClOptions cl_options;
+        cl_options.device = o.device;
+        OpenClRenderer renderer(volume, cl_options);
+        result = renderer.render(setup);
+        ms = renderer.lastFrame().frame_ms;
+        backend = fmt::format("OpenCL ({}; program {} in {:.0f} ms)", renderer.device().name,
+                              renderer.programFromCache() ? "loaded from cache" : "compiled", renderer.programBuildMs());
+    } else {
+        const auto start = std::chrono::steady_clock::now();
+        result = renderReference(volume, setup);
+        ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    }
 
     std::vector<const Image*> views;
     std::vector<std::string> labels;
@@ -89,7 +104,7 @@ void run(const RenderOptions& o) {
     writeImagesAtomically(files);
     fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with the {} backend in {:.1f} ms -> {}\n",
                setup.channel_count(), volume.size[0], volume.size[1], volume.size[2], setup.camera.width,
-               setup.camera.height, o.backend, ms, o.out_dir);
+               setup.camera.height, backend, ms, o.out_dir);
 }
 
 }  // namespace
@@ -99,9 +114,12 @@ void addRenderCommand(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand("render", "Ray cast all channels: channel-<i>, combined and mosaic images");
     addInputOptions(*cmd, opts->input);
     cmd->add_option("-o,--output", opts->out_dir, "Output folder")->required();
-    cmd->add_option("--backend", opts->backend, "Renderer: reference (scalar, one thread)")
-        ->check(CLI::IsMember({"reference"}))
+    cmd->add_option("--backend", opts->backend,
+                    "Renderer: opencl (the kernels, on --device) or reference (scalar, one thread)")
+        ->check(CLI::IsMember({"opencl", "reference"}))
         ->capture_default_str();
+    cmd->add_option("--device", opts->device,
+                    "OpenCL device: N, a name substring, cpu or gpu (default: first GPU, else CPU; see tinviz devices)");
     cmd->add_option("--scene", opts->scene_file, "Scene file (JSON): channels, camera, lighting, render, background");
     cmd->add_option("--width", opts->width, "Image width in pixels (default 512)")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", opts->height, "Image height in pixels (default 512)")->check(CLI::Range(1, 16384));
