@@ -60,17 +60,16 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         global const uint* H = brick_tables + grid->table_offset[1];
         global const uint* I = brick_tables + grid->table_offset[2];
 
+        float og[3], dg[3];
+        tz_grid_ray(origin, dir, spacing, og, dg);
+        const int last_cell[3] = {params->size[0] - 2, params->size[1] - 2, params->size[2] - 2};
         for (int k = 0;; ++k) {
             const float t = t_start + (float)k * step;
             if (t > t_exit) break;
 
             int cell[3];
-            float frac[3];
-            for (int a = 0; a < 3; ++a) {
-                const float g = (origin[a] + t * dir[a]) / spacing[a];
-                cell[a] = clamp((int)floor(g), 0, params->size[a] - 2);
-                frac[a] = clamp(g - (float)cell[a], 0.0f, 1.0f);
-            }
+            float frac[3]; /* local coordinates in the cell ("local" is an OpenCL keyword) */
+            tz_locate(og, dg, t, last_cell, cell, frac);
             const int cell_index =
                 (cell[2] * grid->cells[1] + cell[1]) * grid->cells[0] + cell[0];
 
@@ -101,6 +100,8 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
             const uint address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
                                      g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
 
+            float weights[8]; /* E3's weights: once per sample, for all channels */
+            tz_trilinear_weights(frac[0], frac[1], frac[2], weights);
             float alpha[TZ_MAX_CHANNELS];
             float rgb[3 * TZ_MAX_CHANNELS];
             for (int l = 0; l < TZ_CHANNELS; ++l) {
@@ -125,9 +126,9 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         for (int n = 0; n < 8; ++n)
                             a8[n] = tz_lookup(table, ch->lut_size,
                                               tz_window(v[n], ch->window_low, ch->window_high));
-                        step_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
+                        step_alpha = tz_interpolate(a8, weights);
                     } else {
-                        const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
+                        const float value = tz_interpolate(v, weights);
                         step_alpha = tz_lookup(table, ch->lut_size,
                                                tz_window(value, ch->window_low, ch->window_high));
                     }

@@ -163,15 +163,60 @@ TZ_INLINE int tz_intersect_box(const float origin[3], const float dir[3], const 
     return t0 <= t1 ? 1 : 0;
 }
 
-/* E3: trilinear interpolation in a cell. v holds the vertex values in the paper's labels:
- * v0=(0,0,0) v1=(1,0,0) v2=(0,1,0) v3=(0,0,1) v4=(1,0,1) v5=(0,1,1) v6=(1,1,0) v7=(1,1,1);
- * (x, y, z) are the local coordinates in [0,1]^3. */
-TZ_INLINE float tz_trilinear(const float v[8], float x, float y, float z) {
+/* The ray in grid coordinates (voxel (i,j,k) at (i,j,k)): computed once per ray, so that a
+ * sample's grid position og + t·dg costs no division. */
+TZ_INLINE void tz_grid_ray(const float origin[3], const float dir[3], const float spacing[3],
+                           float og[3], float dg[3]) {
+    for (int a = 0; a < 3; ++a) {
+        og[a] = origin[a] / spacing[a];
+        dg[a] = dir[a] / spacing[a];
+    }
+}
+
+/* The cell holding the sample at parameter t and the local coordinates in it, both clamped
+ * to the volume (samples on the far faces belong to the last cell). Truncation equals floor
+ * here: a negative grid coordinate (rounding at the near faces) is clamped to cell 0 either
+ * way, and truncation is much cheaper in OpenCL C. */
+TZ_INLINE void tz_locate(const float og[3], const float dg[3], float t, const tz_int32 last_cell[3],
+                         tz_int32 cell[3], float frac[3]) {
+    for (int a = 0; a < 3; ++a) {
+        const float g = og[a] + t * dg[a];
+        tz_int32 c = (tz_int32)g;
+        c = c < 0 ? 0 : (c > last_cell[a] ? last_cell[a] : c);
+        cell[a] = c;
+        frac[a] = tz_fmin(tz_fmax(g - (float)c, 0.0f), 1.0f);
+    }
+}
+
+/* E3's eight weights for local coordinates (x, y, z) ∈ [0,1]^3, in the paper's vertex labels
+ * v0=(0,0,0) v1=(1,0,0) v2=(0,1,0) v3=(0,0,1) v4=(1,0,1) v5=(0,1,1) v6=(1,1,0) v7=(1,1,1).
+ * Computed once per sample and shared by all channels (METHOD §5). */
+TZ_INLINE void tz_trilinear_weights(float x, float y, float z, float w[8]) {
     const float ix = 1.0f - x;
     const float iy = 1.0f - y;
     const float iz = 1.0f - z;
-    return v[0] * ix * iy * iz + v[1] * x * iy * iz + v[2] * ix * y * iz + v[3] * ix * iy * z +
-           v[4] * x * iy * z + v[5] * ix * y * z + v[6] * x * y * iz + v[7] * x * y * z;
+    const float ixiy = ix * iy, xiy = x * iy, ixy = ix * y, xy = x * y;
+    w[0] = ixiy * iz;
+    w[1] = xiy * iz;
+    w[2] = ixy * iz;
+    w[3] = ixiy * z;
+    w[4] = xiy * z;
+    w[5] = ixy * z;
+    w[6] = xy * iz;
+    w[7] = xy * z;
+}
+
+/* E3: F = Σ v_n · w_n. */
+TZ_INLINE float tz_interpolate(const float v[8], const float w[8]) {
+    return v[0] * w[0] + v[1] * w[1] + v[2] * w[2] + v[3] * w[3] + v[4] * w[4] + v[5] * w[5] +
+           v[6] * w[6] + v[7] * w[7];
+}
+
+/* E3 in one call, for code that interpolates a single field. */
+TZ_INLINE float tz_trilinear(const float v[8], float x, float y, float z) {
+    float w[8];
+    tz_trilinear_weights(x, y, z, w);
+    return tz_interpolate(v, w);
 }
 
 /* E4: the analytic gradient of E3, in cell units (value change per cell edge). */
@@ -195,7 +240,7 @@ TZ_INLINE float tz_window(float value, float low, float high) {
  * are both exact at their nodes and continuous between them. */
 TZ_INLINE float tz_lookup(TZ_GLOBAL const float* table, tz_int32 size, float u) {
     const float f = u * (float)(size - 1);
-    tz_int32 i = (tz_int32)tz_floor(f);
+    tz_int32 i = (tz_int32)f; /* u >= 0 (tz_window clamps), so truncation is floor */
     if (i > size - 2) i = size - 2;
     if (i < 0) i = 0;
     const float w = f - (float)i;

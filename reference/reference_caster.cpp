@@ -40,6 +40,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         // An eye inside the volume starts sampling at the eye itself.
         const float t_start = std::max(t_enter, 0.0f);
         ray.first_t = t_start;
+        float og[3], dg[3];
+        tz_grid_ray(origin, dir, p.spacing_um, og, dg);
+        const tz_int32 last_cell[3] = {p.size[0] - 2, p.size[1] - 2, p.size[2] - 2};
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
@@ -49,14 +52,13 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
             if (t > t_exit) break;
             ++ray.samples;
 
-            // Grid coordinates of the sample; the cell and its local coordinates (E3).
-            int cell[3];
+            // The cell holding the sample, its local coordinates and E3's weights: shared by
+            // all channels.
+            tz_int32 cell[3];
             float frac[3];
-            for (int a = 0; a < 3; ++a) {
-                const float g = (origin[a] + t * dir[a]) / p.spacing_um[a];
-                cell[a] = std::clamp(int(std::floor(g)), 0, p.size[a] - 2);
-                frac[a] = std::clamp(g - float(cell[a]), 0.0f, 1.0f);
-            }
+            float weights[8];
+            tz_locate(og, dg, t, last_cell, cell, frac);
+            tz_trilinear_weights(frac[0], frac[1], frac[2], weights);
 
             for (int l = 0; l < channels; ++l) {
                 const TzChannelParams& ch = p.channels[l];
@@ -70,9 +72,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     float a8[8];
                     for (int n = 0; n < 8; ++n)
                         a8[n] = tz_lookup(table, ch.lut_size, tz_window(v[n], ch.window_low, ch.window_high));
-                    step_alpha = tz_trilinear(a8, frac[0], frac[1], frac[2]);
+                    step_alpha = tz_interpolate(a8, weights);
                 } else {
-                    const float value = tz_trilinear(v, frac[0], frac[1], frac[2]);
+                    const float value = tz_interpolate(v, weights);
                     step_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
                 }
                 alpha[l] = step_alpha;

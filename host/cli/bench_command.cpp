@@ -24,7 +24,10 @@ void addBenchCommand(CLI::App& app) {
     cmd->add_option("--data", o->data_dir, "Folder with the real stacks")->capture_default_str();
     cmd->add_flag("--no-cache", *no_cache, "Compile the kernels afresh, to time the first-frame compile");
     cmd->callback([o, no_cache] {
-        if (*no_cache) setenv("TINVIZ_KERNEL_CACHE", "off", 1);
+        if (*no_cache) {
+            setenv("TINVIZ_KERNEL_CACHE", "off", 1);
+            setenv("POCL_KERNEL_CACHE", "0", 1);  // PoCL keeps compiled kernels of its own
+        }
         runFrameBenchmark(*o);
     });
 }

@@ -1,6 +1,7 @@
 #include "host/opencl/opencl_renderer.h"
 
 #include <chrono>
+#include <cstdlib>
 
 #include <CL/opencl.hpp>
 #include <fmt/format.h>
@@ -108,9 +109,10 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
     try {
         s.context = cl::Context(s.device.device);
         s.queue = cl::CommandQueue(s.context, s.device.device, CL_QUEUE_PROFILING_ENABLE);
-        const std::string build_options =
-            fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
-                        volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
+        std::string build_options = fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
+                                                volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
+        // Developers' switch: extra build options (e.g. -D flags for experiments).
+        if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra) build_options += " " + std::string(extra);
         s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
         s.kernel = cl::Kernel(s.program.program, "tz_raycast");
 
