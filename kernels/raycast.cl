@@ -62,7 +62,16 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
 
         float og[3], dg[3];
         tz_grid_ray(origin, dir, spacing, og, dg);
+        const float inv_spacing[3] = {1.0f / spacing[0], 1.0f / spacing[1], 1.0f / spacing[2]};
         const int last_cell[3] = {params->size[0] - 2, params->size[1] - 2, params->size[2] - 2};
+
+        /* A ray takes a few samples per cell: what depends on the cell alone (its flags and
+         * the vertex values of the channels active in it) is fetched once per cell. */
+        int cached_cell = -1;
+        uint active = 0u;      /* channels that may contribute in the cell */
+        int homogeneous = 0;
+        float values[8 * TZ_CHANNELS];
+
         for (int k = 0;; ++k) {
             const float t = t_start + (float)k * step;
             if (t > t_exit) break;
@@ -73,32 +82,44 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
             const int cell_index =
                 (cell[2] * grid->cells[1] + cell[1]) * grid->cells[0] + cell[0];
 
-            /* Channels that cannot contribute in this cell (all when skipping is off). */
-            uint active = (1u << TZ_CHANNELS) - 1u;
-            if (skip_empty) {
-                active = channel_masks[cell_index];
-                const uint free_cells = distance_field[cell_index];
-                if (free_cells > 0u) {
-                    /* Every point closer than free_cells·unit to this sample lies in cells
-                     * that classify to zero opacity in every channel, so the samples strictly
-                     * inside that radius add nothing: jump over them. */
-                    const float free_um = (float)free_cells * grid->distance_unit_um;
-                    const int jump = (int)ceil(free_um / step) - 1;
-                    if (jump > 0) k += jump;
-                    continue;
+            if (cell_index != cached_cell) {
+                active = (1u << TZ_CHANNELS) - 1u; /* all, when skipping is off */
+                if (skip_empty) {
+                    const uint free_cells = distance_field[cell_index];
+                    if (free_cells > 0u) {
+                        /* Every point closer than free_cells·unit to this sample lies in cells
+                         * that classify to zero opacity in every channel, so the samples
+                         * strictly inside that radius add nothing: jump over them. */
+                        const float free_um = (float)free_cells * grid->distance_unit_um;
+                        const int jump = (int)ceil(free_um / step) - 1;
+                        if (jump > 0) k += jump;
+                        continue;
+                    }
+                    /* Channels transparent everywhere in the cell are left out. */
+                    active = channel_masks[cell_index];
                 }
-                if (active == 0u) continue; /* near material, but none in this cell */
+                cached_cell = cell_index;
+                homogeneous = use_homogeneous &&
+                              ((homogeneous_flags[cell_index >> 5] >> (cell_index & 31)) & 1u);
+                /* The 8 vertex addresses (E9), in the paper's labels v0..v7. */
+                const uint g0 = G[cell[0]], g1 = G[cell[0] + 1];
+                const uint h0 = H[cell[1]], h1 = H[cell[1] + 1];
+                const uint i0 = I[cell[2]], i1 = I[cell[2] + 1];
+                const uint address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                                         g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+                for (int l = 0; l < TZ_CHANNELS; ++l) {
+                    if (((active >> l) & 1u) == 0u) continue;
+                    if (homogeneous) {
+                        /* All vertices equal in every channel: one fetch. */
+                        const float value = (float)voxels[address[0] * TZ_CHANNELS + l];
+                        for (int n = 0; n < 8; ++n) values[8 * l + n] = value;
+                    } else {
+                        for (int n = 0; n < 8; ++n)
+                            values[8 * l + n] = (float)voxels[address[n] * TZ_CHANNELS + l];
+                    }
+                }
             }
-
-            const int homogeneous =
-                use_homogeneous && ((homogeneous_flags[cell_index >> 5] >> (cell_index & 31)) & 1u);
-
-            /* The 8 vertex addresses (E9), in the paper's labels v0..v7. */
-            const uint g0 = G[cell[0]], g1 = G[cell[0] + 1];
-            const uint h0 = H[cell[1]], h1 = H[cell[1] + 1];
-            const uint i0 = I[cell[2]], i1 = I[cell[2] + 1];
-            const uint address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
-                                     g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+            if (active == 0u) continue; /* near material, but none in this cell */
 
             float weights[8]; /* E3's weights: once per sample, for all channels */
             tz_trilinear_weights(frac[0], frac[1], frac[2], weights);
@@ -111,37 +132,28 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                 }
                 constant const TzChannelParams* ch = &params->channels[l];
                 global const float* table = tables + ch->lut_offset;
-                float v[8];
-                float step_alpha;
+                const float* v = values + 8 * l;
+                float step_alpha; /* the tables hold opacity per step */
                 if (homogeneous) {
-                    /* All vertices equal in every channel: the value is v0, no gradient. */
-                    const float value = (float)voxels[address[0] * TZ_CHANNELS + l];
-                    for (int n = 0; n < 8; ++n) v[n] = value;
+                    step_alpha = tz_lookup(table, ch->lut_size,
+                                           tz_window(v[0], ch->window_low, ch->window_high));
+                } else if (params->classification == TZ_PRE_CLASSIFICATION) {
+                    float a8[8];
+                    for (int n = 0; n < 8; ++n)
+                        a8[n] = tz_lookup(table, ch->lut_size,
+                                          tz_window(v[n], ch->window_low, ch->window_high));
+                    step_alpha = tz_interpolate(a8, weights);
+                } else {
+                    const float value = tz_interpolate(v, weights);
                     step_alpha = tz_lookup(table, ch->lut_size,
                                            tz_window(value, ch->window_low, ch->window_high));
-                } else {
-                    for (int n = 0; n < 8; ++n) v[n] = (float)voxels[address[n] * TZ_CHANNELS + l];
-                    if (params->classification == TZ_PRE_CLASSIFICATION) {
-                        float a8[8];
-                        for (int n = 0; n < 8; ++n)
-                            a8[n] = tz_lookup(table, ch->lut_size,
-                                              tz_window(v[n], ch->window_low, ch->window_high));
-                        step_alpha = tz_interpolate(a8, weights);
-                    } else {
-                        const float value = tz_interpolate(v, weights);
-                        step_alpha = tz_lookup(table, ch->lut_size,
-                                               tz_window(value, ch->window_low, ch->window_high));
-                    }
                 }
-                alpha[l] = step_alpha; /* the tables hold opacity per step */
+                alpha[l] = step_alpha;
 
                 float factor = 1.0f, spec = 0.0f;
-                if (params->shading && alpha[l] > 0.0f) {
-                    float grad[3] = {0.0f, 0.0f, 0.0f};
-                    if (!homogeneous) {
-                        tz_trilinear_gradient(v, frac[0], frac[1], frac[2], grad);
-                        for (int a = 0; a < 3; ++a) grad[a] /= spacing[a];
-                    }
+                if (params->shading && step_alpha > 0.0f) {
+                    float grad[3] = {0.0f, 0.0f, 0.0f}; /* a homogeneous cell has none */
+                    if (!homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
                              params->shininess, &factor, &spec);
                 }

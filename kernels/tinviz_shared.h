@@ -229,6 +229,14 @@ TZ_INLINE void tz_trilinear_gradient(const float v[8], float x, float y, float z
            x * (v[4] - v[1] + y * (v[7] - v[6] + v[1] - v[4]));
 }
 
+/* E4 converted to physical units (value change per µm): the normal's direction needs the
+ * anisotropic spacing. */
+TZ_INLINE void tz_physical_gradient(const float v[8], const float frac[3], const float inv_spacing[3],
+                                    float g[3]) {
+    tz_trilinear_gradient(v, frac[0], frac[1], frac[2], g);
+    for (int a = 0; a < 3; ++a) g[a] *= inv_spacing[a];
+}
+
 /* Position of a data value across a channel's display window, clamped to [0, 1]. */
 TZ_INLINE float tz_window(float value, float low, float high) {
     const float u = (value - low) / (high - low);

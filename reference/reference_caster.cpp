@@ -42,6 +42,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         ray.first_t = t_start;
         float og[3], dg[3];
         tz_grid_ray(origin, dir, p.spacing_um, og, dg);
+        const float inv_spacing[3] = {1.0f / p.spacing_um[0], 1.0f / p.spacing_um[1], 1.0f / p.spacing_um[2]};
         const tz_int32 last_cell[3] = {p.size[0] - 2, p.size[1] - 2, p.size[2] - 2};
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
@@ -82,8 +83,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 float factor = 1.0f, spec = 0.0f;
                 if (p.shading && alpha[l] > 0.0f) {
                     float g[3];
-                    tz_trilinear_gradient(v, frac[0], frac[1], frac[2], g);
-                    for (int a = 0; a < 3; ++a) g[a] /= p.spacing_um[a];  // cell units → per µm
+                    tz_physical_gradient(v, frac, inv_spacing, g);
                     tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
                 }
                 for (int c = 0; c < 3; ++c) rgb[3 * l + c] = ch.color[c] * factor + spec;

@@ -112,7 +112,8 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         std::string build_options = fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
                                                 volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
         // Developers' switch: extra build options (e.g. -D flags for experiments).
-        if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra) build_options += " " + std::string(extra);
+        if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra)
+            build_options = fmt::format("{} {}", build_options, extra);
         s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
         s.kernel = cl::Kernel(s.program.program, "tz_raycast");
 
