@@ -141,4 +141,38 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
                "first ms = renderer set-up + first frame; build ms = program compile, or cache load if cached.\n");
 }
 
+void runLayoutSweep(const FrameBenchmarkOptions& o) {
+    const int edges[] = {4, 8, 16, 32};
+    fmt::print("OpenCL ms per {}x{} shaded frame (median of {}), by brick edge and channel layout\n", o.width,
+               o.height, o.frames);
+    fmt::print("{:<30}", "specimen");
+    for (int edge : edges) fmt::print(" {:>10} {:>10}", fmt::format("C={} int.", edge), fmt::format("C={} plan.", edge));
+    fmt::print("\n");
+    for (const std::string& name : o.specimens) {
+        auto specimen = loadSpecimen(name, o.data_dir);
+        if (!specimen) continue;
+        Scene scene = specimen->scene;
+        scene.render.width = o.width;
+        scene.render.height = o.height;
+        const RenderSetup base = resolveScene(scene, specimen->volume);
+        fmt::print("{:<30}", specimen->description);
+        for (int edge : edges)
+            for (bool interleaved : {true, false}) {
+                OpenClOptions cl_options;
+                cl_options.device = o.device;
+                cl_options.brick_edge = edge;
+                cl_options.interleave_channels = interleaved;
+                OpenClRenderer renderer(specimen->volume, cl_options);
+                renderer.render(orbitFrame(base, specimen->volume, 0));
+                const double ms = medianFrameMs(o.frames, [&](int f) {
+                    renderer.render(orbitFrame(base, specimen->volume, f + 1));
+                    return renderer.lastFrame().kernel_ms;
+                });
+                fmt::print(" {:>10.1f}", ms);
+                std::fflush(stdout);
+            }
+        fmt::print("\n");
+    }
+}
+
 }  // namespace tinviz

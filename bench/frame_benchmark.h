@@ -15,9 +15,14 @@ struct FrameBenchmarkOptions {
     std::string device;         // --device
     std::vector<std::string> specimens{"phantom", "mesc", "coloc"};
     std::string data_dir = "../shared/data";
+    bool layout_sweep = false;  // instead: brick edges × interleaved/planar channels, OpenCL only
 };
 
 // Runs the benchmark and prints its table to stdout.
 void runFrameBenchmark(const FrameBenchmarkOptions& options);
+
+// The measurement behind the default volume layout: OpenCL frame times for brick edges 4 to 32
+// with channels interleaved per voxel or kept in planes.
+void runLayoutSweep(const FrameBenchmarkOptions& options);
 
 }  // namespace tinviz

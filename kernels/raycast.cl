@@ -19,7 +19,8 @@
 #define TZ_SAMPLE_T ushort
 #endif
 
-/* Voxels are bricked (E9) and interleaved by channel: one address serves all channels. */
+/* Voxels are bricked (E9); channels interleaved per voxel (the default: one address serves all
+ * channels) or kept in planes, as TzGridParams' strides say. */
 kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
                        global const float* tables, global const uchar* distance_field,
                        global const uchar* channel_masks, global const uint* homogeneous_flags, constant TzRenderParams* params,
@@ -56,6 +57,8 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
             (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
+        const uint voxel_stride = (uint)grid->voxel_stride;
+        const uint channel_stride = (uint)grid->channel_stride;
         global const uint* G = brick_tables + grid->table_offset[0];
         global const uint* H = brick_tables + grid->table_offset[1];
         global const uint* I = brick_tables + grid->table_offset[2];
@@ -111,11 +114,11 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     if (((active >> l) & 1u) == 0u) continue;
                     if (homogeneous) {
                         /* All vertices equal in every channel: one fetch. */
-                        const float value = (float)voxels[address[0] * TZ_CHANNELS + l];
+                        const float value = (float)voxels[address[0] * voxel_stride + l * channel_stride];
                         for (int n = 0; n < 8; ++n) values[8 * l + n] = value;
                     } else {
                         for (int n = 0; n < 8; ++n)
-                            values[8 * l + n] = (float)voxels[address[n] * TZ_CHANNELS + l];
+                            values[8 * l + n] = (float)voxels[address[n] * voxel_stride + l * channel_stride];
                     }
                 }
             }

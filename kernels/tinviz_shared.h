@@ -106,8 +106,10 @@ typedef struct TzGridParams {
     tz_int32 cells[4];        /* cells per axis (voxels − 1); [3] unused */
     float distance_unit_um;   /* a distance-field value D frees D · unit µm around its cell */
     tz_int32 brick_edge;
-    tz_int32 pad0;
-    tz_int32 pad1;
+    /* Sample l of the voxel at bricked address a is voxels[a · voxel_stride + l ·
+     * channel_stride]: interleaved (stride C, 1) or one plane per channel (1, padded count). */
+    tz_int32 voxel_stride;
+    tz_int32 channel_stride;
 } TzGridParams;
 
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */

@@ -213,6 +213,24 @@ std::vector<Case> matrix() {
 INSTANTIATE_TEST_SUITE_P(Matrix, Conformance, testing::ValuesIn(matrix()),
                          [](const testing::TestParamInfo<Case>& param) { return caseName(param.param); });
 
+TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
+    REQUIRE_OPENCL();
+    // Brick edges that do and do not divide the volume, channels interleaved or in planes.
+    const Specimen* s = specimen("blobs5");
+    const RenderSetup setup = setupFor(*s, {"blobs5", View::Inside, Classification::Post, true});
+    const RenderResult reference = renderReference(s->volume, setup);
+    for (int edge : {4, 8, 12})
+        for (bool interleaved : {true, false}) {
+            OpenClOptions o;
+            o.device = testDevice();
+            o.brick_edge = edge;
+            o.interleave_channels = interleaved;
+            OpenClRenderer renderer(s->volume, o);
+            expectConforms(reference, renderer.render(setup),
+                           fmt::format("layout_C{}_{}", edge, interleaved ? "interleaved" : "planar"));
+        }
+}
+
 TEST(OpenClRenderer, SkippingHelpsAndKeepsTheImage) {
     REQUIRE_OPENCL();
     // A transfer function that hides the vesicles and DNA leaves only the membrane; hiding

@@ -23,12 +23,14 @@ void addBenchCommand(CLI::App& app) {
         ->allow_extra_args(false)->capture_default_str();
     cmd->add_option("--data", o->data_dir, "Folder with the real stacks")->capture_default_str();
     cmd->add_flag("--no-cache", *no_cache, "Compile the kernels afresh, to time the first-frame compile");
+    cmd->add_flag("--layouts", o->layout_sweep, "Instead: compare brick edges and channel layouts (OpenCL only)");
     cmd->callback([o, no_cache] {
         if (*no_cache) {
             setenv("TINVIZ_KERNEL_CACHE", "off", 1);
             setenv("POCL_KERNEL_CACHE", "0", 1);  // PoCL keeps compiled kernels of its own
         }
-        runFrameBenchmark(*o);
+        if (o->layout_sweep) runLayoutSweep(*o);
+        else runFrameBenchmark(*o);
     });
 }
 

@@ -73,19 +73,20 @@ struct OpenClRenderer::State {
 
     template <typename Sample>
     cl::Buffer uploadVoxels(const BrickLayout& layout) {
-        // Channels interleaved per voxel: one bricked address serves every channel.
         const std::size_t channels = volume.channels.size();
         const std::uint64_t bytes = layout.paddedVoxelCount() * channels * sizeof(Sample);
         if (bytes > device.global_memory)
             throw Error(fmt::format("the volume needs {} on the device, but {} has {} of memory "
                                     "(use --backend reference, or crop the volume)",
                                     mib(bytes), device.name, mib(device.global_memory)));
-        std::vector<Sample> interleaved(layout.paddedVoxelCount() * channels, Sample(0));
+        const std::size_t voxel_stride = std::size_t(grid.voxel_stride), channel_stride = std::size_t(grid.channel_stride);
+        std::vector<Sample> samples(layout.paddedVoxelCount() * channels, Sample(0));
         for (std::size_t l = 0; l < channels; ++l) {
             const auto bricked = brickChannel(volume, int(l), layout);
-            for (std::size_t a = 0; a < bricked.size(); ++a) interleaved[a * channels + l] = Sample(bricked[a]);
+            for (std::size_t a = 0; a < bricked.size(); ++a)
+                samples[a * voxel_stride + l * channel_stride] = Sample(bricked[a]);
         }
-        return upload(interleaved, "the volume");
+        return upload(samples, "the volume");
     }
 
     void classify(const RenderSetup& setup) {
@@ -118,6 +119,8 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         s.kernel = cl::Kernel(s.program.program, "tz_raycast");
 
         const BrickLayout layout = BrickLayout::make(volume.size, options.brick_edge);
+        s.grid.voxel_stride = options.interleave_channels ? channels : 1;
+        s.grid.channel_stride = options.interleave_channels ? 1 : int(layout.paddedVoxelCount());
         s.voxels = volume.sample_type == SampleType::UInt8 ? s.uploadVoxels<std::uint8_t>(layout)
                                                            : s.uploadVoxels<std::uint16_t>(layout);
         std::vector<std::uint32_t> brick_tables = layout.g;

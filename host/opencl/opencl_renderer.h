@@ -16,6 +16,7 @@ namespace tinviz {
 struct OpenClOptions {
     std::string device;        // --device: "", N, cpu, gpu or a name substring
     int brick_edge = 8;        // E9's C
+    bool interleave_channels = true;  // one bricked address serves all channels (else planes)
     unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
     std::array<int, 2> local_size{8, 8};
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
