@@ -12,6 +12,7 @@
 
 #include "host/image_io.h"
 #include "host/tiff_writer.h"
+#include "tests/image_compare.h"
 
 namespace {
 
@@ -36,9 +37,11 @@ fs::path scratch(const std::string& name) {
     return dir;
 }
 
-CliRun runCli(const std::string& args, const fs::path& dir) {
+// `env` is prepended to the command line (e.g. "OCL_ICD_VENDORS=/nowhere").
+CliRun runCli(const std::string& args, const fs::path& dir, const std::string& env = "") {
     const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-    const std::string cmd = std::string(TINVIZ_CLI_PATH) + " " + args + " >" + out.string() + " 2>" + err.string();
+    const std::string cmd =
+        env + " " + std::string(TINVIZ_CLI_PATH) + " " + args + " >" + out.string() + " 2>" + err.string();
     CliRun r;
     const int status = std::system(cmd.c_str());
     r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -100,7 +103,7 @@ Volume smallVolume(int channels, std::array<int, 3> size = {12, 10, 6}) {
 
 TEST(Cli, HelpOnEveryCommand) {
     const fs::path dir = scratch("help");
-    for (const char* cmd : {"--help", "render --help", "info --help"}) {
+    for (const char* cmd : {"--help", "render --help", "info --help", "devices --help", "bench --help"}) {
         const CliRun r = runCli(cmd, dir);
         EXPECT_EQ(r.exit_code, 0) << cmd;
         EXPECT_NE(r.out.find("Usage"), std::string::npos) << cmd << ": " << r.out;
@@ -197,6 +200,52 @@ TEST(Cli, SpacingOverrideAndCameraFlags) {
     EXPECT_EQ(countFiles(dir / "out"), 4);
     r = runCli("render " + (dir / "in.tif").string() + " --eye 1,2 -o " + (dir / "bad").string(), dir);
     EXPECT_NE(r.exit_code, 0);
+}
+
+// True when this machine has an OpenCL device; the backend tests need one.
+bool haveOpenCl(const fs::path& dir) { return runCli("devices", dir).exit_code == 0; }
+
+TEST(Cli, DevicesAreListedAndBadDevicesRefused) {
+    const fs::path dir = scratch("devices");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    CliRun r = runCli("devices", dir);
+    EXPECT_NE(r.out.find("0*: "), std::string::npos) << r.out;  // device 0 is listed, one is the default
+    r = runCli("devices --json", dir);
+    ASSERT_EQ(r.exit_code, 0);
+    const auto j = nlohmann::json::parse(r.out);
+    ASSERT_GE(j.size(), 1u);
+    EXPECT_GT(j[0]["compute_units"].get<int>(), 0);
+    expectCleanFailure(runCli("render --demo --width 8 --height 8 --device no-such-thing -o " + (dir / "out").string(), dir),
+                       "valid devices: 0 = ", dir / "out");
+}
+
+TEST(Cli, NoOpenClPlatformSaysWhatToDo) {
+    const fs::path dir = scratch("no-platform");
+    // An empty vendors folder hides every OpenCL driver from the ICD loader.
+    fs::create_directories(dir / "no-vendors");
+    const std::string env = "OCL_ICD_VENDORS=" + (dir / "no-vendors").string();
+    const CliRun r = runCli("render --demo --width 8 --height 8 -o " + (dir / "out").string(), dir, env);
+    expectCleanFailure(r, "no OpenCL platform found", dir / "out");
+    EXPECT_NE(r.err.find("pocl-opencl-icd"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--backend reference"), std::string::npos) << r.err;
+    // The suggested way out works.
+    const CliRun ok = runCli("render --demo --width 8 --height 8 --backend reference -o " + (dir / "ref").string(), dir, env);
+    EXPECT_EQ(ok.exit_code, 0) << ok.err;
+    EXPECT_EQ(countFiles(dir / "ref"), 5);
+}
+
+TEST(Cli, BothBackendsRenderTheSameImages) {
+    const fs::path dir = scratch("backends");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    const std::string common = "render --demo --width 72 --height 56 --format exr --fov 25 ";
+    ASSERT_EQ(runCli(common + "--backend reference -o " + (dir / "ref").string(), dir).exit_code, 0);
+    ASSERT_EQ(runCli(common + "--backend opencl -o " + (dir / "cl").string(), dir).exit_code, 0);
+    for (const char* name : {"channel-0.exr", "channel-1.exr", "channel-2.exr", "combined.exr"}) {
+        const Image reference = readImage((dir / "ref" / name).string()), result = readImage((dir / "cl" / name).string());
+        // EXR stores half floats: a relative error of 2^-11, far inside the kernel tolerance.
+        const auto c = test::compareImages(reference, result, std::string("cli_") + name);
+        EXPECT_TRUE(c.passed) << c.report;
+    }
 }
 
 TEST(Cli, BadInputFailsCleanly) {
