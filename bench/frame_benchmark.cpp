@@ -116,6 +116,7 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
 
         auto openClMs = [&](unsigned accelerations) {
             renderer.setAccelerations(accelerations);
+            for (int f = 0; f < 2; ++f) renderer.render(orbitFrame(base, volume, 18 + f));  // warm-up
             return medianFrameMs(o.frames, [&](int f) {
                 renderer.render(orbitFrame(base, volume, f + 1));
                 return renderer.lastFrame().frame_ms;
