@@ -64,6 +64,15 @@ std::optional<Specimen> loadSpecimen(const std::string& name, const std::string&
     return s;
 }
 
+// The benchmark's frame: the specimen's scene at the requested size, shading on.
+RenderSetup benchmarkSetup(const Specimen& specimen, const FrameBenchmarkOptions& o) {
+    Scene scene = specimen.scene;
+    scene.render.width = o.width;
+    scene.render.height = o.height;
+    scene.lighting.shading = true;
+    return resolveScene(scene, specimen.volume);
+}
+
 template <typename Render>
 double medianFrameMs(int frames, Render&& render) {
     std::vector<double> ms;
@@ -86,12 +95,8 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
     for (const std::string& name : o.specimens) {
         auto specimen = loadSpecimen(name, o.data_dir);
         if (!specimen) continue;
-        Scene scene = specimen->scene;
-        scene.render.width = o.width;
-        scene.render.height = o.height;
-        scene.lighting.shading = true;
         const Volume& volume = specimen->volume;
-        const RenderSetup base = resolveScene(scene, volume);
+        const RenderSetup base = benchmarkSetup(*specimen, o);
 
         OpenClOptions cl_options;
         cl_options.device = o.device;
@@ -152,10 +157,7 @@ void runLayoutSweep(const FrameBenchmarkOptions& o) {
     for (const std::string& name : o.specimens) {
         auto specimen = loadSpecimen(name, o.data_dir);
         if (!specimen) continue;
-        Scene scene = specimen->scene;
-        scene.render.width = o.width;
-        scene.render.height = o.height;
-        const RenderSetup base = resolveScene(scene, specimen->volume);
+        const RenderSetup base = benchmarkSetup(*specimen, o);
         fmt::print("{:<30}", specimen->description);
         for (int edge : edges)
             for (bool interleaved : {true, false}) {

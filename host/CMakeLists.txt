@@ -3,6 +3,7 @@ add_library(tinviz_io
   volume.cpp
   stack_loader.cpp
   tiff_writer.cpp
+  tiff_messages.cpp
 )
 add_library(tinviz::io ALIAS tinviz_io)
 target_include_directories(tinviz_io PUBLIC ${CMAKE_SOURCE_DIR})

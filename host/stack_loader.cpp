@@ -24,6 +24,7 @@
 #include <string_view>
 
 #include "host/error.h"
+#include "host/tiff_messages.h"
 
 namespace tinviz {
 namespace {
@@ -98,47 +99,11 @@ struct FileSpacing {
 // libtiff plumbing. Every file gets its own handlers, so the text of libtiff's last error
 // can go into the message we throw and libtiff never prints to stderr on its own.
 
-struct TiffMessages {
-    std::string path;
-    std::string last_error;
-};
-
-// libtiff's module is a function name or the file name; the latter our messages give anyway.
-std::string formatTiffMessage(const std::string& path, const char* module, const char* format,
-                              va_list args) {
-    va_list copy;
-    va_copy(copy, args);
-    const int length = std::vsnprintf(nullptr, 0, format, copy);
-    va_end(copy);
-    std::string text(std::size_t(std::max(length, 0)), '\0');
-    if (length > 0) std::vsnprintf(text.data(), text.size() + 1, format, args);
-    if (module && *module && path != module) text = std::string(module) + ": " + text;
-    return oneLine(std::move(text));
-}
-
-int onTiffError(TIFF*, void* user_data, const char* module, const char* format, va_list args) {
-    auto* messages = static_cast<TiffMessages*>(user_data);
-    messages->last_error = formatTiffMessage(messages->path, module, format, args);
-    spdlog::debug("{}: libtiff error: {}", messages->path, messages->last_error);
-    return 1;  // handled: libtiff's default handler must not print
-}
-
-int onTiffWarning(TIFF*, void* user_data, const char* module, const char* format, va_list args) {
-    // ImageJ's private tags 50838/50839 and the like: harmless, for debugging only.
-    const std::string& path = static_cast<TiffMessages*>(user_data)->path;
-    spdlog::debug("{}: libtiff warning: {}", path, formatTiffMessage(path, module, format, args));
-    return 1;
-}
-
 class TiffFile {
 public:
     explicit TiffFile(const std::string& path)
-        : messages_(std::make_unique<TiffMessages>(TiffMessages{path, {}})) {
-        std::unique_ptr<TIFFOpenOptions, decltype(&TIFFOpenOptionsFree)> options(
-            TIFFOpenOptionsAlloc(), &TIFFOpenOptionsFree);
-        TIFFOpenOptionsSetErrorHandlerExtR(options.get(), onTiffError, messages_.get());
-        TIFFOpenOptionsSetWarningHandlerExtR(options.get(), onTiffWarning, messages_.get());
-        tif_ = TIFFOpenExt(path.c_str(), "r", options.get());
+        : messages_(std::make_unique<tiff::Messages>(tiff::Messages{path, {}})) {
+        tif_ = TIFFOpenExt(path.c_str(), "r", tiff::openOptions(messages_.get()).get());
         if (!tif_) throw Error(fmt::format("{}: not a readable TIFF file{}", path, detail()));
     }
     ~TiffFile() { TIFFClose(tif_); }
@@ -156,7 +121,7 @@ public:
     }
 
 private:
-    std::unique_ptr<TiffMessages> messages_;  // libtiff holds its address
+    std::unique_ptr<tiff::Messages> messages_;  // libtiff holds its address
     TIFF* tif_ = nullptr;
 };
 

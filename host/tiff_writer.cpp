@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "host/error.h"
+#include "host/tiff_messages.h"
 
 namespace tinviz {
 namespace {
@@ -26,29 +27,6 @@ namespace fs = std::filesystem;
 // Classic TIFF addresses 4 GiB; larger volumes go to BigTIFF, which Fiji opens through
 // Bio-Formats but ImageJ's own reader does not.
 constexpr std::uint64_t kClassicTiffLimit = (std::uint64_t(1) << 32) - (std::uint64_t(1) << 24);
-
-std::string formatTiffMessage(const char* module, const char* format, va_list args) {
-    va_list copy;
-    va_copy(copy, args);
-    const int length = std::vsnprintf(nullptr, 0, format, copy);
-    va_end(copy);
-    std::string text(std::size_t(std::max(length, 0)), '\0');
-    if (length > 0) std::vsnprintf(text.data(), text.size() + 1, format, args);
-    if (module && *module) text = std::string(module) + ": " + text;
-    std::replace(text.begin(), text.end(), '\n', ' ');
-    return text;
-}
-
-// Keeps libtiff's last error for our message instead of letting it print to stderr.
-int onTiffError(TIFF*, void* user_data, const char* module, const char* format, va_list args) {
-    *static_cast<std::string*>(user_data) = formatTiffMessage(module, format, args);
-    return 1;
-}
-
-int onTiffWarning(TIFF*, void*, const char* module, const char* format, va_list args) {
-    spdlog::debug("libtiff warning while writing: {}", formatTiffMessage(module, format, args));
-    return 1;
-}
 
 void checkVolume(const Volume& volume, const std::string& path) {
     if (volume.channels.empty() || volume.size[0] < 1 || volume.size[1] < 1 || volume.size[2] < 1)
@@ -75,17 +53,14 @@ public:
         temporary_ = (target.parent_path() /
                       fmt::format(".{}.{}.tmp", target.filename().string(), getpid()))
                          .string();
-        std::unique_ptr<TIFFOpenOptions, decltype(&TIFFOpenOptionsFree)> options(
-            TIFFOpenOptionsAlloc(), &TIFFOpenOptionsFree);
-        TIFFOpenOptionsSetErrorHandlerExtR(options.get(), onTiffError, &last_error_);
-        TIFFOpenOptionsSetWarningHandlerExtR(options.get(), onTiffWarning, nullptr);
         const std::uint64_t bytes = std::uint64_t(volume.voxelCount()) * volume.channels.size() *
                                     (volume.sample_type == SampleType::UInt8 ? 1 : 2);
         const bool big = bytes > kClassicTiffLimit;
         if (big)
             spdlog::warn("{}: {:.1f} GiB is past classic TIFF's 4 GiB; writing BigTIFF", path_,
                          double(bytes) / double(1u << 30));
-        tif_ = TIFFOpenExt(temporary_.c_str(), big ? "w8" : "w", options.get());
+        messages_.path = path_;
+        tif_ = TIFFOpenExt(temporary_.c_str(), big ? "w8" : "w", tiff::openOptions(&messages_).get());
         if (!tif_) fail("cannot create the file");
     }
     ~TiffPageWriter() {
@@ -153,12 +128,12 @@ public:
 private:
     [[noreturn]] void fail(const std::string& what) const {
         throw Error(fmt::format("{}: {}{}", path_, what,
-                                last_error_.empty() ? "" : " (libtiff: " + last_error_ + ")"));
+                                messages_.last_error.empty() ? "" : " (libtiff: " + messages_.last_error + ")"));
     }
 
     const Volume& volume_;
     std::string path_, temporary_;
-    std::string last_error_;  // libtiff holds its address
+    tiff::Messages messages_;  // libtiff holds its address
     TIFF* tif_ = nullptr;
     bool committed_ = false;
     std::vector<unsigned char> buffer8_;

@@ -9,6 +9,7 @@ function(tinviz_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main tinviz::warnings)
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     TINVIZ_SHARED_DATA_DIR="${TINVIZ_SHARED_DATA_DIR}"
     TINVIZ_CLI_PATH="$<TARGET_FILE:tinviz>"
@@ -24,9 +25,7 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/reference_test.cpp)
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.cpp)
   tinviz_add_test(cli_test SOURCES cli_test.cpp image_compare.cpp LIBS tinviz::host TIFF::TIFF nlohmann_json::nlohmann_json)
-  target_include_directories(cli_test PRIVATE ${CMAKE_SOURCE_DIR})
   add_dependencies(cli_test tinviz)
 endif()
 tinviz_add_test(opencl_test SOURCES opencl_test.cpp image_compare.cpp
   LIBS tinviz::opencl_renderer tinviz::reference)
-target_include_directories(opencl_test PRIVATE ${CMAKE_SOURCE_DIR})

@@ -10,31 +10,14 @@
 #include <string>
 
 #include "host/acceleration.h"
+#include "tests/test_volumes.h"
 #include "host/error.h"
 
 namespace {
 
 using namespace tinviz;
 
-Volume makeVolume(std::array<int, 3> size, std::array<double, 3> spacing, int channels,
-                  const std::function<int(int, int, int, int)>& value,
-                  SampleType type = SampleType::UInt8) {
-    Volume v;
-    v.size = size;
-    v.spacing_um = spacing;
-    v.sample_type = type;
-    for (int c = 0; c < channels; ++c) {
-        Channel ch;
-        ch.name = "c" + std::to_string(c);
-        ch.voxels.resize(v.voxelCount());
-        for (int z = 0; z < size[2]; ++z)
-            for (int y = 0; y < size[1]; ++y)
-                for (int x = 0; x < size[0]; ++x)
-                    ch.voxels[v.index(x, y, z)] = std::uint16_t(value(c, x, y, z));
-        v.channels.push_back(std::move(ch));
-    }
-    return v;
-}
+using test::makeVolume;
 
 bool flag(const std::vector<std::uint32_t>& flags, std::size_t cell) {
     return (flags[cell / 32] >> (cell % 32)) & 1u;

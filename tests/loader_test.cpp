@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/test_volumes.h"
 #include "host/error.h"
 #include "host/stack_loader.h"
 #include "host/tiff_writer.h"
@@ -50,21 +51,8 @@ std::uint16_t patternValue(SampleType type, int c, int x, int y, int z) {
 
 Volume patternVolume(std::array<int, 3> size, int channels, SampleType type,
                      std::array<double, 3> spacing = {0.2, 0.3, 1.5}) {
-    Volume volume;
-    volume.size = size;
-    volume.spacing_um = spacing;
-    volume.sample_type = type;
-    for (int c = 0; c < channels; ++c) {
-        Channel channel;
-        channel.name = fmt::format("c{}", c);
-        channel.voxels.resize(volume.voxelCount());
-        for (int z = 0; z < size[2]; ++z)
-            for (int y = 0; y < size[1]; ++y)
-                for (int x = 0; x < size[0]; ++x)
-                    channel.voxels[volume.index(x, y, z)] = patternValue(type, c, x, y, z);
-        volume.channels.push_back(std::move(channel));
-    }
-    return volume;
+    return test::makeVolume(size, spacing, channels,
+                            [type](int c, int x, int y, int z) { return patternValue(type, c, x, y, z); }, type);
 }
 
 void expectSameVoxels(const Volume& expected, const Volume& actual) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 
+#include "tests/test_volumes.h"
 #include "host/error.h"
 #include "host/scene.h"
 #include "reference/reference_caster.h"
@@ -12,25 +13,7 @@ namespace {
 
 using namespace tinviz;
 
-Volume makeVolume(std::array<int, 3> size, std::array<double, 3> spacing, int channels,
-                  const std::function<int(int, int, int, int)>& value,
-                  SampleType type = SampleType::UInt8) {
-    Volume v;
-    v.size = size;
-    v.spacing_um = spacing;
-    v.sample_type = type;
-    for (int c = 0; c < channels; ++c) {
-        Channel ch;
-        ch.name = "c" + std::to_string(c);
-        ch.voxels.resize(v.voxelCount());
-        for (int z = 0; z < size[2]; ++z)
-            for (int y = 0; y < size[1]; ++y)
-                for (int x = 0; x < size[0]; ++x)
-                    ch.voxels[v.index(x, y, z)] = std::uint16_t(value(c, x, y, z));
-        v.channels.push_back(std::move(ch));
-    }
-    return v;
-}
+using test::makeVolume;
 
 // A scene whose classification is exact: window [0, 100], opacity ramping linearly from 0 at
 // value 0 to max_opacity at 100, no shading, exact (no early termination). Values that are
