@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "host/camera.h"
+#include "host/preprocess.h"
+#include "host/transfer_function.h"
 #include "host/volume.h"
 #include "tinviz_shared.h"
 
@@ -36,6 +38,8 @@ struct ChannelSettings {
     std::optional<std::array<double, 2>> window;  // data values; default: percentiles below
     std::array<double, 2> auto_window_percentiles{0.5, 99.8};
     RampTransfer transfer;
+    std::vector<ControlPoint> bezier;  // a Bezier transfer function; when given, replaces the ramp
+    Pipeline preprocess;               // applied to the channel before rendering
     bool visible = true;
 };
 

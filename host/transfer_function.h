@@ -1,0 +1,44 @@
+#pragma once
+// Functional Bezier transfer functions (METHOD §4, E1): control points (x_i, y_i), x a data
+// value inside the channel's display window and non-decreasing, y an opacity in [0, 1]
+// (opacity = 1 − the paper's transparency). n + 1 points give degree n; equal x values give
+// a step. The lookup table over the window is what both casters read.
+#include <array>
+#include <string>
+#include <vector>
+
+namespace tinviz {
+
+struct ControlPoint {
+    double x = 0;  // data value
+    double y = 0;  // opacity
+};
+
+class BezierCurve {
+public:
+    // Validates the points: at least two, none NaN/infinite, x non-decreasing and inside the
+    // window [window[0], window[1]], y in [0, 1]. Errors (tinviz::Error) name the channel and
+    // the point: "channel DNA: transfer point 2 (x 900, y 0.4): x is below point 1's x 1000".
+    static BezierCurve make(std::vector<ControlPoint> points, std::array<double, 2> window,
+                            const std::string& channel_name);
+
+    const std::vector<ControlPoint>& points() const { return points_; }
+    int degree() const { return int(points_.size()) - 1; }
+
+    // E1 at parameter s ∈ [0, 1] (de Casteljau, stable at any degree).
+    ControlPoint evaluate(double s) const;
+
+    // Opacity for data value v: y(s*) where x(s*) = v. Values before the first point's x
+    // take its y, after the last point's x the last y. (x(s) is monotone because the x_i
+    // are non-decreasing; see transfer_function.cpp for how s* is found and how exactly.)
+    double opacityAt(double value) const;
+
+private:
+    std::vector<ControlPoint> points_;
+};
+
+// The curve sampled at the table's nodes: entry i holds opacityAt(window[0] + i/(entries−1) ·
+// (window[1] − window[0])).
+std::vector<float> bezierTable(const BezierCurve& curve, std::array<double, 2> window, int entries);
+
+}  // namespace tinviz
