@@ -18,6 +18,9 @@ add_library(tinviz_host
   camera.cpp
   image_io.cpp
   acceleration.cpp
+  preprocess.cpp
+  transfer_function.cpp
+  histogram_plot.cpp
 )
 add_library(tinviz::host ALIAS tinviz_host)
 target_link_libraries(tinviz_host
@@ -27,7 +30,8 @@ target_link_libraries(tinviz_host
 # tinviz::opencl_renderer — the OpenCL host layer and the renderer that drives kernels/.
 set(TINVIZ_KERNEL_FILES
   ${CMAKE_SOURCE_DIR}/kernels/tinviz_shared.h
-  ${CMAKE_SOURCE_DIR}/kernels/raycast.cl)
+  ${CMAKE_SOURCE_DIR}/kernels/raycast.cl
+  ${CMAKE_SOURCE_DIR}/kernels/preprocess.cl)
 set(TINVIZ_EMBEDDED_KERNELS ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)
 add_custom_command(
   OUTPUT ${TINVIZ_EMBEDDED_KERNELS}
@@ -41,6 +45,7 @@ add_library(tinviz_opencl_renderer
   opencl/devices.cpp
   opencl/program_cache.cpp
   opencl/opencl_renderer.cpp
+  opencl/opencl_preprocessor.cpp
   ${TINVIZ_EMBEDDED_KERNELS})
 add_library(tinviz::opencl_renderer ALIAS tinviz_opencl_renderer)
 target_link_libraries(tinviz_opencl_renderer

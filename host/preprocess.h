@@ -19,6 +19,11 @@
 
 namespace tinviz {
 
+// The largest median windows: 15×15 slice by slice, 7×7×7 in 3-D (343 values, what the
+// kernel's private window holds). parsePipeline and `tinviz preprocess` refuse larger ones.
+constexpr int kMaxMedianSize2d = 15;
+constexpr int kMaxMedianSize3d = 7;
+
 struct MedianStep {
     int k = 3;
     bool three_d = false;
@@ -41,6 +46,21 @@ Pipeline parsePipeline(const nlohmann::json& steps, const std::string& field, co
 
 // The reference: applies `pipeline` to channel `channel` of `volume`, in place.
 void preprocessReference(Volume& volume, int channel, const Pipeline& pipeline);
+
+// The pieces both implementations share, so that they cannot drift apart (also tested alone).
+// Throws tinviz::Error for a channel that does not exist or a step outside the documented
+// limits (pipelines built in code bypass parsePipeline).
+void checkPipeline(const Volume& volume, int channel, const Pipeline& pipeline);
+// Stretch bounds: the low and high percentiles of the channel's histogram (data values).
+struct StretchBounds {
+    std::uint32_t lo = 0, hi = 0;
+};
+StretchBounds stretchBounds(const std::vector<std::uint64_t>& hist, const StretchStep& step);
+// Stretching of one value, for lo < hi (kernels/preprocess.cl's tz_stretch computes the same).
+std::uint16_t stretchValue(std::uint32_t v, StretchBounds bounds, std::uint32_t max_value);
+// The equalisation table over every possible value; empty when the channel holds one value
+// only and stays unchanged.
+std::vector<std::uint16_t> equalizationTable(const std::vector<std::uint64_t>& hist, std::uint32_t max_value);
 
 // The OpenCL implementation on one device (`device` as --device takes it).
 class OpenClPreprocessor {

@@ -113,8 +113,44 @@ ChannelSettings parseChannel(const json& j, const std::string& path, const std::
             c.transfer.to = (*ramp)[1];
         }
         if (auto m = tr.number("max_opacity", 0, 1)) c.transfer.max_opacity = *m;
+        if (const json* points = tr.find("bezier")) {
+            // [[x, y], ...]: x a data value, y an opacity; checked against the window when
+            // the scene is resolved (the window may come from the data).
+            const std::string field = tr.field("bezier");
+            if (!points->is_array()) r.fail(field, "expected an array of [value, opacity] points");
+            for (std::size_t i = 0; i < points->size(); ++i) {
+                const json& p = (*points)[i];
+                if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number())
+                    r.fail(fmt::format("{}[{}]", field, i), "expected [value, opacity]");
+                c.bezier.push_back({p[0].get<double>(), p[1].get<double>()});
+            }
+            if (tr.find("ramp") || tr.find("max_opacity")) r.fail(field, "give a ramp or a Bezier curve, not both");
+        }
         tr.refuseUnknown();
     }
+    if (const json* stops = r.find("color_ramp")) {
+        const std::string field = r.field("color_ramp");
+        if (!stops->is_array() || stops->size() < 2) r.fail(field, "expected at least two [value, [r, g, b]] stops");
+        for (std::size_t i = 0; i < stops->size(); ++i) {
+            const json& s = (*stops)[i];
+            const std::string stop = fmt::format("{}[{}]", field, i);
+            if (!s.is_array() || s.size() != 2 || !s[0].is_number() || !s[1].is_array() || s[1].size() != 3)
+                r.fail(stop, "expected [value, [r, g, b]]");
+            Rgb rgb{};
+            for (int k = 0; k < 3; ++k) {
+                if (!s[1][k].is_number()) r.fail(stop, "colour components must be numbers");
+                const double v = s[1][k].get<double>();
+                if (!(v >= 0 && v <= 1)) r.fail(stop, fmt::format("colour component {} = {} is outside [0, 1]", k, v));
+                rgb[k] = float(v);
+            }
+            const double value = s[0].get<double>();
+            if (!std::isfinite(value) || (!c.color_ramp.empty() && value <= c.color_ramp.back().first))
+                r.fail(stop, "stop values must be finite and increasing");
+            c.color_ramp.emplace_back(value, rgb);
+        }
+        if (c.color) r.fail(field, "give color or color_ramp, not both");
+    }
+    if (const json* steps = r.find("preprocess")) c.preprocess = parsePipeline(*steps, r.field("preprocess"), origin);
     if (auto v = r.boolean("visible")) c.visible = *v;
     r.refuseUnknown();
     return c;
@@ -216,7 +252,7 @@ Scene loadScene(const std::string& path) {
 
 int tableEntries(SampleType type) {
     // 8-bit data: one entry per value, as in the paper. 16-bit data: 4096 entries over the
-    // window, read with linear interpolation (chosen in docs/decisions.md).
+    // window, read with linear interpolation (measured in docs/transfer-functions.md).
     return type == SampleType::UInt8 ? 256 : 4096;
 }
 
@@ -233,6 +269,23 @@ Rgb defaultChannelColor(int channel, const std::string& name) {
                                {0, 1, 1}, {1, 0, 1}, {1, 1, 0}, {1, 0.5f, 0}};
     return fiji[channel % 8];
 }
+
+namespace {
+
+// A colour ramp at one data value: linear between stops, constant beyond the ends.
+Rgb colorAt(const std::vector<std::pair<double, Rgb>>& stops, double value) {
+    if (value <= stops.front().first) return stops.front().second;
+    for (std::size_t i = 1; i < stops.size(); ++i)
+        if (value <= stops[i].first) {
+            const auto& [x0, c0] = stops[i - 1];
+            const auto& [x1, c1] = stops[i];
+            const float w = float((value - x0) / (x1 - x0));
+            return {c0[0] + (c1[0] - c0[0]) * w, c0[1] + (c1[1] - c0[1]) * w, c0[2] + (c1[2] - c0[2]) * w};
+        }
+    return stops.back().second;
+}
+
+}  // namespace
 
 RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
     const int channel_count = int(volume.channels.size());
@@ -286,16 +339,31 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume) {
         ch.window_high = float(window[1]);
         ch.lut_offset = int(setup.unit_tables.size());
         ch.lut_size = entries;
-        const RampTransfer& t = s.transfer;
-        const double from = t.from.value_or(
-            std::clamp((stats.percentile(95) - window[0]) / (window[1] - window[0]), 0.0, std::min(t.to, 0.95)));
-        for (int i = 0; i < entries; ++i) {
-            const double u = double(i) / (entries - 1);
-            double ramp = t.to > from ? (u - from) / (t.to - from) : (u >= from ? 1 : 0);
-            ramp = std::clamp(ramp, 0.0, 1.0);
-            setup.unit_tables.push_back(s.visible ? float(t.max_opacity * ramp) : 0.0f);
-        }
         setup.channel_names.push_back(s.name.value_or(volume.channels[c].name));
+        std::vector<float> table;
+        if (!s.bezier.empty()) {
+            table = bezierTable(BezierCurve::make(s.bezier, window, setup.channel_names.back()), window, entries);
+        } else {
+            const RampTransfer& t = s.transfer;
+            const double from = t.from.value_or(
+                std::clamp((stats.percentile(95) - window[0]) / (window[1] - window[0]), 0.0, std::min(t.to, 0.95)));
+            for (int i = 0; i < entries; ++i) {
+                const double u = double(i) / (entries - 1);
+                const double ramp = t.to > from ? (u - from) / (t.to - from) : (u >= from ? 1 : 0);
+                table.push_back(float(t.max_opacity * std::clamp(ramp, 0.0, 1.0)));
+            }
+        }
+        if (!s.visible) std::fill(table.begin(), table.end(), 0.0f);
+        setup.unit_tables.insert(setup.unit_tables.end(), table.begin(), table.end());
+        if (!s.color_ramp.empty()) {
+            ch.color_ramp = 1;
+            setup.color_tables.resize(3 * std::size_t(ch.lut_offset + entries), 0.0f);
+            for (int i = 0; i < entries; ++i) {
+                const double value = window[0] + double(i) / (entries - 1) * (window[1] - window[0]);
+                const Rgb rgb = colorAt(s.color_ramp, value);
+                for (int k = 0; k < 3; ++k) setup.color_tables[3 * std::size_t(ch.lut_offset + i) + k] = rgb[k];
+            }
+        }
     }
     // The casters read opacity per step: correcting each entry once here spares every
     // sample a pow(). Both casters interpolate the corrected entries alike.

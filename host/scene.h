@@ -35,6 +35,9 @@ struct RampTransfer {
 struct ChannelSettings {
     std::optional<std::string> name;
     std::optional<Rgb> color;
+    // A colour ramp over the data values instead of one colour: stops (value, RGB) in
+    // increasing value order, interpolated linearly, constant beyond the ends.
+    std::vector<std::pair<double, Rgb>> color_ramp;
     std::optional<std::array<double, 2>> window;  // data values; default: percentiles below
     std::array<double, 2> auto_window_percentiles{0.5, 99.8};
     RampTransfer transfer;
@@ -101,6 +104,7 @@ struct RenderSetup {
     // casters read).
     std::vector<float> unit_tables;
     std::vector<float> tables;
+    std::vector<float> color_tables;  // RGB per table entry, for channels with a colour ramp
     std::vector<std::string> channel_names;
     int channel_count() const { return params.size[3]; }
 };

@@ -3,6 +3,14 @@
 // value inside the channel's display window and non-decreasing, y an opacity in [0, 1]
 // (opacity = 1 − the paper's transparency). n + 1 points give degree n; equal x values give
 // a step. The lookup table over the window is what both casters read.
+//
+// Equal x values: a run of consecutive points with the same x is a break point. The polygon is
+// split there into independent Bezier pieces (the one before ends at the run's first point, the
+// one after starts at the run's last point) joined by a vertical jump, because a single Bezier
+// curve with a repeated x only rises steeply, never exactly. So [(lo,0),(T,0),(T,1),(hi,1)] is
+// an exact threshold at T. At the jump's x the value is the one above it (the run's last y):
+// right-continuous, like thresholding, which keeps v >= T. Within a piece, ordinary E1 of the
+// piece's points; a curve without repeated x is one piece. docs/transfer-functions.md.
 #include <array>
 #include <string>
 #include <vector>
@@ -25,12 +33,15 @@ public:
     const std::vector<ControlPoint>& points() const { return points_; }
     int degree() const { return int(points_.size()) - 1; }
 
-    // E1 at parameter s ∈ [0, 1] (de Casteljau, stable at any degree).
+    // E1 at parameter s ∈ [0, 1] (de Casteljau, stable at any degree), over the whole control
+    // polygon. Where points share x, opacityAt follows the split pieces instead, so to draw
+    // the opacity curve sample opacityAt over data values (or the table), not evaluate.
     ControlPoint evaluate(double s) const;
 
-    // Opacity for data value v: y(s*) where x(s*) = v. Values before the first point's x
-    // take its y, after the last point's x the last y. (x(s) is monotone because the x_i
-    // are non-decreasing; see transfer_function.cpp for how s* is found and how exactly.)
+    // Opacity for data value v: y(s*) where x(s*) = v on the piece holding v. Values below
+    // the first point's x take its y, values at or above the last point's x the last y. (x(s)
+    // is strictly increasing on each piece; s* is found by bisection to 1e-12 in s, degree-1
+    // pieces in closed form; see transfer_function.cpp.)
     double opacityAt(double value) const;
 
 private:

@@ -22,7 +22,8 @@
 /* Voxels are bricked (E9); channels interleaved per voxel (the default: one address serves all
  * channels) or kept in planes, as TzGridParams' strides say. */
 kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
-                       global const float* tables, global const uchar* distance_field,
+                       global const float* tables, global const float* color_tables,
+                       global const uchar* distance_field,
                        global const uchar* channel_masks, global const uint* homogeneous_flags, constant TzRenderParams* params,
                        constant TzGridParams* grid, const TzCamera camera,
                        const uint accelerations, global float* channel_images,
@@ -137,19 +138,22 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                 global const float* table = tables + ch->lut_offset;
                 const float* v = values + 8 * l;
                 float step_alpha; /* the tables hold opacity per step */
+                float u;          /* the sample's place in the window (for a colour ramp) */
                 if (homogeneous) {
-                    step_alpha = tz_lookup(table, ch->lut_size,
-                                           tz_window(v[0], ch->window_low, ch->window_high));
+                    u = tz_window(v[0], ch->window_low, ch->window_high);
+                    step_alpha = tz_lookup(table, ch->lut_size, u);
                 } else if (params->classification == TZ_PRE_CLASSIFICATION) {
                     float a8[8];
                     for (int n = 0; n < 8; ++n)
                         a8[n] = tz_lookup(table, ch->lut_size,
                                           tz_window(v[n], ch->window_low, ch->window_high));
                     step_alpha = tz_interpolate(a8, weights);
+                    u = ch->color_ramp ? tz_window(tz_interpolate(v, weights), ch->window_low,
+                                                   ch->window_high)
+                                       : 0.0f;
                 } else {
-                    const float value = tz_interpolate(v, weights);
-                    step_alpha = tz_lookup(table, ch->lut_size,
-                                           tz_window(value, ch->window_low, ch->window_high));
+                    u = tz_window(tz_interpolate(v, weights), ch->window_low, ch->window_high);
+                    step_alpha = tz_lookup(table, ch->lut_size, u);
                 }
                 alpha[l] = step_alpha;
 
@@ -160,7 +164,10 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
                              params->shininess, &factor, &spec);
                 }
-                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = ch->color[c] * factor + spec;
+                float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
+                if (ch->color_ramp)
+                    tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, u, color);
+                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
             }
 
             tz_composite_sample(TZ_CHANNELS, alpha, rgb, tau, composite, combined);

@@ -66,12 +66,13 @@ typedef struct TzCamera {
     tz_int32 pad1;
 } TzCamera;
 
-/* One channel's classification: a colour, a display window over the data values, and a
- * lookup table of opacities over that window. The table the casters read is already
+/* One channel's classification: a colour (constant, or a ramp over the window), a display
+ * window over the data values, and a lookup table of opacities over that window. The table the casters read is already
  * corrected for the step length (tz_correct_opacity, applied per entry on the host), so no
  * sample pays for a pow(). */
 typedef struct TzChannelParams {
-    float color[4];       /* linear RGB in [0,1]; [3] unused */
+    float color[3];       /* linear RGB in [0,1], when the colour is constant */
+    tz_int32 color_ramp;  /* 1: colour from the colour table instead (RGB per table entry) */
     float window_low;     /* data value mapped to table entry 0 */
     float window_high;    /* data value mapped to the last table entry */
     tz_int32 lut_offset;  /* first entry of this channel's table in the shared table buffer */
@@ -255,6 +256,16 @@ TZ_INLINE float tz_lookup(TZ_GLOBAL const float* table, tz_int32 size, float u) 
     if (i < 0) i = 0;
     const float w = f - (float)i;
     return table[i] * (1.0f - w) + table[i + 1] * w;
+}
+
+/* A colour ramp: RGB triples per table node, read like tz_lookup. */
+TZ_INLINE void tz_lookup_color(TZ_GLOBAL const float* table, tz_int32 size, float u, float rgb[3]) {
+    const float f = u * (float)(size - 1);
+    tz_int32 i = (tz_int32)f;
+    if (i > size - 2) i = size - 2;
+    if (i < 0) i = 0;
+    const float w = f - (float)i;
+    for (int c = 0; c < 3; ++c) rgb[c] = table[3 * i + c] * (1.0f - w) + table[3 * (i + 1) + c] * w;
 }
 
 /* Opacity correction for the step: an opacity a given for a path of opacity_unit_um lets a

@@ -66,6 +66,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 const float* table = setup.tables.data() + ch.lut_offset;
                 float v[8];
                 fetchCell(volume, l, cell[0], cell[1], cell[2], v);
+                // The interpolated value's place in the window: for the opacity (post-
+                // classification) and for a colour ramp.
+                const float u = tz_window(tz_interpolate(v, weights), ch.window_low, ch.window_high);
 
                 float step_alpha;  // the tables hold opacity per step (see resolveScene)
                 if (p.classification == TZ_PRE_CLASSIFICATION) {
@@ -75,8 +78,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                         a8[n] = tz_lookup(table, ch.lut_size, tz_window(v[n], ch.window_low, ch.window_high));
                     step_alpha = tz_interpolate(a8, weights);
                 } else {
-                    const float value = tz_interpolate(v, weights);
-                    step_alpha = tz_lookup(table, ch.lut_size, tz_window(value, ch.window_low, ch.window_high));
+                    step_alpha = tz_lookup(table, ch.lut_size, u);
                 }
                 alpha[l] = step_alpha;
 
@@ -86,7 +88,10 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     tz_physical_gradient(v, frac, inv_spacing, g);
                     tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
                 }
-                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = ch.color[c] * factor + spec;
+                float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
+                if (ch.color_ramp)
+                    tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size, u, color);
+                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
             }
 
             tz_composite_sample(channels, alpha, rgb, ray.tau, ray.composite, ray.combined);

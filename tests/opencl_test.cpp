@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 
+#include "host/acceleration.h"
 #include "host/error.h"
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
@@ -231,6 +232,46 @@ TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
         }
 }
 
+TEST(OpenClRenderer, HidingAChannelWithItsCurveFreesItsSpace) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    Scene scene = s->scene;
+    scene.render.width = 64;
+    scene.render.height = 48;
+    const RenderSetup visible = resolveScene(scene, s->volume);
+    // A Bezier curve that is zero everywhere hides the vesicles (channel 1) entirely.
+    const float low = visible.params.channels[1].window_low, high = visible.params.channels[1].window_high;
+    scene.channels[1].bezier = {{low, 0.0}, {high, 0.0}};
+    const RenderSetup hidden = resolveScene(scene, s->volume);
+
+    const auto masks_visible = occupiedCells(s->volume, visible), masks_hidden = occupiedCells(s->volume, hidden);
+    CellGrid grid;
+    for (int a = 0; a < 3; ++a) grid.cells[a] = s->volume.size[a] - 1;
+    const auto unit = float(std::min({s->volume.spacing_um[0], s->volume.spacing_um[1], s->volume.spacing_um[2]}));
+    const auto free_visible = distanceField(masks_visible, grid, s->volume.spacing_um, unit);
+    const auto free_hidden = distanceField(masks_hidden, grid, s->volume.spacing_um, unit);
+    std::size_t vesicle_cells = 0, skippable_visible = 0, skippable_hidden = 0;
+    for (std::size_t c = 0; c < masks_hidden.size(); ++c) {
+        EXPECT_EQ(masks_hidden[c] & 2u, 0u) << "a hidden channel occupies cell " << c;
+        vesicle_cells += (masks_visible[c] & 2u) != 0;
+        skippable_visible += free_visible[c] > 0;
+        skippable_hidden += free_hidden[c] > 0;
+    }
+    EXPECT_GT(vesicle_cells, 1000u);
+    EXPECT_GT(skippable_hidden, skippable_visible) << "hiding the vesicles must free the space they held";
+
+    // The renderer notices the new classification, rebuilds, and still matches the reference.
+    OpenClRenderer& r = rendererFor("phantom", s->volume);
+    r.setAccelerations(TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION);
+    r.render(visible);
+    const RenderResult result = r.render(hidden);
+    EXPECT_GT(r.lastFrame().classify_ms, 0.0);
+    expectConforms(renderReference(s->volume, hidden), result, "phantom_vesicles_hidden");
+    double vesicle_light = 0;
+    for (float x : result.channels[1].rgb) vesicle_light += x;
+    EXPECT_EQ(vesicle_light, 0.0) << "the hidden channel's image must be black";
+}
+
 TEST(OpenClRenderer, SkippingHelpsAndKeepsTheImage) {
     REQUIRE_OPENCL();
     // A transfer function that hides the vesicles and DNA leaves only the membrane; hiding
@@ -312,7 +353,7 @@ TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
     const BuiltProgram third = buildProgram(context, device, "raycast.cl", options);
     EXPECT_FALSE(third.from_cache);
     cl::Kernel kernel(third.program, "tz_raycast");
-    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 12u);
+    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 13u);
     unsetenv("TINVIZ_KERNEL_CACHE");
 }
 

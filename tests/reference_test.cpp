@@ -166,6 +166,21 @@ TEST(ReferenceCaster, PhongShadingFollowsTheGradient) {
     EXPECT_NEAR(head_on.composite[2], (0.25 * 0.8 + 0.3) * (1 - head_on.tau[0]), 1e-5);
 }
 
+TEST(ReferenceCaster, ColourRampColoursBySampleValue) {
+    const Volume v = makeVolume({4, 4, 11}, {1, 1, 1}, 1, [](int, int, int, int) { return 40; });
+    Scene s = linearScene(1, 0.5, 0.5);
+    s.channels[0].color.reset();
+    s.channels[0].color_ramp = {{0.0, Rgb{1, 0, 0}}, {100.0, Rgb{0, 0, 1}}};
+    const RenderSetup setup = resolveScene(s, v);
+    ASSERT_EQ(setup.params.channels[0].color_ramp, 1);
+    const RayResult ray = castAlongZ(v, setup, 1.5f, 1.5f);
+    const double opacity = 1 - ray.tau[0];
+    EXPECT_GT(opacity, 0.5);
+    EXPECT_NEAR(ray.composite[0], 0.6 * opacity, 1e-5);  // 40 % of the way from red to blue
+    EXPECT_NEAR(ray.composite[1], 0.0, 1e-6);
+    EXPECT_NEAR(ray.composite[2], 0.4 * opacity, 1e-5);
+}
+
 TEST(ReferenceCaster, EachChannelImageIsTheChannelRenderedAlone) {
     // Four channels with different structures; channel l of the joint render must equal a
     // render of channel l alone.
@@ -210,6 +225,8 @@ TEST(Scene, JsonErrorsNameTheFieldOrPosition) {
     }
     EXPECT_THROW(parseScene(R"({"camera": {"eyes": [0, 0, 0]}})", "s.json"), Error);
     EXPECT_THROW(parseScene(R"({"render": {"classification": "middle"}})", "s.json"), Error);
+    EXPECT_THROW(parseScene(R"({"channels": [{"color_ramp": [[10, [1, 0, 0]], [5, [0, 1, 0]]]}]})", "s.json"), Error);
+    EXPECT_THROW(parseScene(R"({"channels": [{"transfer": {"bezier": [[1, 0], [2]]}}]})", "s.json"), Error);
     const Scene ok = parseScene(R"({"channels": [{"color": [0, 1, 0], "window": [10, 200],
         "transfer": {"ramp": [0.2, 0.8], "max_opacity": 0.3}}], "lighting": {"shading": "off"},
         "render": {"width": 64, "classification": "pre"}, "background": [0.1, 0.1, 0.1]})",

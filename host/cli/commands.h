@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "host/scene.h"
 #include "host/stack_loader.h"
 
 namespace tinviz::cli {
@@ -25,8 +26,14 @@ LoadedStacks loadInputs(const InputOptions& options);
 // taken as one string: CLI11's vector options would swallow a following positional input.)
 std::array<double, 3> threeNumbers(const std::string& text, const char* flag);
 
+// Applies each channel's scene `preprocess` pipeline to the volume, with the OpenCL kernels
+// (backend "opencl", on `device`) or the reference; the two give identical voxels.
+void preprocessForScene(Volume& volume, const Scene& scene, const std::string& backend, const std::string& device);
+
 void addRenderCommand(CLI::App& app);
 void addInfoCommand(CLI::App& app);
+void addHistogramCommand(CLI::App& app);
+void addPreprocessCommand(CLI::App& app);
 void addDevicesCommand(CLI::App& app);
 void addBenchCommand(CLI::App& app);
 

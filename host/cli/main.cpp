@@ -1,10 +1,11 @@
 // tinviz: multicolour confocal stacks seen in 3-D.
 #include <cmath>
 #include <cstdio>
+#include <exception>
+#include <memory>
 #include <sstream>
 
 #include <fmt/format.h>
-#include <exception>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -13,6 +14,7 @@
 #include "host/cli/commands.h"
 #include "host/error.h"
 #include "host/phantom.h"
+#include "host/preprocess.h"
 
 namespace tinviz::cli {
 
@@ -71,6 +73,20 @@ LoadedStacks loadInputs(const InputOptions& options) {
     return loadStacks(options.paths, load);
 }
 
+void preprocessForScene(Volume& volume, const Scene& scene, const std::string& backend, const std::string& device) {
+    std::unique_ptr<OpenClPreprocessor> kernels;
+    for (int c = 0; c < int(scene.channels.size()) && c < int(volume.channels.size()); ++c) {
+        const Pipeline& pipeline = scene.channels[std::size_t(c)].preprocess;
+        if (pipeline.empty()) continue;
+        if (backend != "opencl") {
+            preprocessReference(volume, c, pipeline);
+            continue;
+        }
+        if (!kernels) kernels = std::make_unique<OpenClPreprocessor>(device);
+        kernels->apply(volume, c, pipeline);
+    }
+}
+
 }  // namespace tinviz::cli
 
 int main(int argc, char** argv) {
@@ -83,6 +99,8 @@ int main(int argc, char** argv) {
     app.set_version_flag("--version", "tinviz 0.1.0");
     tinviz::cli::addRenderCommand(app);
     tinviz::cli::addInfoCommand(app);
+    tinviz::cli::addHistogramCommand(app);
+    tinviz::cli::addPreprocessCommand(app);
     tinviz::cli::addDevicesCommand(app);
     tinviz::cli::addBenchCommand(app);
     try {

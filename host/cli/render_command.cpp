@@ -8,6 +8,7 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
+#include "host/histogram_plot.h"
 #include "host/image_io.h"
 #include "host/opencl/opencl_renderer.h"
 #include "host/phantom.h"
@@ -29,6 +30,7 @@ struct RenderOptions {
     std::optional<double> fov, step, early_termination;
     std::string shading, classification;
     std::vector<std::string> formats{"png"};
+    bool histograms = false;
 };
 
 // Command-line flags win over the scene file, which wins over the defaults.
@@ -61,9 +63,12 @@ Scene buildScene(const RenderOptions& o) {
 void run(const RenderOptions& o) {
     // Everything that can fail on input is checked before anything is written.
     Scene scene = buildScene(o);
-    const LoadedStacks loaded = loadInputs(o.input);
-    const Volume& volume = loaded.volume;
+    LoadedStacks loaded = loadInputs(o.input);
+    Volume& volume = loaded.volume;
+    preprocessForScene(volume, scene, o.backend, o.device);
     const RenderSetup setup = resolveScene(scene, volume);
+    const std::vector<Image> histograms =
+        o.histograms ? plotHistograms(volume, scene, setup) : std::vector<Image>{};
 
     RenderResult result;
     std::string backend = "reference";
@@ -101,6 +106,8 @@ void run(const RenderOptions& o) {
         files.emplace_back(fmt::format("{}/combined.{}", o.out_dir, ext), &result.combined);
         files.emplace_back(fmt::format("{}/mosaic.{}", o.out_dir, ext), &tiles);
     }
+    for (std::size_t c = 0; c < histograms.size(); ++c)
+        files.emplace_back(fmt::format("{}/histogram-{}.png", o.out_dir, c), &histograms[c]);
     writeImagesAtomically(files);
     fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with the {} backend in {:.1f} ms -> {}\n",
                setup.channel_count(), volume.size[0], volume.size[1], volume.size[2], setup.camera.width,
@@ -141,6 +148,8 @@ void addRenderCommand(CLI::App& app) {
         ->delimiter(',')
         ->allow_extra_args(false)  // one token, so a following input file is not swallowed
         ->check(CLI::IsMember({"png", "tiff", "exr"}));
+    cmd->add_flag("--histograms", opts->histograms,
+                  "Also write histogram-<i>.png: each channel's histogram with its transfer function");
     cmd->callback([opts] { run(*opts); });
 }
 

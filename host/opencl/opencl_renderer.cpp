@@ -49,10 +49,10 @@ struct OpenClRenderer::State {
     cl::Kernel kernel;
     TzGridParams grid{};
     CellGrid cells;
-    cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, params, grid_buffer;
+    cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     int image_width = 0, image_height = 0;
-    std::size_t tables_bytes = 0;
+    std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     FrameTimes times;
 
@@ -172,11 +172,21 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.tables_bytes = table_bytes;
         }
         s.queue.enqueueWriteBuffer(s.tables, CL_FALSE, 0, table_bytes, setup.tables.data());
+        // Colour tables exist only for channels with a ramp; a buffer must exist regardless.
+        const std::size_t color_bytes = std::max<std::size_t>(setup.color_tables.size(), 3) * sizeof(float);
+        if (s.color_bytes != color_bytes) {
+            s.color_tables = cl::Buffer(s.context, CL_MEM_READ_ONLY, color_bytes);
+            s.color_bytes = color_bytes;
+        }
+        if (!setup.color_tables.empty())
+            s.queue.enqueueWriteBuffer(s.color_tables, CL_FALSE, 0, setup.color_tables.size() * sizeof(float),
+                                       setup.color_tables.data());
 
         int arg = 0;
         s.kernel.setArg(arg++, s.voxels);
         s.kernel.setArg(arg++, s.brick_tables);
         s.kernel.setArg(arg++, s.tables);
+        s.kernel.setArg(arg++, s.color_tables);
         s.kernel.setArg(arg++, s.distance);
         s.kernel.setArg(arg++, s.channel_masks);
         s.kernel.setArg(arg++, s.homogeneous);
