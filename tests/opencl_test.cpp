@@ -232,6 +232,30 @@ TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
         }
 }
 
+TEST(OpenClRenderer, BezierCurvesAndColourRampsMatchTheReference) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("mesc");
+    if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+    for (Classification k : {Classification::Post, Classification::Pre}) {
+        Scene scene = s->scene;
+        scene.channels.resize(3);
+        scene.channels[0].window = std::array<double, 2>{600, 7400};
+        scene.channels[0].bezier = {{600, 0}, {1500, 0}, {2500, 0.6}, {7400, 0.9}};
+        scene.channels[1].window = std::array<double, 2>{500, 5900};
+        scene.channels[1].bezier = {{500, 0}, {1200, 0}, {1200, 0.3}, {5900, 0.8}};  // a step at 1200
+        scene.channels[2].window = std::array<double, 2>{540, 8300};
+        scene.channels[2].color_ramp = {{1500, Rgb{1, 0.2f, 0}}, {4000, Rgb{0.2f, 1, 1}}};
+        scene.render.width = 61;
+        scene.render.height = 47;
+        scene.render.classification = k;
+        const RenderSetup setup = resolveScene(scene, s->volume);
+        ASSERT_EQ(setup.params.channels[2].color_ramp, 1);
+        const RenderResult reference = renderReference(s->volume, setup);
+        const RenderResult result = rendererFor("mesc", s->volume).render(setup);
+        expectConforms(reference, result, k == Classification::Post ? "mesc_bezier_ramp_post" : "mesc_bezier_ramp_pre");
+    }
+}
+
 TEST(OpenClRenderer, HidingAChannelWithItsCurveFreesItsSpace) {
     REQUIRE_OPENCL();
     const Specimen* s = specimen("phantom");
