@@ -16,7 +16,9 @@ add_library(tinviz_host
   phantom.cpp
   scene.cpp
   camera.cpp
+  camera_path.cpp
   image_io.cpp
+  overview.cpp
   acceleration.cpp
   preprocess.cpp
   transfer_function.cpp

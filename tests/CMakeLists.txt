@@ -23,6 +23,7 @@ tinviz_add_test(loader_test SOURCES loader_test.cpp LIBS tinviz::io TIFF::TIFF P
 tinviz_add_test(acceleration_test SOURCES acceleration_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES histogram_plot_test.cpp LIBS tinviz::host)
 tinviz_add_test(transfer_function_test SOURCES transfer_function_test.cpp LIBS tinviz::host)
+tinviz_add_test(camera_path_test SOURCES camera_path_test.cpp LIBS tinviz::host)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/reference_test.cpp)
   tinviz_add_test(reference_test SOURCES shared_math_test.cpp camera_test.cpp reference_test.cpp
     LIBS tinviz::reference)
@@ -33,3 +34,4 @@ endif()
 tinviz_add_test(opencl_test SOURCES opencl_test.cpp image_compare.cpp
   LIBS tinviz::opencl_renderer tinviz::reference)
 tinviz_add_test(preprocess_test SOURCES preprocess_test.cpp LIBS tinviz::opencl_renderer)
+tinviz_add_test(animate_test SOURCES animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)

@@ -1,12 +1,15 @@
 #pragma once
 // The tinviz subcommands. Each add* function registers one subcommand and its callback.
 #include <array>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "host/image_io.h"
+#include "host/opencl/opencl_renderer.h"
 #include "host/scene.h"
 #include "host/stack_loader.h"
 
@@ -30,7 +33,31 @@ std::array<double, 3> threeNumbers(const std::string& text, const char* flag);
 // (backend "opencl", on `device`) or the reference; the two give identical voxels.
 void preprocessForScene(Volume& volume, const Scene& scene, const std::string& backend, const std::string& device);
 
+// One frame renderer behind --backend opencl|reference, kept for many frames.
+class FrameRenderer {
+public:
+    FrameRenderer(const Volume& volume, const std::string& backend, const std::string& device);
+    ~FrameRenderer();
+    RenderResult render(const RenderSetup& setup);
+    double lastFrameMs() const { return last_ms_; }
+    std::string describe() const;  // backend, device, how the program was obtained
+
+private:
+    const Volume& volume_;
+    std::unique_ptr<OpenClRenderer> opencl_;
+    double last_ms_ = 0;
+};
+
+// All views of a frame side by side, labelled: the channels, the combined image, and the
+// overview when there is one.
+Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image* overview = nullptr);
+
+// The overview view of a frame (host/overview.h): the volume from outside, with its box and
+// the frame's viewing pyramid drawn over it. Costs a second render.
+Image overviewOf(FrameRenderer& renderer, const Volume& volume, const RenderSetup& setup);
+
 void addRenderCommand(CLI::App& app);
+void addAnimateCommand(CLI::App& app);
 void addInfoCommand(CLI::App& app);
 void addHistogramCommand(CLI::App& app);
 void addPreprocessCommand(CLI::App& app);

@@ -1,4 +1,5 @@
 // tinviz: multicolour confocal stacks seen in 3-D.
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -13,8 +14,10 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
+#include "host/overview.h"
 #include "host/phantom.h"
 #include "host/preprocess.h"
+#include "reference/reference_caster.h"
 
 namespace tinviz::cli {
 
@@ -73,6 +76,62 @@ LoadedStacks loadInputs(const InputOptions& options) {
     return loadStacks(options.paths, load);
 }
 
+FrameRenderer::FrameRenderer(const Volume& volume, const std::string& backend, const std::string& device)
+    : volume_(volume) {
+    if (backend == "opencl") {
+        OpenClOptions options;
+        options.device = device;
+        opencl_ = std::make_unique<OpenClRenderer>(volume, options);
+    }
+}
+
+FrameRenderer::~FrameRenderer() = default;
+
+RenderResult FrameRenderer::render(const RenderSetup& setup) {
+    if (opencl_) {
+        RenderResult result = opencl_->render(setup);
+        last_ms_ = opencl_->lastFrame().frame_ms;
+        return result;
+    }
+    const auto start = std::chrono::steady_clock::now();
+    RenderResult result = renderReference(volume_, setup);
+    last_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    return result;
+}
+
+std::string FrameRenderer::describe() const {
+    if (!opencl_) return "the reference backend";
+    return fmt::format("OpenCL on {} (program {} in {:.0f} ms)", opencl_->device().name,
+                       opencl_->programFromCache() ? "loaded from cache" : "compiled", opencl_->programBuildMs());
+}
+
+Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image* overview) {
+    std::vector<const Image*> views;
+    std::vector<std::string> labels;
+    for (int c = 0; c < setup.channel_count(); ++c) {
+        views.push_back(&result.channels[c]);
+        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[c]));
+    }
+    views.push_back(&result.combined);
+    labels.push_back("combined");
+    if (overview) {
+        views.push_back(overview);
+        labels.push_back("overview");
+    }
+    return mosaic(views, labels);
+}
+
+Image overviewOf(FrameRenderer& renderer, const Volume& volume, const RenderSetup& setup) {
+    const auto e = volume.extentUm();
+    const Vec3 extent{e[0], e[1], e[2]};
+    const int w = setup.camera.width, h = setup.camera.height;
+    RenderSetup outside = setup;
+    outside.view = overviewCamera(extent, setup.view, w, h);
+    outside.camera = viewingPyramid(outside.view, w, h);
+    const RenderResult seen = renderer.render(outside);
+    return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h);
+}
+
 void preprocessForScene(Volume& volume, const Scene& scene, const std::string& backend, const std::string& device) {
     std::unique_ptr<OpenClPreprocessor> kernels;
     for (int c = 0; c < int(scene.channels.size()) && c < int(volume.channels.size()); ++c) {
@@ -101,6 +160,7 @@ int main(int argc, char** argv) {
     tinviz::cli::addInfoCommand(app);
     tinviz::cli::addHistogramCommand(app);
     tinviz::cli::addPreprocessCommand(app);
+    tinviz::cli::addAnimateCommand(app);
     tinviz::cli::addDevicesCommand(app);
     tinviz::cli::addBenchCommand(app);
     try {

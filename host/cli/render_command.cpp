@@ -31,6 +31,7 @@ struct RenderOptions {
     std::string shading, classification;
     std::vector<std::string> formats{"png"};
     bool histograms = false;
+    bool overview = false;
 };
 
 // Command-line flags win over the scene file, which wins over the defaults.
@@ -70,32 +71,11 @@ void run(const RenderOptions& o) {
     const std::vector<Image> histograms =
         o.histograms ? plotHistograms(volume, scene, setup) : std::vector<Image>{};
 
-    RenderResult result;
-    std::string backend = "reference";
-    double ms = 0;
-    if (o.backend == "opencl") {
-        OpenClOptions cl_options;
-        cl_options.device = o.device;
-        OpenClRenderer renderer(volume, cl_options);
-        result = renderer.render(setup);
-        ms = renderer.lastFrame().frame_ms;
-        backend = fmt::format("OpenCL ({}; program {} in {:.0f} ms)", renderer.device().name,
-                              renderer.programFromCache() ? "loaded from cache" : "compiled", renderer.programBuildMs());
-    } else {
-        const auto start = std::chrono::steady_clock::now();
-        result = renderReference(volume, setup);
-        ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-    }
-
-    std::vector<const Image*> views;
-    std::vector<std::string> labels;
-    for (int c = 0; c < setup.channel_count(); ++c) {
-        views.push_back(&result.channels[c]);
-        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[c]));
-    }
-    views.push_back(&result.combined);
-    labels.push_back("combined");
-    const Image tiles = mosaic(views, labels);
+    FrameRenderer renderer(volume, o.backend, o.device);
+    const RenderResult result = renderer.render(setup);
+    const double frame_ms = renderer.lastFrameMs();
+    const Image overview = o.overview ? overviewOf(renderer, volume, setup) : Image();
+    const Image tiles = mosaicOf(result, setup, o.overview ? &overview : nullptr);
 
     std::filesystem::create_directories(o.out_dir);
     std::vector<std::pair<std::string, const Image*>> files;
@@ -105,13 +85,14 @@ void run(const RenderOptions& o) {
             files.emplace_back(fmt::format("{}/channel-{}.{}", o.out_dir, c, ext), &result.channels[c]);
         files.emplace_back(fmt::format("{}/combined.{}", o.out_dir, ext), &result.combined);
         files.emplace_back(fmt::format("{}/mosaic.{}", o.out_dir, ext), &tiles);
+        if (o.overview) files.emplace_back(fmt::format("{}/overview.{}", o.out_dir, ext), &overview);
     }
     for (std::size_t c = 0; c < histograms.size(); ++c)
         files.emplace_back(fmt::format("{}/histogram-{}.png", o.out_dir, c), &histograms[c]);
     writeImagesAtomically(files);
-    fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with the {} backend in {:.1f} ms -> {}\n",
-               setup.channel_count(), volume.size[0], volume.size[1], volume.size[2], setup.camera.width,
-               setup.camera.height, backend, ms, o.out_dir);
+    fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with {} in {:.1f} ms -> {}\n", setup.channel_count(),
+               volume.size[0], volume.size[1], volume.size[2], setup.camera.width, setup.camera.height,
+               renderer.describe(), frame_ms, o.out_dir);
 }
 
 }  // namespace
@@ -148,6 +129,8 @@ void addRenderCommand(CLI::App& app) {
         ->delimiter(',')
         ->allow_extra_args(false)  // one token, so a following input file is not swallowed
         ->check(CLI::IsMember({"png", "tiff", "exr"}));
+    cmd->add_flag("--overview", opts->overview,
+                  "Also show where the camera is: overview.png (box, volume, viewing pyramid), in the mosaic too");
     cmd->add_flag("--histograms", opts->histograms,
                   "Also write histogram-<i>.png: each channel's histogram with its transfer function");
     cmd->callback([opts] { run(*opts); });

@@ -1,0 +1,250 @@
+// tinviz animate: a key-frame camera path rendered frame by frame, resumable and splittable.
+//
+// Frames are numbered from 0 and written as frame-NNNNN.png (the combined image, or the mosaic),
+// or with --views all into combined/, mosaic/ and channel-<i>/ subfolders. A frame counts as
+// done when all of its files exist; each file is written under a temporary name and renamed,
+// so a run killed at any moment leaves only whole frames, and rerunning the same command
+// renders just the missing ones. --frames A:B renders only frames A..B−1 (for a batch
+// scheduler); every frame depends only on its number, so split runs equal a straight run.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <unistd.h>
+
+#include <OpenImageIO/imageio.h>
+#include <fmt/format.h>
+
+#include "host/camera_path.h"
+#include "host/cli/commands.h"
+#include "host/error.h"
+#include "host/phantom.h"
+
+namespace tinviz::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace OIIO = OIIO_NAMESPACE;
+
+std::atomic<bool> g_stop{false};
+extern "C" void requestStop(int) { g_stop = true; }
+
+struct AnimateOptions {
+    InputOptions input;
+    std::string out_dir, path_file, scene_file, frames, views = "combined", movie, backend = "opencl", device;
+    std::optional<int> turntable, width, height;
+    double elevation = 20, fps = 12;
+    bool overview = false;
+};
+
+struct FrameRange {
+    int first = 0, end = 0;  // [first, end)
+};
+
+FrameRange parseRange(const std::string& text, int count) {
+    FrameRange r{0, count};
+    if (text.empty()) return r;
+    const auto colon = text.find(':');
+    try {
+        if (colon == std::string::npos) throw std::invalid_argument("no colon");
+        const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
+        if (!a.empty()) r.first = std::stoi(a);
+        if (!b.empty()) r.end = std::stoi(b);
+    } catch (const std::exception&) {
+        throw Error(fmt::format("--frames {}: expected A:B (frames A to B−1; either may be left out)", text));
+    }
+    if (r.first < 0 || r.end > count || r.first >= r.end)
+        throw Error(fmt::format("--frames {}: the path has frames 0:{}", text, count));
+    return r;
+}
+
+// The files of frame n, by view.
+std::vector<std::pair<std::string, std::string>> frameFiles(const AnimateOptions& o, int channels, int n) {
+    const std::string name = fmt::format("frame-{:05d}.png", n);
+    if (o.views != "all") return {{o.views, (fs::path(o.out_dir) / name).string()}};
+    std::vector<std::pair<std::string, std::string>> files{
+        {"combined", (fs::path(o.out_dir) / "combined" / name).string()},
+        {"mosaic", (fs::path(o.out_dir) / "mosaic" / name).string()}};
+    for (int c = 0; c < channels; ++c)
+        files.emplace_back(fmt::format("channel-{}", c),
+                           (fs::path(o.out_dir) / fmt::format("channel-{}", c) / name).string());
+    return files;
+}
+
+// Key-frame settings "opacity.<l>" scale channel l's opacities for that frame.
+RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>& settings) {
+    for (const auto& [key, value] : settings) {
+        if (key.rfind("opacity.", 0) != 0) throw Error("path: unknown setting \"" + key + "\" (use opacity.<channel>)");
+        const int l = std::stoi(key.substr(8));
+        if (l < 0 || l >= setup.channel_count()) throw Error("path: setting " + key + " names no channel");
+        const TzChannelParams& ch = setup.params.channels[l];
+        const float scale = float(std::clamp(value, 0.0, 1.0));
+        const float step_over_unit = setup.params.step_um / setup.params.opacity_unit_um;
+        for (int i = ch.lut_offset; i < ch.lut_offset + ch.lut_size; ++i) {
+            setup.unit_tables[std::size_t(i)] *= scale;
+            setup.tables[std::size_t(i)] = tz_correct_opacity(setup.unit_tables[std::size_t(i)], step_over_unit);
+        }
+    }
+    return setup;
+}
+
+void writeMovie(const AnimateOptions& o, int count) {
+    const fs::path movie(o.movie);
+    const std::string first = frameFiles(o, 0, 0).front().second;
+    const std::string pattern = (fs::path(first).parent_path() / "frame-%05d.png").string();
+    for (int n = 0; n < count; ++n)
+        if (!fs::exists(fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)))
+            throw Error(fmt::format("{}: frame {} is missing; a movie needs every frame (render them all first)",
+                                    o.movie, n));
+    const fs::path tmp = movie.parent_path() / fmt::format(".{}.tmp-{}{}", movie.filename().string(), getpid(),
+                                                           movie.extension().string());
+    if (movie.extension() == ".gif") {
+        // An animated GIF through OpenImageIO: one subimage per frame.
+        auto out = OIIO::ImageOutput::create("gif");
+        if (!out) throw Error(o.movie + ": OpenImageIO has no GIF writer");
+        std::vector<OIIO::ImageSpec> specs;
+        std::vector<std::vector<unsigned char>> frames;
+        for (int n = 0; n < count; ++n) {
+            auto in = OIIO::ImageInput::open((fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)).string());
+            if (!in) throw Error(o.movie + ": cannot read frame " + std::to_string(n));
+            OIIO::ImageSpec spec(in->spec().width, in->spec().height, 3, OIIO::TypeDesc::UINT8);
+            spec.attribute("FramesPerSecond", OIIO::TypeRational, std::array<int, 2>{int(o.fps), 1}.data());
+            spec.attribute("gif:LoopCount", 0);
+            std::vector<unsigned char> pixels(std::size_t(spec.width) * spec.height * 3);
+            in->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, pixels.data());
+            specs.push_back(spec);
+            frames.push_back(std::move(pixels));
+        }
+        bool ok = out->open(tmp.string(), int(specs.size()), specs.data());
+        for (std::size_t n = 0; ok && n < frames.size(); ++n) {
+            if (n > 0) ok = out->open(tmp.string(), specs[n], OIIO::ImageOutput::AppendSubimage);
+            ok = ok && out->write_image(OIIO::TypeDesc::UINT8, frames[n].data());
+        }
+        if (!ok || !out->close()) {
+            fs::remove(tmp);
+            throw Error(o.movie + ": cannot write the GIF: " + out->geterror());
+        }
+    } else {
+        if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0)
+            throw Error(o.movie + ": ffmpeg is not installed (apt-get install ffmpeg), so only --movie NAME.gif "
+                                  "(an animated GIF) can be written");
+        const std::string cmd = fmt::format(
+            "ffmpeg -loglevel error -y -framerate {} -i '{}' -c:v libx264 -pix_fmt yuv420p "
+            "-vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' '{}'",
+            o.fps, pattern, tmp.string());
+        if (std::system(cmd.c_str()) != 0) {
+            fs::remove(tmp);
+            throw Error(o.movie + ": ffmpeg failed to encode the frames");
+        }
+    }
+    fs::rename(tmp, movie);
+}
+
+void run(const AnimateOptions& o) {
+    if (o.path_file.empty() == !o.turntable)
+        throw Error(o.path_file.empty() ? "give a camera path: --path PATH.json, or --turntable N"
+                                        : "give --path or --turntable, not both");
+    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : o.input.demo ? phantomScene() : Scene{};
+    if (o.width) scene.render.width = *o.width;
+    if (o.height) scene.render.height = *o.height;
+    LoadedStacks loaded = loadInputs(o.input);
+    Volume& volume = loaded.volume;
+    const auto e = volume.extentUm();
+    const Vec3 extent{e[0], e[1], e[2]};
+    const CameraPath path = o.turntable ? CameraPath::turntable(0.5 * extent, 1.9 * length(extent) / 2, o.elevation,
+                                                                {0, -1, 0}, *o.turntable, 30)
+                                        : CameraPath::load(o.path_file);
+    const FrameRange range = parseRange(o.frames, path.frameCount());
+    preprocessForScene(volume, scene, o.backend, o.device);
+    const RenderSetup base = resolveScene(scene, volume);
+    const int channels = base.channel_count();
+
+    std::vector<int> todo;
+    for (int n = range.first; n < range.end; ++n) {
+        bool done = true;
+        for (const auto& [view, file] : frameFiles(o, channels, n)) done = done && fs::exists(file);
+        if (!done) todo.push_back(n);
+    }
+    const int skipped = (range.end - range.first) - int(todo.size());
+    if (skipped > 0) fmt::print(stderr, "tinviz: {} of {} frames already complete; rendering the other {}\n", skipped,
+                                range.end - range.first, todo.size());
+    for (const auto& [view, file] : frameFiles(o, channels, 0)) fs::create_directories(fs::path(file).parent_path());
+
+    std::signal(SIGINT, requestStop);
+    std::signal(SIGTERM, requestStop);
+    const bool terminal = isatty(STDERR_FILENO);
+    FrameRenderer renderer(volume, o.backend, o.device);
+    const auto start = std::chrono::steady_clock::now();
+    int done = 0;
+    for (int n : todo) {
+        if (g_stop) break;
+        RenderSetup setup = applySettings(base, path.settingsAt(n));
+        setup.view = path.cameraAt(n);
+        setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
+        const RenderResult result = renderer.render(setup);
+        const Image overview = o.overview && o.views != "combined" ? overviewOf(renderer, volume, setup) : Image();
+        const Image tiles =
+            o.views == "combined" ? Image() : mosaicOf(result, setup, o.overview ? &overview : nullptr);
+        std::vector<std::pair<std::string, const Image*>> files;
+        for (const auto& [view, file] : frameFiles(o, channels, n)) {
+            const Image* image = view == "combined" ? &result.combined
+                               : view == "mosaic"   ? &tiles
+                                                    : &result.channels[std::size_t(std::stoi(view.substr(8)))];
+            files.emplace_back(file, image);
+        }
+        writeImagesAtomically(files);
+        ++done;
+        const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        const double rate = done / seconds;
+        const int left = int(todo.size()) - done;
+        if (terminal) {
+            const int width = 30, filled = int(width * done / double(todo.size()));
+            fmt::print(stderr, "\r[{}{}] {}/{} frames, {:.2f} frames/s, ETA {:.0f} s ", std::string(filled, '#'),
+                       std::string(width - filled, ' '), done, todo.size(), rate, left / rate);
+        } else {
+            fmt::print(stderr, "tinviz: frame {} done ({}/{}, {:.2f} frames/s, ETA {:.0f} s)\n", n, done, todo.size(),
+                       rate, left / rate);
+        }
+    }
+    if (terminal && done > 0) fmt::print(stderr, "\n");
+    if (g_stop && done < int(todo.size())) {
+        fmt::print(stderr, "tinviz: stopped after {} frames; rerun the same command to render the rest\n", done);
+        std::exit(130);
+    }
+    if (!o.movie.empty()) writeMovie(o, path.frameCount());
+    fmt::print("{} frames rendered ({} skipped as complete) -> {}{}\n", done, skipped, o.out_dir,
+               o.movie.empty() ? "" : ", movie " + o.movie);
+}
+
+}  // namespace
+
+void addAnimateCommand(CLI::App& app) {
+    auto o = std::make_shared<AnimateOptions>();
+    CLI::App* cmd = app.add_subcommand("animate", "Render a key-frame camera path frame by frame (resumable)");
+    addInputOptions(*cmd, o->input);
+    cmd->add_option("-o,--output", o->out_dir, "Output folder")->required();
+    cmd->add_option("--path", o->path_file, "Key-frame path (JSON; see docs/animation.md)");
+    cmd->add_option("--turntable", o->turntable, "Instead of --path: N frames orbiting the volume")
+        ->check(CLI::Range(1, 100000));
+    cmd->add_option("--elevation", o->elevation, "Turntable elevation in degrees")->capture_default_str();
+    cmd->add_option("--frames", o->frames, "Only frames A:B (A to B-1), e.g. for a batch array job");
+    cmd->add_option("--views", o->views, "combined, mosaic, or all (subfolders per view)")
+        ->check(CLI::IsMember({"combined", "mosaic", "all"}))
+        ->capture_default_str();
+    cmd->add_option("--movie", o->movie, "Also encode the frames: NAME.mp4 (needs ffmpeg) or NAME.gif");
+    cmd->add_option("--fps", o->fps, "Movie frame rate")->capture_default_str()->check(CLI::Range(1.0, 240.0));
+    cmd->add_option("--scene", o->scene_file, "Scene file (JSON)");
+    cmd->add_flag("--overview", o->overview, "Add the overview view (where the camera is) to the mosaic views");
+    cmd->add_option("--width", o->width, "Frame width")->check(CLI::Range(1, 16384));
+    cmd->add_option("--height", o->height, "Frame height")->check(CLI::Range(1, 16384));
+    cmd->add_option("--backend", o->backend, "opencl or reference")
+        ->check(CLI::IsMember({"opencl", "reference"}))
+        ->capture_default_str();
+    cmd->add_option("--device", o->device, "OpenCL device: N, NAME, cpu or gpu");
+    cmd->callback([o] { run(*o); });
+}
+
+}  // namespace tinviz::cli
