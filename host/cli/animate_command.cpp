@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <numbers>
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
@@ -154,8 +155,11 @@ void run(const AnimateOptions& o) {
     Volume& volume = loaded.volume;
     const auto e = volume.extentUm();
     const Vec3 extent{e[0], e[1], e[2]};
-    const CameraPath path = o.turntable ? CameraPath::turntable(0.5 * extent, 1.9 * length(extent) / 2, o.elevation,
-                                                                {0, -1, 0}, *o.turntable, 30)
+    // The turntable keeps the whole box in view: its bounding sphere fits the 30° field of view.
+    constexpr double kTurntableFov = 30;
+    const double turntable_radius = 0.5 * length(extent) / std::sin(kTurntableFov * std::numbers::pi / 360) * 1.05;
+    const CameraPath path = o.turntable ? CameraPath::turntable(0.5 * extent, turntable_radius, o.elevation,
+                                                                {0, -1, 0}, *o.turntable, kTurntableFov)
                                         : CameraPath::load(o.path_file);
     const FrameRange range = parseRange(o.frames, path.frameCount());
     preprocessForScene(volume, scene, o.backend, o.device);
