@@ -15,6 +15,7 @@ target_link_libraries(tinviz_io
 add_library(tinviz_host
   phantom.cpp
   scene.cpp
+  json_input.cpp
   camera.cpp
   camera_path.cpp
   image_io.cpp

@@ -33,6 +33,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host/error.h"
+#include "host/json_input.h"
 
 namespace tinviz {
 
@@ -267,16 +268,6 @@ private:
     std::set<std::string> known_;
 };
 
-// nlohmann reports a byte offset; people want line and column.
-std::string lineColumn(const std::string& text, std::size_t byte) {
-    std::size_t line = 1, column = 1;
-    for (std::size_t i = 0; i < std::min(byte, text.size()); ++i) {
-        if (text[i] == '\n') ++line, column = 1;
-        else ++column;
-    }
-    return fmt::format("line {}, column {}", line, column);
-}
-
 }  // namespace
 
 // ---- Navigation ----
@@ -434,30 +425,11 @@ std::map<std::string, double> CameraPath::settingsAt(double frame) const {
 }
 
 CameraPath CameraPath::load(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error(path + ": cannot open camera path file");
-    std::stringstream text;
-    text << in.rdbuf();
-    return parse(text.str(), path);
+    return parse(readTextFile(path, "camera path file"), path);
 }
 
 CameraPath CameraPath::parse(const std::string& json_text, const std::string& origin) {
-    json root;
-    try {
-        root = json::parse(json_text);
-    } catch (const json::parse_error& e) {
-        std::string what = e.what();
-        const auto colon = what.rfind(": ");
-        throw Error(fmt::format("{}: JSON syntax error at {}: {}", origin,
-                                lineColumn(json_text, e.byte == 0 ? 0 : e.byte - 1),
-                                colon == std::string::npos ? what : what.substr(colon + 2)));
-    } catch (const json::exception& e) {
-        // e.g. a number too large for a double ("1e999"): JSON has no infinities.
-        std::string what = e.what();
-        const auto bracket = what.find("] ");
-        throw Error(fmt::format("{}: JSON error: {}", origin,
-                                bracket == std::string::npos ? what : what.substr(bracket + 2)));
-    }
+    const json root = parseJson(json_text, origin);
     KeyReader r(root, "", origin);
     const bool constant_speed = r.boolean("constant_speed").value_or(false);
     const std::optional<double> fps = r.number("fps", 1e-9, 1e9);

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host/error.h"
+#include "host/json_input.h"
 
 namespace tinviz {
 
@@ -162,30 +163,10 @@ std::optional<Vec3> vec3(FieldReader& r, const char* key) {
     return Vec3{(*v)[0], (*v)[1], (*v)[2]};
 }
 
-// nlohmann reports a byte offset; people want line and column.
-std::string lineColumn(const std::string& text, std::size_t byte) {
-    std::size_t line = 1, column = 1;
-    for (std::size_t i = 0; i < std::min(byte, text.size()); ++i) {
-        if (text[i] == '\n') ++line, column = 1;
-        else ++column;
-    }
-    return fmt::format("line {}, column {}", line, column);
-}
-
 }  // namespace
 
 Scene parseScene(const std::string& text, const std::string& origin) {
-    json root;
-    try {
-        root = json::parse(text);
-    } catch (const json::parse_error& e) {
-        // e.what() is "[json.exception.parse_error.101] parse error at line..., ...: detail"
-        std::string what = e.what();
-        const auto colon = what.rfind(": ");
-        throw Error(fmt::format("{}: JSON syntax error at {}: {}", origin,
-                                lineColumn(text, e.byte == 0 ? 0 : e.byte - 1),
-                                colon == std::string::npos ? what : what.substr(colon + 2)));
-    }
+    const json root = parseJson(text, origin);
     FieldReader r(root, "", origin);
     Scene scene;
     if (const json* channels = r.find("channels")) {
@@ -242,13 +223,7 @@ Scene parseScene(const std::string& text, const std::string& origin) {
     return scene;
 }
 
-Scene loadScene(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error(path + ": cannot open scene file");
-    std::stringstream text;
-    text << in.rdbuf();
-    return parseScene(text.str(), path);
-}
+Scene loadScene(const std::string& path) { return parseScene(readTextFile(path, "scene file"), path); }
 
 int tableEntries(SampleType type) {
     // 8-bit data: one entry per value, as in the paper. 16-bit data: 4096 entries over the
