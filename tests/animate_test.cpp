@@ -141,6 +141,10 @@ TEST(Animate, ViewsMoviesAndErrors) {
     while (gif->seek_subimage(subimages, 0)) ++subimages;
     EXPECT_EQ(subimages, 6);
 
+    // A fly-through generated from points, into the phantom and out again.
+    ASSERT_EQ(runCli("animate --demo --width 32 --height 24 --fly-through \"25,25,-30;25,25,19;40,30,45\" --fly-frames 5 -o " +
+                         (dir / "fly").string(), dir).exit_code, 0);
+    EXPECT_EQ(frames(dir / "fly").size(), 5u);
     EXPECT_NE(runCli(kDemo + "--frames 5:3 -o " + (dir / "bad").string(), dir).exit_code, 0);
     EXPECT_NE(runCli("animate --demo -o " + (dir / "bad").string(), dir).exit_code, 0);
     std::ofstream(dir / "path.json") << R"({"keyframes": [{"frame": 0, "eye": [0, 0, -50], "look_at": [10, 10, 5]},

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <memory>
 #include <numbers>
+#include <sstream>
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
@@ -37,6 +38,9 @@ struct AnimateOptions {
     InputOptions input;
     std::string out_dir, path_file, scene_file, frames, views = "combined", movie, backend = "opencl", device;
     std::optional<int> turntable, width, height;
+    std::string axis = "0,-1,0";  // "X,Y,Z": the turntable's axis (default: the image's vertical)
+    std::string fly_through;      // "X,Y,Z;X,Y,Z;...": points to fly through, in µm
+    int fly_frames = 120;
     double elevation = 20, fps = 12;
     bool overview = false;
 };
@@ -145,9 +149,8 @@ void writeMovie(const AnimateOptions& o, int count) {
 }
 
 void run(const AnimateOptions& o) {
-    if (o.path_file.empty() == !o.turntable)
-        throw Error(o.path_file.empty() ? "give a camera path: --path PATH.json, or --turntable N"
-                                        : "give --path or --turntable, not both");
+    if (int(!o.path_file.empty()) + int(o.turntable.has_value()) + int(!o.fly_through.empty()) != 1)
+        throw Error("give exactly one camera path: --path PATH.json, --turntable N or --fly-through POINTS");
     Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : o.input.demo ? phantomScene() : Scene{};
     if (o.width) scene.render.width = *o.width;
     if (o.height) scene.render.height = *o.height;
@@ -158,9 +161,21 @@ void run(const AnimateOptions& o) {
     // The turntable keeps the whole box in view: its bounding sphere fits the 30° field of view.
     constexpr double kTurntableFov = 30;
     const double turntable_radius = 0.5 * length(extent) / std::sin(kTurntableFov * std::numbers::pi / 360) * 1.05;
+    const auto flyThroughPoints = [&] {
+        std::vector<Vec3> points;
+        std::string item;
+        std::istringstream in(o.fly_through);
+        while (std::getline(in, item, ';')) {
+            const auto p = threeNumbers(item, "--fly-through");
+            points.push_back({p[0], p[1], p[2]});
+        }
+        return points;
+    };
+    const auto axis = threeNumbers(o.axis, "--axis");
     const CameraPath path = o.turntable ? CameraPath::turntable(0.5 * extent, turntable_radius, o.elevation,
-                                                                {0, -1, 0}, *o.turntable, kTurntableFov)
-                                        : CameraPath::load(o.path_file);
+                                                                {axis[0], axis[1], axis[2]}, *o.turntable, kTurntableFov)
+                          : !o.fly_through.empty() ? CameraPath::flyThrough(flyThroughPoints(), o.fly_frames, 60)
+                                                   : CameraPath::load(o.path_file);
     const FrameRange range = parseRange(o.frames, path.frameCount());
     preprocessForScene(volume, scene, o.backend, o.device);
     const RenderSetup base = resolveScene(scene, volume);
@@ -234,6 +249,11 @@ void addAnimateCommand(CLI::App& app) {
     cmd->add_option("--turntable", o->turntable, "Instead of --path: N frames orbiting the volume")
         ->check(CLI::Range(1, 100000));
     cmd->add_option("--elevation", o->elevation, "Turntable elevation in degrees")->capture_default_str();
+    cmd->add_option("--axis", o->axis, "Turntable axis X,Y,Z")->capture_default_str();
+    cmd->add_option("--fly-through", o->fly_through,
+                    "Instead of --path: fly through points \"X,Y,Z;X,Y,Z;...\" (µm) at constant speed, 60° fov");
+    cmd->add_option("--fly-frames", o->fly_frames, "Frames of the --fly-through path")->capture_default_str()
+        ->check(CLI::Range(2, 100000));
     cmd->add_option("--frames", o->frames, "Only frames A:B (A to B-1), e.g. for a batch array job");
     cmd->add_option("--views", o->views, "combined, mosaic, or all (subfolders per view)")
         ->check(CLI::IsMember({"combined", "mosaic", "all"}))
