@@ -12,35 +12,17 @@
 #include <OpenImageIO/imageio.h>
 
 #include "host/image_io.h"
+#include "tests/test_cli.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace tinviz;
 
-fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "animate" / name;
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    return dir;
-}
-
-std::string readFile(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-struct CliRun {
-    int exit_code = -1;
-    std::string err;
-};
-
-CliRun runCli(const std::string& args, const fs::path& dir) {
-    const fs::path err = dir / "stderr.txt";
-    const std::string cmd = std::string(TINVIZ_CLI_PATH) + " " + args + " >/dev/null 2>" + err.string();
-    const int status = std::system(cmd.c_str());
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, readFile(err)};
-}
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("animate", name); }
 
 // Starts the CLI in the background; returns its pid.
 pid_t startCli(const std::vector<std::string>& args) {

@@ -13,42 +13,17 @@
 #include "host/image_io.h"
 #include "host/tiff_writer.h"
 #include "tests/image_compare.h"
+#include "tests/test_cli.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace tinviz;
 
-struct CliRun {
-    int exit_code = -1;
-    std::string out, err;
-};
-
-std::string readFile(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-// Scratch folder per test, emptied first.
-fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "cli" / name;
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    return dir;
-}
-
-// `env` is prepended to the command line (e.g. "OCL_ICD_VENDORS=/nowhere").
-CliRun runCli(const std::string& args, const fs::path& dir, const std::string& env = "") {
-    const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-    const std::string cmd =
-        env + " " + std::string(TINVIZ_CLI_PATH) + " " + args + " >" + out.string() + " 2>" + err.string();
-    CliRun r;
-    const int status = std::system(cmd.c_str());
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = readFile(out);
-    r.err = readFile(err);
-    return r;
-}
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("cli", name); }
 
 std::string data(const char* file) { return std::string(TINVIZ_SHARED_DATA_DIR) + "/" + file; }
 

@@ -12,12 +12,18 @@
 #include "host/histogram_plot.h"
 #include "host/image_io.h"
 #include "host/scene.h"
+#include "tests/test_cli.h"
 #include "tests/test_volumes.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace tinviz;
+
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("histogram", name); }
 
 bool isColor(const Image& image, int x, int y, const Rgb& c, float tolerance = 1e-4f) {
     const float* p = image.pixel(x, y);
@@ -241,29 +247,6 @@ TEST(HistogramPlot, PlotsEveryChannelOfAScene) {
 }
 
 // ---- the command line ----
-
-struct CliRun {
-    int exit_code = -1;
-    std::string err;
-};
-
-CliRun runCli(const std::string& args, const fs::path& log_dir) {
-    const fs::path err = log_dir / "stderr.txt";
-    const std::string cmd = std::string(TINVIZ_CLI_PATH) + " " + args + " >/dev/null 2>" + err.string();
-    CliRun r;
-    const int status = std::system(cmd.c_str());
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    std::ifstream in(err);
-    r.err.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-    return r;
-}
-
-fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "histogram" / name;
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    return dir;
-}
 
 TEST(HistogramCli, DemoWritesOnePlotPerChannel) {
     const fs::path dir = scratch("demo");

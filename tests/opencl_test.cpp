@@ -19,31 +19,15 @@
 #include "host/stack_loader.h"
 #include "reference/reference_caster.h"
 #include "tests/image_compare.h"
+#include "tests/test_opencl.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace tinviz;
 
-std::string testDevice() {
-    const char* env = std::getenv("TINVIZ_TEST_DEVICE");
-    return env ? env : "";
-}
-
-// Why a test cannot run here, or "" when OpenCL is usable.
-std::string openClUnavailable() {
-    static const std::string reason = [] {
-        try {
-            const DeviceInfo d = selectDevice(testDevice());
-            std::printf("[ opencl   ] device %d: %s (%s, %s)\n", d.index, d.name.c_str(), d.platform.c_str(),
-                        d.version.c_str());
-            return std::string();
-        } catch (const Error& e) {
-            return std::string(e.what());
-        }
-    }();
-    return reason;
-}
+using test::openClUnavailable;
+using test::testDevice;
 
 #define REQUIRE_OPENCL()                                                                                  \
     if (const std::string why = openClUnavailable(); !why.empty())                                       \

@@ -19,11 +19,21 @@
 #include "host/preprocess.h"
 #include "host/stack_loader.h"
 #include "host/tiff_writer.h"
+#include "tests/test_cli.h"
+#include "tests/test_opencl.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace tinviz;
+
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("preprocess", name); }
+using test::openClUnavailable;
+using test::testDevice;
+
 using Values = std::vector<std::uint16_t>;
 
 Volume volumeOf(std::array<int, 3> size, const Values& values, SampleType type = SampleType::UInt8) {
@@ -43,24 +53,6 @@ Values reference(std::array<int, 3> size, const Values& values, const Pipeline& 
 }
 
 // ---- the OpenCL device, shared by the tests (one program build per run) -------------------
-
-std::string testDevice() {
-    const char* env = std::getenv("TINVIZ_TEST_DEVICE");
-    return env ? env : "";
-}
-
-std::string openClUnavailable() {
-    static const std::string reason = [] {
-        try {
-            const DeviceInfo d = selectDevice(testDevice());
-            std::printf("[ opencl   ] device %d: %s (%s)\n", d.index, d.name.c_str(), d.platform.c_str());
-            return std::string();
-        } catch (const Error& e) {
-            return std::string(e.what());
-        }
-    }();
-    return reason;
-}
 
 OpenClPreprocessor& preprocessor() {
     static std::unique_ptr<OpenClPreprocessor> p = std::make_unique<OpenClPreprocessor>(testDevice());
@@ -345,34 +337,6 @@ TEST(OpenCl, RealStackMedianAndStretchMatchTheReference) {
 }
 
 // ---- tinviz preprocess --------------------------------------------------------------------
-
-struct CliRun {
-    int exit_code = -1;
-    std::string out, err;
-};
-
-std::string readFile(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "preprocess" / name;
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    return dir;
-}
-
-CliRun runCli(const std::string& args, const fs::path& dir) {
-    const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-    const std::string cmd = std::string(TINVIZ_CLI_PATH) + " " + args + " >" + out.string() + " 2>" + err.string();
-    CliRun r;
-    const int status = std::system(cmd.c_str());
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = readFile(out);
-    r.err = readFile(err);
-    return r;
-}
 
 // Two channels with structure and noise, written as an ImageJ hyperstack.
 Volume twoChannels(SampleType type) {
