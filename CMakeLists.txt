@@ -16,6 +16,9 @@ find_package(PkgConfig REQUIRED)
 # OpenImageIO through pkg-config: Debian 12's CMake config names /usr/include/opencv4, which
 # only exists when OpenCV's headers are installed.
 pkg_check_modules(OpenImageIO REQUIRED IMPORTED_TARGET OpenImageIO)
+# Debian builds cpp-httplib as a shared library; its pkg-config file carries the defines
+# (TLS, zlib, brotli support) that the header must be compiled with to match it.
+pkg_check_modules(httplib REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(TIFF REQUIRED)
 find_package(pugixml CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)

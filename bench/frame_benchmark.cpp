@@ -10,8 +10,8 @@
 
 #include "host/error.h"
 #include "host/opencl/opencl_renderer.h"
-#include "host/phantom.h"
-#include "host/stack_loader.h"
+#include "host/scene/phantom.h"
+#include "host/io/stack_loader.h"
 #include "reference/reference_caster.h"
 
 namespace tinviz {

@@ -1,9 +1,9 @@
 # tinviz::io — volumes and the loaders/writers of confocal stacks.
 add_library(tinviz_io
-  volume.cpp
-  stack_loader.cpp
-  tiff_writer.cpp
-  tiff_messages.cpp
+  io/volume.cpp
+  io/stack_loader.cpp
+  io/tiff_writer.cpp
+  io/tiff_messages.cpp
 )
 add_library(tinviz::io ALIAS tinviz_io)
 target_include_directories(tinviz_io PUBLIC ${CMAKE_SOURCE_DIR})
@@ -11,19 +11,22 @@ target_link_libraries(tinviz_io
   PUBLIC fmt::fmt
   PRIVATE tinviz::warnings PkgConfig::OpenImageIO TIFF::TIFF pugixml::pugixml spdlog::spdlog)
 
-# tinviz::host — scenes, cameras, the demo phantom, images: everything a renderer needs.
+# tinviz::host — everything a renderer needs, by layer: scene/ (scenes, cameras, paths,
+# transfer functions, the demo phantom), accel/ (bricks, flags, distance field), preprocess/
+# (the reference pre-processing), views/ (overview and histogram plots), io/image_io (images).
 add_library(tinviz_host
-  phantom.cpp
-  scene.cpp
-  json_input.cpp
-  camera.cpp
-  camera_path.cpp
-  image_io.cpp
-  overview.cpp
-  acceleration.cpp
-  preprocess.cpp
-  transfer_function.cpp
-  histogram_plot.cpp
+  io/image_io.cpp
+  scene/phantom.cpp
+  scene/scene.cpp
+  scene/scene_json.cpp
+  scene/json_input.cpp
+  scene/camera.cpp
+  scene/camera_path.cpp
+  scene/transfer_function.cpp
+  accel/acceleration.cpp
+  preprocess/preprocess.cpp
+  views/overview.cpp
+  views/histogram_plot.cpp
 )
 add_library(tinviz::host ALIAS tinviz_host)
 target_link_libraries(tinviz_host
@@ -39,8 +42,8 @@ set(TINVIZ_EMBEDDED_KERNELS ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)
 add_custom_command(
   OUTPUT ${TINVIZ_EMBEDDED_KERNELS}
   COMMAND ${CMAKE_COMMAND} "-DFILES=${TINVIZ_KERNEL_FILES}" -DOUTPUT=${TINVIZ_EMBEDDED_KERNELS}
-          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
-  DEPENDS ${TINVIZ_KERNEL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+          -DFUNCTION=embeddedKernelFiles -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${TINVIZ_KERNEL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
   COMMENT "Embedding OpenCL kernels"
   VERBATIM)
 add_library(tinviz_opencl_renderer
@@ -54,3 +57,38 @@ add_library(tinviz::opencl_renderer ALIAS tinviz_opencl_renderer)
 target_link_libraries(tinviz_opencl_renderer
   PUBLIC tinviz::host tinviz::opencl
   PRIVATE tinviz::warnings spdlog::spdlog)
+
+# tinviz::session — the per-frame pipeline (load, pre-process, resolve, render) behind one
+# object, over a backend interface; what every CLI command and the viewer drive.
+add_library(tinviz_session
+  session/backend.cpp
+  session/session.cpp
+  session/volume_info.cpp)
+add_library(tinviz::session ALIAS tinviz_session)
+target_link_libraries(tinviz_session
+  PUBLIC tinviz::host
+  PRIVATE tinviz::warnings tinviz::opencl_renderer tinviz::reference)
+
+# tinviz::viewer — `tinviz view`: the HTTP server (cpp-httplib), its render worker and the
+# page, embedded from viewer/page/ like the kernels.
+set(TINVIZ_PAGE_FILES
+  ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/index.html
+  ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/viewer.js
+  ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/viewer.css)
+set(TINVIZ_EMBEDDED_PAGE ${CMAKE_CURRENT_BINARY_DIR}/embedded_page.cpp)
+add_custom_command(
+  OUTPUT ${TINVIZ_EMBEDDED_PAGE}
+  COMMAND ${CMAKE_COMMAND} "-DFILES=${TINVIZ_PAGE_FILES}" -DOUTPUT=${TINVIZ_EMBEDDED_PAGE}
+          -DFUNCTION=embeddedPageFiles -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${TINVIZ_PAGE_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the viewer page"
+  VERBATIM)
+add_library(tinviz_viewer
+  viewer/render_worker.cpp
+  viewer/viewer.cpp
+  viewer/viewer_server.cpp
+  ${TINVIZ_EMBEDDED_PAGE})
+add_library(tinviz::viewer ALIAS tinviz_viewer)
+target_link_libraries(tinviz_viewer
+  PUBLIC tinviz::session
+  PRIVATE tinviz::warnings PkgConfig::httplib Threads::Threads spdlog::spdlog)

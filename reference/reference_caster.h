@@ -1,9 +1,9 @@
 #pragma once
 // The scalar reference ray caster: one thread, no acceleration structures, written to be read
 // next to ../shared/METHOD.md. Every faster renderer is checked against it.
-#include "host/image_io.h"
-#include "host/scene.h"
-#include "host/volume.h"
+#include "host/io/image_io.h"
+#include "host/scene/scene.h"
+#include "host/io/volume.h"
 
 namespace tinviz {
 

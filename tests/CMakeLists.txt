@@ -19,19 +19,18 @@ function(tinviz_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
 
-tinviz_add_test(loader_test SOURCES loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
-tinviz_add_test(acceleration_test SOURCES acceleration_test.cpp LIBS tinviz::host)
-tinviz_add_test(histogram_plot_test SOURCES histogram_plot_test.cpp LIBS tinviz::host)
-tinviz_add_test(transfer_function_test SOURCES transfer_function_test.cpp LIBS tinviz::host)
-tinviz_add_test(camera_path_test SOURCES camera_path_test.cpp LIBS tinviz::host)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/reference_test.cpp)
-  tinviz_add_test(reference_test SOURCES shared_math_test.cpp camera_test.cpp reference_test.cpp
-    LIBS tinviz::reference)
-endif()
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.cpp)
-  tinviz_add_test(cli_test SOURCES cli_test.cpp image_compare.cpp LIBS tinviz::host TIFF::TIFF nlohmann_json::nlohmann_json)
-endif()
-tinviz_add_test(opencl_test SOURCES opencl_test.cpp image_compare.cpp
+tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
+tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)
+tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)
+tinviz_add_test(transfer_function_test SOURCES scene/transfer_function_test.cpp LIBS tinviz::host)
+tinviz_add_test(camera_path_test SOURCES scene/camera_path_test.cpp LIBS tinviz::host)
+tinviz_add_test(scene_json_test SOURCES scene/scene_json_test.cpp LIBS tinviz::host)
+tinviz_add_test(reference_test SOURCES kernels/shared_math_test.cpp scene/camera_test.cpp reference/reference_test.cpp
+  LIBS tinviz::reference)
+tinviz_add_test(cli_test SOURCES cli/cli_test.cpp support/image_compare.cpp LIBS tinviz::host TIFF::TIFF nlohmann_json::nlohmann_json)
+tinviz_add_test(opencl_test SOURCES opencl/opencl_test.cpp support/image_compare.cpp
   LIBS tinviz::opencl_renderer tinviz::reference)
-tinviz_add_test(preprocess_test SOURCES preprocess_test.cpp LIBS tinviz::opencl_renderer)
-tinviz_add_test(animate_test SOURCES animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
+tinviz_add_test(preprocess_test SOURCES preprocess/preprocess_test.cpp LIBS tinviz::opencl_renderer)
+tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
+tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
+  LIBS tinviz::viewer PkgConfig::httplib)

@@ -1,5 +1,5 @@
-add_executable(tinviz main.cpp render_command.cpp animate_command.cpp info_command.cpp histogram_command.cpp preprocess_command.cpp devices_command.cpp bench_command.cpp)
-target_link_libraries(tinviz PRIVATE tinviz::host tinviz::reference tinviz::opencl_renderer tinviz::bench
+add_executable(tinviz main.cpp view_command.cpp render_command.cpp animate_command.cpp info_command.cpp histogram_command.cpp preprocess_command.cpp devices_command.cpp bench_command.cpp)
+target_link_libraries(tinviz PRIVATE tinviz::session tinviz::viewer tinviz::bench
   CLI11::CLI11 spdlog::spdlog
   tinviz::warnings)
 # The CLI lands at build/tinviz, where the README says it is.

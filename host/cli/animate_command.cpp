@@ -19,10 +19,9 @@
 #include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
 
-#include "host/camera_path.h"
+#include "host/scene/camera_path.h"
 #include "host/cli/commands.h"
 #include "host/error.h"
-#include "host/phantom.h"
 
 namespace tinviz::cli {
 
@@ -36,7 +35,8 @@ extern "C" void requestStop(int) { g_stop = true; }
 
 struct AnimateOptions {
     InputOptions input;
-    std::string out_dir, path_file, scene_file, frames, views = "combined", movie, backend = "opencl", device;
+    std::string out_dir, path_file, scene_file, frames, views = "combined", movie;
+    BackendOptions backend;
     std::optional<int> turntable, width, height;
     std::string axis = "0,-1,0";  // "X,Y,Z": the turntable's axis (default: the image's vertical)
     std::string fly_through;      // "X,Y,Z;X,Y,Z;...": points to fly through, in µm
@@ -151,12 +151,12 @@ void writeMovie(const AnimateOptions& o, int count) {
 void run(const AnimateOptions& o) {
     if (int(!o.path_file.empty()) + int(o.turntable.has_value()) + int(!o.fly_through.empty()) != 1)
         throw Error("give exactly one camera path: --path PATH.json, --turntable N or --fly-through POINTS");
-    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : o.input.demo ? phantomScene() : Scene{};
+    const InputSpec input = inputSpec(o.input);
+    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(input);
     if (o.width) scene.render.width = *o.width;
     if (o.height) scene.render.height = *o.height;
-    LoadedStacks loaded = loadInputs(o.input);
-    Volume& volume = loaded.volume;
-    const auto e = volume.extentUm();
+    LoadedStacks loaded = loadInput(input);
+    const auto e = loaded.volume.extentUm();
     const Vec3 extent{e[0], e[1], e[2]};
     // The turntable keeps the whole box in view: its bounding sphere fits the 30° field of view.
     constexpr double kTurntableFov = 30;
@@ -177,8 +177,10 @@ void run(const AnimateOptions& o) {
                           : !o.fly_through.empty() ? CameraPath::flyThrough(flyThroughPoints(), o.fly_frames, 60)
                                                    : CameraPath::load(o.path_file);
     const FrameRange range = parseRange(o.frames, path.frameCount());
-    preprocessForScene(volume, scene, o.backend, o.device);
-    const RenderSetup base = resolveScene(scene, volume);
+    SessionOptions options;
+    options.backend = backendChoice(o.backend);
+    Session session(std::move(loaded), std::move(scene), options);
+    const RenderSetup& base = session.setup();
     const int channels = base.channel_count();
 
     std::vector<int> todo;
@@ -195,7 +197,6 @@ void run(const AnimateOptions& o) {
     std::signal(SIGINT, requestStop);
     std::signal(SIGTERM, requestStop);
     const bool terminal = isatty(STDERR_FILENO);
-    FrameRenderer renderer(volume, o.backend, o.device);
     const auto start = std::chrono::steady_clock::now();
     int done = 0;
     for (int n : todo) {
@@ -203,8 +204,8 @@ void run(const AnimateOptions& o) {
         RenderSetup setup = applySettings(base, path.settingsAt(n));
         setup.view = path.cameraAt(n);
         setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
-        const RenderResult result = renderer.render(setup);
-        const Image overview = o.overview && o.views != "combined" ? overviewOf(renderer, volume, setup) : Image();
+        const RenderResult result = session.render(setup);
+        const Image overview = o.overview && o.views != "combined" ? session.overview(setup) : Image();
         const Image tiles =
             o.views == "combined" ? Image() : mosaicOf(result, setup, o.overview ? &overview : nullptr);
         std::vector<std::pair<std::string, const Image*>> files;
@@ -264,10 +265,7 @@ void addAnimateCommand(CLI::App& app) {
     cmd->add_flag("--overview", o->overview, "Add the overview view (where the camera is) to the mosaic views");
     cmd->add_option("--width", o->width, "Frame width")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", o->height, "Frame height")->check(CLI::Range(1, 16384));
-    cmd->add_option("--backend", o->backend, "opencl or reference")
-        ->check(CLI::IsMember({"opencl", "reference"}))
-        ->capture_default_str();
-    cmd->add_option("--device", o->device, "OpenCL device: N, NAME, cpu or gpu");
+    addBackendOptions(*cmd, o->backend);
     cmd->callback([o] { run(*o); });
 }
 

@@ -5,11 +5,6 @@
 #include <fmt/format.h>
 
 #include "host/cli/commands.h"
-#include "host/histogram_plot.h"
-#include "host/image_io.h"
-#include "host/phantom.h"
-#include "host/preprocess.h"
-#include "host/scene.h"
 
 namespace tinviz::cli {
 
@@ -24,17 +19,14 @@ struct HistogramOptions {
 
 void run(const HistogramOptions& o) {
     // Everything that can fail on input is checked before anything is written.
-    const Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file)
-                      : o.input.demo           ? phantomScene()
-                                               : Scene{};
-    LoadedStacks loaded = loadInputs(o.input);
-    Volume& volume = loaded.volume;
+    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(inputSpec(o.input));
     // The plots show the data the curves classify: pre-processed as the scene says (with the
     // reference implementation, which the kernels match bit for bit, so that plotting needs
     // no OpenCL device), before the windows are resolved from it.
-    preprocessForScene(volume, scene, "reference", "");
-    const RenderSetup setup = resolveScene(scene, volume);
-    const std::vector<Image> plots = plotHistograms(volume, scene, setup, o.plot);
+    SessionOptions options;
+    options.backend.kind = BackendKind::Reference;
+    const Session session(loadInput(inputSpec(o.input)), std::move(scene), options);
+    const std::vector<Image> plots = session.histogramPlots(o.plot);
 
     std::filesystem::create_directories(o.out_dir);
     std::vector<std::pair<std::string, const Image*>> files;

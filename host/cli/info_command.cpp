@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host/cli/commands.h"
+#include "host/session/volume_info.h"
 
 namespace tinviz::cli {
 
@@ -16,30 +17,16 @@ struct InfoOptions {
 };
 
 void run(const InfoOptions& o) {
-    const LoadedStacks loaded = loadInputs(o.input);
+    const LoadedStacks loaded = loadInput(inputSpec(o.input));
     const Volume& v = loaded.volume;
-    const std::vector<double> percents{0.5, 1, 50, 99, 99.8};
-    std::vector<ChannelStats> stats;
-    for (int c = 0; c < int(v.channels.size()); ++c) stats.push_back(channelStats(v, c, percents));
-
     if (o.json) {
-        nlohmann::ordered_json j;
-        j["channels"] = v.channels.size();
-        j["size"] = {v.size[0], v.size[1], v.size[2]};
-        j["dtype"] = sampleTypeName(v.sample_type);
-        j["spacing_um"] = {v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]};
-        for (const auto& in : loaded.inputs)
-            j["inputs"].push_back({{"path", in.path}, {"format", in.format}, {"channels", in.channel_count},
-                                   {"spacing_from_file", in.spacing_from_file}});
-        for (std::size_t c = 0; c < stats.size(); ++c) {
-            nlohmann::ordered_json s{{"name", v.channels[c].name}, {"min", stats[c].min},
-                                     {"max", stats[c].max}, {"mean", stats[c].mean}};
-            for (const auto& [p, value] : stats[c].percentiles) s["percentiles"][fmt::format("{:g}", p)] = value;
-            j["stats"].push_back(s);
-        }
+        const auto j = volumeInfoJson(v, loaded.inputs);
         fmt::print("{}\n", j.dump(2));
         return;
     }
+    std::vector<ChannelStats> stats;
+    for (int c = 0; c < int(v.channels.size()); ++c) stats.push_back(channelStats(v, c, infoPercentiles()));
+
     fmt::print("channels: {}\nsize:     {} x {} x {} (X x Y x Z)\ndtype:    {}\n", v.channels.size(), v.size[0],
                v.size[1], v.size[2], sampleTypeName(v.sample_type));
     fmt::print("spacing:  {:g} x {:g} x {:g} µm (anisotropy z/x {:.2f})\n", v.spacing_um[0], v.spacing_um[1],

@@ -14,10 +14,6 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
-#include "host/overview.h"
-#include "host/phantom.h"
-#include "host/preprocess.h"
-#include "reference/reference_caster.h"
 
 namespace tinviz::cli {
 
@@ -51,99 +47,26 @@ std::array<double, 3> threeNumbers(const std::string& text, const char* flag) {
     return v;
 }
 
-LoadedStacks loadInputs(const InputOptions& options) {
-    if (options.demo == !options.paths.empty())
-        throw Error(options.demo ? "give either input files or --demo, not both"
-                                 : "no input: give one or more stacks, or --demo");
-    if (options.demo) {
-        LoadedStacks loaded;
-        PhantomOptions phantom;
-        if (!options.spacing.empty()) {
-            const auto s = threeNumbers(options.spacing, "--spacing");
-            phantom.spacing_um = s;
-        }
-        loaded.volume = makePhantom(phantom);
-        loaded.inputs.push_back({"demo", "phantom", 3, true});
-        return loaded;
-    }
-    LoadOptions load;
-    if (!options.spacing.empty()) {
-        const auto s = threeNumbers(options.spacing, "--spacing");
-        for (double x : s)
-            if (!(x > 0)) throw Error("--spacing: every spacing must be positive");
-        load.spacing_um = s;
-    }
-    return loadStacks(options.paths, load);
+InputSpec inputSpec(const InputOptions& options) {
+    InputSpec spec;
+    spec.paths = options.paths;
+    spec.demo = options.demo;
+    if (!options.spacing.empty()) spec.spacing_um = threeNumbers(options.spacing, "--spacing");
+    return spec;
 }
 
-FrameRenderer::FrameRenderer(const Volume& volume, const std::string& backend, const std::string& device)
-    : volume_(volume) {
-    if (backend == "opencl") {
-        OpenClOptions options;
-        options.device = device;
-        opencl_ = std::make_unique<OpenClRenderer>(volume, options);
-    }
+void addBackendOptions(CLI::App& command, BackendOptions& options) {
+    command.add_option("--backend", options.backend,
+                       "Renderer: opencl (the kernels, on --device) or reference (scalar, one thread)")
+        ->check(CLI::IsMember({"opencl", "reference"}))
+        ->capture_default_str();
+    command.add_option("--device", options.device,
+                       "OpenCL device: N, a name substring, cpu or gpu (default: first GPU, else CPU; see tinviz "
+                       "devices)");
 }
 
-FrameRenderer::~FrameRenderer() = default;
-
-RenderResult FrameRenderer::render(const RenderSetup& setup) {
-    if (opencl_) {
-        RenderResult result = opencl_->render(setup);
-        last_ms_ = opencl_->lastFrame().frame_ms;
-        return result;
-    }
-    const auto start = std::chrono::steady_clock::now();
-    RenderResult result = renderReference(volume_, setup);
-    last_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-    return result;
-}
-
-std::string FrameRenderer::describe() const {
-    if (!opencl_) return "the reference backend";
-    return fmt::format("OpenCL on {} (program {} in {:.0f} ms)", opencl_->device().name,
-                       opencl_->programFromCache() ? "loaded from cache" : "compiled", opencl_->programBuildMs());
-}
-
-Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image* overview) {
-    std::vector<const Image*> views;
-    std::vector<std::string> labels;
-    for (int c = 0; c < setup.channel_count(); ++c) {
-        views.push_back(&result.channels[c]);
-        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[c]));
-    }
-    views.push_back(&result.combined);
-    labels.push_back("combined");
-    if (overview) {
-        views.push_back(overview);
-        labels.push_back("overview");
-    }
-    return mosaic(views, labels);
-}
-
-Image overviewOf(FrameRenderer& renderer, const Volume& volume, const RenderSetup& setup) {
-    const auto e = volume.extentUm();
-    const Vec3 extent{e[0], e[1], e[2]};
-    const int w = setup.camera.width, h = setup.camera.height;
-    RenderSetup outside = setup;
-    outside.view = overviewCamera(extent, setup.view, w, h);
-    outside.camera = viewingPyramid(outside.view, w, h);
-    const RenderResult seen = renderer.render(outside);
-    return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h);
-}
-
-void preprocessForScene(Volume& volume, const Scene& scene, const std::string& backend, const std::string& device) {
-    std::unique_ptr<OpenClPreprocessor> kernels;
-    for (int c = 0; c < int(scene.channels.size()) && c < int(volume.channels.size()); ++c) {
-        const Pipeline& pipeline = scene.channels[std::size_t(c)].preprocess;
-        if (pipeline.empty()) continue;
-        if (backend != "opencl") {
-            preprocessReference(volume, c, pipeline);
-            continue;
-        }
-        if (!kernels) kernels = std::make_unique<OpenClPreprocessor>(device);
-        kernels->apply(volume, c, pipeline);
-    }
+BackendChoice backendChoice(const BackendOptions& options) {
+    return BackendChoice{parseBackendKind(options.backend), options.device};
 }
 
 }  // namespace tinviz::cli
@@ -163,6 +86,7 @@ int main(int argc, char** argv) {
     tinviz::cli::addAnimateCommand(app);
     tinviz::cli::addDevicesCommand(app);
     tinviz::cli::addBenchCommand(app);
+    tinviz::cli::addViewCommand(app);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

@@ -11,8 +11,8 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
-#include "host/preprocess.h"
-#include "host/tiff_writer.h"
+#include "host/preprocess/preprocess.h"
+#include "host/io/tiff_writer.h"
 
 namespace tinviz::cli {
 
@@ -26,8 +26,7 @@ struct PreprocessOptions {
     bool equalize = false;
     std::optional<long long> threshold;
     int channel = -1;
-    std::string backend = "opencl";
-    std::string device;
+    BackendOptions backend;
 };
 
 StretchStep stretchFlag(const std::string& text) {
@@ -99,7 +98,7 @@ void run(const PreprocessOptions& o) {
     if (ext != ".tif" && ext != ".tiff" && ext != ".TIF" && ext != ".TIFF")
         throw Error(fmt::format("-o {}: the output is an ImageJ hyperstack; name it .tif or .tiff", o.output));
 
-    LoadedStacks loaded = loadInputs(o.input);
+    LoadedStacks loaded = loadInput(inputSpec(o.input));
     Volume& volume = loaded.volume;
     const int channels = int(volume.channels.size());
     if (o.channel >= channels)
@@ -110,19 +109,11 @@ void run(const PreprocessOptions& o) {
                                 sampleTypeName(volume.sample_type), sampleTypeMax(volume.sample_type)));
 
     const auto start = std::chrono::steady_clock::now();
-    std::string backend = "reference";
-    std::unique_ptr<OpenClPreprocessor> opencl;
-    if (o.backend == "opencl") {
-        opencl = std::make_unique<OpenClPreprocessor>(o.device);
-        backend = "OpenCL";
-    }
-    for (int c = 0; c < channels; ++c) {
-        if (o.channel >= 0 && c != o.channel) continue;
-        if (opencl)
-            opencl->apply(volume, c, pipeline);
-        else
-            preprocessReference(volume, c, pipeline);
-    }
+    const BackendChoice choice = backendChoice(o.backend);
+    const std::string backend = choice.kind == BackendKind::OpenCl ? "OpenCL" : "reference";
+    const std::unique_ptr<Backend> steps = makeBackend(volume, choice);
+    for (int c = 0; c < channels; ++c)
+        if (o.channel < 0 || c == o.channel) steps->preprocess(volume, c, pipeline);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     writeImageJHyperstack(volume, o.output);
     fmt::print("pre-processed {} of {} channel(s) of {}x{}x{} {} ({}) with the {} backend in {:.1f} ms -> {}\n",
@@ -152,11 +143,7 @@ void addPreprocessCommand(CLI::App& app) {
     cmd->add_option("--threshold", opts->threshold, "Set data values below T to 0");
     cmd->add_option("--channel", opts->channel, "Process only channel I (0-based); the others are copied unchanged")
         ->check(CLI::NonNegativeNumber);
-    cmd->add_option("--backend", opts->backend, "opencl (the kernels, on --device) or reference (plain C++, one thread)")
-        ->check(CLI::IsMember({"opencl", "reference"}))
-        ->capture_default_str();
-    cmd->add_option("--device", opts->device,
-                    "OpenCL device: N, a name substring, cpu or gpu (default: first GPU, else CPU; see tinviz devices)");
+    addBackendOptions(*cmd, opts->backend);
     cmd->callback([opts] { run(*opts); });
 }
 

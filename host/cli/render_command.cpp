@@ -8,12 +8,6 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
-#include "host/histogram_plot.h"
-#include "host/image_io.h"
-#include "host/opencl/opencl_renderer.h"
-#include "host/phantom.h"
-#include "host/scene.h"
-#include "reference/reference_caster.h"
 
 namespace tinviz::cli {
 
@@ -22,8 +16,7 @@ namespace {
 struct RenderOptions {
     InputOptions input;
     std::string out_dir;
-    std::string backend = "opencl";
-    std::string device;
+    BackendOptions backend;
     std::string scene_file;
     std::optional<int> width, height;
     std::string eye, look_at, up, background;  // "X,Y,Z"
@@ -36,9 +29,7 @@ struct RenderOptions {
 
 // Command-line flags win over the scene file, which wins over the defaults.
 Scene buildScene(const RenderOptions& o) {
-    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file)
-                : o.input.demo           ? phantomScene()
-                                         : Scene{};
+    Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(inputSpec(o.input));
     auto vec = [](const std::string& v, const char* flag) {
         const auto a = threeNumbers(v, flag);
         return Vec3{a[0], a[1], a[2]};
@@ -64,17 +55,16 @@ Scene buildScene(const RenderOptions& o) {
 void run(const RenderOptions& o) {
     // Everything that can fail on input is checked before anything is written.
     Scene scene = buildScene(o);
-    LoadedStacks loaded = loadInputs(o.input);
-    Volume& volume = loaded.volume;
-    preprocessForScene(volume, scene, o.backend, o.device);
-    const RenderSetup setup = resolveScene(scene, volume);
-    const std::vector<Image> histograms =
-        o.histograms ? plotHistograms(volume, scene, setup) : std::vector<Image>{};
+    SessionOptions options;
+    options.backend = backendChoice(o.backend);
+    Session session(loadInput(inputSpec(o.input)), std::move(scene), options);
+    const Volume& volume = session.volume();
+    const RenderSetup& setup = session.setup();
+    const std::vector<Image> histograms = o.histograms ? session.histogramPlots() : std::vector<Image>{};
 
-    FrameRenderer renderer(volume, o.backend, o.device);
-    const RenderResult result = renderer.render(setup);
-    const double frame_ms = renderer.lastFrameMs();
-    const Image overview = o.overview ? overviewOf(renderer, volume, setup) : Image();
+    const RenderResult result = session.render();
+    const double frame_ms = session.backend().lastFrameMs();
+    const Image overview = o.overview ? session.overview(setup) : Image();
     const Image tiles = mosaicOf(result, setup, o.overview ? &overview : nullptr);
 
     std::filesystem::create_directories(o.out_dir);
@@ -92,7 +82,7 @@ void run(const RenderOptions& o) {
     writeImagesAtomically(files);
     fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with {} in {:.1f} ms -> {}\n", setup.channel_count(),
                volume.size[0], volume.size[1], volume.size[2], setup.camera.width, setup.camera.height,
-               renderer.describe(), frame_ms, o.out_dir);
+               session.backend().describe(), frame_ms, o.out_dir);
 }
 
 }  // namespace
@@ -102,12 +92,7 @@ void addRenderCommand(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand("render", "Ray cast all channels: channel-<i>, combined and mosaic images");
     addInputOptions(*cmd, opts->input);
     cmd->add_option("-o,--output", opts->out_dir, "Output folder")->required();
-    cmd->add_option("--backend", opts->backend,
-                    "Renderer: opencl (the kernels, on --device) or reference (scalar, one thread)")
-        ->check(CLI::IsMember({"opencl", "reference"}))
-        ->capture_default_str();
-    cmd->add_option("--device", opts->device,
-                    "OpenCL device: N, a name substring, cpu or gpu (default: first GPU, else CPU; see tinviz devices)");
+    addBackendOptions(*cmd, opts->backend);
     cmd->add_option("--scene", opts->scene_file, "Scene file (JSON): channels, camera, lighting, render, background");
     cmd->add_option("--width", opts->width, "Image width in pixels (default 512)")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", opts->height, "Image height in pixels (default 512)")->check(CLI::Range(1, 16384));

@@ -1,7 +1,7 @@
-// The OpenCL implementation of the pre-processing steps (host/preprocess.h): one context,
+// The OpenCL implementation of the pre-processing steps (host/preprocess/preprocess.h): one context,
 // queue and program per instance, the channel kept on the device across the steps of a
 // pipeline. The kernels are in kernels/preprocess.cl; what they compute is defined in
-// host/preprocess.cpp and docs/preprocessing.md.
+// host/preprocess/preprocess.cpp and docs/preprocessing.md.
 #include <cstdlib>
 #include <limits>
 #include <utility>
@@ -13,7 +13,7 @@
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
-#include "host/preprocess.h"
+#include "host/preprocess/preprocess.h"
 
 namespace tinviz {
 

@@ -6,7 +6,7 @@
 #include <CL/opencl.hpp>
 #include <fmt/format.h>
 
-#include "host/acceleration.h"
+#include "host/accel/acceleration.h"
 #include "host/error.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"

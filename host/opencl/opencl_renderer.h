@@ -6,10 +6,10 @@
 #include <memory>
 #include <string>
 
-#include "host/image_io.h"
+#include "host/io/image_io.h"
 #include "host/opencl/devices.h"
-#include "host/scene.h"
-#include "host/volume.h"
+#include "host/scene/scene.h"
+#include "host/io/volume.h"
 
 namespace tinviz {
 

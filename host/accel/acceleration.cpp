@@ -1,0 +1,388 @@
+// The acceleration encodings of METHOD §6: bricked addressing (E9), homogeneous-cell flags,
+// occupancy under the current classification, and the empty-space distance field.
+#include "host/accel/acceleration.h"
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "host/error.h"
+
+namespace tinviz {
+
+namespace {
+
+int roundUp(int n, int multiple) { return (n + multiple - 1) / multiple * multiple; }
+
+CellGrid cellGridOf(const Volume& volume) {
+    CellGrid grid;
+    for (int a = 0; a < 3; ++a) grid.cells[a] = std::max(volume.size[a] - 1, 0);
+    return grid;
+}
+
+// Calls fn(k, min, max) for every layer k of cells (·, ·, k) in order, where min and max hold
+// the smallest and largest of each cell's 8 vertex values in one channel, indexed i + j·cx.
+// The reduction is separable (pairs along x, then y, then z) and each vertex slice is reduced
+// once, so a vertex is read once instead of once per cell that shares it.
+template <class Fn>
+void forEachCellLayer(const Volume& volume, int channel, Fn&& fn) {
+    const int nx = volume.size[0], ny = volume.size[1], nz = volume.size[2];
+    const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
+    if (cx <= 0 || cy <= 0 || cz <= 0) return;
+    const std::size_t layer = std::size_t(cx) * std::size_t(cy);
+    std::vector<std::uint16_t> row_min(std::size_t(cx) * std::size_t(ny));
+    std::vector<std::uint16_t> row_max(row_min.size());
+    std::vector<std::uint16_t> below_min(layer), below_max(layer), above_min(layer), above_max(layer);
+    std::vector<std::uint16_t> cell_min(layer), cell_max(layer);
+    const std::uint16_t* voxels = volume.channels[channel].voxels.data();
+
+    // Min and max over the 2×2 vertex squares of slice z.
+    const auto reduceSlice = [&](int z, std::vector<std::uint16_t>& sq_min,
+                                 std::vector<std::uint16_t>& sq_max) {
+        const std::uint16_t* slice = voxels + volume.index(0, 0, z);
+        for (int y = 0; y < ny; ++y) {
+            const std::uint16_t* row = slice + std::size_t(y) * std::size_t(nx);
+            std::uint16_t* out_min = row_min.data() + std::size_t(y) * std::size_t(cx);
+            std::uint16_t* out_max = row_max.data() + std::size_t(y) * std::size_t(cx);
+            for (int i = 0; i < cx; ++i) {
+                out_min[i] = std::min(row[i], row[i + 1]);
+                out_max[i] = std::max(row[i], row[i + 1]);
+            }
+        }
+        for (std::size_t c = 0; c < layer; ++c) {
+            sq_min[c] = std::min(row_min[c], row_min[c + std::size_t(cx)]);
+            sq_max[c] = std::max(row_max[c], row_max[c + std::size_t(cx)]);
+        }
+    };
+
+    reduceSlice(0, below_min, below_max);
+    for (int k = 0; k < cz; ++k) {
+        reduceSlice(k + 1, above_min, above_max);
+        for (std::size_t c = 0; c < layer; ++c) {
+            cell_min[c] = std::min(below_min[c], above_min[c]);
+            cell_max[c] = std::max(below_max[c], above_max[c]);
+        }
+        fn(k, cell_min.data(), cell_max.data());
+        std::swap(below_min, above_min);
+        std::swap(below_max, above_max);
+    }
+}
+
+// For every data value v of one channel, how many non-zero table entries lie before the first
+// entry a sample near v may read (below[v]) and up to the last one (through[v]): a cell with
+// vertex range [vmin, vmax] can classify non-zero iff
+//   max(through[vmin], through[vmax]) − min(below[vmin], below[vmax]) > 0,
+// an O(1) test (the min/max make it hold for inverted windows too, where the smaller value maps
+// to the larger u).
+//
+// tz_lookup reads entries i and i+1 with i = floor(f), f = u·(n−1), so in exact arithmetic the
+// reachable entries are floor(f(vmin)) .. floor(f(vmax)) + 1. The casters evaluate E3 and the
+// window in float, though: a sample in a cell whose vertices are all V may come out a few ulps
+// away from V, and a value whose f is an exact integer in real arithmetic may land just below
+// it (reading the entry before with a tiny weight). Widening by bounds on those rounding errors
+// keeps the test conservative; the margins are far below one entry.
+class ReachableEntries {
+public:
+    ReachableEntries(const TzChannelParams& ch, const float* table, std::uint16_t max_value) {
+        const int n = ch.lut_size;
+        std::vector<int> nonzero(std::size_t(n) + 1, 0);  // non-zero entries among 0 .. e−1
+        for (int e = 0; e < n; ++e) nonzero[e + 1] = nonzero[e] + (table[e] != 0.0f ? 1 : 0);
+        any_ = nonzero.back() > 0;
+
+        // E3 in float: 8 products of 3 factors and 7 sums, each rounding by at most 2^−24
+        // relative to the largest vertex value; 64·FLT_EPSILON is several times that bound
+        // (and leaves room for a GPU's contracted multiply-adds).
+        const double dv = 64.0 * FLT_EPSILON * double(max_value);
+        // The window's subtraction and division and the scaling by n−1 move u by a few ulps.
+        const double du = 16.0 * FLT_EPSILON;
+        const double low = ch.window_low, high = ch.window_high;
+        const auto window = [&](double v) {
+            // tz_window: a zero-width window divides by zero; values above it read 1, the rest
+            // 0 (NaN clamps to 0 through fmax).
+            if (high == low) return v > low ? 1.0 : 0.0;
+            return std::clamp((v - low) / (high - low), 0.0, 1.0);
+        };
+        const double scale = double(n - 1);
+        below_.resize(std::size_t(max_value) + 1);
+        through_.resize(below_.size());
+        for (std::size_t v = 0; v < below_.size(); ++v) {
+            const double ua = window(double(v) - dv), ub = window(double(v) + dv);
+            const double f0 = std::max((std::min(ua, ub) - du) * scale, 0.0);
+            const double f1 = (std::max(ua, ub) + du) * scale;
+            const int first = std::min(int(std::floor(f0)), n - 1);
+            const int last = std::min(int(std::floor(f1)) + 1, n - 1);
+            below_[v] = nonzero[first];
+            through_[v] = nonzero[last + 1];
+        }
+    }
+
+    bool any() const { return any_; }
+    bool reachesNonZero(std::uint16_t vmin, std::uint16_t vmax) const {
+        return std::max(through_[vmin], through_[vmax]) - std::min(below_[vmin], below_[vmax]) > 0;
+    }
+
+private:
+    bool any_ = false;
+    std::vector<int> below_, through_;
+};
+
+void checkSetup(const Volume& volume, const RenderSetup& setup) {
+    const int channels = setup.channel_count();
+    if (channels < 0 || channels > TZ_MAX_CHANNELS || channels > int(volume.channels.size()))
+        throw Error("occupiedCells: the setup has " + std::to_string(channels) +
+                    " channels, the volume " + std::to_string(volume.channels.size()));
+    for (int l = 0; l < channels; ++l) {
+        const TzChannelParams& ch = setup.params.channels[l];
+        if (ch.lut_size < 2 || ch.lut_offset < 0 ||
+            std::size_t(ch.lut_offset) + std::size_t(ch.lut_size) > setup.tables.size())
+            throw Error("occupiedCells: channel " + std::to_string(l) +
+                        "'s lookup table lies outside the setup's tables");
+    }
+}
+
+// FH lower envelope of the parabolas w·(p − q)² + f(q) over one line of m samples:
+// d(p) = min_q w·(p − q)² + f(q), with f(q) at f[q·step] and d(p) written to d[p·step].
+// Samples with f = ∞ contribute no parabola. v, h and z are scratch of m, m and m + 1 entries.
+void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w, int* v, double* z,
+                   double* h) {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    const double inv_2w = 0.5 / w;
+    int k = -1;
+    for (int q = 0; q < m; ++q) {
+        const double fq = f[std::size_t(q) * step];
+        if (fq == inf) continue;
+        h[q] = fq * inv_2w + 0.5 * double(q) * double(q);  // the parabola's height over 2w, plus q²/2
+        if (k < 0) {
+            k = 0;
+            v[0] = q;
+            z[0] = -inf;
+            continue;
+        }
+        double s;
+        for (;;) {
+            const int r = v[k];
+            // Where parabola q starts to lie below parabola r.
+            s = (h[q] - h[r]) / double(q - r);
+            if (k > 0 && s <= z[k]) {
+                --k;  // parabola r is nowhere the lowest
+                continue;
+            }
+            break;
+        }
+        ++k;
+        v[k] = q;
+        z[k] = s;
+    }
+    if (k < 0) {
+        for (int p = 0; p < m; ++p) d[std::size_t(p) * step] = inf;
+        return;
+    }
+    z[k + 1] = inf;
+    int j = 0;
+    for (int p = 0; p < m; ++p) {
+        while (z[j + 1] < double(p)) ++j;
+        const double dp = double(p - v[j]);
+        d[std::size_t(p) * step] = w * dp * dp + f[std::size_t(v[j]) * step];
+    }
+}
+
+// One separable pass of the distance transform along `axis`, in place, with weight spacing².
+// Along y and z the lines are strided; they are gathered a block of neighbouring x at a time,
+// element p of every line together, so that each cache line read or written is used whole
+// (the z stride, a multiple of a large power of two, would otherwise thrash the cache sets).
+void transformAxis(std::vector<double>& d2, const CellGrid& grid, int axis, double weight) {
+    const int m = grid.cells[axis];
+    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+    std::vector<int> v(static_cast<std::size_t>(m));
+    std::vector<double> z(static_cast<std::size_t>(m) + 1), h(static_cast<std::size_t>(m));
+    if (axis == 0) {
+        std::vector<double> line(static_cast<std::size_t>(m));
+        for (int k = 0; k < nz; ++k)
+            for (int j = 0; j < ny; ++j) {
+                double* row = d2.data() + grid.index(0, j, k);
+                std::copy(row, row + m, line.begin());
+                lowerEnvelope(line.data(), row, m, 1, weight, v.data(), z.data(), h.data());
+            }
+        return;
+    }
+    constexpr int block = 16;
+    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
+    std::vector<double> in(std::size_t(block) * std::size_t(m)), out(in.size());
+    const int other = axis == 1 ? nz : ny;
+    for (int o = 0; o < other; ++o) {
+        for (int x0 = 0; x0 < nx; x0 += block) {
+            const int count = std::min(block, nx - x0);
+            double* start = d2.data() + (axis == 1 ? grid.index(x0, 0, o) : grid.index(x0, o, 0));
+            for (int p = 0; p < m; ++p)
+                std::copy(start + std::size_t(p) * stride, start + std::size_t(p) * stride + count,
+                          in.begin() + std::ptrdiff_t(p) * block);
+            for (int b = 0; b < count; ++b)
+                lowerEnvelope(in.data() + b, out.data() + b, m, block, weight, v.data(), z.data(), h.data());
+            for (int p = 0; p < m; ++p)
+                std::copy(out.begin() + std::ptrdiff_t(p) * block, out.begin() + std::ptrdiff_t(p) * block + count,
+                          start + std::size_t(p) * stride);
+        }
+    }
+}
+
+// Dilation by one cell along one axis (the OR of a cell and its two neighbours), in place;
+// one per axis makes the 26-neighbourhood dilation. Lines along y and z are handled a whole
+// row of x at a time, so every access is contiguous.
+void dilateAxis(std::vector<std::uint8_t>& cells, const CellGrid& grid, int axis) {
+    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+    const std::vector<std::uint8_t> src = cells;
+    if (axis == 0) {
+        for (std::size_t row = 0; row < std::size_t(ny) * std::size_t(nz); ++row) {
+            const std::uint8_t* in = src.data() + row * std::size_t(nx);
+            std::uint8_t* out = cells.data() + row * std::size_t(nx);
+            for (int i = 0; i < nx; ++i) {
+                std::uint8_t value = in[i];
+                if (i > 0) value |= in[i - 1];
+                if (i + 1 < nx) value |= in[i + 1];
+                out[i] = value;
+            }
+        }
+        return;
+    }
+    const int m = axis == 1 ? ny : nz;
+    const int other = axis == 1 ? nz : ny;
+    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
+    for (int o = 0; o < other; ++o) {
+        const std::size_t start = axis == 1 ? grid.index(0, 0, o) : grid.index(0, o, 0);
+        for (int p = 0; p < m; ++p) {
+            const std::uint8_t* in = src.data() + start + std::size_t(p) * stride;
+            std::uint8_t* out = cells.data() + start + std::size_t(p) * stride;
+            const std::uint8_t* before = p > 0 ? in - stride : in;
+            const std::uint8_t* after = p + 1 < m ? in + stride : in;
+            for (int i = 0; i < nx; ++i) out[i] = std::uint8_t(in[i] | before[i] | after[i]);
+        }
+    }
+}
+
+}  // namespace
+
+BrickLayout BrickLayout::make(const std::array<int, 3>& size, int brick_edge) {
+    if (brick_edge < 1) throw Error("brick edge must be at least 1, got " + std::to_string(brick_edge));
+    BrickLayout layout;
+    layout.brick_edge = brick_edge;
+    layout.size = size;
+    for (int a = 0; a < 3; ++a) {
+        if (size[a] < 0) throw Error("negative volume size " + std::to_string(size[a]));
+        layout.padded_size[a] = roundUp(size[a], brick_edge);
+    }
+    if (layout.paddedVoxelCount() > std::size_t(std::numeric_limits<std::uint32_t>::max()) + 1)
+        throw Error("volume too large for 32-bit bricked addresses");
+
+    // E9, with the tables covering the padded extent so that padding voxels have addresses too.
+    const std::size_t c = std::size_t(brick_edge), c3 = c * c * c;
+    const std::size_t bricks_x = std::size_t(layout.padded_size[0]) / c;
+    const std::size_t bricks_y = std::size_t(layout.padded_size[1]) / c;
+    layout.g.resize(std::size_t(layout.padded_size[0]));
+    layout.h.resize(std::size_t(layout.padded_size[1]));
+    layout.i.resize(std::size_t(layout.padded_size[2]));
+    for (std::size_t x = 0; x < layout.g.size(); ++x)
+        layout.g[x] = std::uint32_t((x / c) * c3 + x % c);
+    for (std::size_t y = 0; y < layout.h.size(); ++y)
+        layout.h[y] = std::uint32_t((y / c) * bricks_x * c3 + (y % c) * c);
+    for (std::size_t z = 0; z < layout.i.size(); ++z)
+        layout.i[z] = std::uint32_t((z / c) * bricks_x * bricks_y * c3 + (z % c) * c * c);
+    return layout;
+}
+
+std::size_t BrickLayout::paddedVoxelCount() const {
+    return std::size_t(padded_size[0]) * std::size_t(padded_size[1]) * std::size_t(padded_size[2]);
+}
+
+std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const BrickLayout& layout) {
+    if (channel < 0 || channel >= int(volume.channels.size()))
+        throw Error("brickChannel: no channel " + std::to_string(channel));
+    if (layout.size != volume.size) throw Error("brickChannel: the layout was made for another size");
+    std::vector<std::uint16_t> bricked(layout.paddedVoxelCount(), 0);
+    const std::uint16_t* voxels = volume.channels[channel].voxels.data();
+    for (int z = 0; z < volume.size[2]; ++z)
+        for (int y = 0; y < volume.size[1]; ++y) {
+            const std::uint32_t base = layout.h[y] + layout.i[z];
+            const std::uint16_t* row = voxels + volume.index(0, y, z);
+            for (int x = 0; x < volume.size[0]; ++x) bricked[base + layout.g[x]] = row[x];
+        }
+    return bricked;
+}
+
+std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
+    const CellGrid grid = cellGridOf(volume);
+    const std::size_t count = grid.count();
+    // Start with every cell homogeneous and clear the cells where some channel varies.
+    std::vector<std::uint32_t> flags((count + 31) / 32, 0xffffffffu);
+    if (count % 32 != 0) flags.back() = (std::uint32_t(1) << (count % 32)) - 1;
+    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
+    for (int l = 0; l < int(volume.channels.size()); ++l) {
+        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
+            const std::size_t first = std::size_t(k) * layer;
+            for (std::size_t c = 0; c < layer; ++c)
+                if (mn[c] != mx[c]) {
+                    const std::size_t cell = first + c;
+                    flags[cell / 32] &= ~(std::uint32_t(1) << (cell % 32));
+                }
+        });
+    }
+    return flags;
+}
+
+std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup) {
+    checkSetup(volume, setup);
+    const CellGrid grid = cellGridOf(volume);
+    std::vector<std::uint8_t> occupied(grid.count(), 0);
+    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
+    for (int l = 0; l < setup.channel_count(); ++l) {
+        const TzChannelParams& ch = setup.params.channels[l];
+        const float* table = setup.tables.data() + ch.lut_offset;
+        const std::vector<std::uint16_t>& voxels = volume.channels[l].voxels;
+        const std::uint16_t max_value = voxels.empty() ? 0 : *std::max_element(voxels.begin(), voxels.end());
+        const ReachableEntries entries(ch, table, max_value);
+        if (!entries.any()) continue;  // a fully transparent channel occupies nothing
+        const std::uint8_t channel_bit = std::uint8_t(1u << l);
+        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
+            std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
+            for (std::size_t c = 0; c < layer; ++c)
+                out[c] = std::uint8_t(out[c] | (entries.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
+        });
+    }
+    return occupied;
+}
+
+std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
+                                        const std::array<double, 3>& spacing_um, double unit_um) {
+    const std::size_t count = grid.count();
+    if (occupied.size() != count)
+        throw Error("distanceField: " + std::to_string(occupied.size()) + " occupancy entries for " +
+                    std::to_string(count) + " cells");
+    if (!(unit_um > 0)) throw Error("distanceField: the distance unit must be positive");
+    for (double s : spacing_um)
+        if (!(s > 0)) throw Error("distanceField: voxel spacings must be positive");
+    if (count == 0) return {};
+
+    // Centre-to-centre distances to the dilated set equal box-to-box gaps to the original set:
+    // along each axis the gap between cells a and b is max(0, |a − b| − 1) cells, which is the
+    // distance from a to the nearest cell of b's 3×3×3 neighbourhood.
+    std::vector<std::uint8_t> dilated(occupied.size());
+    for (std::size_t c = 0; c < count; ++c) dilated[c] = occupied[c] ? 1 : 0;
+    for (int a = 0; a < 3; ++a) dilateAxis(dilated, grid, a);
+    if (std::find(dilated.begin(), dilated.end(), std::uint8_t(1)) == dilated.end())
+        return std::vector<std::uint8_t>(count, 255);
+
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    std::vector<double> d2(count);
+    for (std::size_t c = 0; c < count; ++c) d2[c] = dilated[c] ? 0.0 : inf;
+    for (int a = 0; a < 3; ++a) transformAxis(d2, grid, a, spacing_um[a] * spacing_um[a]);
+
+    std::vector<std::uint8_t> field(count);
+    for (std::size_t c = 0; c < count; ++c) {
+        const double units = std::floor(std::sqrt(d2[c]) / unit_um);
+        field[c] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
+    }
+    return field;
+}
+
+}  // namespace tinviz

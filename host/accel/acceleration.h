@@ -1,0 +1,59 @@
+#pragma once
+// The encodings that make ray casting fast (METHOD §6), computed on the host and uploaded:
+//   - the cache-coherent bricked layout (E9),
+//   - homogeneous-cell flags (one bit per cell),
+//   - the empty-space distance field (one byte per cell).
+// A *cell* is the box between 8 neighbouring voxel centres: cell (i, j, k), 0 <= i < nx−1 …,
+// has vertex (i, j, k) as its v0.
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "host/scene/scene.h"
+#include "host/io/volume.h"
+
+namespace tinviz {
+
+// E9: addr(i, j, k) = G[i] + H[j] + I[k] over bricks of edge C; the padded sizes are the
+// voxel counts rounded up to multiples of C.
+struct BrickLayout {
+    int brick_edge = 8;
+    std::array<int, 3> size{};         // voxels
+    std::array<int, 3> padded_size{};  // voxels, multiples of brick_edge
+    std::vector<std::uint32_t> g, h, i;  // the three lookup tables, indexed by x, y, z
+
+    static BrickLayout make(const std::array<int, 3>& size, int brick_edge);
+    std::size_t paddedVoxelCount() const;
+    std::uint32_t address(int x, int y, int z) const { return g[x] + h[y] + i[z]; }
+};
+
+// Channel `channel` of the volume in bricked order (padding voxels are 0).
+std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const BrickLayout& layout);
+
+struct CellGrid {
+    std::array<int, 3> cells{};  // nx−1, ny−1, nz−1
+    std::size_t count() const { return std::size_t(cells[0]) * cells[1] * cells[2]; }
+    std::size_t index(int i, int j, int k) const {
+        return (std::size_t(k) * cells[1] + j) * cells[0] + i;
+    }
+};
+
+// One bit per cell, cell index c at bit (c % 32) of word c / 32: set when all 8 vertices are
+// equal in every channel (no interpolation or gradient needed there).
+std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume);
+
+// Per cell, a mask of the channels that may classify to a non-zero opacity there under the
+// setup's windows and tables: bit l for channel l (TZ_MAX_CHANNELS <= 8 fits a byte).
+// Conservative: a channel's bit is clear only if every table entry its values in the cell
+// can reach is 0, so a caster may skip that channel there without changing the image.
+std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup);
+
+// Distance field: for every cell, floor(d / unit_um) clamped to 255, where d is the smallest
+// Euclidean distance in µm (anisotropic spacing) between this cell's box and the box of any
+// occupied cell (0 for occupied cells and their 26 neighbours). From any point in a cell with
+// value D a ray may travel D·unit_um without meeting a cell that can contribute.
+// Computed by an exact separable Euclidean distance transform, not a search.
+std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
+                                        const std::array<double, 3>& spacing_um, double unit_um);
+
+}  // namespace tinviz

@@ -1,0 +1,47 @@
+#pragma once
+// Rendered images and how they reach disk.
+#include <string>
+#include <vector>
+
+namespace tinviz {
+
+// Linear RGB, float per component, row-major from the top-left pixel.
+struct Image {
+    int width = 0;
+    int height = 0;
+    std::vector<float> rgb;
+
+    Image() = default;
+    Image(int w, int h) : width(w), height(h), rgb(std::size_t(w) * std::size_t(h) * 3, 0.0f) {}
+    float* pixel(int x, int y) { return &rgb[(std::size_t(y) * std::size_t(width) + std::size_t(x)) * 3]; }
+    const float* pixel(int x, int y) const {
+        return &rgb[(std::size_t(y) * std::size_t(width) + std::size_t(x)) * 3];
+    }
+};
+
+// What one frame of a multichannel ray cast yields: one image per channel and the combined
+// image merged at voxel level (METHOD E5–E8).
+struct RenderResult {
+    std::vector<Image> channels;
+    Image combined;
+};
+
+// All views side by side (channels, then the combined image), as in the paper's tool, each
+// labelled with its name when a font is available.
+Image mosaic(const std::vector<const Image*>& views, const std::vector<std::string>& labels);
+
+// Writes several images so that either all of them appear or none does: each goes to a
+// temporary name in its folder, and only when all are written are they renamed. The format
+// follows the extension (png, tif/tiff, exr; PNG is 8-bit, TIFF 16-bit, EXR half float).
+void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*>>& files);
+
+Image readImage(const std::string& path);
+
+// An image encoded in memory, for the viewer: PNG (8-bit, lossless) or JPEG (for previews;
+// `jpeg_quality` 1..100). Values are clamped to [0, 1] as the PNG files are.
+enum class ImageEncoding { Png, Jpeg };
+std::vector<unsigned char> encodeImage(const Image& image, ImageEncoding encoding, int jpeg_quality = 85);
+// The inverse, for tests: PNG or JPEG bytes to an image.
+Image decodeImage(const std::vector<unsigned char>& bytes);  // for tests and comparisons
+
+}  // namespace tinviz

@@ -1,0 +1,48 @@
+#pragma once
+// Loading confocal stacks as biologists have them.
+//
+// Each input names one or more channels:
+//   - a multi-page TIFF: one channel, one page per section;
+//   - an ImageJ hyperstack (ImageDescription "ImageJ=... channels=C slices=Z frames=T ..."):
+//     C channels, pages in ImageJ's order (channel fastest unless "order=" says otherwise);
+//   - an OME-TIFF (OME-XML ImageDescription): SizeC channels, pages in DimensionOrder;
+//   - a folder, or a glob pattern such as "sec_*.tif", of numbered single-section TIFF or PNG
+//     images: one channel, sections in natural numeric order of their names.
+// Several inputs give their channels in order. Palette (indexed-colour) TIFFs are read as
+// their indices, which are the intensities; the colour map is only a display LUT.
+// Only the first time point of a time series is loaded.
+//
+// Every failure throws tinviz::Error with one line naming the file and the problem, before
+// any large allocation.
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "host/io/volume.h"
+
+namespace tinviz {
+
+struct LoadOptions {
+    // Overrides whatever spacing the files record (µm, x, y, z).
+    std::optional<std::array<double, 3>> spacing_um;
+    // Refuse volumes whose samples would need more memory than this (all channels).
+    std::size_t max_bytes = std::size_t(16) << 30;
+};
+
+// What one input contributed: kept for `tinviz info` and for messages.
+struct InputDescription {
+    std::string path;
+    std::string format;       // "tiff", "imagej-hyperstack", "ome-tiff", "section-series"
+    int channel_count = 0;
+    bool spacing_from_file = false;
+};
+
+struct LoadedStacks {
+    Volume volume;
+    std::vector<InputDescription> inputs;
+};
+
+LoadedStacks loadStacks(const std::vector<std::string>& inputs, const LoadOptions& options = {});
+
+}  // namespace tinviz

@@ -1,0 +1,92 @@
+#include "host/session/backend.h"
+
+#include <chrono>
+
+#include <fmt/format.h>
+
+#include "host/error.h"
+#include "host/opencl/opencl_renderer.h"
+#include "reference/reference_caster.h"
+
+namespace tinviz {
+
+BackendKind parseBackendKind(const std::string& name) {
+    if (name == "opencl") return BackendKind::OpenCl;
+    if (name == "reference") return BackendKind::Reference;
+    throw Error(fmt::format("backend \"{}\": expected opencl or reference", name));
+}
+
+const char* backendKindName(BackendKind kind) { return kind == BackendKind::OpenCl ? "opencl" : "reference"; }
+
+namespace {
+
+class ReferenceBackend final : public Backend {
+public:
+    explicit ReferenceBackend(const Volume& volume) : volume_(volume) {}
+
+    RenderResult render(const RenderSetup& setup) override {
+        const auto start = std::chrono::steady_clock::now();
+        RenderResult result = renderReference(volume_, setup);
+        last_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+        return result;
+    }
+    void preprocess(Volume& volume, int channel, const Pipeline& pipeline) override {
+        preprocessReference(volume, channel, pipeline);
+    }
+    void volumeChanged() override {}  // the reference reads the voxels directly
+    double lastFrameMs() const override { return last_ms_; }
+    std::string describe() const override { return "the reference backend"; }
+
+private:
+    const Volume& volume_;
+    double last_ms_ = 0;
+};
+
+class OpenClBackend final : public Backend {
+public:
+    // The renderer is made at the first frame: a backend that only pre-processes (or whose
+    // volume is about to change) never bricks and uploads the volume for nothing.
+    OpenClBackend(const Volume& volume, const std::string& device) : volume_(volume), device_(device) {}
+
+    RenderResult render(const RenderSetup& setup) override {
+        // Bricks, flags and the upload follow the voxels: rebuilt once after they change.
+        if (!renderer_) renderer_ = std::make_unique<OpenClRenderer>(volume_, options());
+        RenderResult result = renderer_->render(setup);
+        last_ms_ = renderer_->lastFrame().frame_ms;
+        return result;
+    }
+    void preprocess(Volume& volume, int channel, const Pipeline& pipeline) override {
+        if (!preprocessor_) preprocessor_ = std::make_unique<OpenClPreprocessor>(device_);
+        preprocessor_->apply(volume, channel, pipeline);
+    }
+    void volumeChanged() override { renderer_.reset(); }
+    double lastFrameMs() const override { return last_ms_; }
+    std::string describe() const override {
+        if (!renderer_) return "OpenCL";
+        return fmt::format("OpenCL on {} (program {} in {:.0f} ms)", renderer_->device().name,
+                           renderer_->programFromCache() ? "loaded from cache" : "compiled",
+                           renderer_->programBuildMs());
+    }
+
+private:
+    OpenClOptions options() const {
+        OpenClOptions o;
+        o.device = device_;
+        return o;
+    }
+
+    const Volume& volume_;
+    std::string device_;
+    std::unique_ptr<OpenClRenderer> renderer_;
+    std::unique_ptr<OpenClPreprocessor> preprocessor_;
+    double last_ms_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> makeBackend(const Volume& volume, const BackendChoice& choice) {
+    if (choice.kind == BackendKind::Reference) return std::make_unique<ReferenceBackend>(volume);
+    return std::make_unique<OpenClBackend>(volume, choice.device);
+}
+
+}  // namespace tinviz

@@ -1,0 +1,45 @@
+#pragma once
+// The render backends behind one interface: the OpenCL kernels (the default) or the scalar
+// reference. A backend renders frames and runs the pre-processing steps; it is made once per
+// session and kept warm, so that programs, buffers and bricks are built once, not per frame.
+#include <memory>
+#include <string>
+
+#include "host/io/image_io.h"
+#include "host/io/volume.h"
+#include "host/preprocess/preprocess.h"
+#include "host/scene/scene.h"
+
+namespace tinviz {
+
+enum class BackendKind { OpenCl, Reference };
+
+// "opencl" / "reference"; anything else is an Error naming the choices.
+BackendKind parseBackendKind(const std::string& name);
+const char* backendKindName(BackendKind kind);
+
+struct BackendChoice {
+    BackendKind kind = BackendKind::OpenCl;
+    std::string device;  // OpenCL only: "", N, cpu, gpu or a name substring (tinviz devices)
+};
+
+class Backend {
+public:
+    virtual ~Backend() = default;
+    // Renders one frame of the backend's volume.
+    virtual RenderResult render(const RenderSetup& setup) = 0;
+    // Applies `pipeline` to channel `channel` of `volume` in place (the two backends give
+    // identical voxels). `volume` need not be the backend's own: the session pre-processes
+    // a copy of one channel and swaps it in only when the whole change succeeds.
+    virtual void preprocess(Volume& volume, int channel, const Pipeline& pipeline) = 0;
+    // The voxels of the backend's volume changed: whatever was uploaded or derived from them
+    // is rebuilt before the next frame.
+    virtual void volumeChanged() = 0;
+    virtual double lastFrameMs() const = 0;
+    virtual std::string describe() const = 0;  // backend, device, how the program was obtained
+};
+
+// A backend for `volume`, which must outlive it.
+std::unique_ptr<Backend> makeBackend(const Volume& volume, const BackendChoice& choice);
+
+}  // namespace tinviz

@@ -1,0 +1,157 @@
+#include "host/session/session.h"
+
+#include <fmt/format.h>
+
+#include "host/error.h"
+#include "host/scene/phantom.h"
+#include "host/views/histogram_plot.h"
+#include "host/views/overview.h"
+
+namespace tinviz {
+
+LoadedStacks loadInput(const InputSpec& input) {
+    if (input.demo == !input.paths.empty())
+        throw Error(input.demo ? "give either input files or --demo, not both"
+                               : "no input: give one or more stacks, or --demo");
+    if (input.spacing_um)
+        for (double s : *input.spacing_um)
+            if (!(s > 0)) throw Error("--spacing: every spacing must be positive");
+    if (input.demo) {
+        LoadedStacks loaded;
+        PhantomOptions phantom;
+        if (input.spacing_um) phantom.spacing_um = *input.spacing_um;
+        loaded.volume = makePhantom(phantom);
+        loaded.inputs.push_back({"demo", "phantom", 3, true});
+        return loaded;
+    }
+    LoadOptions load;
+    load.spacing_um = input.spacing_um;
+    return loadStacks(input.paths, load);
+}
+
+Scene startingScene(const InputSpec& input) { return input.demo ? phantomScene() : Scene{}; }
+
+Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options)
+    : loaded_(std::move(loaded)), options_(options) {
+    Volume& volume = loaded_.volume;
+    if (int(scene.channels.size()) > int(volume.channels.size()))
+        throw Error(fmt::format("scene: channels: the scene describes {} channels but the volume has {}",
+                                scene.channels.size(), volume.channels.size()));
+    raw_.resize(volume.channels.size());
+    // The backend comes first: the pre-processing runs on its device.
+    backend_ = makeBackend(volume, options_.backend);
+    for (int c = 0; c < int(scene.channels.size()); ++c) {
+        const Pipeline& pipeline = scene.channels[std::size_t(c)].preprocess;
+        if (pipeline.empty()) continue;
+        if (options_.keep_raw) raw_[std::size_t(c)] = volume.channels[std::size_t(c)].voxels;
+        backend_->preprocess(volume, c, pipeline);
+    }
+    if (!scene.channels.empty()) backend_->volumeChanged();
+    histograms_ = channelHistograms(volume);
+    setup_ = resolveScene(scene, volume, &histograms_);
+    scene_ = std::move(scene);
+}
+
+Session::~Session() = default;
+
+void Session::preprocessChannel(int channel, const Pipeline& pipeline, std::vector<std::uint16_t>& voxels) const {
+    // A one-channel volume around the copy: the backend's steps take a volume and a channel.
+    const Volume& volume = loaded_.volume;
+    Volume one;
+    one.size = volume.size;
+    one.spacing_um = volume.spacing_um;
+    one.sample_type = volume.sample_type;
+    one.channels.push_back({volume.channels[std::size_t(channel)].name, std::move(voxels)});
+    try {
+        backend_->preprocess(one, 0, pipeline);
+    } catch (...) {
+        voxels = std::move(one.channels[0].voxels);
+        throw;
+    }
+    voxels = std::move(one.channels[0].voxels);
+}
+
+void Session::setScene(Scene scene) {
+    Volume& volume = loaded_.volume;
+    const int channel_count = int(volume.channels.size());
+    if (int(scene.channels.size()) > channel_count)
+        throw Error(fmt::format("scene: channels: the scene describes {} channels but the volume has {}",
+                                scene.channels.size(), channel_count));
+    auto pipelineOf = [](const Scene& s, int c) {
+        return c < int(s.channels.size()) ? s.channels[std::size_t(c)].preprocess : Pipeline{};
+    };
+    // New voxels for every channel whose pipeline changed, computed aside from the volume.
+    std::vector<std::pair<int, std::vector<std::uint16_t>>> changed;
+    for (int c = 0; c < channel_count; ++c) {
+        const Pipeline before = pipelineOf(scene_, c), after = pipelineOf(scene, c);
+        if (before == after) continue;
+        if (!before.empty() && !raw_[std::size_t(c)])
+            throw Error(fmt::format("channels[{}].preprocess: this session did not keep the raw channel, so its "
+                                    "pipeline cannot change",
+                                    c));
+        std::vector<std::uint16_t> voxels =
+            raw_[std::size_t(c)] ? *raw_[std::size_t(c)] : volume.channels[std::size_t(c)].voxels;
+        if (!after.empty()) preprocessChannel(c, after, voxels);
+        changed.emplace_back(c, std::move(voxels));
+    }
+    ChannelHistograms histograms = histograms_;
+    for (const auto& [c, voxels] : changed) {
+        auto& hist = histograms[std::size_t(c)];
+        std::fill(hist.begin(), hist.end(), 0);
+        for (std::uint16_t v : voxels) ++hist[v];
+    }
+    // resolveScene reads the volume's shape and names only when the histograms are given, so
+    // the candidate resolves before any voxel is replaced.
+    RenderSetup setup = resolveScene(scene, volume, &histograms);
+
+    for (auto& [c, voxels] : changed) {
+        auto& raw = raw_[std::size_t(c)];
+        auto& current = volume.channels[std::size_t(c)].voxels;
+        if (pipelineOf(scene, c).empty()) {
+            current = std::move(voxels);  // back to raw
+            raw.reset();
+        } else {
+            if (!raw && options_.keep_raw) raw = std::move(current);
+            current = std::move(voxels);
+        }
+    }
+    if (!changed.empty()) backend_->volumeChanged();
+    histograms_ = std::move(histograms);
+    setup_ = std::move(setup);
+    scene_ = std::move(scene);
+}
+
+RenderSetup Session::resolve(const Scene& scene) const { return resolveScene(scene, loaded_.volume, &histograms_); }
+
+Image Session::overview(const RenderSetup& setup) {
+    const auto e = loaded_.volume.extentUm();
+    const Vec3 extent{e[0], e[1], e[2]};
+    const int w = setup.camera.width, h = setup.camera.height;
+    RenderSetup outside = setup;
+    outside.view = overviewCamera(extent, setup.view, w, h);
+    outside.camera = viewingPyramid(outside.view, w, h);
+    const RenderResult seen = render(outside);
+    return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h);
+}
+
+std::vector<Image> Session::histogramPlots(const HistogramPlotOptions& options) const {
+    return plotHistograms(loaded_.volume, scene_, setup_, options);
+}
+
+Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image* overview) {
+    std::vector<const Image*> views;
+    std::vector<std::string> labels;
+    for (int c = 0; c < setup.channel_count(); ++c) {
+        views.push_back(&result.channels[std::size_t(c)]);
+        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[std::size_t(c)]));
+    }
+    views.push_back(&result.combined);
+    labels.push_back("combined");
+    if (overview) {
+        views.push_back(overview);
+        labels.push_back("overview");
+    }
+    return mosaic(views, labels);
+}
+
+}  // namespace tinviz

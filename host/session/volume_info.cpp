@@ -1,0 +1,31 @@
+#include "host/session/volume_info.h"
+
+#include <fmt/format.h>
+
+namespace tinviz {
+
+const std::vector<double>& infoPercentiles() {
+    static const std::vector<double> percents{0.5, 1, 50, 99, 99.8};
+    return percents;
+}
+
+nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDescription>& inputs) {
+    nlohmann::ordered_json j;
+    j["channels"] = v.channels.size();
+    j["size"] = {v.size[0], v.size[1], v.size[2]};
+    j["dtype"] = sampleTypeName(v.sample_type);
+    j["spacing_um"] = {v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]};
+    for (const auto& in : inputs)
+        j["inputs"].push_back({{"path", in.path}, {"format", in.format}, {"channels", in.channel_count},
+                               {"spacing_from_file", in.spacing_from_file}});
+    for (int c = 0; c < int(v.channels.size()); ++c) {
+        const ChannelStats stats = channelStats(v, c, infoPercentiles());
+        nlohmann::ordered_json s{{"name", v.channels[std::size_t(c)].name}, {"min", stats.min},
+                                 {"max", stats.max}, {"mean", stats.mean}};
+        for (const auto& [p, value] : stats.percentiles) s["percentiles"][fmt::format("{:g}", p)] = value;
+        j["stats"].push_back(s);
+    }
+    return j;
+}
+
+}  // namespace tinviz

@@ -1,0 +1,510 @@
+// Tests of the acceleration encodings (METHOD §6): E9 bricking, homogeneous-cell flags,
+// occupancy under a classification, and the empty-space distance field, each against a
+// brute-force computation of what it encodes.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <random>
+#include <string>
+
+#include "host/accel/acceleration.h"
+#include "tests/support/test_volumes.h"
+#include "host/error.h"
+
+namespace {
+
+using namespace tinviz;
+
+using test::makeVolume;
+
+bool flag(const std::vector<std::uint32_t>& flags, std::size_t cell) {
+    return (flags[cell / 32] >> (cell % 32)) & 1u;
+}
+
+// ---------------------------------------------------------------------------------------
+// E9 bricking.
+
+TEST(BrickLayout, AddressesAreABijectionOntoThePaddedRange) {
+    for (int c : {4, 8, 12}) {
+        for (const std::array<int, 3> size :
+             {std::array<int, 3>{2 * c, 3 * c, c}, std::array<int, 3>{2 * c + 1, 5, 3 * c - 1},
+              std::array<int, 3>{1, c + 3, 2 * c}}) {
+            const BrickLayout layout = BrickLayout::make(size, c);
+            const std::string what = "C " + std::to_string(c) + ", size " + std::to_string(size[0]) + "x" +
+                                     std::to_string(size[1]) + "x" + std::to_string(size[2]);
+            std::size_t expected = 1;
+            for (int a = 0; a < 3; ++a) {
+                EXPECT_EQ(layout.padded_size[a] % c, 0) << what;
+                EXPECT_GE(layout.padded_size[a], size[a]) << what;
+                EXPECT_LT(layout.padded_size[a] - size[a], c) << what;
+                expected *= std::size_t(layout.padded_size[a]);
+            }
+            ASSERT_EQ(layout.paddedVoxelCount(), expected) << what;
+            std::vector<int> hits(expected, 0);
+            for (int z = 0; z < layout.padded_size[2]; ++z)
+                for (int y = 0; y < layout.padded_size[1]; ++y)
+                    for (int x = 0; x < layout.padded_size[0]; ++x) {
+                        const std::uint32_t addr = layout.address(x, y, z);
+                        ASSERT_LT(addr, expected) << what;
+                        ++hits[addr];
+                    }
+            EXPECT_TRUE(std::all_of(hits.begin(), hits.end(), [](int h) { return h == 1; })) << what;
+        }
+    }
+}
+
+TEST(BrickLayout, MatchesE9AndKeepsEachBrickContiguous) {
+    for (int c : {4, 8, 12}) {
+        const std::array<int, 3> size{3 * c - 2, 2 * c + 1, c + 5};
+        const BrickLayout layout = BrickLayout::make(size, c);
+        const int bx = layout.padded_size[0] / c, by = layout.padded_size[1] / c;
+        const int bz = layout.padded_size[2] / c;
+        const std::uint32_t c3 = std::uint32_t(c * c * c);
+        for (int kb = 0; kb < bz; ++kb)
+            for (int jb = 0; jb < by; ++jb)
+                for (int ib = 0; ib < bx; ++ib) {
+                    // Brick (ib, jb, kb) occupies one run of C³ addresses, bricks in x-fastest
+                    // order, voxels inside x-fastest.
+                    const std::uint32_t base = std::uint32_t((kb * by + jb) * bx + ib) * c3;
+                    for (int k = 0; k < c; ++k)
+                        for (int j = 0; j < c; ++j)
+                            for (int i = 0; i < c; ++i) {
+                                const int x = ib * c + i, y = jb * c + j, z = kb * c + k;
+                                const std::uint32_t expected = base + std::uint32_t((k * c + j) * c + i);
+                                ASSERT_EQ(layout.address(x, y, z), expected) << "C " << c;
+                                // E9 as METHOD writes it.
+                                const int px = layout.padded_size[0], py = layout.padded_size[1];
+                                const int e9 = (x / c) * c * c * c + x % c +
+                                               (y / c) * (px / c) * c * c * c + (y % c) * c +
+                                               (z / c) * (px / c) * (py / c) * c * c * c + (z % c) * c * c;
+                                ASSERT_EQ(layout.address(x, y, z), std::uint32_t(e9));
+                            }
+                }
+    }
+}
+
+TEST(BrickLayout, RejectsBadEdges) {
+    EXPECT_THROW(BrickLayout::make({4, 4, 4}, 0), Error);
+    EXPECT_THROW(BrickLayout::make({4, -1, 4}, 4), Error);
+}
+
+TEST(BrickLayout, BrickChannelRoundTripsEveryVoxel) {
+    std::mt19937 rng(7);
+    std::uniform_int_distribution<int> value(1, 65535);  // never 0, so padding is recognisable
+    const Volume v = makeVolume({13, 6, 9}, {1, 1, 1}, 2, [&](int, int, int, int) { return value(rng); },
+                                SampleType::UInt16);
+    for (int c : {4, 8}) {
+        const BrickLayout layout = BrickLayout::make(v.size, c);
+        for (int ch = 0; ch < 2; ++ch) {
+            const std::vector<std::uint16_t> bricked = brickChannel(v, ch, layout);
+            ASSERT_EQ(bricked.size(), layout.paddedVoxelCount());
+            std::vector<bool> real(bricked.size(), false);
+            for (int z = 0; z < v.size[2]; ++z)
+                for (int y = 0; y < v.size[1]; ++y)
+                    for (int x = 0; x < v.size[0]; ++x) {
+                        const std::uint32_t addr = layout.address(x, y, z);
+                        ASSERT_EQ(bricked[addr], v.at(ch, x, y, z));
+                        real[addr] = true;
+                    }
+            for (std::size_t a = 0; a < bricked.size(); ++a)
+                if (!real[a]) {
+                    ASSERT_EQ(bricked[a], 0) << "padding at " << a;
+                }
+        }
+        EXPECT_THROW(brickChannel(v, 2, layout), Error);
+        EXPECT_THROW(brickChannel(v, 0, BrickLayout::make({13, 6, 8}, c)), Error);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Homogeneous cells.
+
+TEST(HomogeneousCells, HandmadeVolume) {
+    // 5×4×3 voxels: 4×3×2 = 24 cells.
+    Volume v = makeVolume({5, 4, 3}, {1, 1, 1}, 2, [](int c, int, int, int) { return c == 0 ? 7 : 3; });
+    const CellGrid grid{{4, 3, 2}};
+    std::vector<std::uint32_t> flags = homogeneousCellFlags(v);
+    ASSERT_EQ(flags.size(), 1u);
+    EXPECT_EQ(flags[0], (1u << 24) - 1) << "all cells homogeneous, no bits past the last cell";
+
+    // One voxel changed in channel 0: the 8 cells sharing it vary.
+    v.channels[0].voxels[v.index(2, 1, 1)] = 8;
+    flags = homogeneousCellFlags(v);
+    for (int k = 0; k < 2; ++k)
+        for (int j = 0; j < 3; ++j)
+            for (int i = 0; i < 4; ++i) {
+                const bool touches = (i == 1 || i == 2) && (j == 0 || j == 1);
+                EXPECT_EQ(flag(flags, grid.index(i, j, k)), !touches) << i << " " << j << " " << k;
+            }
+
+    // Channel 1 varies at a corner voxel that channel 0 leaves uniform: that cell goes too.
+    EXPECT_TRUE(flag(flags, grid.index(3, 2, 1)));
+    v.channels[1].voxels[v.index(4, 3, 2)] = 4;
+    flags = homogeneousCellFlags(v);
+    EXPECT_FALSE(flag(flags, grid.index(3, 2, 1)));
+    EXPECT_TRUE(flag(flags, grid.index(3, 2, 0)));
+    EXPECT_TRUE(flag(flags, grid.index(0, 0, 0)));
+}
+
+TEST(HomogeneousCells, MatchBruteForceAcrossWords) {
+    std::mt19937 rng(3);
+    std::bernoulli_distribution bump(0.04);
+    const Volume v = makeVolume({10, 6, 4}, {1, 1, 1}, 3,
+                                [&](int c, int, int, int) { return 20 * c + (bump(rng) ? 1 : 0); });
+    const CellGrid grid{{9, 5, 3}};
+    const std::vector<std::uint32_t> flags = homogeneousCellFlags(v);
+    ASSERT_EQ(flags.size(), (grid.count() + 31) / 32);
+    int homogeneous = 0;
+    for (int k = 0; k < 3; ++k)
+        for (int j = 0; j < 5; ++j)
+            for (int i = 0; i < 9; ++i) {
+                bool equal = true;
+                for (int c = 0; c < 3; ++c)
+                    for (int n = 0; n < 8; ++n)
+                        equal = equal && v.at(c, i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2)) == v.at(c, i, j, k);
+                EXPECT_EQ(flag(flags, grid.index(i, j, k)), equal) << i << " " << j << " " << k;
+                homogeneous += equal ? 1 : 0;
+            }
+    EXPECT_GT(homogeneous, 0);
+    EXPECT_LT(homogeneous, int(grid.count()));
+    for (std::size_t c = grid.count(); c < flags.size() * 32; ++c) EXPECT_FALSE(flag(flags, c));
+}
+
+TEST(HomogeneousCells, DegenerateVolumeHasNoCells) {
+    const Volume v = makeVolume({5, 1, 3}, {1, 1, 1}, 1, [](int, int, int, int) { return 1; });
+    EXPECT_TRUE(homogeneousCellFlags(v).empty());
+}
+
+// ---------------------------------------------------------------------------------------
+// Occupancy.
+
+struct ChannelTable {
+    float low, high;
+    std::vector<float> entries;
+};
+
+RenderSetup makeSetup(const Volume& v, const std::vector<ChannelTable>& channels, int classification) {
+    RenderSetup setup;
+    for (int a = 0; a < 3; ++a) {
+        setup.params.size[a] = v.size[a];
+        setup.params.spacing_um[a] = float(v.spacing_um[a]);
+    }
+    setup.params.size[3] = int(channels.size());
+    setup.params.classification = classification;
+    for (std::size_t l = 0; l < channels.size(); ++l) {
+        TzChannelParams& ch = setup.params.channels[l];
+        ch.window_low = channels[l].low;
+        ch.window_high = channels[l].high;
+        ch.lut_offset = int(setup.tables.size());
+        ch.lut_size = int(channels[l].entries.size());
+        setup.tables.insert(setup.tables.end(), channels[l].entries.begin(), channels[l].entries.end());
+    }
+    return setup;
+}
+
+// 0 below entry `first`, 1 from it on.
+std::vector<float> stepTable(int n, int first) {
+    std::vector<float> t(std::size_t(n), 0.0f);
+    for (int e = first; e < n; ++e) t[std::size_t(e)] = 1.0f;
+    return t;
+}
+
+// 0 up to entry `last_zero`, then rising linearly to 0.8 at the end.
+std::vector<float> rampTable(int n, int last_zero) {
+    std::vector<float> t(std::size_t(n), 0.0f);
+    for (int e = last_zero + 1; e < n; ++e) t[std::size_t(e)] = 0.8f * float(e - last_zero) / float(n - 1 - last_zero);
+    return t;
+}
+
+// Non-zero only on entries [first, last].
+std::vector<float> bandTable(int n, int first, int last) {
+    std::vector<float> t(std::size_t(n), 0.0f);
+    for (int e = first; e <= last; ++e) t[std::size_t(e)] = 0.5f;
+    return t;
+}
+
+// What the reference caster can see: the classification at 5³ points of every cell, exactly
+// as it computes it (E3 in float, tz_window, tz_lookup; pre-classification interpolates the
+// vertices' opacities).
+std::vector<std::uint8_t> bruteOccupancy(const Volume& v, const RenderSetup& setup) {
+    const CellGrid grid{{v.size[0] - 1, v.size[1] - 1, v.size[2] - 1}};
+    std::vector<std::uint8_t> occupied(grid.count(), 0);
+    const int offsets[8][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1},
+                               {1, 0, 1}, {0, 1, 1}, {1, 1, 0}, {1, 1, 1}};
+    for (int k = 0; k < grid.cells[2]; ++k)
+        for (int j = 0; j < grid.cells[1]; ++j)
+            for (int i = 0; i < grid.cells[0]; ++i) {
+                std::uint8_t mask = 0;
+                for (int l = 0; l < setup.channel_count(); ++l) {
+                    bool any = false;
+                    const TzChannelParams& ch = setup.params.channels[l];
+                    const float* table = setup.tables.data() + ch.lut_offset;
+                    float values[8], alphas[8];
+                    for (int n = 0; n < 8; ++n) {
+                        values[n] = float(v.at(l, i + offsets[n][0], j + offsets[n][1], k + offsets[n][2]));
+                        alphas[n] = tz_lookup(table, ch.lut_size, tz_window(values[n], ch.window_low, ch.window_high));
+                    }
+                    for (int s = 0; s < 125 && !any; ++s) {
+                        const float x = float(s % 5) / 4, y = float((s / 5) % 5) / 4, z = float(s / 25) / 4;
+                        const float alpha =
+                            setup.params.classification == TZ_PRE_CLASSIFICATION
+                                ? tz_trilinear(alphas, x, y, z)
+                                : tz_lookup(table, ch.lut_size,
+                                            tz_window(tz_trilinear(values, x, y, z), ch.window_low, ch.window_high));
+                        any = alpha != 0.0f;
+                    }
+                    if (any) mask = std::uint8_t(mask | (1u << l));
+                }
+                occupied[grid.index(i, j, k)] = mask;
+            }
+    return occupied;
+}
+
+// A smooth field crossing the whole value range, plus a little noise: cells have narrow
+// vertex ranges and lie on both sides of every threshold.
+Volume smoothVolume(std::array<int, 3> size, int channels, int max_value, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<int> noise(-max_value / 50, max_value / 50);
+    return makeVolume(size, {0.3, 0.5, 1.7}, channels,
+                      [&](int c, int x, int y, int z) {
+                          const double s = 0.5 + 0.5 * std::sin(0.45 * x + 0.3 * y + 1.1 * c) *
+                                                     std::cos(0.35 * z - 0.2 * y);
+                          return std::clamp(int(s * max_value) + noise(rng), 0, max_value);
+                      },
+                      max_value > 255 ? SampleType::UInt16 : SampleType::UInt8);
+}
+
+// Compares occupancy masks with brute force: every channel brute force finds is in the mask
+// (a superset); equal when `tight`.
+void checkOccupancy(const Volume& v, const RenderSetup& setup, bool tight, const std::string& what) {
+    const std::vector<std::uint8_t> occupied = occupiedCells(v, setup);
+    const std::vector<std::uint8_t> brute = bruteOccupancy(v, setup);
+    ASSERT_EQ(occupied.size(), brute.size()) << what;
+    int occupied_count = 0, brute_count = 0, mismatches = 0;
+    for (std::size_t c = 0; c < brute.size(); ++c) {
+        ASSERT_EQ(occupied[c] & brute[c], brute[c]) << what << ": cell " << c << " can classify non-zero in a channel "
+                                                    << "its mask leaves out";
+        if (tight && occupied[c] != brute[c]) ++mismatches;
+        occupied_count += occupied[c] != 0;
+        brute_count += brute[c] != 0;
+    }
+    EXPECT_EQ(mismatches, 0) << what;
+    // The volumes are made to have both empty and occupied cells.
+    EXPECT_GT(brute_count, 0) << what;
+    EXPECT_LT(occupied_count, int(brute.size())) << what;
+}
+
+TEST(OccupiedCells, EightBitMatchesBruteForce) {
+    // Window [0.5, 255.5] over 256 entries: every integer value sits half-way between two
+    // entries (f = v − 0.5), where the conservative range is exactly what vertices reach.
+    for (unsigned seed : {1u, 2u, 3u}) {
+        const Volume v = smoothVolume({11, 9, 7}, 1, 255, seed);
+        for (int cls : {TZ_POST_CLASSIFICATION, TZ_PRE_CLASSIFICATION}) {
+            const std::string what = "seed " + std::to_string(seed) + (cls ? " pre" : " post");
+            checkOccupancy(v, makeSetup(v, {{0.5f, 255.5f, stepTable(256, 140)}}, cls), true, what + " step");
+            checkOccupancy(v, makeSetup(v, {{0.5f, 255.5f, rampTable(256, 90)}}, cls), true, what + " ramp");
+            // Conservative only: a band between entries may fall between what samples reach.
+            checkOccupancy(v, makeSetup(v, {{0.5f, 255.5f, bandTable(256, 100, 104)}}, cls), false,
+                           what + " band");
+            // A window that does not line up with the entries.
+            checkOccupancy(v, makeSetup(v, {{37.3f, 201.9f, rampTable(256, 120)}}, cls), false,
+                           what + " off-grid ramp");
+        }
+    }
+}
+
+TEST(OccupiedCells, SixteenBitMatchesBruteForce) {
+    // 4096 entries; window of 16 values per entry, offset by half a value: f never integer.
+    const Volume v = smoothVolume({9, 8, 6}, 1, 65535, 11);
+    const float low = 7.5f, high = low + 16.0f * 4095.0f;
+    for (int cls : {TZ_POST_CLASSIFICATION, TZ_PRE_CLASSIFICATION}) {
+        checkOccupancy(v, makeSetup(v, {{low, high, stepTable(4096, 2500)}}, cls), true, "step");
+        checkOccupancy(v, makeSetup(v, {{low, high, rampTable(4096, 1500)}}, cls), true, "ramp");
+        checkOccupancy(v, makeSetup(v, {{low, high, bandTable(4096, 2000, 2003)}}, cls), false, "band");
+        checkOccupancy(v, makeSetup(v, {{1000.0f, 30000.0f, rampTable(4096, 3000)}}, cls), false, "off-grid");
+    }
+}
+
+TEST(OccupiedCells, AnyChannelOccupies) {
+    const Volume v = smoothVolume({10, 8, 6}, 2, 255, 5);
+    const std::vector<float> transparent(256, 0.0f);
+    const RenderSetup both =
+        makeSetup(v, {{0.5f, 255.5f, stepTable(256, 200)}, {0.5f, 255.5f, stepTable(256, 180)}}, 0);
+    checkOccupancy(v, both, true, "two channels");
+    const RenderSetup first = makeSetup(v, {{0.5f, 255.5f, stepTable(256, 200)}, {0.5f, 255.5f, transparent}}, 0);
+    const RenderSetup second = makeSetup(v, {{0.5f, 255.5f, transparent}, {0.5f, 255.5f, stepTable(256, 180)}}, 0);
+    const auto o_both = occupiedCells(v, both), o_first = occupiedCells(v, first);
+    const auto o_second = occupiedCells(v, second);
+    for (std::size_t c = 0; c < o_both.size(); ++c) {
+        EXPECT_EQ(o_both[c], o_first[c] | o_second[c]);
+        EXPECT_TRUE(o_first[c] == 0 || o_first[c] == 1) << "channel 0 is bit 0";
+        EXPECT_TRUE(o_second[c] == 0 || o_second[c] == 2) << "channel 1 is bit 1";
+    }
+    EXPECT_NE(o_first, o_second);
+
+    const auto none = occupiedCells(v, makeSetup(v, {{0, 255, transparent}, {0, 255, transparent}}, 0));
+    EXPECT_TRUE(std::all_of(none.begin(), none.end(), [](std::uint8_t o) { return o == 0; }));
+}
+
+TEST(OccupiedCells, DegenerateWindow) {
+    // low == high: tz_window reads 0 at or below it, 1 above. (Vertices exactly at the window
+    // would count as occupied: E3 in float may land a hair above them.)
+    const Volume v = makeVolume({3, 2, 2}, {1, 1, 1}, 1, [](int, int x, int, int) { return x == 2 ? 60 : 40; });
+    std::vector<float> last_only(256, 0.0f);
+    last_only.back() = 1.0f;
+    const auto occupied = occupiedCells(v, makeSetup(v, {{50.0f, 50.0f, last_only}}, 0));
+    ASSERT_EQ(occupied.size(), 2u);
+    EXPECT_EQ(occupied[0], 0);
+    EXPECT_EQ(occupied[1], 1);
+    checkOccupancy(v, makeSetup(v, {{50.0f, 50.0f, last_only}}, 0), true, "degenerate window");
+}
+
+TEST(OccupiedCells, RejectsInconsistentSetups) {
+    const Volume v = smoothVolume({4, 4, 4}, 1, 255, 1);
+    RenderSetup setup = makeSetup(v, {{0, 255, stepTable(256, 3)}}, 0);
+    setup.params.size[3] = 2;
+    EXPECT_THROW(occupiedCells(v, setup), Error);
+    setup.params.size[3] = 1;
+    setup.params.channels[0].lut_offset = 10;
+    EXPECT_THROW(occupiedCells(v, setup), Error);
+}
+
+// ---------------------------------------------------------------------------------------
+// Distance field.
+
+// floor(d / unit) clamped to 255, d the smallest box-to-box distance to an occupied cell.
+std::vector<double> bruteDistances(const std::vector<std::uint8_t>& occupied, const CellGrid& g,
+                                   const std::array<double, 3>& s) {
+    std::vector<double> d(g.count(), std::numeric_limits<double>::infinity());
+    for (int k = 0; k < g.cells[2]; ++k)
+        for (int j = 0; j < g.cells[1]; ++j)
+            for (int i = 0; i < g.cells[0]; ++i)
+                for (int kb = 0; kb < g.cells[2]; ++kb)
+                    for (int jb = 0; jb < g.cells[1]; ++jb)
+                        for (int ib = 0; ib < g.cells[0]; ++ib) {
+                            if (!occupied[g.index(ib, jb, kb)]) continue;
+                            const double gx = std::max(0, std::abs(i - ib) - 1) * s[0];
+                            const double gy = std::max(0, std::abs(j - jb) - 1) * s[1];
+                            const double gz = std::max(0, std::abs(k - kb) - 1) * s[2];
+                            double& dc = d[g.index(i, j, k)];
+                            dc = std::min(dc, std::sqrt(gx * gx + gy * gy + gz * gz));
+                        }
+    return d;
+}
+
+// Exact byte equality, except where d/unit lies within 1e-9 of an integer: there floor may
+// go either way with rounding.
+void expectField(const std::vector<std::uint8_t>& field, const std::vector<double>& brute, double unit,
+                 const std::string& what) {
+    ASSERT_EQ(field.size(), brute.size()) << what;
+    for (std::size_t c = 0; c < brute.size(); ++c) {
+        const double units = brute[c] / unit;
+        const double expected = std::min(255.0, std::floor(units));
+        if (field[c] == expected) continue;
+        const bool boundary = std::fabs(units - std::round(units)) < 1e-9 &&
+                              std::fabs(double(field[c]) - expected) <= 1.0;
+        EXPECT_TRUE(boundary) << what << ": cell " << c << " has " << int(field[c]) << ", brute force "
+                              << expected << " (d/unit " << units << ")";
+    }
+}
+
+TEST(DistanceField, MatchesBruteForceOnRandomVolumes) {
+    const std::array<double, 3> spacing{0.3, 0.5, 1.7};
+    const CellGrid grid{{9, 7, 5}};
+    int checked = 0;
+    for (unsigned seed : {1u, 2u, 3u, 4u, 5u}) {
+        for (double density : {0.005, 0.02, 0.08, 0.3}) {
+            std::mt19937 rng(seed);
+            std::bernoulli_distribution occupied_p(density);
+            std::vector<std::uint8_t> occupied(grid.count());
+            for (auto& o : occupied) o = occupied_p(rng) ? 1 : 0;
+            if (std::find(occupied.begin(), occupied.end(), 1) == occupied.end()) occupied[seed * 17] = 1;
+            const std::vector<double> brute = bruteDistances(occupied, grid, spacing);
+            for (double unit : {0.3, 0.02, 1.0}) {
+                const std::string what = "seed " + std::to_string(seed) + " density " + std::to_string(density) +
+                                         " unit " + std::to_string(unit);
+                expectField(distanceField(occupied, grid, spacing, unit), brute, unit, what);
+                ++checked;
+            }
+        }
+    }
+    EXPECT_EQ(checked, 60);
+}
+
+TEST(DistanceField, MatchesBruteForceOnLongerLines) {
+    // Rows longer than the transform's blocks of gathered lines, and uneven block tails.
+    const std::array<double, 3> spacing{0.2, 0.2, 0.6};
+    const CellGrid grid{{37, 19, 11}};
+    std::mt19937 rng(9);
+    std::bernoulli_distribution occupied_p(0.004);
+    std::vector<std::uint8_t> occupied(grid.count());
+    for (auto& o : occupied) o = occupied_p(rng) ? 1 : 0;
+    expectField(distanceField(occupied, grid, spacing, 0.2), bruteDistances(occupied, grid, spacing), 0.2,
+                "37x19x11");
+}
+
+TEST(DistanceField, NoOccupiedCellIsFarEverywhere) {
+    const CellGrid grid{{6, 5, 4}};
+    const auto field = distanceField(std::vector<std::uint8_t>(grid.count(), 0), grid, {0.3, 0.5, 1.7}, 0.3);
+    ASSERT_EQ(field.size(), grid.count());
+    EXPECT_TRUE(std::all_of(field.begin(), field.end(), [](std::uint8_t d) { return d == 255; }));
+}
+
+TEST(DistanceField, SingleOccupiedCell) {
+    const CellGrid grid{{7, 7, 7}};
+    const std::array<double, 3> spacing{0.3, 0.5, 1.7};
+    std::vector<std::uint8_t> occupied(grid.count(), 0);
+    occupied[grid.index(3, 3, 3)] = 1;
+    const auto field = distanceField(occupied, grid, spacing, 0.3);
+    for (int k = 0; k < 7; ++k)
+        for (int j = 0; j < 7; ++j)
+            for (int i = 0; i < 7; ++i) {
+                const bool neighbour = std::abs(i - 3) <= 1 && std::abs(j - 3) <= 1 && std::abs(k - 3) <= 1;
+                if (neighbour)
+                    EXPECT_EQ(field[grid.index(i, j, k)], 0) << i << " " << j << " " << k;
+                else
+                    EXPECT_GT(field[grid.index(i, j, k)], 0) << i << " " << j << " " << k;
+            }
+    // Two cells along z: one empty cell (1.7 µm) between the boxes: 1.7 / 0.3 = 5.67.
+    EXPECT_EQ(field[grid.index(3, 3, 5)], 5);
+    // The far corner: gaps of 2 cells per axis.
+    EXPECT_EQ(field[grid.index(6, 6, 6)], int(std::floor(std::sqrt(0.36 + 1.0 + 11.56) / 0.3)));
+}
+
+TEST(DistanceField, ClampsAt255) {
+    const CellGrid grid{{300, 1, 1}};
+    std::vector<std::uint8_t> occupied(grid.count(), 0);
+    occupied[0] = 1;
+    const auto field = distanceField(occupied, grid, {1, 1, 1}, 1);
+    EXPECT_EQ(field[0], 0);
+    EXPECT_EQ(field[1], 0);
+    EXPECT_EQ(field[2], 1);
+    EXPECT_EQ(field[100], 99);
+    EXPECT_EQ(field[256], 255);
+    EXPECT_EQ(field[299], 255);
+}
+
+TEST(DistanceField, RejectsBadArguments) {
+    const CellGrid grid{{3, 3, 3}};
+    EXPECT_THROW(distanceField(std::vector<std::uint8_t>(5, 0), grid, {1, 1, 1}, 1), Error);
+    EXPECT_THROW(distanceField(std::vector<std::uint8_t>(27, 0), grid, {1, 1, 1}, 0), Error);
+    EXPECT_THROW(distanceField(std::vector<std::uint8_t>(27, 0), grid, {1, 0, 1}, 1), Error);
+}
+
+TEST(Acceleration, OccupancyFeedsTheDistanceField) {
+    // End to end on a volume: occupancy from a classification, then the field from it.
+    const Volume v = smoothVolume({12, 10, 8}, 1, 255, 4);
+    const RenderSetup setup = makeSetup(v, {{0.5f, 255.5f, stepTable(256, 200)}}, 0);
+    const std::vector<std::uint8_t> occupied = occupiedCells(v, setup);
+    const CellGrid grid{{11, 9, 7}};
+    const auto field = distanceField(occupied, grid, v.spacing_um, 0.3);
+    expectField(field, bruteDistances(occupied, grid, v.spacing_um), 0.3, "volume");
+    for (std::size_t c = 0; c < occupied.size(); ++c)
+        if (occupied[c]) {
+            EXPECT_EQ(field[c], 0);
+        }
+}
+
+}  // namespace

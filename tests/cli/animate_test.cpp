@@ -1,0 +1,140 @@
+// End-to-end tests of `tinviz animate`: frame sequences, ranges, resume after a kill, movies.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <sys/wait.h>
+#include <thread>
+#include <unistd.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include "host/io/image_io.h"
+#include "tests/support/test_cli.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace tinviz;
+
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("animate", name); }
+
+// Starts the CLI in the background; returns its pid.
+pid_t startCli(const std::vector<std::string>& args) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+        std::vector<char*> argv{const_cast<char*>(TINVIZ_CLI_PATH)};
+        for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+        argv.push_back(nullptr);
+        freopen("/dev/null", "w", stdout);
+        freopen("/dev/null", "w", stderr);
+        execv(TINVIZ_CLI_PATH, argv.data());
+        _exit(127);
+    }
+    return pid;
+}
+
+void waitFor(const fs::path& file) {
+    for (int i = 0; i < 3000 && !fs::exists(file); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+}
+
+std::vector<fs::path> frames(const fs::path& dir) {
+    std::vector<fs::path> out;
+    for (const auto& e : fs::directory_iterator(dir))
+        if (e.path().filename().string().rfind("frame-", 0) == 0) out.push_back(e.path());
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+void expectSameFrames(const fs::path& a, const fs::path& b, int count) {
+    for (int n = 0; n < count; ++n) {
+        const std::string name = "frame-" + std::string(5 - std::to_string(n).size(), '0') + std::to_string(n) + ".png";
+        ASSERT_TRUE(fs::exists(a / name)) << a / name;
+        ASSERT_TRUE(fs::exists(b / name)) << b / name;
+        EXPECT_EQ(readImage((a / name).string()).rgb, readImage((b / name).string()).rgb) << name;
+    }
+}
+
+const std::string kDemo = "animate --demo --width 40 --height 32 --turntable 6 ";
+
+TEST(Animate, TurntableFramesSplitRangesAndResumeAgree) {
+    const fs::path dir = scratch("ranges");
+    ASSERT_EQ(runCli(kDemo + "-o " + (dir / "straight").string(), dir).exit_code, 0);
+    const auto straight = frames(dir / "straight");
+    ASSERT_EQ(straight.size(), 6u);
+    EXPECT_NE(readImage(straight[0].string()).rgb, readImage(straight[3].string()).rgb) << "the camera did not move";
+    double light = 0;
+    for (float v : readImage(straight[0].string()).rgb) light += v;
+    EXPECT_GT(light, 1.0) << "frames are black";
+
+    for (const char* range : {"0:2", "2:4", "4:"})
+        ASSERT_EQ(runCli(kDemo + "--frames " + range + " -o " + (dir / "split").string(), dir).exit_code, 0) << range;
+    expectSameFrames(dir / "straight", dir / "split", 6);
+
+    // Resume: remove two frames; a rerun renders just those.
+    fs::remove(dir / "split/frame-00002.png");
+    fs::remove(dir / "split/frame-00004.png");
+    const CliRun again = runCli(kDemo + "-o " + (dir / "split").string(), dir);
+    ASSERT_EQ(again.exit_code, 0) << again.err;
+    EXPECT_NE(again.err.find("4 of 6 frames already complete"), std::string::npos) << again.err;
+    expectSameFrames(dir / "straight", dir / "split", 6);
+}
+
+TEST(Animate, KilledRunsLeaveWholeFramesAndResume) {
+    const fs::path dir = scratch("kill");
+    const std::vector<std::string> args{"animate", "--demo", "--width", "48", "--height", "40", "--turntable", "60",
+                                        "-o", (dir / "run").string()};
+    for (int sig : {SIGKILL, SIGTERM, SIGINT}) {
+        const pid_t pid = startCli(args);
+        waitFor(dir / "run/frame-00001.png");
+        kill(pid, sig);
+        int status = 0;
+        waitpid(pid, &status, 0);
+        // Stopped in the frame loop: a clean exit 130 (earlier, the default action ends it).
+        if (sig != SIGKILL && WIFEXITED(status)) {
+            EXPECT_EQ(WEXITSTATUS(status), 130) << "signal " << sig;
+        }
+        for (const auto& f : frames(dir / "run")) {
+            const Image image = readImage(f.string());  // throws on a partial file
+            EXPECT_EQ(image.width, 48) << f;
+        }
+    }
+    ASSERT_EQ(runCli("animate --demo --width 48 --height 40 --turntable 60 -o " + (dir / "run").string(), dir).exit_code, 0);
+    EXPECT_EQ(frames(dir / "run").size(), 60u);
+    ASSERT_EQ(runCli("animate --demo --width 48 --height 40 --turntable 60 --frames 0:60 -o " + (dir / "straight").string(),
+                     dir).exit_code, 0);
+    expectSameFrames(dir / "straight", dir / "run", 60);
+}
+
+TEST(Animate, ViewsMoviesAndErrors) {
+    const fs::path dir = scratch("views");
+    ASSERT_EQ(runCli(kDemo + "--views all --movie " + (dir / "turn.gif").string() + " -o " + (dir / "all").string(), dir)
+                  .exit_code, 0);
+    for (const char* view : {"combined", "mosaic", "channel-0", "channel-1", "channel-2"})
+        EXPECT_EQ(frames(dir / "all" / view).size(), 6u) << view;
+    auto gif = OIIO::ImageInput::open((dir / "turn.gif").string());
+    ASSERT_TRUE(gif) << "no GIF written";
+    int subimages = 0;
+    while (gif->seek_subimage(subimages, 0)) ++subimages;
+    EXPECT_EQ(subimages, 6);
+
+    // A fly-through generated from points, into the phantom and out again.
+    ASSERT_EQ(runCli("animate --demo --width 32 --height 24 --fly-through \"25,25,-30;25,25,19;40,30,45\" --fly-frames 5 -o " +
+                         (dir / "fly").string(), dir).exit_code, 0);
+    EXPECT_EQ(frames(dir / "fly").size(), 5u);
+    EXPECT_NE(runCli(kDemo + "--frames 5:3 -o " + (dir / "bad").string(), dir).exit_code, 0);
+    EXPECT_NE(runCli("animate --demo -o " + (dir / "bad").string(), dir).exit_code, 0);
+    std::ofstream(dir / "path.json") << R"({"keyframes": [{"frame": 0, "eye": [0, 0, -50], "look_at": [10, 10, 5]},
+        {"frame": 10, "eye": [0, 0, -40], "look_at": [10, 10, 5], "up": [0, 0, 0]}]})";
+    const CliRun r = runCli("animate --demo --path " + (dir / "path.json").string() + " -o " + (dir / "bad").string(), dir);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.err.find("key frame 1"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(dir / "bad") && !frames(dir / "bad").empty());
+}
+
+}  // namespace

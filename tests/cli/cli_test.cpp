@@ -1,0 +1,305 @@
+// End-to-end tests of the tinviz command line: what a user types, what lands on disk.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sys/wait.h>
+
+#include <nlohmann/json.hpp>
+#include <tiffio.h>
+
+#include "host/io/image_io.h"
+#include "host/io/tiff_writer.h"
+#include "tests/support/image_compare.h"
+#include "tests/support/test_cli.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace tinviz;
+
+using test::CliRun;
+using test::readFile;
+using test::runCli;
+fs::path scratch(const std::string& name) { return test::scratchDir("cli", name); }
+
+std::string data(const char* file) { return std::string(TINVIZ_SHARED_DATA_DIR) + "/" + file; }
+
+#define REQUIRE_SHARED_DATA()                                                                   \
+    if (!fs::exists(data("mesc-spindle-3ch.tif")))                                             \
+    GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR << " (../shared/data)"
+
+double meanValue(const Image& image) {
+    double sum = 0;
+    for (float v : image.rgb) sum += v;
+    return sum / double(image.rgb.size());
+}
+
+// Mean of each colour component over the image.
+std::array<double, 3> meanRgb(const Image& image) {
+    std::array<double, 3> m{};
+    for (std::size_t i = 0; i < image.rgb.size(); ++i) m[i % 3] += image.rgb[i];
+    for (double& x : m) x /= double(image.rgb.size() / 3);
+    return m;
+}
+
+int countFiles(const fs::path& dir) {
+    if (!fs::exists(dir)) return 0;
+    int n = 0;
+    for (const auto& e : fs::directory_iterator(dir)) n += e.is_regular_file() ? 1 : 0;
+    return n;
+}
+
+// A failed command: non-zero exit, exactly one line on stderr that contains `needle`, and
+// nothing written to the output folder.
+void expectCleanFailure(const CliRun& r, const std::string& needle, const fs::path& out_dir) {
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.err.find(needle), std::string::npos) << "stderr: " << r.err;
+    ASSERT_FALSE(r.err.empty());
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "stderr: " << r.err;
+    EXPECT_EQ(countFiles(out_dir), 0) << "output written despite the error";
+}
+
+Volume smallVolume(int channels, std::array<int, 3> size = {12, 10, 6}) {
+    Volume v;
+    v.size = size;
+    v.spacing_um = {0.5, 0.5, 1.5};
+    v.sample_type = SampleType::UInt8;
+    for (int c = 0; c < channels; ++c) {
+        Channel ch;
+        ch.voxels.resize(v.voxelCount());
+        for (std::size_t i = 0; i < ch.voxels.size(); ++i) ch.voxels[i] = std::uint16_t((i * (c + 3)) % 256);
+        v.channels.push_back(std::move(ch));
+    }
+    return v;
+}
+
+TEST(Cli, HelpOnEveryCommand) {
+    const fs::path dir = scratch("help");
+    for (const char* cmd : {"--help", "render --help", "info --help", "devices --help", "bench --help"}) {
+        const CliRun r = runCli(cmd, dir);
+        EXPECT_EQ(r.exit_code, 0) << cmd;
+        EXPECT_NE(r.out.find("Usage"), std::string::npos) << cmd << ": " << r.out;
+    }
+}
+
+TEST(Cli, RendersTheDemoWithEveryView) {
+    const fs::path dir = scratch("demo");
+    const CliRun r = runCli("render --demo --width 96 --height 80 --format png,tiff,exr -o " + (dir / "out").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    for (const char* ext : {"png", "tif", "exr"}) {
+        for (const char* name : {"channel-0", "channel-1", "channel-2", "combined"}) {
+            const Image image = readImage((dir / "out" / (std::string(name) + "." + ext)).string());
+            EXPECT_EQ(image.width, 96);
+            EXPECT_EQ(image.height, 80);
+        }
+        const Image tiles = readImage((dir / "out" / (std::string("mosaic.") + ext)).string());
+        EXPECT_EQ(tiles.width, 4 * 96 + 3 * 4);
+        EXPECT_EQ(tiles.height, 80);
+    }
+    EXPECT_EQ(countFiles(dir / "out"), 15) << "stray temporary files left behind";
+    // Each structure shows in its own colour: membrane green, vesicles red, DNA blue.
+    const auto membrane = meanRgb(readImage((dir / "out/channel-0.png").string()));
+    const auto vesicles = meanRgb(readImage((dir / "out/channel-1.png").string()));
+    const auto dna = meanRgb(readImage((dir / "out/channel-2.png").string()));
+    EXPECT_GT(membrane[1], 2 * membrane[0]);
+    EXPECT_GT(vesicles[0], 2 * vesicles[1]);
+    EXPECT_GT(dna[2], 2 * dna[0]);
+    for (const auto& m : {membrane, vesicles, dna}) EXPECT_GT(m[0] + m[1] + m[2], 0.01);
+}
+
+TEST(Cli, RendersTheRealHyperstackAndTheColocPair) {
+    REQUIRE_SHARED_DATA();
+    const fs::path dir = scratch("real");
+    CliRun r = runCli("render " + data("mesc-spindle-3ch.tif") + " --width 64 --height 64 -o " + (dir / "mesc").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    for (int c = 0; c < 3; ++c)
+        EXPECT_GT(meanValue(readImage((dir / "mesc" / ("channel-" + std::to_string(c) + ".png")).string())), 0.003)
+            << "channel " << c << " is black";
+    EXPECT_FALSE(fs::exists(dir / "mesc/channel-3.png"));
+    r = runCli("render " + data("coloc-green.tif") + " " + data("coloc-red.tif") +
+                   " --width 64 --height 48 --shading off -o " + (dir / "coloc").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_TRUE(fs::exists(dir / "coloc/channel-1.png"));
+    EXPECT_FALSE(fs::exists(dir / "coloc/channel-2.png"));
+    EXPECT_GT(meanValue(readImage((dir / "coloc/combined.png").string())), 0.003);
+}
+
+TEST(Cli, InfoJsonReportsTheFacts) {
+    REQUIRE_SHARED_DATA();
+    const fs::path dir = scratch("info");
+    CliRun r = runCli("info --json " + data("mesc-spindle-3ch.tif"), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["channels"], 3);
+    EXPECT_EQ(j["size"], nlohmann::json({100, 100, 40}));
+    EXPECT_EQ(j["dtype"], "uint16");
+    EXPECT_NEAR(j["spacing_um"][0].get<double>(), 0.22495, 1e-4);
+    EXPECT_NEAR(j["spacing_um"][2].get<double>(), 0.5, 1e-9);
+    const int mins[3] = {612, 498, 545}, maxs[3] = {7361, 5840, 8256};
+    const double means[3] = {1370, 877, 988};
+    for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(j["stats"][c]["min"], mins[c]);
+        EXPECT_EQ(j["stats"][c]["max"], maxs[c]);
+        EXPECT_NEAR(j["stats"][c]["mean"].get<double>(), means[c], 1.0);
+    }
+    r = runCli("info --json " + data("coloc-green.tif") + " " + data("coloc-red.tif"), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["channels"], 2);
+    EXPECT_EQ(j["size"], nlohmann::json({172, 152, 33}));
+    EXPECT_EQ(j["dtype"], "uint8");
+    EXPECT_NEAR(j["spacing_um"][2].get<double>(), 0.64609, 1e-5);
+    EXPECT_NEAR(j["stats"][0]["mean"].get<double>(), 11.7, 0.1);
+    EXPECT_NEAR(j["stats"][1]["mean"].get<double>(), 9.0, 0.1);
+    // The text form says the same in words.
+    r = runCli("info " + data("mesc-spindle-3ch.tif"), dir);
+    ASSERT_EQ(r.exit_code, 0);
+    EXPECT_NE(r.out.find("100 x 100 x 40"), std::string::npos) << r.out;
+}
+
+TEST(Cli, SpacingOverrideAndCameraFlags) {
+    const fs::path dir = scratch("flags");
+    writeImageJHyperstack(smallVolume(2), (dir / "in.tif").string());
+    CliRun r = runCli("info --json --spacing 1,2,3 " + (dir / "in.tif").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(r.out)["spacing_um"], nlohmann::json({1.0, 2.0, 3.0}));
+    // A camera inside the volume, looking along +z.
+    r = runCli("render " + (dir / "in.tif").string() +
+                   " --width 32 --height 32 --eye 2.7,2.2,1 --look-at 2.7,2.2,5 --up 0,-1,0 --fov 60 --step 0.1"
+                   " --shading off --classification pre --early-termination 0 -o " + (dir / "out").string(),
+               dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(countFiles(dir / "out"), 4);
+    r = runCli("render " + (dir / "in.tif").string() + " --eye 1,2 -o " + (dir / "bad").string(), dir);
+    EXPECT_NE(r.exit_code, 0);
+}
+
+// True when this machine has an OpenCL device; the backend tests need one.
+bool haveOpenCl(const fs::path& dir) { return runCli("devices", dir).exit_code == 0; }
+
+TEST(Cli, DevicesAreListedAndBadDevicesRefused) {
+    const fs::path dir = scratch("devices");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    CliRun r = runCli("devices", dir);
+    EXPECT_NE(r.out.find("0*: "), std::string::npos) << r.out;  // device 0 is listed, one is the default
+    r = runCli("devices --json", dir);
+    ASSERT_EQ(r.exit_code, 0);
+    const auto j = nlohmann::json::parse(r.out);
+    ASSERT_GE(j.size(), 1u);
+    EXPECT_GT(j[0]["compute_units"].get<int>(), 0);
+    expectCleanFailure(runCli("render --demo --width 8 --height 8 --device no-such-thing -o " + (dir / "out").string(), dir),
+                       "valid devices: 0 = ", dir / "out");
+}
+
+TEST(Cli, NoOpenClPlatformSaysWhatToDo) {
+    const fs::path dir = scratch("no-platform");
+    // An empty vendors folder hides every OpenCL driver from the ICD loader.
+    fs::create_directories(dir / "no-vendors");
+    const std::string env = "OCL_ICD_VENDORS=" + (dir / "no-vendors").string();
+    const CliRun r = runCli("render --demo --width 8 --height 8 -o " + (dir / "out").string(), dir, env);
+    expectCleanFailure(r, "no OpenCL platform found", dir / "out");
+    EXPECT_NE(r.err.find("pocl-opencl-icd"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--backend reference"), std::string::npos) << r.err;
+    // The suggested way out works.
+    const CliRun ok = runCli("render --demo --width 8 --height 8 --backend reference -o " + (dir / "ref").string(), dir, env);
+    EXPECT_EQ(ok.exit_code, 0) << ok.err;
+    EXPECT_EQ(countFiles(dir / "ref"), 5);
+}
+
+TEST(Cli, BothBackendsRenderTheSameImages) {
+    const fs::path dir = scratch("backends");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    const std::string common = "render --demo --width 72 --height 56 --format exr --fov 25 ";
+    ASSERT_EQ(runCli(common + "--backend reference -o " + (dir / "ref").string(), dir).exit_code, 0);
+    ASSERT_EQ(runCli(common + "--backend opencl -o " + (dir / "cl").string(), dir).exit_code, 0);
+    for (const char* name : {"channel-0.exr", "channel-1.exr", "channel-2.exr", "combined.exr"}) {
+        const Image reference = readImage((dir / "ref" / name).string()), result = readImage((dir / "cl" / name).string());
+        // EXR stores half floats: a relative error of 2^-11, far inside the kernel tolerance.
+        const auto c = test::compareImages(reference, result, std::string("cli_") + name);
+        EXPECT_TRUE(c.passed) << c.report;
+    }
+}
+
+TEST(Cli, BadInputFailsCleanly) {
+    REQUIRE_SHARED_DATA();
+    const fs::path dir = scratch("bad");
+    const std::string out = " -o " + (dir / "out").string();
+
+    expectCleanFailure(runCli("render " + (dir / "missing.tif").string() + out, dir), "missing.tif", dir / "out");
+
+    // Truncated: a real file cut in half.
+    const std::string whole = readFile(data("coloc-green.tif"));
+    std::ofstream(dir / "truncated.tif", std::ios::binary).write(whole.data(), std::streamsize(whole.size() / 2));
+    expectCleanFailure(runCli("render " + (dir / "truncated.tif").string() + out, dir), "truncated.tif", dir / "out");
+
+    // Not a TIFF at all.
+    std::ofstream(dir / "text.tif") << "this is not an image\n";
+    expectCleanFailure(runCli("info " + (dir / "text.tif").string(), dir), "text.tif", dir / "out");
+
+    // Channels whose sizes differ.
+    writeImageJHyperstack(smallVolume(1, {12, 10, 6}), (dir / "a.tif").string());
+    writeImageJHyperstack(smallVolume(1, {12, 11, 6}), (dir / "b.tif").string());
+    expectCleanFailure(runCli("render " + (dir / "a.tif").string() + " " + (dir / "b.tif").string() + out, dir),
+                       "b.tif", dir / "out");
+
+    // Unsupported sample type: 32-bit float.
+    {
+        TIFF* t = TIFFOpen((dir / "float.tif").c_str(), "w");
+        ASSERT_NE(t, nullptr);
+        for (int page = 0; page < 3; ++page) {
+            TIFFSetField(t, TIFFTAG_IMAGEWIDTH, 4);
+            TIFFSetField(t, TIFFTAG_IMAGELENGTH, 4);
+            TIFFSetField(t, TIFFTAG_BITSPERSAMPLE, 32);
+            TIFFSetField(t, TIFFTAG_SAMPLESPERPIXEL, 1);
+            TIFFSetField(t, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_IEEEFP);
+            TIFFSetField(t, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+            TIFFSetField(t, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+            TIFFSetField(t, TIFFTAG_ROWSPERSTRIP, 4);
+            float row[16] = {};
+            TIFFWriteEncodedStrip(t, 0, row, sizeof row);
+            TIFFWriteDirectory(t);
+        }
+        TIFFClose(t);
+    }
+    expectCleanFailure(runCli("render " + (dir / "float.tif").string() + out, dir), "float.tif", dir / "out");
+
+    // Absurd dimensions: a header that claims 60000 x 60000 pixels per page and 2 pages.
+    {
+        TIFF* t = TIFFOpen((dir / "huge.tif").c_str(), "w");
+        ASSERT_NE(t, nullptr);
+        for (int page = 0; page < 2; ++page) {
+            TIFFSetField(t, TIFFTAG_IMAGEWIDTH, 60000);
+            TIFFSetField(t, TIFFTAG_IMAGELENGTH, 60000);
+            TIFFSetField(t, TIFFTAG_BITSPERSAMPLE, 16);
+            TIFFSetField(t, TIFFTAG_SAMPLESPERPIXEL, 1);
+            TIFFSetField(t, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+            TIFFSetField(t, TIFFTAG_ROWSPERSTRIP, 1);
+            TIFFSetField(t, TIFFTAG_COMPRESSION, COMPRESSION_DEFLATE);
+            std::vector<std::uint16_t> row(60000, 0);
+            TIFFWriteEncodedStrip(t, 0, row.data(), tmsize_t(row.size() * 2));
+            TIFFWriteDirectory(t);
+        }
+        TIFFClose(t);
+    }
+    expectCleanFailure(runCli("render --spacing 1,1,1 " + (dir / "huge.tif").string() + out, dir), "huge.tif",
+                       dir / "out");
+
+    // Scene errors name the file and the position or field.
+    writeImageJHyperstack(smallVolume(2), (dir / "ok.tif").string());
+    std::ofstream(dir / "syntax.json") << "{\n  \"render\": {\"width\": 64,,}\n}\n";
+    expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --scene " + (dir / "syntax.json").string() + out, dir),
+                       "line 2", dir / "out");
+    std::ofstream(dir / "field.json") << R"({"channels": [{"window": [200, 100]}]})";
+    expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --scene " + (dir / "field.json").string() + out, dir),
+                       "channels[0].window", dir / "out");
+    std::ofstream(dir / "many.json") << R"({"channels": [{}, {}, {}]})";
+    expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --scene " + (dir / "many.json").string() + out, dir),
+                       "channels", dir / "out");
+    expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --scene " + (dir / "nope.json").string() + out, dir),
+                       "nope.json", dir / "out");
+}
+
+}  // namespace

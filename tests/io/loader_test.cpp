@@ -1,0 +1,951 @@
+// Tests of the confocal stack loader and the TIFF writers: the real stacks in shared/data,
+// round trips of synthetic stacks in every layout tinviz reads, and every kind of bad input.
+#include <gtest/gtest.h>
+#include <tiffio.h>
+
+#include <OpenImageIO/imageio.h>
+#include <fmt/format.h>
+
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tests/support/test_volumes.h"
+#include "host/error.h"
+#include "host/io/stack_loader.h"
+#include "host/io/tiff_writer.h"
+#include "host/io/volume.h"
+
+namespace tinviz {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path kData = TINVIZ_SHARED_DATA_DIR;
+
+// A fresh folder of this test's own under the build's test-tmp folder.
+fs::path testDir() {
+    const auto* info = testing::UnitTest::GetInstance()->current_test_info();
+    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "loader_test" /
+                         (std::string(info->test_suite_name()) + "." + info->name());
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    return dir;
+}
+
+std::string requireData(const std::string& name) {
+    const fs::path path = kData / name;
+    return fs::exists(path) ? path.string() : std::string();
+}
+
+// Every voxel value tells its channel and position, so a swapped channel, section or row
+// cannot go unnoticed.
+std::uint16_t patternValue(SampleType type, int c, int x, int y, int z) {
+    if (type == SampleType::UInt8) return std::uint16_t((c * 40 + x + 3 * y + 5 * z) % 256);
+    return std::uint16_t(1000 * (c + 1) + x + 10 * y + 100 * z);
+}
+
+Volume patternVolume(std::array<int, 3> size, int channels, SampleType type,
+                     std::array<double, 3> spacing = {0.2, 0.3, 1.5}) {
+    return test::makeVolume(size, spacing, channels,
+                            [type](int c, int x, int y, int z) { return patternValue(type, c, x, y, z); }, type);
+}
+
+void expectSameVoxels(const Volume& expected, const Volume& actual) {
+    ASSERT_EQ(expected.size, actual.size);
+    ASSERT_EQ(expected.channels.size(), actual.channels.size());
+    EXPECT_EQ(expected.sample_type, actual.sample_type);
+    for (std::size_t c = 0; c < expected.channels.size(); ++c)
+        EXPECT_TRUE(expected.channels[c].voxels == actual.channels[c].voxels) << "channel " << c;
+}
+
+void expectSpacing(const Volume& volume, std::array<double, 3> spacing, double tolerance = 1e-5) {
+    for (int axis = 0; axis < 3; ++axis)
+        EXPECT_NEAR(volume.spacing_um[axis], spacing[axis], tolerance) << "axis " << axis;
+}
+
+// One page for writeRawTiff; `data` holds the samples in host byte order.
+struct RawPage {
+    std::uint32_t width = 0, height = 0;
+    std::uint16_t bits = 16, sample_format = SAMPLEFORMAT_UINT, samples = 1;
+    std::uint16_t photometric = PHOTOMETRIC_MINISBLACK;
+    std::uint16_t compression = COMPRESSION_NONE, predictor = 1;
+    std::uint32_t tile = 0;            // tile edge; 0 writes strips
+    std::uint32_t rows_per_strip = 0;  // 0: one strip per page
+    bool reduced = false;              // a thumbnail (NewSubfileType = reduced image)
+    std::string description;
+    std::optional<std::pair<float, std::uint16_t>> resolution;  // pixels per unit, unit
+    std::vector<unsigned char> data;
+};
+
+std::vector<unsigned char> bytesOf(const std::vector<std::uint16_t>& samples) {
+    std::vector<unsigned char> bytes(samples.size() * 2);
+    std::memcpy(bytes.data(), samples.data(), bytes.size());
+    return bytes;
+}
+
+RawPage rawPage16(std::uint32_t width, std::uint32_t height, std::uint16_t first_value) {
+    RawPage page;
+    page.width = width;
+    page.height = height;
+    std::vector<std::uint16_t> samples(std::size_t(width) * height);
+    for (std::size_t i = 0; i < samples.size(); ++i) samples[i] = std::uint16_t(first_value + i);
+    page.data = bytesOf(samples);
+    return page;
+}
+
+// Writes pages with libtiff directly, as other software would; mode "wb" writes big-endian.
+void writeRawTiff(const fs::path& path, const std::vector<RawPage>& pages, const char* mode = "w") {
+    TIFF* tif = TIFFOpen(path.c_str(), mode);
+    ASSERT_NE(tif, nullptr);
+    for (const RawPage& page : pages) {
+        TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, page.width);
+        TIFFSetField(tif, TIFFTAG_IMAGELENGTH, page.height);
+        TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, page.bits);
+        TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, page.samples);
+        TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT, page.sample_format);
+        TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, page.photometric);
+        TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+        TIFFSetField(tif, TIFFTAG_COMPRESSION, page.compression);
+        if (page.predictor != 1) TIFFSetField(tif, TIFFTAG_PREDICTOR, page.predictor);
+        if (page.reduced) TIFFSetField(tif, TIFFTAG_SUBFILETYPE, FILETYPE_REDUCEDIMAGE);
+        if (!page.description.empty())
+            TIFFSetField(tif, TIFFTAG_IMAGEDESCRIPTION, page.description.c_str());
+        if (page.resolution) {
+            TIFFSetField(tif, TIFFTAG_XRESOLUTION, page.resolution->first);
+            TIFFSetField(tif, TIFFTAG_YRESOLUTION, page.resolution->first);
+            TIFFSetField(tif, TIFFTAG_RESOLUTIONUNIT, page.resolution->second);
+        }
+        std::vector<std::uint16_t> colours;
+        if (page.photometric == PHOTOMETRIC_PALETTE) {
+            // A green LUT: expanding it to RGB would give 0 in red and blue.
+            const std::size_t entries = std::size_t(1) << page.bits;
+            colours.assign(entries * 3, 0);
+            for (std::size_t i = 0; i < entries; ++i)
+                colours[entries + i] = std::uint16_t(i * 65535 / (entries - 1));
+            TIFFSetField(tif, TIFFTAG_COLORMAP, colours.data(), colours.data() + entries,
+                         colours.data() + 2 * entries);
+        }
+        const std::size_t row_bytes = (std::size_t(page.width) * page.samples * page.bits + 7) / 8;
+        std::vector<unsigned char> data = page.data;  // libtiff swabs its input in place
+        if (page.tile) {
+            TIFFSetField(tif, TIFFTAG_TILEWIDTH, page.tile);
+            TIFFSetField(tif, TIFFTAG_TILELENGTH, page.tile);
+            const std::size_t sample_bytes = page.bits / 8u;
+            std::vector<unsigned char> tile(std::size_t(page.tile) * page.tile * sample_bytes);
+            for (std::uint32_t y0 = 0; y0 < page.height; y0 += page.tile) {
+                for (std::uint32_t x0 = 0; x0 < page.width; x0 += page.tile) {
+                    std::fill(tile.begin(), tile.end(), 0);
+                    for (std::uint32_t y = y0; y < std::min(page.height, y0 + page.tile); ++y) {
+                        const std::size_t columns = std::min(page.width, x0 + page.tile) - x0;
+                        std::memcpy(tile.data() + (y - y0) * page.tile * sample_bytes,
+                                    data.data() + y * row_bytes + x0 * sample_bytes,
+                                    columns * sample_bytes);
+                    }
+                    ASSERT_GE(TIFFWriteEncodedTile(tif, TIFFComputeTile(tif, x0, y0, 0, 0),
+                                                   tile.data(), tmsize_t(tile.size())),
+                              0);
+                }
+            }
+        } else {
+            const std::uint32_t rows = page.rows_per_strip ? page.rows_per_strip : page.height;
+            TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, rows);
+            for (std::uint32_t y0 = 0, strip = 0; y0 < page.height; y0 += rows, ++strip) {
+                const std::size_t strip_rows = std::min(rows, page.height - y0);
+                ASSERT_GE(TIFFWriteEncodedStrip(tif, strip, data.data() + y0 * row_bytes,
+                                                tmsize_t(strip_rows * row_bytes)),
+                          0);
+            }
+        }
+        ASSERT_TRUE(TIFFWriteDirectory(tif));
+    }
+    TIFFClose(tif);
+}
+
+// A little-endian TIFF built by hand, every IFD ahead of the pixels as ImageJ lays files out;
+// it can claim whatever the tests need. Strip offsets count from the start of `pixels`.
+struct HandmadeIfd {
+    std::uint32_t width = 0, height = 0;
+    std::uint16_t bits = 16;
+    std::uint32_t strip_offset = 0, strip_bytes = 0;
+};
+
+void writeHandmadeTiff(const fs::path& path, const std::vector<HandmadeIfd>& ifds,
+                       const std::string& description, const std::vector<unsigned char>& pixels) {
+    std::vector<unsigned char> file{'I', 'I', 42, 0};
+    const auto put16 = [&](std::uint16_t v) {
+        file.push_back(std::uint8_t(v));
+        file.push_back(std::uint8_t(v >> 8));
+    };
+    const auto put32 = [&](std::uint32_t v) {
+        put16(std::uint16_t(v));
+        put16(std::uint16_t(v >> 16));
+    };
+    const std::uint32_t description_size = std::uint32_t(description.size() + 1);
+    const auto entries = [&](std::size_t i) { return i == 0 && !description.empty() ? 10u : 9u; };
+    std::uint32_t end_of_ifds = 8;
+    for (std::size_t i = 0; i < ifds.size(); ++i) end_of_ifds += 2 + 12 * entries(i) + 4;
+    const std::uint32_t description_offset = end_of_ifds;
+    const std::uint32_t pixel_offset =
+        (description_offset + (description.empty() ? 0 : description_size) + 1) & ~1u;
+    put32(8);
+    std::uint32_t ifd_offset = 8;
+    for (std::size_t i = 0; i < ifds.size(); ++i) {
+        const HandmadeIfd& ifd = ifds[i];
+        const auto entry = [&](std::uint16_t tag, std::uint16_t type, std::uint32_t value) {
+            put16(tag);
+            put16(type);
+            put32(1);
+            if (type == 3) {
+                put16(std::uint16_t(value));
+                put16(0);
+            } else {
+                put32(value);
+            }
+        };
+        put16(std::uint16_t(entries(i)));
+        entry(256, 4, ifd.width);
+        entry(257, 4, ifd.height);
+        entry(258, 3, ifd.bits);
+        entry(259, 3, 1);
+        entry(262, 3, 1);
+        if (i == 0 && !description.empty()) {
+            put16(270);
+            put16(2);
+            put32(description_size);
+            put32(description_offset);
+        }
+        entry(273, 4, pixel_offset + ifd.strip_offset);
+        entry(277, 3, 1);
+        entry(278, 4, ifd.height);
+        entry(279, 4, ifd.strip_bytes);
+        ifd_offset += 2 + 12 * entries(i) + 4;
+        put32(i + 1 < ifds.size() ? ifd_offset : 0);
+    }
+    if (!description.empty()) file.insert(file.end(), description.begin(), description.end() + 1);
+    file.resize(pixel_offset, 0);
+    file.insert(file.end(), pixels.begin(), pixels.end());
+    std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(file.data()),
+                                                std::streamsize(file.size()));
+}
+
+void writePng(const fs::path& path, int width, int height, const std::vector<std::uint16_t>& samples) {
+    auto out = OIIO::ImageOutput::create(path.string());
+    ASSERT_TRUE(out);
+    ASSERT_TRUE(out->open(path.string(), OIIO::ImageSpec(width, height, 1, OIIO::TypeDesc::UINT16)));
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::UINT16, samples.data()));
+    ASSERT_TRUE(out->close());
+}
+
+void truncateToHalf(const fs::path& path) {
+    fs::resize_file(path, fs::file_size(path) / 2);
+}
+
+// Loads, expecting a tinviz::Error of one line that starts with `path` and contains
+// `phrase`, and that libtiff printed nothing by itself.
+void expectLoadError(const std::vector<std::string>& inputs, const std::string& path,
+                     const std::string& phrase, const LoadOptions& options = {}) {
+    testing::internal::CaptureStderr();
+    std::string message;
+    try {
+        loadStacks(inputs, options);
+    } catch (const Error& error) {
+        message = error.what();
+    }
+    const std::string printed = testing::internal::GetCapturedStderr();
+    ASSERT_FALSE(message.empty()) << "no tinviz::Error for " << path;
+    EXPECT_EQ(message.rfind(path + ": ", 0), 0u) << message;
+    EXPECT_NE(message.find(phrase), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+    EXPECT_EQ(printed, "");
+}
+
+// ---- The real stacks ------------------------------------------------------------------
+
+TEST(RealData, SpindleHyperstackHasThreeChannelsAtFullDepth) {
+    const std::string path = requireData("mesc-spindle-3ch.tif");
+    if (path.empty()) GTEST_SKIP() << "shared/data/mesc-spindle-3ch.tif is absent";
+    testing::internal::CaptureStderr();
+    const LoadedStacks loaded = loadStacks({path});
+    EXPECT_EQ(testing::internal::GetCapturedStderr(), "") << "libtiff must not print";
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{100, 100, 40}));
+    EXPECT_EQ(volume.sample_type, SampleType::UInt16);
+    ASSERT_EQ(volume.channels.size(), 3u);
+    expectSpacing(volume, {0.22495, 0.22495, 0.5}, 1e-4);
+    ASSERT_EQ(loaded.inputs.size(), 1u);
+    EXPECT_EQ(loaded.inputs[0].format, "imagej-hyperstack");
+    EXPECT_EQ(loaded.inputs[0].channel_count, 3);
+    EXPECT_TRUE(loaded.inputs[0].spacing_from_file);
+    EXPECT_EQ(volume.channels[0].name, "mesc-spindle-3ch:c0");
+    EXPECT_EQ(volume.channels[2].name, "mesc-spindle-3ch:c2");
+    const std::array<std::uint32_t, 3> min{612, 498, 545}, max{7361, 5840, 8256};
+    const std::array<double, 3> mean{1370, 877, 988};
+    for (int c = 0; c < 3; ++c) {
+        const ChannelStats stats = channelStats(volume, c);
+        EXPECT_EQ(stats.min, min[c]) << "channel " << c;
+        EXPECT_EQ(stats.max, max[c]) << "channel " << c;
+        EXPECT_NEAR(stats.mean, mean[c], 1.0) << "channel " << c;
+    }
+}
+
+TEST(RealData, ColocPaletteFilesGiveTheirIndicesAsTwoChannels) {
+    const std::string green = requireData("coloc-green.tif"), red = requireData("coloc-red.tif");
+    if (green.empty() || red.empty()) GTEST_SKIP() << "shared/data/coloc-*.tif are absent";
+    const LoadedStacks loaded = loadStacks({green, red});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{172, 152, 33}));
+    EXPECT_EQ(volume.sample_type, SampleType::UInt8);
+    ASSERT_EQ(volume.channels.size(), 2u);
+    EXPECT_EQ(volume.channels[0].name, "coloc-green");
+    EXPECT_EQ(volume.channels[1].name, "coloc-red");
+    expectSpacing(volume, {0.3282, 0.3282, 0.64609}, 1e-4);
+    // Indices, not colours: an RGB expansion through the LUT would change these means.
+    const std::array<double, 2> mean{11.7, 9.0};
+    for (int c = 0; c < 2; ++c) {
+        const ChannelStats stats = channelStats(volume, c);
+        EXPECT_EQ(stats.min, 0u);
+        EXPECT_EQ(stats.max, 255u);
+        EXPECT_NEAR(stats.mean, mean[c], 0.1) << "channel " << c;
+    }
+}
+
+TEST(RealData, TruncatedCopyOfTheSpindleIsRefused) {
+    const std::string source = requireData("mesc-spindle-3ch.tif");
+    if (source.empty()) GTEST_SKIP() << "shared/data/mesc-spindle-3ch.tif is absent";
+    const fs::path path = testDir() / "spindle-half.tif";
+    fs::copy_file(source, path);
+    fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write);
+    truncateToHalf(path);
+    expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+// ---- ImageJ hyperstacks -----------------------------------------------------------------
+
+TEST(ImageJ, SixteenBitFourChannelsRoundTrip) {
+    const fs::path path = testDir() / "four.tif";
+    const Volume volume = patternVolume({9, 7, 5}, 4, SampleType::UInt16, {0.1, 0.1, 0.8});
+    writeImageJHyperstack(volume, path.string());
+    const LoadedStacks loaded = loadStacks({path.string()});
+    expectSameVoxels(volume, loaded.volume);
+    expectSpacing(loaded.volume, {0.1, 0.1, 0.8});
+    EXPECT_EQ(loaded.inputs[0].format, "imagej-hyperstack");
+    EXPECT_EQ(loaded.inputs[0].channel_count, 4);
+    EXPECT_EQ(loaded.volume.channels[3].name, "four:c3");
+    EXPECT_EQ(loaded.volume.at(2, 4, 3, 1), 3000 + 4 + 30 + 100);
+}
+
+TEST(ImageJ, EightBitFiveChannelsRoundTrip) {
+    const fs::path path = testDir() / "five.tif";
+    const Volume volume = patternVolume({6, 8, 4}, 5, SampleType::UInt8, {0.5, 0.25, 2.0});
+    writeImageJHyperstack(volume, path.string());
+    const LoadedStacks loaded = loadStacks({path.string()});
+    expectSameVoxels(volume, loaded.volume);
+    expectSpacing(loaded.volume, {0.5, 0.25, 2.0});
+    EXPECT_EQ(loaded.volume.at(4, 1, 2, 3), (4 * 40 + 1 + 6 + 15) % 256);
+}
+
+TEST(ImageJ, SingleChannelStackRoundTrip) {
+    const fs::path path = testDir() / "single.tif";
+    const Volume volume = patternVolume({5, 4, 3}, 1, SampleType::UInt16);
+    writeImageJHyperstack(volume, path.string());
+    const LoadedStacks loaded = loadStacks({path.string()});
+    expectSameVoxels(volume, loaded.volume);
+    expectSpacing(loaded.volume, volume.spacing_um);
+    EXPECT_EQ(loaded.volume.channels[0].name, "single");
+    EXPECT_TRUE(loaded.inputs[0].spacing_from_file);
+}
+
+// ImageJ pages for channels=2 slices=3 frames=2; `page_of` gives the page of (c, z, t).
+std::vector<RawPage> imagejPages(const std::string& description,
+                                 int (*page_of)(int c, int z, int t)) {
+    std::vector<RawPage> pages(12);
+    for (int t = 0; t < 2; ++t)
+        for (int z = 0; z < 3; ++z)
+            for (int c = 0; c < 2; ++c)
+                pages[std::size_t(page_of(c, z, t))] =
+                    rawPage16(4, 3, std::uint16_t(1000 * c + 100 * z + 10000 * t));
+    pages[0].description = description;
+    pages[0].resolution = {{10.0f, RESUNIT_NONE}};
+    return pages;
+}
+
+TEST(ImageJ, LoadsTheFirstTimePointInChannelFastestOrder) {
+    const fs::path path = testDir() / "timelapse.tif";
+    writeRawTiff(path, imagejPages("ImageJ=1.54f\nimages=12\nchannels=2\nslices=3\nframes=2\n"
+                                   "hyperstack=true\nunit=\xB5m\nspacing=0.75\nloop=false\n",
+                                   [](int c, int z, int t) { return t * 6 + z * 2 + c; }));
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{4, 3, 3}));
+    ASSERT_EQ(volume.channels.size(), 2u);
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z)
+            EXPECT_EQ(volume.at(c, 1, 2, z), 1000 * c + 100 * z + 9) << c << "," << z;
+    expectSpacing(volume, {0.1, 0.1, 0.75});  // Latin-1 µm
+}
+
+TEST(ImageJ, HonoursTheOrderKey) {
+    const fs::path path = testDir() / "zct.tif";
+    writeRawTiff(path, imagejPages("ImageJ=1.54f\nimages=12\nchannels=2\nslices=3\nframes=2\n"
+                                   "order=xyzct\nunit=nm\nspacing=400\n",
+                                   [](int c, int z, int t) { return z + 3 * c + 6 * t; }));
+    const Volume volume = loadStacks({path.string()}).volume;
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z) EXPECT_EQ(volume.at(c, 0, 0, z), 1000 * c + 100 * z);
+    expectSpacing(volume, {1e-4, 1e-4, 0.4});  // 10 px/nm and 400 nm
+}
+
+TEST(ImageJ, PixelUnitIsNoCalibration) {
+    const fs::path path = testDir() / "pixels.tif";
+    std::vector<RawPage> pages{rawPage16(3, 3, 0), rawPage16(3, 3, 9)};
+    pages[0].description = "ImageJ=1.54f\nimages=2\nslices=2\nunit=pixel\nspacing=3\n";
+    pages[0].resolution = {{2.0f, RESUNIT_NONE}};
+    writeRawTiff(path, pages);
+    testing::internal::CaptureStdout();
+    const LoadedStacks loaded = loadStacks({path.string()});
+    testing::internal::GetCapturedStdout();
+    expectSpacing(loaded.volume, {1, 1, 1});
+    EXPECT_FALSE(loaded.inputs[0].spacing_from_file);
+}
+
+TEST(ImageJ, ReadsPagesStoredBackToBackBehindOneIfd) {
+    // ImageJ files past 4 GiB (and tifffile's) have only the first IFD; this one is small.
+    const fs::path path = testDir() / "contiguous.tif";
+    std::vector<std::uint16_t> samples;
+    for (int page = 0; page < 6; ++page)
+        for (int i = 0; i < 4 * 3; ++i) samples.push_back(std::uint16_t(page * 100 + i));
+    writeHandmadeTiff(path, {{4, 3, 16, 0, 24}},
+                      "ImageJ=1.54f\nimages=6\nchannels=2\nslices=3\nhyperstack=true\n",
+                      bytesOf(samples));
+    const Volume volume = loadStacks({path.string()}).volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{4, 3, 3}));
+    ASSERT_EQ(volume.channels.size(), 2u);
+    for (int z = 0; z < 3; ++z)
+        for (int c = 0; c < 2; ++c) EXPECT_EQ(volume.at(c, 1, 2, z), (z * 2 + c) * 100 + 9);
+}
+
+// ---- OME-TIFF -------------------------------------------------------------------------------
+
+TEST(OmeTiff, XyzctRoundTrip) {
+    const fs::path path = testDir() / "stack.ome.tif";
+    const Volume volume = patternVolume({7, 5, 4}, 3, SampleType::UInt16, {0.3, 0.35, 1.25});
+    writeOmeTiff(volume, path.string(), "XYZCT");
+    const LoadedStacks loaded = loadStacks({path.string()});
+    expectSameVoxels(volume, loaded.volume);
+    expectSpacing(loaded.volume, {0.3, 0.35, 1.25});
+    EXPECT_EQ(loaded.inputs[0].format, "ome-tiff");
+    EXPECT_EQ(loaded.volume.channels[1].name, "stack:c1");
+}
+
+TEST(OmeTiff, Xyczt8BitRoundTrip) {
+    const fs::path path = testDir() / "stack.ome.tif";
+    const Volume volume = patternVolume({5, 6, 3}, 2, SampleType::UInt8);
+    writeOmeTiff(volume, path.string(), "XYCZT");
+    expectSameVoxels(volume, loadStacks({path.string()}).volume);
+    // The pages really are in the other order: page 2 is channel 0, section 1.
+    TIFF* tif = TIFFOpen(path.c_str(), "r");
+    ASSERT_NE(tif, nullptr);
+    ASSERT_TRUE(TIFFSetDirectory(tif, 1));
+    std::vector<unsigned char> row(5);
+    ASSERT_EQ(TIFFReadScanline(tif, row.data(), 0), 1);
+    EXPECT_EQ(row[0], patternValue(SampleType::UInt8, 1, 0, 0, 0));
+    TIFFClose(tif);
+}
+
+TEST(OmeTiff, FollowsTiffDataAndConvertsNanometres) {
+    // Pages stored in reverse, mapped back by per-plane TiffData; two time points.
+    const fs::path path = testDir() / "reversed.ome.tif";
+    const int channels = 2, sections = 3, times = 2, planes = channels * sections * times;
+    std::string xml =
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>"
+        "<OME xmlns=\"http://www.openmicroscopy.org/Schemas/OME/2016-06\"><Image ID=\"Image:0\">"
+        "<Pixels ID=\"Pixels:0\" DimensionOrder=\"XYCZT\" Type=\"uint16\" SizeX=\"4\" "
+        "SizeY=\"3\" SizeZ=\"3\" SizeC=\"2\" SizeT=\"2\" PhysicalSizeX=\"325\" "
+        "PhysicalSizeXUnit=\"nm\" PhysicalSizeY=\"325\" PhysicalSizeYUnit=\"nm\" "
+        "PhysicalSizeZ=\"0.0015\" PhysicalSizeZUnit=\"mm\">";
+    std::vector<RawPage> pages(planes);
+    for (int t = 0; t < times; ++t)
+        for (int z = 0; z < sections; ++z)
+            for (int c = 0; c < channels; ++c) {
+                const int ifd = planes - 1 - (c + channels * (z + sections * t));
+                pages[std::size_t(ifd)] = rawPage16(4, 3, std::uint16_t(1000 * c + 100 * z + 10000 * t));
+                xml += "<TiffData IFD=\"" + std::to_string(ifd) + "\" FirstC=\"" +
+                       std::to_string(c) + "\" FirstZ=\"" + std::to_string(z) + "\" FirstT=\"" +
+                       std::to_string(t) + "\" PlaneCount=\"1\"><UUID FileName=\"reversed.ome.tif\">"
+                       "urn:uuid:0</UUID></TiffData>";
+            }
+    xml += "</Pixels></Image></OME>";
+    pages[0].description = xml;
+    writeRawTiff(path, pages);
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{4, 3, 3}));
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z) EXPECT_EQ(volume.at(c, 3, 2, z), 1000 * c + 100 * z + 11);
+    expectSpacing(volume, {0.325, 0.325, 1.5});
+    EXPECT_TRUE(loaded.inputs[0].spacing_from_file);
+}
+
+TEST(OmeTiff, PrefixedNamespaceWithoutTiffData) {
+    const fs::path path = testDir() / "prefixed.ome.tif";
+    std::vector<RawPage> pages;
+    for (int page = 0; page < 4; ++page) pages.push_back(rawPage16(3, 2, std::uint16_t(page * 100)));
+    pages[0].description =
+        "<ome:OME xmlns:ome=\"http://www.openmicroscopy.org/Schemas/OME/2016-06\"><ome:Image>"
+        "<ome:Pixels DimensionOrder=\"XYZCT\" Type=\"uint16\" SizeX=\"3\" SizeY=\"2\" "
+        "SizeZ=\"2\" SizeC=\"2\" SizeT=\"1\" PhysicalSizeX=\"0.5\" PhysicalSizeY=\"0.5\" "
+        "PhysicalSizeZ=\"20000\" PhysicalSizeZUnit=\"\xC3\x85\"/></ome:Image></ome:OME>";
+    writeRawTiff(path, pages);
+    const Volume volume = loadStacks({path.string()}).volume;
+    EXPECT_EQ(volume.at(0, 0, 0, 1), 100);  // XYZCT: page = z + 2c
+    EXPECT_EQ(volume.at(1, 0, 0, 0), 200);
+    expectSpacing(volume, {0.5, 0.5, 2.0});  // µm by default; 20000 Å
+}
+
+// ---- Plain TIFFs ----------------------------------------------------------------------------
+
+TEST(Tiff, PaletteImagesGiveTheirIndices) {
+    const fs::path path = testDir() / "palette.tif";
+    std::vector<RawPage> pages(3);
+    for (int z = 0; z < 3; ++z) {
+        pages[std::size_t(z)].width = 4;
+        pages[std::size_t(z)].height = 2;
+        pages[std::size_t(z)].bits = 8;
+        pages[std::size_t(z)].photometric = PHOTOMETRIC_PALETTE;
+        for (int i = 0; i < 8; ++i) pages[std::size_t(z)].data.push_back(std::uint8_t(z * 50 + i * 10));
+    }
+    writeRawTiff(path, pages);
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.sample_type, SampleType::UInt8);
+    EXPECT_EQ(volume.size, (std::array<int, 3>{4, 2, 3}));
+    EXPECT_EQ(volume.at(0, 3, 1, 2), 170);
+    EXPECT_EQ(volume.at(0, 1, 0, 1), 60);
+    EXPECT_EQ(loaded.inputs[0].format, "tiff");
+}
+
+TEST(Tiff, BigEndianLzwStripsWithPredictor) {
+    const fs::path path = testDir() / "motorola.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 3; ++z) {
+        RawPage page = rawPage16(11, 7, std::uint16_t(z * 4000 + 250));
+        page.compression = COMPRESSION_LZW;
+        page.predictor = PREDICTOR_HORIZONTAL;
+        page.rows_per_strip = 3;
+        pages.push_back(page);
+    }
+    writeRawTiff(path, pages, "wb");
+    const Volume volume = loadStacks({path.string()}).volume;
+    EXPECT_EQ(volume.sample_type, SampleType::UInt16);
+    for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 7; ++y)
+            for (int x = 0; x < 11; ++x)
+                ASSERT_EQ(volume.at(0, x, y, z), z * 4000 + 250 + y * 11 + x);
+}
+
+TEST(Tiff, TiledPagesWithPartialEdgeTiles) {
+    const fs::path path = testDir() / "tiled.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 2; ++z) {
+        RawPage page = rawPage16(37, 21, std::uint16_t(z * 1000));
+        page.tile = 16;
+        page.compression = COMPRESSION_ADOBE_DEFLATE;
+        pages.push_back(page);
+    }
+    writeRawTiff(path, pages);
+    const Volume volume = loadStacks({path.string()}).volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{37, 21, 2}));
+    for (int z = 0; z < 2; ++z)
+        for (int y = 0; y < 21; ++y)
+            for (int x = 0; x < 37; ++x) ASSERT_EQ(volume.at(0, x, y, z), z * 1000 + y * 37 + x);
+}
+
+TEST(Tiff, ThumbnailPagesAreNotSections) {
+    const fs::path path = testDir() / "thumbnails.tif";
+    RawPage thumbnail = rawPage16(2, 2, 60000);
+    thumbnail.reduced = true;
+    writeRawTiff(path, {rawPage16(4, 4, 0), thumbnail, rawPage16(4, 4, 100)});
+    const Volume volume = loadStacks({path.string()}).volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{4, 4, 2}));
+    EXPECT_EQ(volume.at(0, 0, 0, 1), 100);
+}
+
+TEST(Tiff, ResolutionInCentimetresGivesXYAndWarnsAboutZ) {
+    const fs::path path = testDir() / "cm.tif";
+    std::vector<RawPage> pages{rawPage16(3, 3, 0), rawPage16(3, 3, 9)};
+    pages[0].resolution = {{20000.0f, RESUNIT_CENTIMETER}};  // 0.5 µm pixels
+    writeRawTiff(path, pages);
+    testing::internal::CaptureStdout();
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const std::string log = testing::internal::GetCapturedStdout();
+    expectSpacing(loaded.volume, {0.5, 0.5, 0.5});
+    EXPECT_FALSE(loaded.inputs[0].spacing_from_file);
+    EXPECT_NE(log.find("z spacing is unknown"), std::string::npos) << log;
+    EXPECT_NE(log.find("--spacing"), std::string::npos) << log;
+}
+
+TEST(Tiff, UncalibratedFileWarnsAndUsesUnitSpacing) {
+    const fs::path path = testDir() / "plain.tif";
+    writeRawTiff(path, {rawPage16(3, 3, 0), rawPage16(3, 3, 9)});
+    testing::internal::CaptureStdout();
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const std::string log = testing::internal::GetCapturedStdout();
+    expectSpacing(loaded.volume, {1, 1, 1});
+    EXPECT_FALSE(loaded.inputs[0].spacing_from_file);
+    EXPECT_NE(log.find("spacing is unknown"), std::string::npos) << log;
+    EXPECT_NE(log.find("--spacing"), std::string::npos) << log;
+}
+
+// ---- Several inputs and spacing ----------------------------------------------------------
+
+TEST(Inputs, SpacingOverrideWinsOverTheFile) {
+    const fs::path path = testDir() / "stack.tif";
+    writeImageJHyperstack(patternVolume({3, 3, 3}, 2, SampleType::UInt16), path.string());
+    LoadOptions options;
+    options.spacing_um = std::array<double, 3>{0.1, 0.2, 3.0};
+    const LoadedStacks loaded = loadStacks({path.string()}, options);
+    expectSpacing(loaded.volume, {0.1, 0.2, 3.0});
+    EXPECT_TRUE(loaded.inputs[0].spacing_from_file);
+}
+
+TEST(Inputs, ChannelsConcatenateAndSpacingComesFromTheFirstThatHasOne) {
+    const fs::path dir = testDir();
+    const Volume a = patternVolume({4, 3, 2}, 1, SampleType::UInt16);
+    const Volume b = patternVolume({4, 3, 2}, 2, SampleType::UInt16, {0.7, 0.7, 2.0});
+    const Volume c = patternVolume({4, 3, 2}, 1, SampleType::UInt16, {0.9, 0.9, 2.0});
+    writeRawTiff(dir / "uncalibrated.tif", {rawPage16(4, 3, 5), rawPage16(4, 3, 50)});
+    writeImageJHyperstack(b, (dir / "b.tif").string());
+    writeOmeTiff(c, (dir / "c.ome.tif").string());
+    testing::internal::CaptureStdout();
+    const LoadedStacks loaded = loadStacks(
+        {(dir / "uncalibrated.tif").string(), (dir / "b.tif").string(), (dir / "c.ome.tif").string()});
+    const std::string log = testing::internal::GetCapturedStdout();
+    const Volume& volume = loaded.volume;
+    ASSERT_EQ(volume.channels.size(), 4u);
+    EXPECT_EQ(volume.at(0, 1, 0, 1), 51);
+    EXPECT_EQ(volume.channels[1].voxels, b.channels[0].voxels);
+    EXPECT_EQ(volume.channels[2].voxels, b.channels[1].voxels);
+    EXPECT_EQ(volume.channels[3].voxels, c.channels[0].voxels);
+    EXPECT_EQ(volume.channels[0].name, "uncalibrated");
+    EXPECT_EQ(volume.channels[2].name, "b:c1");
+    EXPECT_EQ(volume.channels[3].name, "c");
+    expectSpacing(volume, {0.7, 0.7, 2.0});
+    EXPECT_NE(log.find("differs"), std::string::npos) << log;
+    ASSERT_EQ(loaded.inputs.size(), 3u);
+    EXPECT_FALSE(loaded.inputs[0].spacing_from_file);
+    EXPECT_TRUE(loaded.inputs[1].spacing_from_file);
+    EXPECT_EQ(loaded.inputs[2].channel_count, 1);
+}
+
+// ---- Section series ---------------------------------------------------------------------
+
+TEST(Series, PngFolderInNaturalOrder) {
+    const fs::path dir = testDir() / "green";
+    fs::create_directories(dir);
+    for (int number : {10, 2, 1, 9}) {
+        std::vector<std::uint16_t> samples(5 * 4, std::uint16_t(number * 1000));
+        samples[7] = 42;
+        writePng(dir / ("sec_" + std::to_string(number) + ".png"), 5, 4, samples);
+    }
+    std::ofstream(dir / "notes.txt") << "not an image\n";
+    const LoadedStacks loaded = loadStacks({dir.string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{5, 4, 4}));
+    EXPECT_EQ(volume.sample_type, SampleType::UInt16);
+    const std::array<int, 4> order{1, 2, 9, 10};
+    for (int z = 0; z < 4; ++z) EXPECT_EQ(volume.at(0, 0, 0, z), order[std::size_t(z)] * 1000);
+    EXPECT_EQ(volume.at(0, 2, 1, 3), 42);
+    EXPECT_EQ(volume.channels[0].name, "green");
+    EXPECT_EQ(loaded.inputs[0].format, "section-series");
+}
+
+TEST(Series, TiffGlobPatternIsOneChannel) {
+    const fs::path dir = testDir();
+    for (int number : {3, 11, 1}) {
+        RawPage page;
+        page.width = 3;
+        page.height = 2;
+        page.bits = 8;
+        page.data.assign(6, std::uint8_t(number));
+        writeRawTiff(dir / ("sec_" + std::to_string(number) + ".tif"), {page});
+    }
+    writeRawTiff(dir / "other_2.tif", {rawPage16(3, 2, 0)});
+    const LoadedStacks loaded = loadStacks({(dir / "sec_*.tif").string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(volume.size, (std::array<int, 3>{3, 2, 3}));
+    EXPECT_EQ(volume.sample_type, SampleType::UInt8);
+    EXPECT_EQ(volume.at(0, 2, 1, 0), 1);
+    EXPECT_EQ(volume.at(0, 2, 1, 1), 3);
+    EXPECT_EQ(volume.at(0, 2, 1, 2), 11);
+    EXPECT_EQ(volume.channels[0].name, "sec");
+}
+
+// ---- Bad input ----------------------------------------------------------------------------
+
+TEST(BadInput, MissingFile) {
+    const std::string path = (testDir() / "absent.tif").string();
+    expectLoadError({path}, path, "no such file");
+}
+
+TEST(BadInput, NotATiff) {
+    const fs::path path = testDir() / "text.tif";
+    std::ofstream(path) << "this is not a TIFF at all\n";
+    expectLoadError({path.string()}, path.string(), "not a readable TIFF");
+}
+
+TEST(BadInput, TruncatedHyperstack) {
+    const fs::path path = testDir() / "half.tif";
+    writeImageJHyperstack(patternVolume({16, 16, 10}, 2, SampleType::UInt16), path.string());
+    truncateToHalf(path);
+    expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+TEST(BadInput, TruncatedPlainStack) {
+    const fs::path path = testDir() / "half.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 8; ++z) pages.push_back(rawPage16(16, 16, std::uint16_t(z)));
+    writeRawTiff(path, pages);
+    truncateToHalf(path);
+    expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+TEST(BadInput, TruncatedStripData) {
+    // IFDs first, pixels after: cutting the file leaves directories whose strips are gone.
+    const fs::path path = testDir() / "strips.tif";
+    std::vector<HandmadeIfd> ifds;
+    for (std::uint32_t z = 0; z < 4; ++z) ifds.push_back({16, 16, 16, z * 512, 512});
+    writeHandmadeTiff(path, ifds, "", std::vector<unsigned char>(4 * 512, 7));
+    truncateToHalf(path);
+    expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+TEST(BadInput, FewerPagesThanTheImageJMetadataPromises) {
+    const fs::path path = testDir() / "short.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+    pages[0].compression = COMPRESSION_LZW;  // so the pages cannot be taken as back to back
+    pages[0].description = "ImageJ=1.54f\nimages=4\nchannels=2\nslices=2\nhyperstack=true\n";
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(), "promises 4 pages but the file holds 3");
+}
+
+TEST(BadInput, FewerPagesThanTheOmeMetadataPromises) {
+    const fs::path path = testDir() / "short.ome.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+    pages[0].description =
+        "<OME><Image><Pixels DimensionOrder=\"XYZCT\" Type=\"uint16\" SizeX=\"4\" SizeY=\"4\" "
+        "SizeZ=\"2\" SizeC=\"2\" SizeT=\"1\"><TiffData/></Pixels></Image></OME>";
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+TEST(BadInput, ChannelSizesDiffer) {
+    const fs::path dir = testDir();
+    writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt16), (dir / "a.tif").string());
+    writeImageJHyperstack(patternVolume({5, 4, 3}, 1, SampleType::UInt16), (dir / "b.tif").string());
+    const std::string a = (dir / "a.tif").string(), b = (dir / "b.tif").string();
+    expectLoadError({a, b}, b, "differ");
+    expectLoadError({a, b}, b, a);
+    expectLoadError({a, b}, b, "5x4x3");
+    expectLoadError({a, b}, b, "4x4x3");
+}
+
+TEST(BadInput, SampleTypesDiffer) {
+    const fs::path dir = testDir();
+    writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt8), (dir / "a.tif").string());
+    writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt16), (dir / "b.tif").string());
+    const std::string a = (dir / "a.tif").string(), b = (dir / "b.tif").string();
+    expectLoadError({a, b}, b, "sample types differ");
+    expectLoadError({a, b}, b, a);
+}
+
+TEST(BadInput, ZeroSizedPage) {
+    const fs::path path = testDir() / "zero.tif";
+    writeHandmadeTiff(path, {{0, 16, 16, 0, 0}, {0, 16, 16, 0, 0}}, "", {});
+    expectLoadError({path.string()}, path.string(), "zero");
+}
+
+TEST(BadInput, ZeroSizedOmeAxis) {
+    const fs::path path = testDir() / "zero.ome.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+    pages[0].description =
+        "<OME><Image><Pixels DimensionOrder=\"XYZCT\" Type=\"uint16\" SizeX=\"4\" SizeY=\"4\" "
+        "SizeZ=\"0\" SizeC=\"1\" SizeT=\"1\"/></Image></OME>";
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(), "zero-sized");
+}
+
+TEST(BadInput, AbsurdDimensionsAreRefusedBeforeAllocating) {
+    // 100000² 16-bit would be 20 GB a page; the header alone must be enough to refuse.
+    const fs::path path = testDir() / "huge.tif";
+    writeHandmadeTiff(path, {{100000, 100000, 16, 0, 16}, {100000, 100000, 16, 0, 16}}, "",
+                      std::vector<unsigned char>(16));
+    expectLoadError({path.string()}, path.string(), "absurd dimensions");
+}
+
+TEST(BadInput, TooLargeForTheMemoryLimit) {
+    // 60000 x 60000 x 3 x 2 bytes = 21.6 GB, over the default 16 GiB.
+    const fs::path dir = testDir();
+    const fs::path path = dir / "large.tif";
+    writeHandmadeTiff(path, std::vector<HandmadeIfd>(3, {60000, 60000, 16, 0, 16}), "",
+                      std::vector<unsigned char>(16));
+    expectLoadError({path.string()}, path.string(), "too large");
+    // The limit counts every input together.
+    const fs::path small = dir / "small.tif";
+    writeImageJHyperstack(patternVolume({64, 64, 4}, 2, SampleType::UInt16), small.string());
+    LoadOptions options;
+    options.max_bytes = 64 * 64 * 4 * 2 * 2 + 100;
+    EXPECT_NO_THROW(loadStacks({small.string()}, options));
+    expectLoadError({small.string(), small.string()}, small.string(), "too large", options);
+}
+
+TEST(BadInput, PageSizesDiffer) {
+    const fs::path path = testDir() / "ragged.tif";
+    writeRawTiff(path, {rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(5, 4, 0)});
+    expectLoadError({path.string()}, path.string(), "page sizes differ");
+}
+
+TEST(BadInput, UnsupportedSampleTypes) {
+    const fs::path dir = testDir();
+    struct Case {
+        const char* name;
+        std::uint16_t bits, sample_format;
+        const char* phrase;
+    };
+    for (const Case& kase : {Case{"float.tif", 32, SAMPLEFORMAT_IEEEFP, "32-bit floating point"},
+                             Case{"signed.tif", 16, SAMPLEFORMAT_INT, "16-bit signed integer"},
+                             Case{"u32.tif", 32, SAMPLEFORMAT_UINT, "32-bit unsigned integer"},
+                             Case{"bilevel.tif", 1, SAMPLEFORMAT_UINT, "1-bit"}}) {
+        RawPage page;
+        page.width = 8;
+        page.height = 2;
+        page.bits = kase.bits;
+        page.sample_format = kase.sample_format;
+        page.data.assign(std::size_t(8 * kase.bits / 8 * 2), 0);
+        const fs::path path = dir / kase.name;
+        writeRawTiff(path, {page, page});
+        expectLoadError({path.string()}, path.string(), "unsupported sample type");
+        expectLoadError({path.string()}, path.string(), kase.phrase);
+    }
+}
+
+TEST(BadInput, RgbIsUnsupported) {
+    const fs::path path = testDir() / "rgb.tif";
+    RawPage page;
+    page.width = 4;
+    page.height = 2;
+    page.bits = 8;
+    page.samples = 3;
+    page.photometric = PHOTOMETRIC_RGB;
+    page.data.assign(24, 0);
+    writeRawTiff(path, {page, page});
+    expectLoadError({path.string()}, path.string(), "unsupported: page 1 has 3 samples per pixel");
+}
+
+TEST(BadInput, FolderWithoutImages) {
+    const fs::path dir = testDir() / "empty";
+    fs::create_directories(dir);
+    std::ofstream(dir / "readme.txt") << "nothing here\n";
+    expectLoadError({dir.string()}, dir.string(), "no TIFF or PNG images");
+}
+
+TEST(BadInput, PatternMatchingNothing) {
+    const std::string pattern = (testDir() / "sec_*.png").string();
+    expectLoadError({pattern}, pattern, "no images match");
+}
+
+TEST(BadInput, SectionSizesDiffer) {
+    const fs::path dir = testDir();
+    writeRawTiff(dir / "s1.tif", {rawPage16(4, 4, 0)});
+    writeRawTiff(dir / "s2.tif", {rawPage16(4, 5, 0)});
+    expectLoadError({dir.string()}, (dir / "s2.tif").string(), "section sizes differ");
+}
+
+TEST(BadInput, CorruptPngSection) {
+    const fs::path dir = testDir();
+    writePng(dir / "s1.png", 4, 4, std::vector<std::uint16_t>(16, 7));
+    std::ofstream(dir / "s2.png") << "not a PNG\n";
+    expectLoadError({dir.string()}, (dir / "s2.png").string(), "not a readable image");
+}
+
+TEST(BadInput, SingleSectionIsTooThin) {
+    const fs::path path = testDir() / "flat.tif";
+    writeRawTiff(path, {rawPage16(8, 8, 0)});
+    expectLoadError({path.string()}, path.string(), "at least 2 voxels along x, y and z");
+}
+
+TEST(BadInput, TimeSeriesOfOneSection) {
+    const fs::path path = testDir() / "movie.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+    pages[0].description = "ImageJ=1.54f\nimages=3\nframes=3\n";
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(), "Re-order Hyperstack");
+}
+
+TEST(BadInput, InconsistentImageJMetadata) {
+    const fs::path path = testDir() / "odd.tif";
+    std::vector<RawPage> pages(6, rawPage16(4, 4, 0));
+    pages[0].description = "ImageJ=1.54f\nimages=6\nchannels=4\nslices=2\n";
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(), "inconsistent ImageJ metadata");
+}
+
+std::string descriptionOf(const fs::path& path) {
+    TIFF* tif = TIFFOpen(path.c_str(), "r");
+    EXPECT_NE(tif, nullptr);
+    if (!tif) return {};
+    char* text = nullptr;
+    std::string description;
+    if (TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &text) && text) description = text;
+    float x_resolution = 0;
+    std::uint16_t unit = 0;
+    TIFFGetField(tif, TIFFTAG_XRESOLUTION, &x_resolution);
+    TIFFGetField(tif, TIFFTAG_RESOLUTIONUNIT, &unit);
+    EXPECT_NEAR(x_resolution, 1 / 0.25, 1e-4);
+    EXPECT_EQ(unit, RESUNIT_NONE);
+    TIFFClose(tif);
+    return description;
+}
+
+TEST(Writer, WritesTheImageJDescriptionFijiExpects) {
+    const fs::path dir = testDir();
+    writeImageJHyperstack(patternVolume({3, 3, 4}, 2, SampleType::UInt16, {0.25, 0.25, 0.5}),
+                          (dir / "two.tif").string());
+    EXPECT_EQ(descriptionOf(dir / "two.tif"),
+              "ImageJ=1.54f\nimages=8\nchannels=2\nslices=4\nhyperstack=true\nmode=composite\n"
+              "unit=micron\nspacing=0.5\nloop=false\n");
+    writeImageJHyperstack(patternVolume({3, 3, 4}, 1, SampleType::UInt8, {0.25, 0.25, 2}),
+                          (dir / "one.tif").string());
+    EXPECT_EQ(descriptionOf(dir / "one.tif"),
+              "ImageJ=1.54f\nimages=4\nslices=4\nunit=micron\nspacing=2\nloop=false\n");
+    writeOmeTiff(patternVolume({3, 3, 4}, 2, SampleType::UInt8, {0.25, 0.25, 2}),
+                 (dir / "x.ome.tif").string(), "XYCZT");
+    const std::string xml = descriptionOf(dir / "x.ome.tif");
+    EXPECT_NE(xml.find("DimensionOrder=\"XYCZT\""), std::string::npos) << xml;
+    EXPECT_NE(xml.find("PhysicalSizeZ=\"2\" PhysicalSizeZUnit=\"\xC2\xB5m\""), std::string::npos) << xml;
+    EXPECT_NE(xml.find("Type=\"uint8\""), std::string::npos) << xml;
+}
+
+TEST(Writer, FailureNamesThePathAndLeavesNothing) {
+    const fs::path dir = testDir();
+    const std::string path = (dir / "missing-folder" / "out.tif").string();
+    const Volume volume = patternVolume({3, 3, 3}, 1, SampleType::UInt8);
+    try {
+        writeImageJHyperstack(volume, path);
+        FAIL() << "writing into a missing folder must throw";
+    } catch (const Error& error) {
+        EXPECT_EQ(std::string(error.what()).rfind(path + ": ", 0), 0u) << error.what();
+    }
+    Volume overflowing = volume;
+    overflowing.channels[0].voxels[5] = 300;
+    const std::string out = (dir / "overflow.tif").string();
+    EXPECT_THROW(writeOmeTiff(overflowing, out), Error);
+    EXPECT_TRUE(fs::is_empty(dir)) << "no temporary or partial file may remain";
+}
+
+}  // namespace
+}  // namespace tinviz

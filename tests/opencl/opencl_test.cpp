@@ -1,0 +1,386 @@
+// Conformance of the OpenCL kernels with the reference caster, and the OpenCL host layer.
+// The device comes from TINVIZ_TEST_DEVICE (same syntax as --device; default: tinviz's
+// default choice) and is printed. Without any OpenCL platform the tests skip, by name.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "host/accel/acceleration.h"
+#include "host/error.h"
+#include "host/opencl/devices.h"
+#include "host/opencl/opencl_renderer.h"
+#include "host/opencl/program_cache.h"
+#include "host/scene/phantom.h"
+#include "host/io/stack_loader.h"
+#include "reference/reference_caster.h"
+#include "tests/support/image_compare.h"
+#include "tests/support/test_opencl.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace tinviz;
+
+using test::openClUnavailable;
+using test::testDevice;
+
+#define REQUIRE_OPENCL()                                                                                  \
+    if (const std::string why = openClUnavailable(); !why.empty())                                       \
+    GTEST_SKIP() << "no OpenCL device: " << why
+
+std::string data(const char* file) { return std::string(TINVIZ_SHARED_DATA_DIR) + "/" + file; }
+
+// A synthetic volume with `channels` channels of overlapping blobs, for channel counts the
+// real data lacks.
+Volume blobs(int channels, SampleType type) {
+    Volume v;
+    v.size = {37, 29, 17};  // deliberately not multiples of the brick edge
+    v.spacing_um = {0.3, 0.3, 0.9};
+    v.sample_type = type;
+    const double peak = type == SampleType::UInt8 ? 250 : 4000;
+    for (int c = 0; c < channels; ++c) {
+        Channel ch;
+        ch.name = fmt::format("blob{}", c);
+        ch.voxels.resize(v.voxelCount());
+        const double cx = 8 + 3.0 * c, cy = 10 + 2.0 * (c % 3), cz = 8 - c % 2;
+        for (int z = 0; z < v.size[2]; ++z)
+            for (int y = 0; y < v.size[1]; ++y)
+                for (int x = 0; x < v.size[0]; ++x) {
+                    const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 4 * (z - cz) * (z - cz);
+                    const double plateau = x > 30 && y > 20 ? 0.5 : 0.0;  // a flat block: homogeneous cells
+                    ch.voxels[v.index(x, y, z)] = std::uint16_t(peak * std::max(plateau, std::exp(-d2 / 30)));
+                }
+        v.channels.push_back(std::move(ch));
+    }
+    return v;
+}
+
+struct Specimen {
+    std::string name;
+    Volume volume;
+    Scene scene;
+};
+
+// The specimens of the matrix, loaded once.
+const Specimen* specimen(const std::string& name) {
+    static std::map<std::string, std::unique_ptr<Specimen>> cache;
+    auto it = cache.find(name);
+    if (it != cache.end()) return it->second.get();
+    auto s = std::make_unique<Specimen>();
+    s->name = name;
+    if (name == "phantom") {
+        PhantomOptions o;
+        o.size = {96, 96, 24};
+        o.spacing_um = {0.5, 0.5, 1.6};
+        s->volume = makePhantom(o);
+        s->scene = phantomScene();
+    } else if (name == "mesc") {
+        if (!fs::exists(data("mesc-spindle-3ch.tif"))) return nullptr;
+        s->volume = loadStacks({data("mesc-spindle-3ch.tif")}).volume;
+    } else if (name == "coloc") {
+        if (!fs::exists(data("coloc-green.tif"))) return nullptr;
+        s->volume = loadStacks({data("coloc-green.tif"), data("coloc-red.tif")}).volume;
+    } else if (name == "blobs1" || name == "blobs5") {
+        const int channels = name == "blobs1" ? 1 : 5;
+        s->volume = blobs(channels, channels == 1 ? SampleType::UInt8 : SampleType::UInt16);
+        // The blobs' tails, not only their cores, must be seen from the grazing camera.
+        for (int c = 0; c < channels; ++c) {
+            ChannelSettings ch;
+            ch.transfer = {0.05, 1.0, 0.5};
+            s->scene.channels.push_back(ch);
+        }
+    }
+    return (cache[name] = std::move(s)).get();
+}
+
+OpenClRenderer& rendererFor(const std::string& name, const Volume& volume) {
+    static std::map<std::string, std::unique_ptr<OpenClRenderer>> cache;
+    auto& r = cache[name];
+    if (!r) {
+        OpenClOptions o;
+        o.device = testDevice();
+        r = std::make_unique<OpenClRenderer>(volume, o);
+    }
+    return *r;
+}
+
+enum class View { Outside, Grazing, Inside };
+
+struct Case {
+    std::string specimen;
+    View view;
+    Classification classification;
+    bool shading;
+};
+
+std::string caseName(const Case& c);
+
+// Readable test parameters in gtest's output, instead of a byte dump.
+void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
+
+std::string caseName(const Case& c) {
+    const char* views[] = {"outside", "grazing", "inside"};
+    return fmt::format("{}_{}_{}_{}", c.specimen, views[int(c.view)],
+                       c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat");
+}
+
+RenderSetup setupFor(const Specimen& s, const Case& c) {
+    Scene scene = s.scene;
+    scene.render.width = 61;  // not multiples of any work-group size
+    scene.render.height = 47;
+    scene.render.classification = c.classification;
+    scene.lighting.shading = c.shading;
+    const auto e = s.volume.extentUm();
+    if (c.view == View::Grazing) {
+        // Eye level with the top face, looking across it: rays graze the box.
+        scene.camera.eye = Vec3{-0.5 * e[0], 0.5 * e[1], 0.98 * e[2]};
+        scene.camera.look_at = Vec3{e[0], 0.5 * e[1], 0.98 * e[2]};
+        scene.camera.up = Vec3{0, 0, -1};
+        scene.camera.fov_deg = 40;
+    } else if (c.view == View::Inside) {
+        scene.camera.eye = Vec3{0.45 * e[0], 0.4 * e[1], 0.5 * e[2]};
+        scene.camera.look_at = Vec3{0.9 * e[0], 0.8 * e[1], 0.6 * e[2]};
+        scene.camera.fov_deg = 75;
+    }
+    return resolveScene(scene, s.volume);
+}
+
+void expectConforms(const RenderResult& reference, const RenderResult& result, const std::string& name) {
+    ASSERT_EQ(reference.channels.size(), result.channels.size());
+    for (std::size_t l = 0; l < reference.channels.size(); ++l) {
+        const auto c = test::compareImages(reference.channels[l], result.channels[l], fmt::format("{}_c{}", name, l));
+        EXPECT_TRUE(c.passed) << c.report;
+    }
+    const auto c = test::compareImages(reference.combined, result.combined, name + "_combined");
+    EXPECT_TRUE(c.passed) << c.report;
+}
+
+class Conformance : public testing::TestWithParam<Case> {};
+
+TEST_P(Conformance, OpenClMatchesTheReference) {
+    REQUIRE_OPENCL();
+    const Case& c = GetParam();
+    const Specimen* s = specimen(c.specimen);
+    if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+    const RenderSetup setup = setupFor(*s, c);
+    const RenderResult reference = renderReference(s->volume, setup);
+    double energy = 0;
+    for (float v : reference.combined.rgb) energy += v;
+    ASSERT_GT(energy, 1.0) << "the reference rendered nothing: the scene tests nothing";
+
+    OpenClRenderer& renderer = rendererFor(c.specimen, s->volume);
+    constexpr unsigned kAll = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
+    renderer.setAccelerations(kAll);
+    const RenderResult accelerated = renderer.render(setup);
+    expectConforms(reference, accelerated, caseName(c));
+    // Each acceleration alone switched off must not change the image either.
+    for (unsigned off : {TZ_SKIP_EMPTY_SPACE, TZ_HOMOGENEOUS_CELLS, TZ_EARLY_TERMINATION}) {
+        renderer.setAccelerations(kAll & ~off);
+        const RenderResult without = renderer.render(setup);
+        expectConforms(accelerated, without, fmt::format("{}_without{}", caseName(c), off));
+    }
+}
+
+std::vector<Case> matrix() {
+    std::vector<Case> cases;
+    for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
+        for (View v : {View::Outside, View::Grazing, View::Inside})
+            for (Classification k : {Classification::Post, Classification::Pre})
+                for (bool shading : {true, false}) cases.push_back({s, v, k, shading});
+    return cases;
+}
+
+INSTANTIATE_TEST_SUITE_P(Matrix, Conformance, testing::ValuesIn(matrix()),
+                         [](const testing::TestParamInfo<Case>& param) { return caseName(param.param); });
+
+TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
+    REQUIRE_OPENCL();
+    // Brick edges that do and do not divide the volume, channels interleaved or in planes.
+    const Specimen* s = specimen("blobs5");
+    const RenderSetup setup = setupFor(*s, {"blobs5", View::Inside, Classification::Post, true});
+    const RenderResult reference = renderReference(s->volume, setup);
+    for (int edge : {4, 8, 12})
+        for (bool interleaved : {true, false}) {
+            OpenClOptions o;
+            o.device = testDevice();
+            o.brick_edge = edge;
+            o.interleave_channels = interleaved;
+            OpenClRenderer renderer(s->volume, o);
+            expectConforms(reference, renderer.render(setup),
+                           fmt::format("layout_C{}_{}", edge, interleaved ? "interleaved" : "planar"));
+        }
+}
+
+TEST(OpenClRenderer, BezierCurvesAndColourRampsMatchTheReference) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("mesc");
+    if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+    for (Classification k : {Classification::Post, Classification::Pre}) {
+        Scene scene = s->scene;
+        scene.channels.resize(3);
+        scene.channels[0].window = std::array<double, 2>{600, 7400};
+        scene.channels[0].bezier = {{600, 0}, {1500, 0}, {2500, 0.6}, {7400, 0.9}};
+        scene.channels[1].window = std::array<double, 2>{500, 5900};
+        scene.channels[1].bezier = {{500, 0}, {1200, 0}, {1200, 0.3}, {5900, 0.8}};  // a step at 1200
+        scene.channels[2].window = std::array<double, 2>{540, 8300};
+        scene.channels[2].color_ramp = {{1500, Rgb{1, 0.2f, 0}}, {4000, Rgb{0.2f, 1, 1}}};
+        scene.render.width = 61;
+        scene.render.height = 47;
+        scene.render.classification = k;
+        const RenderSetup setup = resolveScene(scene, s->volume);
+        ASSERT_EQ(setup.params.channels[2].color_ramp, 1);
+        const RenderResult reference = renderReference(s->volume, setup);
+        const RenderResult result = rendererFor("mesc", s->volume).render(setup);
+        expectConforms(reference, result, k == Classification::Post ? "mesc_bezier_ramp_post" : "mesc_bezier_ramp_pre");
+    }
+}
+
+TEST(OpenClRenderer, HidingAChannelWithItsCurveFreesItsSpace) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    Scene scene = s->scene;
+    scene.render.width = 64;
+    scene.render.height = 48;
+    const RenderSetup visible = resolveScene(scene, s->volume);
+    // A Bezier curve that is zero everywhere hides the vesicles (channel 1) entirely.
+    const float low = visible.params.channels[1].window_low, high = visible.params.channels[1].window_high;
+    scene.channels[1].bezier = {{low, 0.0}, {high, 0.0}};
+    const RenderSetup hidden = resolveScene(scene, s->volume);
+
+    const auto masks_visible = occupiedCells(s->volume, visible), masks_hidden = occupiedCells(s->volume, hidden);
+    CellGrid grid;
+    for (int a = 0; a < 3; ++a) grid.cells[a] = s->volume.size[a] - 1;
+    const auto unit = float(std::min({s->volume.spacing_um[0], s->volume.spacing_um[1], s->volume.spacing_um[2]}));
+    const auto free_visible = distanceField(masks_visible, grid, s->volume.spacing_um, unit);
+    const auto free_hidden = distanceField(masks_hidden, grid, s->volume.spacing_um, unit);
+    std::size_t vesicle_cells = 0, skippable_visible = 0, skippable_hidden = 0;
+    for (std::size_t c = 0; c < masks_hidden.size(); ++c) {
+        EXPECT_EQ(masks_hidden[c] & 2u, 0u) << "a hidden channel occupies cell " << c;
+        vesicle_cells += (masks_visible[c] & 2u) != 0;
+        skippable_visible += free_visible[c] > 0;
+        skippable_hidden += free_hidden[c] > 0;
+    }
+    EXPECT_GT(vesicle_cells, 1000u);
+    EXPECT_GT(skippable_hidden, skippable_visible) << "hiding the vesicles must free the space they held";
+
+    // The renderer notices the new classification, rebuilds, and still matches the reference.
+    OpenClRenderer& r = rendererFor("phantom", s->volume);
+    r.setAccelerations(TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION);
+    r.render(visible);
+    const RenderResult result = r.render(hidden);
+    EXPECT_GT(r.lastFrame().classify_ms, 0.0);
+    expectConforms(renderReference(s->volume, hidden), result, "phantom_vesicles_hidden");
+    double vesicle_light = 0;
+    for (float x : result.channels[1].rgb) vesicle_light += x;
+    EXPECT_EQ(vesicle_light, 0.0) << "the hidden channel's image must be black";
+}
+
+TEST(OpenClRenderer, SkippingHelpsAndKeepsTheImage) {
+    REQUIRE_OPENCL();
+    // A transfer function that hides the vesicles and DNA leaves only the membrane; hiding
+    // everything makes the whole volume skippable and the image pure background.
+    const Specimen* s = specimen("phantom");
+    Scene scene = s->scene;
+    scene.render.width = scene.render.height = 32;
+    for (auto& ch : scene.channels) ch.visible = false;
+    scene.render.background = {0.1f, 0.2f, 0.3f};
+    const RenderSetup setup = resolveScene(scene, s->volume);
+    OpenClRenderer& r = rendererFor("phantom", s->volume);
+    r.setAccelerations(TZ_SKIP_EMPTY_SPACE);
+    const RenderResult result = r.render(setup);
+    for (std::size_t i = 0; i < result.combined.rgb.size(); i += 3) {
+        ASSERT_FLOAT_EQ(result.combined.rgb[i], 0.1f);
+        ASSERT_FLOAT_EQ(result.combined.rgb[i + 2], 0.3f);
+    }
+    EXPECT_GT(r.lastFrame().classify_ms, 0.0) << "changing the transfer functions must rebuild the distance field";
+}
+
+TEST(OpenClHost, DevicesAreListedAndChosen) {
+    REQUIRE_OPENCL();
+    const auto devices = listDevices();
+    ASSERT_FALSE(devices.empty());
+    for (const auto& d : devices) {
+        EXPECT_FALSE(d.name.empty());
+        EXPECT_GT(d.compute_units, 0u);
+        EXPECT_GT(d.max_allocation, 0u);
+    }
+    EXPECT_EQ(selectDevice("0").name, devices[0].name);
+    EXPECT_EQ(selectDevice(devices[0].name.substr(0, 4)).index, 0);
+    try {
+        selectDevice("no-such-device-anywhere");
+        FAIL() << "an unknown device was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("valid devices: 0 = "), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(selectDevice("99"), Error);
+}
+
+TEST(OpenClHost, KernelSourcesAreCompleteAndBuildErrorsCarryTheLog) {
+    REQUIRE_OPENCL();
+    const std::string source = kernelSource("raycast.cl");
+    EXPECT_EQ(source.find("#include \"tinviz_shared.h\""), std::string::npos);
+    EXPECT_NE(source.find("tz_composite_sample"), std::string::npos);
+    const DeviceInfo device = selectDevice(testDevice());
+    cl::Context context(device.device);
+    try {
+        buildProgram(context, device, "raycast.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=no_such_type");
+        FAIL() << "a broken build succeeded";
+    } catch (const Error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("raycast.cl"), std::string::npos);
+        EXPECT_NE(what.find("-DTZ_SAMPLE_T=no_such_type"), std::string::npos);
+        EXPECT_NE(what.find("build log:"), std::string::npos);
+        EXPECT_NE(what.find("no_such_type"), what.rfind("-DTZ_SAMPLE_T=no_such_type")) << "no log text";
+    }
+}
+
+TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
+    REQUIRE_OPENCL();
+    const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "program-cache";
+    fs::remove_all(dir);
+    setenv("TINVIZ_KERNEL_CACHE", dir.c_str(), 1);
+    const DeviceInfo device = selectDevice(testDevice());
+    cl::Context context(device.device);
+    const std::string options = "-DTZ_CHANNELS=2 -DTZ_SAMPLE_T=uchar";
+    const BuiltProgram first = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_FALSE(first.from_cache);
+    const BuiltProgram second = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_TRUE(second.from_cache);
+    // Corrupt every entry: the next build must notice, rebuild and still work.
+    int entries = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        std::ofstream(e.path(), std::ios::binary | std::ios::trunc) << "garbage";
+        ++entries;
+    }
+    EXPECT_EQ(entries, 1);
+    const BuiltProgram third = buildProgram(context, device, "raycast.cl", options);
+    EXPECT_FALSE(third.from_cache);
+    cl::Kernel kernel(third.program, "tz_raycast");
+    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 13u);
+    unsetenv("TINVIZ_KERNEL_CACHE");
+}
+
+TEST(OpenClHost, OversizedVolumeIsAClearError) {
+    REQUIRE_OPENCL();
+    // A buffer cap below the volume's size stands in for a small device: the renderer must
+    // refuse with the sizes, not crash or fail inside the driver.
+    OpenClOptions o;
+    o.device = testDevice();
+    o.max_buffer_bytes = 64 * 1024;
+    const Volume v = blobs(5, SampleType::UInt16);  // 40×32×24 padded × 5 × 2 bytes ≈ 300 KiB
+    try {
+        OpenClRenderer r(v, o);
+        FAIL() << "an oversized volume was accepted";
+    } catch (const Error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("the volume needs 0.3 MiB"), std::string::npos) << what;
+        EXPECT_NE(what.find("at most 0.1 MiB per buffer"), std::string::npos) << what;
+    }
+}
+
+}  // namespace

@@ -1,0 +1,398 @@
+// The viewer's HTTP API end to end: a real server on an ephemeral port, a real HTTP client,
+// the OpenCL backend on the test device.
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <thread>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+#include "host/io/stack_loader.h"
+#include "host/io/tiff_writer.h"
+#include "host/scene/camera_path.h"
+#include "host/viewer/viewer_server.h"
+#include "tests/support/image_compare.h"
+#include "tests/support/test_cli.h"
+#include "tests/support/test_opencl.h"
+#include "tests/support/test_volumes.h"
+
+namespace tinviz {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// Three channels in separate places, so that one channel's edit cannot hide in another's view:
+// c0 a ball, c1 a slab, c2 a rod, each 200 over a background of 10 (uint8).
+Volume specimen() {
+    return test::makeVolume({40, 36, 20}, {0.2, 0.2, 0.5}, 3, [](int c, int x, int y, int z) {
+        const bool inside = c == 0 ? (x - 14) * (x - 14) + (y - 18) * (y - 18) + 4 * (z - 10) * (z - 10) < 64
+                          : c == 1 ? x > 24 && x < 34 && y > 6 && y < 30 && z > 4 && z < 16
+                                   : (x - 20) * (x - 20) + (z - 10) * (z - 10) * 4 < 9 && y > 4 && y < 32;
+        return inside ? 200 : 10 + (x * 7 + y * 3 + z * 5 + c) % 5;
+    });
+}
+
+double meanValue(const Image& image) {
+    double sum = 0;
+    for (float v : image.rgb) sum += v;
+    return sum / double(image.rgb.size());
+}
+
+double maxDifference(const Image& a, const Image& b) {
+    EXPECT_EQ(a.rgb.size(), b.rgb.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < a.rgb.size() && i < b.rgb.size(); ++i)
+        worst = std::max(worst, double(std::abs(a.rgb[i] - b.rgb[i])));
+    return worst;
+}
+
+Image decode(const std::string& body) { return decodeImage(std::vector<unsigned char>(body.begin(), body.end())); }
+
+class ViewerServerTest : public ::testing::Test {
+protected:
+    static void SetUpTestSuite() {
+        dir_ = new fs::path(test::scratchDir("viewer", "server"));
+        stack_ = new std::string((*dir_ / "specimen.tif").string());
+        writeImageJHyperstack(specimen(), *stack_);
+    }
+    static void TearDownTestSuite() {
+        delete dir_;
+        delete stack_;
+    }
+
+    void SetUp() override {
+        if (const std::string why = test::openClUnavailable(); !why.empty()) GTEST_SKIP() << why;
+        Scene scene;
+        scene.render.width = 96;
+        scene.render.height = 80;
+        SessionOptions options;
+        options.backend.device = test::testDevice();
+        options.keep_raw = true;
+        session_ = std::make_unique<Session>(loadStacks({*stack_}), scene, options);
+        viewer_ = std::make_unique<Viewer>(*session_);
+        ServerOptions server_options;
+        server_options.port = 0;
+        server_ = std::make_unique<ViewerServer>(*viewer_, server_options);
+        serving_ = std::thread([this] { server_->run(); });
+        client_ = std::make_unique<httplib::Client>("127.0.0.1", server_->port());
+        client_->set_read_timeout(60, 0);
+        // listen_after_bind may not have started accepting yet; the socket is bound, so a
+        // connection waits in the backlog until it does.
+    }
+    void TearDown() override {
+        if (server_) server_->stop();
+        if (serving_.joinable()) serving_.join();
+        client_.reset();
+        server_.reset();
+        viewer_.reset();
+        session_.reset();
+    }
+
+    httplib::Result get(const std::string& path) { return client_->Get(path.c_str()); }
+    httplib::Result patch(const std::string& body) {
+        return client_->Patch("/api/scene", body, "application/json");
+    }
+    json getJson(const std::string& path) {
+        auto r = get(path);
+        EXPECT_TRUE(r) << path;
+        EXPECT_EQ(r->status, 200) << path << ": " << r->body;
+        return json::parse(r->body);
+    }
+    Image frame(const std::string& query) {
+        auto r = get("/api/frame?" + query);
+        EXPECT_TRUE(r);
+        EXPECT_EQ(r->status, 200) << query << ": " << r->body;
+        return decode(r->body);
+    }
+    // A refused request: the status, a one-line error naming `names`, and the scene untouched.
+    void expectRefused(const httplib::Result& r, int status, const std::string& names, const json& scene_before) {
+        ASSERT_TRUE(r);
+        EXPECT_EQ(r->status, status) << r->body;
+        const json body = json::parse(r->body);
+        ASSERT_TRUE(body.contains("error")) << r->body;
+        const std::string error = body["error"];
+        EXPECT_NE(error.find(names), std::string::npos) << error;
+        EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+        EXPECT_EQ(getJson("/api/scene"), scene_before);
+    }
+
+    static fs::path* dir_;
+    static std::string* stack_;
+    std::unique_ptr<Session> session_;
+    std::unique_ptr<Viewer> viewer_;
+    std::unique_ptr<ViewerServer> server_;
+    std::thread serving_;
+    std::unique_ptr<httplib::Client> client_;
+};
+
+fs::path* ViewerServerTest::dir_ = nullptr;
+std::string* ViewerServerTest::stack_ = nullptr;
+
+TEST_F(ViewerServerTest, ServesTheEmbeddedPage) {
+    auto page = get("/");
+    ASSERT_TRUE(page);
+    EXPECT_EQ(page->status, 200);
+    EXPECT_EQ(page->get_header_value("Content-Type"), "text/html; charset=utf-8");
+    EXPECT_NE(page->body.find("viewer.js"), std::string::npos);
+    EXPECT_EQ(page->body.find("http://"), std::string::npos) << "the page must load nothing from elsewhere";
+    EXPECT_EQ(page->body.find("https://"), std::string::npos) << "the page must load nothing from elsewhere";
+    for (const char* asset : {"/viewer.js", "/viewer.css"}) {
+        auto r = get(asset);
+        ASSERT_TRUE(r);
+        EXPECT_EQ(r->status, 200) << asset;
+        EXPECT_GT(r->body.size(), 500u) << asset;
+        EXPECT_EQ(r->body.find("https://"), std::string::npos) << asset;
+    }
+}
+
+TEST_F(ViewerServerTest, InfoDescribesTheVolume) {
+    const json info = getJson("/api/info");
+    EXPECT_EQ(info["channels"], 3);
+    EXPECT_EQ(info["size"], json({40, 36, 20}));
+    EXPECT_EQ(info["dtype"], "uint8");
+    EXPECT_NEAR(info["extent_um"][0].get<double>(), 39 * 0.2, 1e-9);
+    EXPECT_NEAR(info["extent_um"][2].get<double>(), 19 * 0.5, 1e-9);
+    EXPECT_EQ(info["stats"][0]["max"], 200);
+    EXPECT_EQ(info["stats"].size(), 3u);
+}
+
+TEST_F(ViewerServerTest, SceneIsAValidSceneFileWithAnExplicitCamera) {
+    auto r = get("/api/scene");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->get_header_value("X-Tinviz-Scene-Version"), "1");
+    const json scene = json::parse(r->body);
+    for (const char* key : {"eye", "look_at", "up", "fov_deg"}) EXPECT_TRUE(scene["camera"].contains(key)) << key;
+    EXPECT_EQ(scene["render"]["width"], 96);
+    const Scene parsed = parseScene(r->body, "GET /api/scene");
+    // The default framing looks at the box's centre.
+    EXPECT_NEAR((*parsed.camera.look_at)[0], 39 * 0.2 / 2, 1e-6);
+    EXPECT_NEAR((*parsed.camera.look_at)[2], 19 * 0.5 / 2, 1e-6);
+}
+
+TEST_F(ViewerServerTest, FramesOfEveryViewAtBothQualities) {
+    auto r = get("/api/frame?view=combined&quality=full");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(r->get_header_value("Content-Type"), "image/png");
+    EXPECT_EQ(r->get_header_value("X-Tinviz-Quality"), "full");
+    EXPECT_EQ(r->get_header_value("X-Tinviz-Size"), "96x80");
+    EXPECT_GT(std::stod(r->get_header_value("X-Tinviz-Frame-Ms")), 0.0);
+    const Image combined = decode(r->body);
+    EXPECT_EQ(combined.width, 96);
+    EXPECT_EQ(combined.height, 80);
+    EXPECT_GT(meanValue(combined), 0.01) << "the combined view is black";
+
+    auto p = get("/api/frame?view=combined&quality=preview");
+    ASSERT_TRUE(p);
+    EXPECT_EQ(p->get_header_value("Content-Type"), "image/jpeg");
+    EXPECT_EQ(p->get_header_value("X-Tinviz-Quality"), "preview");
+    const Image preview = decode(p->body);
+    EXPECT_EQ(preview.width, 48);
+    EXPECT_EQ(preview.height, 40);
+    EXPECT_GT(meanValue(preview), 0.01);
+
+    for (int c = 0; c < 3; ++c) {
+        const Image channel = frame("view=channel-" + std::to_string(c));
+        EXPECT_EQ(channel.width, 96);
+        EXPECT_GT(meanValue(channel), 0.002) << "channel " << c << " is black";
+    }
+    const Image overview = frame("view=overview");
+    EXPECT_EQ(overview.width, 96);
+    EXPECT_GT(meanValue(overview), 0.01);
+    const Image mosaic = frame("view=mosaic");
+    EXPECT_GT(mosaic.width, 96 * 2);
+    const Image png_preview = frame("view=channel-1&quality=preview&format=png");
+    EXPECT_EQ(png_preview.width, 48);
+}
+
+TEST_F(ViewerServerTest, OneRenderServesEveryViewOfAScene) {
+    frame("view=combined");
+    const auto before = viewer_->renderCount();
+    for (int c = 0; c < 3; ++c) frame("view=channel-" + std::to_string(c));
+    frame("view=combined");
+    EXPECT_EQ(viewer_->renderCount(), before) << "the channel views of one scene come from its one ray cast";
+    ASSERT_EQ(patch(R"({"lighting": {"ambient": 0.5}})")->status, 200);
+    frame("view=combined");
+    EXPECT_EQ(viewer_->renderCount(), before + 1);
+}
+
+TEST_F(ViewerServerTest, ConcurrentRequestsAreCoalesced) {
+    frame("view=combined&quality=preview");
+    // Twelve clients at once for each of three scenes: each burst must cost at most two renders
+    // (the one in flight when it arrives, and one of the newest scene), never one per request.
+    for (int burst = 0; burst < 3; ++burst) {
+        ASSERT_EQ(patch(fmt::format(R"({{"lighting": {{"diffuse": {}}}}})", 0.5 + 0.1 * burst))->status, 200);
+        const auto before = viewer_->renderCount();
+        std::vector<std::future<int>> answers;
+        for (int i = 0; i < 12; ++i)
+            answers.push_back(std::async(std::launch::async, [this] {
+                httplib::Client c("127.0.0.1", server_->port());
+                c.set_read_timeout(60, 0);
+                auto r = c.Get("/api/frame?view=combined&quality=preview");
+                return r ? r->status : -1;
+            }));
+        for (auto& a : answers) EXPECT_EQ(a.get(), 200);
+        EXPECT_LE(viewer_->renderCount() - before, 2u);
+        EXPECT_GE(viewer_->renderCount() - before, 1u);
+    }
+}
+
+TEST_F(ViewerServerTest, ABezierPatchChangesThatChannelOnly) {
+    const std::vector<Image> before{frame("view=channel-0"), frame("view=channel-1"), frame("view=channel-2")};
+    auto r = patch(R"({"channels": [{"transfer": {"bezier": [[10, 0], [12, 0.9], [200, 0.9]]}}]})");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(r->get_header_value("X-Tinviz-Scene-Version"), "2");
+    const json scene = json::parse(r->body);
+    EXPECT_EQ(scene["channels"][0]["transfer"]["bezier"], json::parse("[[10, 0], [12, 0.9], [200, 0.9]]"));
+    // Channel 0 now shows its background too: a large change.
+    EXPECT_GT(maxDifference(before[0], frame("view=channel-0")), 0.2);
+    // The others keep their pixels; early termination, which waits for every channel, may move
+    // them by a rounding step at most.
+    EXPECT_LE(maxDifference(before[1], frame("view=channel-1")), 2.0 / 255);
+    EXPECT_LE(maxDifference(before[2], frame("view=channel-2")), 2.0 / 255);
+
+    const json histogram = getJson("/api/histogram?channel=0");
+    EXPECT_EQ(histogram["transfer"], "bezier");
+    EXPECT_EQ(histogram["control_points"], json::parse("[[10, 0], [12, 0.9], [200, 0.9]]"));
+}
+
+TEST_F(ViewerServerTest, HistogramBinsAndTheRampAsACurve) {
+    const json h = getJson("/api/histogram?channel=1&bins=64");
+    EXPECT_EQ(h["bins"].size(), 64u);
+    std::uint64_t total = 0;
+    for (const auto& n : h["bins"]) total += n.get<std::uint64_t>();
+    EXPECT_EQ(total, 40u * 36 * 20);
+    EXPECT_EQ(h["name"], session_->setup().channel_names[1]);
+    EXPECT_EQ(h["transfer"], "ramp");
+    const auto& ch = session_->setup().params.channels[1];
+    EXPECT_EQ(h["window"], json({ch.window_low, ch.window_high}));
+    // The default ramp as two points: zero where it starts, max_opacity (0.5) at the window's top.
+    ASSERT_EQ(h["control_points"].size(), 2u);
+    EXPECT_EQ(h["control_points"][0][1], 0.0);
+    EXPECT_NEAR(h["control_points"][1][0].get<double>(), ch.window_high, 1e-3);
+    EXPECT_NEAR(h["control_points"][1][1].get<double>(), 0.5, 1e-9);
+    // The curve is the opacity table: 0 at the window's bottom, 0.5 at its top.
+    EXPECT_EQ(h["curve"].front()[1], 0.0);
+    EXPECT_NEAR(h["curve"].back()[1].get<double>(), 0.5, 1e-6);
+    EXPECT_NEAR(h["curve"].back()[0].get<double>(), ch.window_high, 1e-3);
+}
+
+TEST_F(ViewerServerTest, PreprocessingAndBackToRaw) {
+    const json raw = getJson("/api/histogram?channel=2&bins=256");
+    auto r = patch(R"({"channels": [{}, {}, {"preprocess": [{"threshold": 100}]}]})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    const json thresholded = getJson("/api/histogram?channel=2&bins=256");
+    // Every background voxel (values 10..14) became 0; the rod (200) stayed.
+    EXPECT_NE(thresholded["bins"], raw["bins"]);
+    EXPECT_EQ(thresholded["range"][0], 0.0);
+    EXPECT_EQ(session_->volume().channels[2].voxels[0], 0);
+    r = patch(R"({"channels": [{}, {}, {"preprocess": []}]})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(getJson("/api/histogram?channel=2&bins=256"), raw);
+    EXPECT_EQ(session_->volume().channels[2].voxels, specimen().channels[2].voxels);
+}
+
+TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
+    const json scene = getJson("/api/scene");
+    expectRefused(patch("{\"lighting\": {\"ambient\": 0.5"), 400, "line 1", scene);
+    expectRefused(patch(R"({"lighting": {"ambiant": 0.5}})"), 400, "lighting.ambiant: unknown field", scene);
+    expectRefused(patch(R"({"lighting": {"ambient": 7}})"), 400, "lighting.ambient", scene);
+    expectRefused(patch(R"({"render": {"width": 0}})"), 400, "render.width", scene);
+    expectRefused(patch(R"({"channels": [{}, {}, {}, {"color": [1, 0, 0]}]})"), 400, "channels", scene);
+    expectRefused(patch(R"({"channels": [{"transfer": {"bezier": [[10, 0], [5000, 1]]}}]})"), 400, "transfer point",
+                  scene);
+    expectRefused(patch(R"({"channels": [{"preprocess": [{"median": 4}]}]})"), 400, "median", scene);
+    expectRefused(patch(R"({"camera": {"eye": [1, 1, 1], "look_at": [1, 1, 1]}})"), 400, "camera", scene);
+    expectRefused(patch("[1, 2]"), 400, "object", scene);
+    expectRefused(get("/api/frame?view=channel-3"), 400, "channel-3", scene);
+    expectRefused(get("/api/frame?view=everything"), 400, "everything", scene);
+    expectRefused(get("/api/frame?quality=best"), 400, "best", scene);
+    expectRefused(get("/api/frame?format=gif"), 400, "gif", scene);
+    expectRefused(get("/api/frame?zoom=2"), 400, "zoom", scene);
+    expectRefused(get("/api/histogram?channel=7"), 400, "channel 7", scene);
+    expectRefused(get("/api/histogram?channel=one"), 400, "channel", scene);
+    expectRefused(get("/api/histogram"), 400, "channel", scene);
+    expectRefused(get("/api/histogram?channel=0&bins=1"), 400, "bins", scene);
+    expectRefused(get("/api/nothing-here"), 404, "/api/nothing-here", scene);
+    expectRefused(client_->Delete("/api/scene"), 405, "not allowed", scene);
+    expectRefused(client_->Post("/api/keyframes", "{\"frames_after_previous\": 0}", "application/json"), 400,
+                  "frames_after_previous", scene);
+    expectRefused(client_->Post("/api/keyframes", "{\"frames\": 3}", "application/json"), 400, "frames", scene);
+    expectRefused(patch(std::string(kMaxRequestBytes + 10, ' ')), 413, "larger than", scene);
+    EXPECT_EQ(getJson("/api/path")["keyframes"].size(), 0u);
+    // Still serving.
+    EXPECT_GT(meanValue(frame("view=combined")), 0.01);
+}
+
+TEST_F(ViewerServerTest, NullResetsTheCameraToTheFramedDefault) {
+    const json framed = getJson("/api/scene")["camera"];
+    ASSERT_EQ(patch(R"({"camera": {"eye": [2, 3, -20], "fov_deg": 50}})")->status, 200);
+    const json moved = getJson("/api/scene")["camera"];
+    EXPECT_EQ(moved["eye"], json({2, 3, -20}));
+    EXPECT_EQ(moved["fov_deg"], 50);
+    ASSERT_EQ(patch(R"({"camera": null})")->status, 200);
+    const json reset = getJson("/api/scene")["camera"];
+    for (const char* key : {"eye", "look_at", "up"})
+        for (int a = 0; a < 3; ++a)
+            EXPECT_NEAR(reset[key][a].get<double>(), framed[key][a].get<double>(), 1e-9) << key;
+}
+
+TEST_F(ViewerServerTest, SavedSceneRendersTheSameImageWithTheCli) {
+    ASSERT_EQ(patch(R"({"camera": {"eye": [4, 3, -12], "look_at": [4, 3.5, 5]},
+                        "channels": [{"color": [1, 0.5, 0]}, {"transfer": {"bezier": [[10, 0], [150, 0.2], [200, 0.7]]}}],
+                        "lighting": {"specular": 0.6}})")
+                  ->status,
+              200);
+    const auto dir = test::scratchDir("viewer", "saved-scene");
+    {
+        std::ofstream(dir / "scene.json") << getJson("/api/scene").dump(2);
+    }
+    const Image served = frame("view=combined&quality=full");
+    const auto run = test::runCli(fmt::format("render {} --scene {} --device '{}' -o {}", *stack_,
+                                              (dir / "scene.json").string(), test::testDevice(), (dir / "out").string()),
+                                  dir);
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+    const Image rendered = readImage((dir / "out" / "combined.png").string());
+    const auto comparison = test::compareImages(rendered, served, "viewer_saved_scene");
+    EXPECT_TRUE(comparison.passed) << comparison.report;
+}
+
+TEST_F(ViewerServerTest, KeyFramesMakeAPathThatAnimateRenders) {
+    auto r = client_->Post("/api/keyframes", "", "application/json");
+    ASSERT_EQ(r->status, 200) << r->body;
+    ASSERT_EQ(patch(R"({"camera": {"eye": [4, 3, -14]}, "channels": [{}, {"visible": false}]})")->status, 200);
+    r = client_->Post("/api/keyframes", R"({"frames_after_previous": 3})", "application/json");
+    ASSERT_EQ(r->status, 200) << r->body;
+    const json path = getJson("/api/path");
+    ASSERT_EQ(path["keyframes"].size(), 2u);
+    EXPECT_EQ(path["keyframes"][0]["frame"], 0.0);
+    EXPECT_EQ(path["keyframes"][1]["frame"], 3.0);
+    EXPECT_EQ(path["keyframes"][1]["eye"], json({4, 3, -14}));
+    EXPECT_EQ(path["keyframes"][0]["settings"]["opacity.1"], 1.0);
+    EXPECT_EQ(path["keyframes"][1]["settings"]["opacity.1"], 0.0);
+    const CameraPath parsed = CameraPath::parse(path.dump(), "GET /api/path");
+    EXPECT_EQ(parsed.frameCount(), 4);
+
+    const auto dir = test::scratchDir("viewer", "saved-path");
+    {
+        std::ofstream(dir / "path.json") << path.dump(2);
+        std::ofstream(dir / "scene.json") << getJson("/api/scene").dump(2);
+    }
+    const auto run = test::runCli(fmt::format("animate {} --scene {} --path {} --device '{}' -o {}", *stack_,
+                                              (dir / "scene.json").string(), (dir / "path.json").string(),
+                                              test::testDevice(), (dir / "frames").string()),
+                                  dir);
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+    for (int n = 0; n < 4; ++n) EXPECT_TRUE(fs::exists(dir / "frames" / fmt::format("frame-{:05d}.png", n))) << n;
+    EXPECT_EQ(client_->Delete("/api/keyframes")->status, 200);
+    EXPECT_EQ(getJson("/api/path")["keyframes"].size(), 0u);
+}
+
+}  // namespace
+}  // namespace tinviz
