@@ -32,5 +32,6 @@ tinviz_add_test(opencl_test SOURCES opencl/opencl_test.cpp support/image_compare
   LIBS tinviz::opencl_renderer tinviz::reference)
 tinviz_add_test(preprocess_test SOURCES preprocess/preprocess_test.cpp LIBS tinviz::opencl_renderer)
 tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
+tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer PkgConfig::httplib)

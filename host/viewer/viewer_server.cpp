@@ -28,12 +28,25 @@ void sendJson(httplib::Response& res, const std::string& body, std::uint64_t ver
     res.set_content(body, "application/json");
 }
 
-// Query parameters: only the named ones, each at most once; anything else is a 400.
+// Query parameters: only the named ones, each at most once; anything else is a 400. They are
+// read from the request target, not from req.params, which httplib also fills from a
+// form-encoded body (curl -d sends JSON bodies as that).
 void allowParams(const httplib::Request& req, std::initializer_list<const char*> names) {
     const std::set<std::string> allowed(names.begin(), names.end());
-    for (const auto& [key, value] : req.params) {
-        if (!allowed.count(key)) throw RequestError(400, fmt::format("unknown query parameter \"{}\"", key));
-        if (req.params.count(key) > 1) throw RequestError(400, fmt::format("query parameter \"{}\" given twice", key));
+    const auto q = req.target.find('?');
+    if (q == std::string::npos) return;
+    std::set<std::string> seen;
+    std::size_t start = q + 1;
+    while (start <= req.target.size()) {
+        const std::size_t end = std::min(req.target.find('&', start), req.target.size());
+        const std::string item = req.target.substr(start, end - start);
+        const std::string key = item.substr(0, item.find('='));
+        if (!key.empty()) {
+            if (!allowed.count(key)) throw RequestError(400, fmt::format("unknown query parameter \"{}\"", key));
+            if (!seen.insert(key).second)
+                throw RequestError(400, fmt::format("query parameter \"{}\" given twice", key));
+        }
+        start = end + 1;
     }
 }
 

@@ -315,6 +315,7 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     expectRefused(get("/api/frame?quality=best"), 400, "best", scene);
     expectRefused(get("/api/frame?format=gif"), 400, "gif", scene);
     expectRefused(get("/api/frame?zoom=2"), 400, "zoom", scene);
+    expectRefused(get("/api/frame?view=combined&view=mosaic"), 400, "twice", scene);
     expectRefused(get("/api/histogram?channel=7"), 400, "channel 7", scene);
     expectRefused(get("/api/histogram?channel=one"), 400, "channel", scene);
     expectRefused(get("/api/histogram"), 400, "channel", scene);
@@ -328,6 +329,14 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     EXPECT_EQ(getJson("/api/path")["keyframes"].size(), 0u);
     // Still serving.
     EXPECT_GT(meanValue(frame("view=combined")), 0.01);
+}
+
+TEST_F(ViewerServerTest, APatchIsReadFromTheBodyWhateverItsContentType) {
+    // curl -d labels its body a form; the body is still the JSON patch, not query parameters.
+    auto r = client_->Patch("/api/scene", R"({"lighting": {"ambient": 0.45}})", "application/x-www-form-urlencoded");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(getJson("/api/scene")["lighting"]["ambient"], 0.45);
 }
 
 TEST_F(ViewerServerTest, NullResetsTheCameraToTheFramedDefault) {

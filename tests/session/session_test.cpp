@@ -1,0 +1,133 @@
+// The session: the per-frame pipeline behind every command and the viewer.
+#include <gtest/gtest.h>
+
+#include "host/error.h"
+#include "host/session/session.h"
+#include "tests/support/test_volumes.h"
+
+namespace tinviz {
+namespace {
+
+LoadedStacks stacks() {
+    LoadedStacks loaded;
+    loaded.volume = test::makeVolume({24, 20, 12}, {0.2, 0.2, 0.6}, 2, [](int c, int x, int y, int z) {
+        return (x * 11 + y * 7 + z * 5 + c * 3) % 200 + (x > 8 && x < 16 && y > 6 && y < 14 ? 50 : 0);
+    });
+    loaded.inputs.push_back({"synthetic", "tiff", 2, true});
+    return loaded;
+}
+
+SessionOptions reference(bool keep_raw = true) {
+    SessionOptions o;
+    o.backend.kind = BackendKind::Reference;
+    o.keep_raw = keep_raw;
+    return o;
+}
+
+Scene withPipeline(int channel, Pipeline pipeline) {
+    Scene s;
+    s.channels.resize(std::size_t(channel) + 1);
+    s.channels[std::size_t(channel)].preprocess = std::move(pipeline);
+    return s;
+}
+
+TEST(Session, PreprocessesAsTheSceneSaysAndBackToRaw) {
+    const Volume raw = stacks().volume;
+    Session session(stacks(), withPipeline(1, {ThresholdStep{120}}), reference());
+    Volume expected = raw;
+    preprocessReference(expected, 1, {ThresholdStep{120}});
+    EXPECT_EQ(session.volume().channels[1].voxels, expected.channels[1].voxels);
+    EXPECT_EQ(session.volume().channels[0].voxels, raw.channels[0].voxels);
+    EXPECT_EQ(session.histograms()[1], histogram(expected, 1));
+
+    // Another pipeline runs from the raw voxels, not on top of the first.
+    session.setScene(withPipeline(1, {ThresholdStep{60}}));
+    expected = raw;
+    preprocessReference(expected, 1, {ThresholdStep{60}});
+    EXPECT_EQ(session.volume().channels[1].voxels, expected.channels[1].voxels);
+
+    session.setScene(Scene{});
+    EXPECT_EQ(session.volume().channels[1].voxels, raw.channels[1].voxels);
+    EXPECT_EQ(session.histograms()[1], histogram(raw, 1));
+}
+
+TEST(Session, ARefusedSceneChangesNothing) {
+    Session session(stacks(), Scene{}, reference());
+    const Scene before = session.scene();
+    const auto voxels = session.volume().channels[0].voxels;
+    const auto tables = session.setup().unit_tables;
+
+    // The pipeline is fine, the curve leaves the window: resolved before any voxel changes.
+    Scene bad = withPipeline(0, {ThresholdStep{100}});
+    bad.channels[0].window = std::array<double, 2>{0, 255};
+    bad.channels[0].bezier = {{0, 0}, {300, 1}};
+    EXPECT_THROW(session.setScene(bad), Error);
+    EXPECT_EQ(session.scene(), before);
+    EXPECT_EQ(session.volume().channels[0].voxels, voxels);
+    EXPECT_EQ(session.setup().unit_tables, tables);
+
+    Scene too_many;
+    too_many.channels.resize(3);
+    EXPECT_THROW(session.setScene(too_many), Error);
+    EXPECT_EQ(session.scene(), before);
+}
+
+TEST(Session, ResolvingWithCachedHistogramsEqualsResolvingFromTheVolume) {
+    Session session(stacks(), withPipeline(0, {StretchStep{1, 99}}), reference());
+    Scene moved = session.scene();
+    moved.camera.eye = Vec3{1, 2, -9};
+    moved.channels[0].auto_window_percentiles = {2, 97};
+    const RenderSetup cached = session.resolve(moved);
+    const RenderSetup direct = resolveScene(moved, session.volume());
+    EXPECT_EQ(cached.unit_tables, direct.unit_tables);
+    EXPECT_EQ(cached.params.channels[0].window_low, direct.params.channels[0].window_low);
+    EXPECT_EQ(cached.params.channels[0].window_high, direct.params.channels[0].window_high);
+    EXPECT_EQ(cached.view.eye, direct.view.eye);
+}
+
+TEST(Session, WithoutRawCopiesAPipelineCannotChange) {
+    Session session(stacks(), withPipeline(0, {ThresholdStep{100}}), reference(false));
+    try {
+        session.setScene(Scene{});
+        FAIL() << "expected an error";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("channels[0].preprocess"), std::string::npos) << e.what();
+    }
+    // A camera change needs no raw voxels.
+    Scene moved = session.scene();
+    moved.camera.eye = Vec3{1, 2, -9};
+    session.setScene(moved);
+    EXPECT_EQ(session.setup().view.eye, (Vec3{1, 2, -9}));
+}
+
+TEST(Session, RendersEveryChannelAndTheOverview) {
+    Scene scene;
+    scene.render.width = 32;
+    scene.render.height = 24;
+    Session session(stacks(), scene, reference());
+    const RenderResult frame = session.render();
+    ASSERT_EQ(frame.channels.size(), 2u);
+    EXPECT_EQ(frame.combined.width, 32);
+    EXPECT_EQ(frame.combined.height, 24);
+    const Image overview = session.overview(session.setup());
+    EXPECT_EQ(overview.width, 32);
+    const Image tiles = mosaicOf(frame, session.setup(), &overview);
+    EXPECT_EQ(tiles.width, 4 * 32 + 3 * 4);  // four views in a row, 4-pixel gutters
+}
+
+TEST(Session, InputsAreCheckedBeforeLoading) {
+    EXPECT_THROW(loadInput(InputSpec{}), Error);
+    InputSpec both;
+    both.demo = true;
+    both.paths = {"x.tif"};
+    EXPECT_THROW(loadInput(both), Error);
+    InputSpec bad_spacing;
+    bad_spacing.demo = true;
+    bad_spacing.spacing_um = std::array<double, 3>{0.2, 0, 0.5};
+    EXPECT_THROW(loadInput(bad_spacing), Error);
+    EXPECT_EQ(parseBackendKind("reference"), BackendKind::Reference);
+    EXPECT_THROW(parseBackendKind("vulkan"), Error);
+}
+
+}  // namespace
+}  // namespace tinviz
