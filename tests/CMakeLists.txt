@@ -35,3 +35,12 @@ tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgC
 tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer PkgConfig::httplib)
+
+# The page in a real browser: headless Chromium driven by Selenium, from Debian's packages
+# (scripts/install-deps.sh installs chromium, chromium-driver and python3-selenium). Debian's
+# Python, not whichever python3 comes first on PATH: that is where python3-selenium lives.
+find_program(TINVIZ_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+add_test(NAME viewer_browser_test
+  COMMAND ${TINVIZ_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/viewer/browser_test.py
+          --tinviz $<TARGET_FILE:tinviz> --out ${CMAKE_BINARY_DIR}/test-tmp/browser)
+set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)

@@ -103,12 +103,19 @@ std::vector<unsigned char> encodeImage(const Image& image, ImageEncoding encodin
     if (!out) throw Error(std::string("cannot create a ") + format + " encoder: " + OIIO::geterror());
     OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
     if (encoding == ImageEncoding::Jpeg) spec.attribute("CompressionQuality", std::clamp(jpeg_quality, 1, 100));
-    // A fast zlib level: the viewer encodes every full frame, and level 6 costs 3x the time.
-    if (encoding == ImageEncoding::Png) spec.attribute("png:compressionLevel", 1);
-    std::vector<float> clamped = image.rgb;
-    for (float& v : clamped) v = std::clamp(v, 0.0f, 1.0f);
+    // Speed over size: the viewer encodes every full frame while the user waits. zlib level 1
+    // with the "sub" filter only takes 11 ms for a 512² frame against 27 ms at OIIO's default
+    // settings, for files 5 % larger (docs/decisions.md).
+    if (encoding == ImageEncoding::Png) {
+        spec.attribute("png:compressionLevel", 1);
+        spec.attribute("png:filter", 16);  // PNG_FILTER_SUB
+    }
+    // Rounded to 8 bits here: cheaper than OIIO's float conversion, and the same values.
+    std::vector<unsigned char> pixels(image.rgb.size());
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+        pixels[i] = static_cast<unsigned char>(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255.0f + 0.5f);
     out->set_ioproxy(&memory);
-    if (!out->open("memory." + std::string(format), spec) || !out->write_image(OIIO::TypeDesc::FLOAT, clamped.data()) ||
+    if (!out->open("memory." + std::string(format), spec) || !out->write_image(OIIO::TypeDesc::UINT8, pixels.data()) ||
         !out->close())
         throw Error(std::string("cannot encode a ") + format + " image: " + out->geterror());
     return bytes;

@@ -4,7 +4,9 @@
 
 namespace tinviz {
 
-void throwWorkerStopped() { throw Error("the viewer is shutting down"); }
+std::exception_ptr RenderWorker::workerStopped() {
+    return std::make_exception_ptr(Error("the viewer is shutting down"));
+}
 
 RenderWorker::RenderWorker() : thread_([this] { loop(); }) {}
 
@@ -19,16 +21,18 @@ void RenderWorker::stop() {
         std::lock_guard lock(mutex_);
         stopping_ = true;
         left.swap(tasks_);
+        for (Task& task : background_) left.push_back(std::move(task));
+        background_.clear();
     }
     wake_.notify_all();
     for (Task& task : left) task.drop();
 }
 
-void RenderWorker::enqueue(std::function<void()> run, std::function<void()> drop) {
+void RenderWorker::enqueue(std::function<void()> run, std::function<void()> drop, TaskPriority priority) {
     {
         std::lock_guard lock(mutex_);
         if (!stopping_) {
-            tasks_.push_back({std::move(run), std::move(drop)});
+            (priority == TaskPriority::Interactive ? tasks_ : background_).push_back({std::move(run), std::move(drop)});
             wake_.notify_one();
             return;
         }
@@ -41,12 +45,13 @@ void RenderWorker::loop() {
         Task task;
         {
             std::unique_lock lock(mutex_);
-            wake_.wait(lock, [this] { return stopping_ || !tasks_.empty(); });
-            if (tasks_.empty()) return;  // stopping, nothing left
-            task = std::move(tasks_.front());
-            tasks_.pop_front();
+            wake_.wait(lock, [this] { return stopping_ || !tasks_.empty() || !background_.empty(); });
+            std::deque<Task>& queue = !tasks_.empty() ? tasks_ : background_;
+            if (queue.empty()) return;  // stopping, nothing left
+            task = std::move(queue.front());
+            queue.pop_front();
         }
-        task.run();  // a packaged_task: exceptions go to its future
+        task.run();  // exceptions go to the task's future
     }
 }
 

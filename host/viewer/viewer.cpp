@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include "host/scene/json_input.h"
 #include "host/scene/scene_json.h"
@@ -33,9 +34,18 @@ ViewName parseViewName(const std::string& text, int channel_count) {
     throw RequestError(400, fmt::format("view \"{}\": expected combined, channel-<i>, overview or mosaic", text));
 }
 
-RenderSetup previewSetup(const RenderSetup& full) {
+int previewDivisor(double full_frame_ms) {
+    // The smallest divisor (2 at least) whose preview — 1/d² of the pixels at half the samples
+    // per ray — fits the budget, if the full frame's cost scales with its samples.
+    int d = 2;
+    while (d < kMaxPreviewDivisor && full_frame_ms / (2.0 * d * d) > kPreviewBudgetMs) ++d;
+    return d;
+}
+
+RenderSetup previewSetup(const RenderSetup& full, int divisor) {
     RenderSetup preview = full;
-    const int w = std::max(16, (full.camera.width + 1) / 2), h = std::max(16, (full.camera.height + 1) / 2);
+    const int w = std::max(16, (full.camera.width + divisor - 1) / divisor);
+    const int h = std::max(16, (full.camera.height + divisor - 1) / divisor);
     preview.camera = viewingPyramid(full.view, w, h);
     preview.params.step_um = 2 * full.params.step_um;
     const float step_over_unit = preview.params.step_um / preview.params.opacity_unit_um;
@@ -127,12 +137,14 @@ Viewer::RenderedPtr Viewer::renderOnWorker(bool overview, FrameQuality quality) 
     if (cached && cached->version == version_) return cached;
     auto r = std::make_shared<Rendered>();
     r->version = version_;
-    r->setup = quality == FrameQuality::Preview ? previewSetup(session_.setup()) : session_.setup();
+    r->setup = quality == FrameQuality::Preview ? previewSetup(session_.setup(), previewDivisor(last_full_ms_))
+                                                : session_.setup();
     if (overview)
         r->overview = session_.overview(r->setup);
     else
         r->result = session_.render(r->setup);
     r->frame_ms = session_.backend().lastFrameMs();
+    if (!overview && quality == FrameQuality::Full) last_full_ms_ = r->frame_ms;
     ++renders_;
     cached = r;
     return r;
@@ -144,20 +156,19 @@ Viewer::RenderedPtr Viewer::rendered(bool overview, FrameQuality quality) {
     {
         std::lock_guard lock(mutex_);
         if (!pending_[s]) {
-            auto promise = std::make_shared<std::promise<RenderedPtr>>();
-            pending_[s] = promise->get_future().share();
-            worker_.post([this, s, overview, quality, promise] {
-                // From here on, new requests queue a new render: they may want a newer scene.
-                {
-                    std::lock_guard inner(mutex_);
-                    pending_[s].reset();
-                }
-                try {
-                    promise->set_value(renderOnWorker(overview, quality));
-                } catch (...) {
-                    promise->set_exception(std::current_exception());
-                }
-            });
+            pending_[s] = worker_
+                              .post(
+                                  [this, s, overview, quality] {
+                                      // From now on new requests queue a new render: they may
+                                      // want a newer scene.
+                                      {
+                                          std::lock_guard inner(mutex_);
+                                          pending_[s].reset();
+                                      }
+                                      return renderOnWorker(overview, quality);
+                                  },
+                                  overview ? TaskPriority::Background : TaskPriority::Interactive)
+                              .share();
         }
         answer = *pending_[s];
     }
@@ -199,7 +210,7 @@ EncodedFrame Viewer::frame(ViewName view, FrameQuality quality, std::optional<Im
     return out;
 }
 
-json Viewer::histogram(int channel, int bins) {
+std::pair<json, std::uint64_t> Viewer::histogram(int channel, int bins) {
     if (channel < 0 || channel >= channel_count_)
         throw RequestError(400, fmt::format("channel {}: the volume has channels 0 to {}", channel, channel_count_ - 1));
     if (bins < 2 || bins > 4096) throw RequestError(400, fmt::format("bins {}: expected 2 to 4096", bins));
@@ -232,7 +243,7 @@ json Viewer::histogram(int channel, int bins) {
         json points = json::array();
         for (const ControlPoint& p : transferAsBezier(scene, channel, setup, session_.histograms()))
             points.push_back({p.x, p.y});
-        return json{{"channel", channel},
+        return std::make_pair(json{{"channel", channel},
                     {"name", setup.channel_names[std::size_t(channel)]},
                     {"color", {ch.color[0], ch.color[1], ch.color[2]}},
                     {"visible", !has_settings || scene.channels[std::size_t(channel)].visible},
@@ -241,7 +252,7 @@ json Viewer::histogram(int channel, int bins) {
                     {"window", {ch.window_low, ch.window_high}},
                     {"transfer", has_settings && !scene.channels[std::size_t(channel)].bezier.empty() ? "bezier" : "ramp"},
                     {"control_points", points},
-                    {"curve", curve}};
+                    {"curve", curve}}, version_);
     });
 }
 

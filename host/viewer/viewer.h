@@ -46,9 +46,14 @@ struct ViewName {
 };
 ViewName parseViewName(const std::string& text, int channel_count);  // RequestError 400
 
-// The preview of a frame: half the width and height, twice the step (the tables corrected
-// for it, so opacity per µm is unchanged).
-RenderSetup previewSetup(const RenderSetup& full);
+// The preview of a frame: 1/divisor of the width and height, twice the step (the tables
+// corrected for it, so opacity per µm is unchanged). The divisor is 2, or more when the last
+// full frame was slow: previewDivisor picks the smallest that keeps a preview's render within
+// kPreviewBudgetMs, so that previews keep arriving at interactive rates on slow machines.
+inline constexpr double kPreviewBudgetMs = 50;
+inline constexpr int kMaxPreviewDivisor = 8;
+int previewDivisor(double full_frame_ms);
+RenderSetup previewSetup(const RenderSetup& full, int divisor = 2);
 
 struct EncodedFrame {
     std::vector<unsigned char> bytes;
@@ -72,7 +77,8 @@ public:
     // not valid JSON, not a valid scene, or does not resolve.
     std::pair<nlohmann::json, std::uint64_t> patchScene(const std::string& body);
     EncodedFrame frame(ViewName view, FrameQuality quality, std::optional<ImageEncoding> encoding = std::nullopt);
-    nlohmann::json histogram(int channel, int bins);
+    // A channel's histogram and transfer function (docs/viewer.md), and the scene version.
+    std::pair<nlohmann::json, std::uint64_t> histogram(int channel, int bins);
     nlohmann::json addKeyframe(std::optional<int> frames_after_previous);
     nlohmann::json clearKeyframes();
     nlohmann::json path();
@@ -108,6 +114,7 @@ private:
 
     // Worker-thread state.
     std::uint64_t version_ = 1;
+    double last_full_ms_ = 0;  // the render time of the last full frame: sizes the previews
     std::array<RenderedPtr, 4> cache_;
     std::vector<nlohmann::json> keyframes_;
     std::atomic<std::uint64_t> renders_{0};

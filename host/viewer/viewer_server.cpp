@@ -1,5 +1,6 @@
 #include "host/viewer/viewer_server.h"
 
+#include <chrono>
 #include <map>
 #include <set>
 
@@ -84,13 +85,28 @@ ViewerServer::ViewerServer(Viewer& viewer, const ServerOptions& options)
     : viewer_(viewer), host_(options.host), routes_(std::make_unique<Routes>()) {
     httplib::Server& http = routes_->http;
     http.set_payload_max_length(kMaxRequestBytes);
+    // httplib's default sets SO_REUSEPORT, which would let a second tinviz view share a port
+    // already in use (the kernel then splits connections between the two): only SO_REUSEADDR,
+    // so a busy port fails to bind and the search moves on.
+    http.set_socket_options([](socket_t sock) {
+        int yes = 1;
+        setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+    });
 
     // Every handler runs through this: RequestErrors carry their status; tinviz::Errors are
     // the client's (a scene that does not resolve); anything else is ours, a 500.
     const auto handle = [](auto body) {
         return [body](const httplib::Request& req, httplib::Response& res) {
+            const auto start = std::chrono::steady_clock::now();
+            // SPDLOG_LEVEL=debug shows every request and its time: where latency goes.
+            const auto logged = [&] {
+                spdlog::debug("{} {} -> {} in {:.1f} ms", req.method, req.target, res.status,
+                              std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+            };
             try {
                 body(req, res);
+                logged();
+                return;
             } catch (const RequestError& e) {
                 sendError(res, e.status(), e.what());
             } catch (const Error& e) {
@@ -99,6 +115,7 @@ ViewerServer::ViewerServer(Viewer& viewer, const ServerOptions& options)
                 spdlog::error("{} {}: {}", req.method, req.path, e.what());
                 sendError(res, 500, e.what());
             }
+            logged();
         };
     };
     const auto route = [this](const std::string& path, const std::string& method) {
@@ -117,6 +134,7 @@ ViewerServer::ViewerServer(Viewer& viewer, const ServerOptions& options)
         route(path, "GET");
         http.Get(path, handle([name, type](const httplib::Request& req, httplib::Response& res) {
             allowParams(req, {});
+            res.status = 200;
             res.set_content(embeddedPageFiles().at(name), type.c_str());
         }));
     }
@@ -154,6 +172,7 @@ ViewerServer::ViewerServer(Viewer& viewer, const ServerOptions& options)
             else throw RequestError(400, fmt::format("format \"{}\": expected png or jpeg", f));
         }
         const EncodedFrame frame = viewer_.frame(view, quality, encoding);
+        res.status = 200;
         res.set_header("Cache-Control", "no-store");
         res.set_header("X-Tinviz-Scene-Version", std::to_string(frame.scene_version));
         res.set_header("X-Tinviz-Quality", frame.quality == FrameQuality::Full ? "full" : "preview");
@@ -165,7 +184,9 @@ ViewerServer::ViewerServer(Viewer& viewer, const ServerOptions& options)
     route("/api/histogram", "GET");
     http.Get("/api/histogram", handle([this](const httplib::Request& req, httplib::Response& res) {
         allowParams(req, {"channel", "bins"});
-        sendJson(res, viewer_.histogram(intParam(req, "channel", std::nullopt), intParam(req, "bins", 256)).dump());
+        const auto [histogram, version] =
+            viewer_.histogram(intParam(req, "channel", std::nullopt), intParam(req, "bins", 256));
+        sendJson(res, histogram.dump(), version);
     }));
 
     route("/api/keyframes", "POST");

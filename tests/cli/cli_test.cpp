@@ -78,7 +78,7 @@ Volume smallVolume(int channels, std::array<int, 3> size = {12, 10, 6}) {
 
 TEST(Cli, HelpOnEveryCommand) {
     const fs::path dir = scratch("help");
-    for (const char* cmd : {"--help", "render --help", "info --help", "devices --help", "bench --help"}) {
+    for (const char* cmd : {"--help", "render --help", "info --help", "devices --help", "bench --help", "view --help"}) {
         const CliRun r = runCli(cmd, dir);
         EXPECT_EQ(r.exit_code, 0) << cmd;
         EXPECT_NE(r.out.find("Usage"), std::string::npos) << cmd << ": " << r.out;
@@ -221,6 +221,19 @@ TEST(Cli, BothBackendsRenderTheSameImages) {
         const auto c = test::compareImages(reference, result, std::string("cli_") + name);
         EXPECT_TRUE(c.passed) << c.report;
     }
+}
+
+TEST(Cli, ViewRefusesBadInputBeforeServing) {
+    const fs::path dir = scratch("view-bad");
+    // Each of these must end at once with one line; none may start serving.
+    expectCleanFailure(runCli("view " + (dir / "missing.tif").string(), dir), "missing.tif", dir / "out");
+    expectCleanFailure(runCli("view", dir), "no input", dir / "out");
+    expectCleanFailure(runCli("view --demo --host 999.1.1.1", dir), "999.1.1.1", dir / "out");
+    expectCleanFailure(runCli("view --demo --port 70000", dir), "--port", dir / "out");
+    expectCleanFailure(runCli("view --demo --backend vulkan", dir), "--backend", dir / "out");
+    std::ofstream(dir / "scene.json") << R"({"channels": [{"colour": [1, 0, 0]}]})";
+    expectCleanFailure(runCli("view --demo --scene " + (dir / "scene.json").string(), dir), "channels[0].colour",
+                       dir / "out");
 }
 
 TEST(Cli, BadInputFailsCleanly) {

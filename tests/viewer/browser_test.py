@@ -64,10 +64,11 @@ def log(msg):
 # ---- the server ----
 
 class Server:
-    """`tinviz view --demo --port 0`; its output is read by threads so a full pipe never blocks it."""
+    """`tinviz view INPUTS --port 0` (the demo by default); its output is read by threads so a full
+    pipe never blocks it. bench/viewer_latency.py starts it on real stacks too."""
 
-    def __init__(self, tinviz):
-        self.proc = subprocess.Popen([tinviz, 'view', '--demo', '--port', '0'], stdin=subprocess.DEVNULL,
+    def __init__(self, tinviz, inputs=('--demo',)):
+        self.proc = subprocess.Popen([tinviz, 'view', *inputs, '--port', '0'], stdin=subprocess.DEVNULL,
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
         self.lines = {'stdout': [], 'stderr': []}
         self.lock = threading.Lock()

@@ -257,6 +257,7 @@ TEST_F(ViewerServerTest, ABezierPatchChangesThatChannelOnly) {
     EXPECT_LE(maxDifference(before[1], frame("view=channel-1")), 2.0 / 255);
     EXPECT_LE(maxDifference(before[2], frame("view=channel-2")), 2.0 / 255);
 
+    EXPECT_EQ(get("/api/histogram?channel=0")->get_header_value("X-Tinviz-Scene-Version"), "2");
     const json histogram = getJson("/api/histogram?channel=0");
     EXPECT_EQ(histogram["transfer"], "bezier");
     EXPECT_EQ(histogram["control_points"], json::parse("[[10, 0], [12, 0.9], [200, 0.9]]"));
@@ -401,6 +402,74 @@ TEST_F(ViewerServerTest, KeyFramesMakeAPathThatAnimateRenders) {
     for (int n = 0; n < 4; ++n) EXPECT_TRUE(fs::exists(dir / "frames" / fmt::format("frame-{:05d}.png", n))) << n;
     EXPECT_EQ(client_->Delete("/api/keyframes")->status, 200);
     EXPECT_EQ(getJson("/api/path")["keyframes"].size(), 0u);
+}
+
+TEST(ViewerPreview, TheDivisorFollowsTheFullFrameCost) {
+    EXPECT_EQ(previewDivisor(0), 2);  // no full frame yet
+    EXPECT_EQ(previewDivisor(400), 2);   // 400 / (2·4) = 50 ms: within the budget
+    EXPECT_EQ(previewDivisor(401), 3);
+    EXPECT_EQ(previewDivisor(800), 3);   // 800 / 18 = 44 ms
+    EXPECT_EQ(previewDivisor(1000), 4);  // 1000 / 18 = 56 ms, / 32 = 31 ms
+    EXPECT_EQ(previewDivisor(1e6), kMaxPreviewDivisor);
+    RenderSetup full;
+    full.view = Camera::lookAt({0, 0, -10}, {0, 0, 0}, {0, -1, 0}, 30);
+    full.camera = viewingPyramid(full.view, 512, 300);
+    full.params.step_um = 0.1f;
+    full.params.opacity_unit_um = 0.2f;
+    full.unit_tables = {0.0f, 0.5f, 1.0f};
+    full.tables = full.unit_tables;
+    const RenderSetup preview = previewSetup(full, 3);
+    EXPECT_EQ(preview.camera.width, 171);
+    EXPECT_EQ(preview.camera.height, 100);
+    EXPECT_FLOAT_EQ(preview.params.step_um, 0.2f);
+    // Twice the step: each entry's opacity is that of two full steps.
+    EXPECT_FLOAT_EQ(preview.tables[1], tz_correct_opacity(0.5f, 1.0f));
+    EXPECT_FLOAT_EQ(preview.tables[2], 1.0f);
+}
+
+TEST(RenderWorker, InteractiveTasksRunBeforeBackgroundOnes) {
+    RenderWorker worker;
+    std::promise<void> release;
+    std::shared_future<void> released = release.get_future().share();
+    std::vector<std::string> order;
+    auto blocker = worker.post([released] { released.wait(); });
+    auto background = worker.post([&order] { order.push_back("overview"); }, TaskPriority::Background);
+    auto first = worker.post([&order] { order.push_back("frame"); });
+    auto second = worker.post([&order] { order.push_back("patch"); });
+    release.set_value();
+    blocker.get();
+    background.get();
+    first.get();
+    second.get();
+    EXPECT_EQ(order, (std::vector<std::string>{"frame", "patch", "overview"}));
+    worker.stop();
+    EXPECT_THROW(worker.call([] { return 1; }), Error);  // after stop: an error, never a hang
+}
+
+// Ports: the default searches 8080..8099 for a free one; an explicit port is insisted on.
+TEST(ViewerPorts, DefaultTakesTheNextFreePortAndAnExplicitOneIsInsistedOn) {
+    if (const std::string why = test::openClUnavailable(); !why.empty()) GTEST_SKIP() << why;
+    SessionOptions options;
+    options.backend.kind = BackendKind::Reference;
+    LoadedStacks loaded;
+    loaded.volume = specimen();
+    Session session(std::move(loaded), Scene{}, options);
+    Viewer viewer(session);
+    const ServerOptions defaults;
+    ViewerServer first(viewer, defaults);
+    ViewerServer second(viewer, defaults);
+    EXPECT_GE(first.port(), 8080);
+    EXPECT_LE(second.port(), 8099);
+    EXPECT_NE(first.port(), second.port());
+    EXPECT_EQ(first.url(), fmt::format("http://127.0.0.1:{}/", first.port()));
+    ServerOptions taken;
+    taken.port = first.port();
+    try {
+        ViewerServer third(viewer, taken);
+        FAIL() << "a port in use was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find(fmt::format("--port {}", first.port())), std::string::npos) << e.what();
+    }
 }
 
 }  // namespace

@@ -111,7 +111,9 @@ const tinviz = {
   sceneVersion: null,
   keyframeCount: 0,
   framesShown: 0,
-  latency: { lastPreviewMs: null, lastFullMs: null },
+  // Input event -> first preview / the full frame on screen; and the full frame counted from
+  // the moment the input stopped (the 150 ms stillness wait excluded), the viewer's target.
+  latency: { lastPreviewMs: null, lastFullMs: null, lastFullAfterStillMs: null },
   errors: [],          // uncaught script errors (a test fails on any)
   lastError: null,     // the text of the error line
 };
@@ -165,7 +167,7 @@ async function api(method, path, body) {
 // ---------------------------------------------------------------------------------------------
 // PATCH queue: at most one PATCH in flight; what arrives meanwhile is merged into one.
 
-const patchQueue = { inFlight: false, pending: null, waiters: [], records: [] };
+const patchQueue = { inFlight: false, pending: null, waiters: [], records: [], hooks: [] };
 
 // Merge b into a as the server would merge them one after the other: channels element by
 // element, other objects field by field (so a later camera replaces an earlier one's fields),
@@ -186,11 +188,14 @@ function mergePatch(a, b) {
   return out;
 }
 
-// Returns a promise of {ok, scene, version}; `record` is a latency record of the input.
-function patchScene(patch, record) {
+// Returns a promise of {ok, scene, version}; `record` is a latency record of the input;
+// `onAnswer(result)` runs synchronously when the answer arrives, before anything it triggers
+// (histogram refreshes) is requested.
+function patchScene(patch, record, onAnswer) {
   return new Promise((resolve) => {
     patchQueue.pending = mergePatch(patchQueue.pending, patch);
     patchQueue.waiters.push(resolve);
+    if (onAnswer) patchQueue.hooks.push(onAnswer);
     if (record) patchQueue.records.push(record);
     pumpPatches();
   });
@@ -207,9 +212,11 @@ function channelPatch(i, fields) {
 async function pumpPatches() {
   if (patchQueue.inFlight || !patchQueue.pending) return;
   const body = patchQueue.pending, waiters = patchQueue.waiters, records = patchQueue.records;
+  const hooks = patchQueue.hooks;
   patchQueue.pending = null;
   patchQueue.waiters = [];
   patchQueue.records = [];
+  patchQueue.hooks = [];
   patchQueue.inFlight = true;
   const touched = new Set();
   if (Array.isArray(body.channels)) body.channels.forEach((c, i) => { if (c && Object.keys(c).length) touched.add(i); });
@@ -222,11 +229,15 @@ async function pumpPatches() {
     state.scene = r.data;
     records.forEach((rec) => { rec.version = version; });
     result = { ok: true, scene: r.data, version };
+    hooks.forEach((h) => h(result));
+    // Frames first: the user is waiting for the image, the panels below can follow.
+    if (!patchQueue.pending) requestFrames();
     clearError();
     touched.forEach((i) => state.channels[i] && state.channels[i].panel.refresh());
     applySceneToChannels(r.data);
     if (body.render) applyViewSizes();
   } else {
+    hooks.forEach((h) => h(result));
     dropLatencyRecords(records);
   }
   patchQueue.inFlight = false;
@@ -248,6 +259,7 @@ function noteInput() {
 
 function onStill() {
   state.interacting = false;
+  state.stillAt = performance.now();
   // With a PATCH under way its answer requests the frames (then at full quality).
   if (!patchQueue.inFlight && !patchQueue.pending) requestFrames();
 }
@@ -283,6 +295,9 @@ function settleLatency(version, quality, shownAt) {
   }
   if (preview) tinviz.latency.lastPreviewMs = Math.round((shownAt - preview.t) * 10) / 10;
   if (full) tinviz.latency.lastFullMs = Math.round((shownAt - full.t) * 10) / 10;
+  if (full && state.stillAt >= full.t) {
+    tinviz.latency.lastFullAfterStillMs = Math.round((shownAt - state.stillAt) * 10) / 10;
+  }
   latencyRecords = latencyRecords.filter((r) => !r.done);
 }
 
@@ -675,7 +690,12 @@ class HistogramPanel {
     this.selected = -1;
     this.drag = null;
     this.hover = null;
-    this.pendingEdits = 0;   // edits sent whose answer has not arrived
+    // Edits are numbered; a histogram answer may replace the local points only if every edit
+    // was answered before that histogram was asked for (the server runs requests in arrival
+    // order, so such an answer reflects them all) and none was made since. Otherwise an
+    // answer that overtook a later edit would undo it.
+    this.editSeq = 0;        // edits made (sent or queued)
+    this.ackSeq = 0;         // edits whose PATCH has been answered
     this.inFlight = false;
     this.dirty = false;
     this.bindEvents();
@@ -683,28 +703,31 @@ class HistogramPanel {
   }
 
   // ---- data ----
+  get pendingEdits() { return this.editSeq - this.ackSeq; }
+
   refresh() {
     if (this.inFlight) { this.dirty = true; return; }
     this.inFlight = true;
+    const basis = this.pendingEdits === 0 ? this.editSeq : -1;
     api('GET', `/api/histogram?channel=${this.ch.index}`).then((r) => {
-      if (r.ok && r.data) this.adopt(r.data);
+      if (r.ok && r.data) this.adopt(r.data, basis === this.editSeq);
     }).finally(() => {
       this.inFlight = false;
       if (this.dirty) { this.dirty = false; this.refresh(); }
     });
   }
 
-  adopt(data) {
+  adopt(data, current) {
     this.data = data;
     // While the user edits, the local points and window are the truth; the server's answer
     // to an older edit would make the point jump back under the cursor.
-    if (!this.drag && this.pendingEdits === 0) {
+    if (current && !this.drag) {
       this.points = (data.control_points || []).map((p) => [p[0], p[1]]);
       this.window = (data.window || data.range || [0, 1]).slice();
       this.isBezier = data.transfer === 'bezier';
       if (this.selected >= this.points.length) this.selected = -1;
     }
-    this.ch.onHistogram(data);
+    if (current) this.ch.onHistogram(data);
     this.draw();
   }
 
@@ -716,10 +739,11 @@ class HistogramPanel {
   }
 
   // The opacity curve [[value, opacity], …] over the window: the server's samples when in
-  // sync, else the local evaluation of the points being edited.
+  // sync, else the local evaluation of the points being edited. A hidden channel's samples
+  // are all zero (the casters see it transparent), so it shows its points' curve instead.
   curve() {
     if (!this.data) return [];
-    if (this.inSync() && Array.isArray(this.data.curve) && this.data.curve.length) return this.data.curve;
+    if (this.inSync() && this.ch.visible && Array.isArray(this.data.curve) && this.data.curve.length) return this.data.curve;
     return this.points.length >= 2 ? localCurve(this.points) : [];
   }
 
@@ -764,12 +788,12 @@ class HistogramPanel {
     this.isBezier = true;
     this.sendPatch({ transfer: { bezier: this.points.map((p) => [p[0], p[1]]) } });
   }
+  // Every edit of this channel (curve, window, colour, visibility) goes through here.
   sendPatch(fields) {
-    this.pendingEdits += 1;
-    patchScene(channelPatch(this.ch.index, fields)).then(() => {
-      this.pendingEdits -= 1;  // the PATCH answer asks for a fresh histogram
-      this.draw();
-    });
+    const seq = ++this.editSeq;
+    return patchScene(channelPatch(this.ch.index, fields), null, () => {
+      this.ackSeq = Math.max(this.ackSeq, seq);  // before the answer asks for a fresh histogram
+    }).then((r) => { this.draw(); return r; });
   }
   removePoint(i) {
     if (i < 0 || i >= this.points.length) return;
@@ -980,11 +1004,12 @@ class HistogramPanel {
       const last = curve[curve.length - 1];
       g.moveTo(this.xToPx(last[0]), this.yToPx(last[1])); g.lineTo(right, this.yToPx(last[1]));
       g.stroke();
-      g.setLineDash([]);
+      g.setLineDash(this.ch.visible ? [] : [5, 4]);  // dashed: hidden, the casters skip it
       g.lineWidth = 2;
       g.beginPath();
       curve.forEach((p, i) => { const x = this.xToPx(p[0]), y = this.yToPx(p[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
       g.stroke();
+      g.setLineDash([]);
     }
 
     // The Bezier control polygon and its points.
@@ -1125,12 +1150,13 @@ class Channel {
       this.paintLabels();
       this.panel.draw();
       noteInput();
-      patchScene(channelPatch(index, fields));
+      this.panel.sendPatch(fields);
     });
     this.visibleInput.addEventListener('change', () => {
       this.visible = this.visibleInput.checked;
       this.paintLabels();
-      patchScene(channelPatch(index, { visible: this.visible }));
+      this.panel.draw();
+      this.panel.sendPatch({ visible: this.visible });
     });
     this.logInput.addEventListener('change', () => { this.panel.log = this.logInput.checked; this.panel.draw(); });
 
@@ -1239,7 +1265,7 @@ class Channel {
   // stacks): the controls stay disabled until then.
   runPipeline(steps) {
     this.setBusy(true);
-    patchScene(channelPatch(this.index, { preprocess: steps })).then((r) => {
+    this.panel.sendPatch({ preprocess: steps }).then((r) => {
       this.setBusy(false);
       if (r.ok) {
         const sc = (r.scene.channels || [])[this.index];
