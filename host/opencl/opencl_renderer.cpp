@@ -51,7 +51,7 @@ struct OpenClRenderer::State {
     CellGrid cells;
     cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
-    int image_width = 0, image_height = 0;
+    std::size_t image_capacity = 0;  // pixels the image buffers hold
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     FrameTimes times;
@@ -157,12 +157,14 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
     try {
         s.times.classify_ms = 0;
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
-        if (w != s.image_width || h != s.image_height) {
-            const std::size_t pixels = std::size_t(w) * std::size_t(h);
+        // The image buffers only grow: the viewer alternates previews and full frames, and
+        // reallocating them each time cost a few ms a frame. The kernel packs each image at
+        // the frame's own size, so a larger buffer holds it at its start.
+        const std::size_t pixels = std::size_t(w) * std::size_t(h);
+        if (pixels > s.image_capacity) {
             s.channel_images = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float) * std::size_t(channels));
             s.combined_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float));
-            s.image_width = w;
-            s.image_height = h;
+            s.image_capacity = pixels;
         }
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &setup.params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.

@@ -34,11 +34,12 @@ ViewName parseViewName(const std::string& text, int channel_count) {
     throw RequestError(400, fmt::format("view \"{}\": expected combined, channel-<i>, overview or mosaic", text));
 }
 
-int previewDivisor(double full_frame_ms) {
-    // The smallest divisor (2 at least) whose preview — 1/d² of the pixels at half the samples
-    // per ray — fits the budget, if the full frame's cost scales with its samples.
+int previewDivisor(int width, int height, double ms_per_preview_pixel) {
     int d = 2;
-    while (d < kMaxPreviewDivisor && full_frame_ms / (2.0 * d * d) > kPreviewBudgetMs) ++d;
+    const auto cost = [&](int divisor) {
+        return ms_per_preview_pixel * double((width + divisor - 1) / divisor) * double((height + divisor - 1) / divisor);
+    };
+    while (d < kMaxPreviewDivisor && cost(d) > kPreviewBudgetMs) ++d;
     return d;
 }
 
@@ -137,14 +138,26 @@ Viewer::RenderedPtr Viewer::renderOnWorker(bool overview, FrameQuality quality) 
     if (cached && cached->version == version_) return cached;
     auto r = std::make_shared<Rendered>();
     r->version = version_;
-    r->setup = quality == FrameQuality::Preview ? previewSetup(session_.setup(), previewDivisor(last_full_ms_))
-                                                : session_.setup();
+    const RenderSetup& full = session_.setup();
+    r->setup = quality == FrameQuality::Preview
+                   ? previewSetup(full, previewDivisor(full.camera.width, full.camera.height, preview_ms_per_pixel_))
+                   : full;
     if (overview)
         r->overview = session_.overview(r->setup);
     else
         r->result = session_.render(r->setup);
     r->frame_ms = session_.backend().lastFrameMs();
-    if (!overview && quality == FrameQuality::Full) last_full_ms_ = r->frame_ms;
+    // What a preview pixel costs, measured: from previews (smoothed, since frames vary with the
+    // camera), or before the first one from a full frame, whose pixels take twice the samples.
+    const double pixels = double(r->setup.camera.width) * double(r->setup.camera.height);
+    if (!overview && quality == FrameQuality::Preview)
+        preview_ms_per_pixel_ = preview_ms_per_pixel_ > 0 ? 0.5 * (preview_ms_per_pixel_ + r->frame_ms / pixels)
+                                                          : r->frame_ms / pixels;
+    if (!overview && quality == FrameQuality::Full && preview_ms_per_pixel_ == 0)
+        preview_ms_per_pixel_ = r->frame_ms / (2 * pixels);
+    spdlog::debug("rendered the {} {} of scene {} at {}x{} in {:.1f} ms", quality == FrameQuality::Full ? "full" : "preview",
+                  overview ? "overview" : "frame", r->version, r->setup.camera.width, r->setup.camera.height,
+                  r->frame_ms);
     ++renders_;
     cached = r;
     return r;

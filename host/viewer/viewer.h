@@ -47,12 +47,13 @@ struct ViewName {
 ViewName parseViewName(const std::string& text, int channel_count);  // RequestError 400
 
 // The preview of a frame: 1/divisor of the width and height, twice the step (the tables
-// corrected for it, so opacity per µm is unchanged). The divisor is 2, or more when the last
-// full frame was slow: previewDivisor picks the smallest that keeps a preview's render within
-// kPreviewBudgetMs, so that previews keep arriving at interactive rates on slow machines.
+// corrected for it, so opacity per µm is unchanged). The divisor is 2, or more when previews
+// are slow: previewDivisor picks the smallest whose preview, at the measured cost of a preview
+// pixel, renders within kPreviewBudgetMs, so that previews keep arriving at interactive rates
+// on a slow or busy machine and on large stacks.
 inline constexpr double kPreviewBudgetMs = 50;
 inline constexpr int kMaxPreviewDivisor = 8;
-int previewDivisor(double full_frame_ms);
+int previewDivisor(int width, int height, double ms_per_preview_pixel);
 RenderSetup previewSetup(const RenderSetup& full, int divisor = 2);
 
 struct EncodedFrame {
@@ -114,7 +115,7 @@ private:
 
     // Worker-thread state.
     std::uint64_t version_ = 1;
-    double last_full_ms_ = 0;  // the render time of the last full frame: sizes the previews
+    double preview_ms_per_pixel_ = 0;  // measured; sizes the previews (0: nothing rendered yet)
     std::array<RenderedPtr, 4> cache_;
     std::vector<nlohmann::json> keyframes_;
     std::atomic<std::uint64_t> renders_{0};

@@ -404,13 +404,14 @@ TEST_F(ViewerServerTest, KeyFramesMakeAPathThatAnimateRenders) {
     EXPECT_EQ(getJson("/api/path")["keyframes"].size(), 0u);
 }
 
-TEST(ViewerPreview, TheDivisorFollowsTheFullFrameCost) {
-    EXPECT_EQ(previewDivisor(0), 2);  // no full frame yet
-    EXPECT_EQ(previewDivisor(400), 2);   // 400 / (2·4) = 50 ms: within the budget
-    EXPECT_EQ(previewDivisor(401), 3);
-    EXPECT_EQ(previewDivisor(800), 3);   // 800 / 18 = 44 ms
-    EXPECT_EQ(previewDivisor(1000), 4);  // 1000 / 18 = 56 ms, / 32 = 31 ms
-    EXPECT_EQ(previewDivisor(1e6), kMaxPreviewDivisor);
+TEST(ViewerPreview, TheDivisorFollowsTheMeasuredCost) {
+    EXPECT_EQ(previewDivisor(512, 512, 0), 2);  // nothing measured yet
+    // 256² preview pixels at 0.75 µs each: 49 ms, within the 50 ms budget.
+    EXPECT_EQ(previewDivisor(512, 512, 0.75e-3), 2);
+    EXPECT_EQ(previewDivisor(512, 512, 0.77e-3), 3);  // 50.5 ms at 256²; 171² = 23 ms
+    EXPECT_EQ(previewDivisor(512, 512, 2e-3), 4);     // 171²: 58 ms; 128²: 33 ms
+    EXPECT_EQ(previewDivisor(512, 512, 1.0), kMaxPreviewDivisor);
+    EXPECT_EQ(previewDivisor(96, 80, 1e-3), 2);
     RenderSetup full;
     full.view = Camera::lookAt({0, 0, -10}, {0, 0, 0}, {0, -1, 0}, 30);
     full.camera = viewingPyramid(full.view, 512, 300);
