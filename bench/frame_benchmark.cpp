@@ -70,6 +70,8 @@ RenderSetup benchmarkSetup(const Specimen& specimen, const FrameBenchmarkOptions
     scene.render.width = o.width;
     scene.render.height = o.height;
     scene.lighting.shading = true;
+    scene.render.sampling = o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact;
+    scene.render.adaptive_tolerance = o.adaptive_tolerance;
     return resolveScene(scene, specimen.volume);
 }
 
@@ -110,7 +112,7 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
             fmt::print("{:<30} {:>12} {:>12} {:>8} {:>10} {:>10}", "specimen", "reference ms", "opencl ms", "ratio",
                        "first ms", "build ms");
             for (const auto& s : switches) fmt::print(" {:>15}", s.name);
-            fmt::print("\n");
+            fmt::print(" {:>15} {:>8} {:>10}\n", "adaptive ms", "rays/px", "kernel ms");
             header = true;
         }
         // First frame: program build (or cache load), classification, upload, lazy driver work.
@@ -130,6 +132,18 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
         const double opencl_ms = openClMs(kAll);
         std::vector<double> without;
         for (const auto& s : switches) without.push_back(openClMs(kAll & ~s.bit));
+        // Adaptive sampling at the bench's tolerance, all accelerations on, and the rays it cast.
+        RenderSetup adaptive = base;
+        adaptive.sampling = Sampling::Adaptive;
+        renderer.setAccelerations(kAll);
+        for (int f = 0; f < 2; ++f) renderer.render(orbitFrame(adaptive, volume, 18 + f));  // warm-up
+        std::vector<double> rays_per_pixel, adaptive_kernel_ms;
+        const double adaptive_ms = medianFrameMs(o.frames, [&](int f) {
+            const RenderResult r = renderer.render(orbitFrame(adaptive, volume, f + 1));
+            rays_per_pixel.push_back(double(r.rays_cast) / (double(o.width) * o.height));
+            adaptive_kernel_ms.push_back(renderer.lastFrame().kernel_ms);
+            return renderer.lastFrame().frame_ms;
+        });
         const double reference_ms = medianFrameMs(o.reference_frames, [&](int f) {
             const RenderSetup setup = orbitFrame(base, volume, f + 1);
             const auto start = std::chrono::steady_clock::now();
@@ -140,11 +154,16 @@ void runFrameBenchmark(const FrameBenchmarkOptions& o) {
         fmt::print("{:<30} {:>12.0f} {:>12.1f} {:>7.1f}x {:>10.0f} {:>10.0f}", specimen->description, reference_ms,
                    opencl_ms, reference_ms / opencl_ms, first_ms, renderer.programBuildMs());
         for (double ms : without) fmt::print(" {:>8.1f} ({:.1f}x)", ms, ms / opencl_ms);
-        fmt::print("\n");
+        fmt::print(" {:>8.1f} ({:.2f}x) {:>8.3f} {:>10.1f}\n", adaptive_ms, adaptive_ms / opencl_ms, median(rays_per_pixel),
+                   median(adaptive_kernel_ms));
         std::fflush(stdout);
     }
     fmt::print("ratio = reference / opencl; each 'no X' column: OpenCL ms with only X off (slowdown vs all on).\n"
-               "first ms = renderer set-up + first frame; build ms = program compile, or cache load if cached.\n");
+               "first ms = renderer set-up + first frame; build ms = program compile, or cache load if cached.\n"
+               "adaptive ms: OpenCL with adaptive sampling at tolerance {} (time vs the opencl column), rays/px its "
+               "median rays cast per pixel, kernel ms the\n"
+               "kernel time of its passes (the rest: host decisions, footprint, transfers).\n",
+               o.adaptive_tolerance);
 }
 
 void runLayoutSweep(const FrameBenchmarkOptions& o) {

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "host/scene/scene.h"
+
 namespace tinviz {
 
 struct FrameBenchmarkOptions {
@@ -16,6 +18,8 @@ struct FrameBenchmarkOptions {
     std::vector<std::string> specimens{"phantom", "mesc", "coloc"};
     std::string data_dir = "../shared/data";
     bool layout_sweep = false;  // instead: brick edges × interleaved/planar channels, OpenCL only
+    std::string sampling = "exact";    // the mode of the reference, opencl and 'no X' columns
+    double adaptive_tolerance = kDefaultAdaptiveTolerance;  // the adaptive column's
 };
 
 // Runs the benchmark and prints its table to stdout.

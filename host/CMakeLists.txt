@@ -24,6 +24,7 @@ add_library(tinviz_host
   scene/camera_path.cpp
   scene/transfer_function.cpp
   accel/acceleration.cpp
+  sampling/adaptive_sampling.cpp
   preprocess/preprocess.cpp
   views/overview.cpp
   views/histogram_plot.cpp
@@ -33,26 +34,31 @@ target_link_libraries(tinviz_host
   PUBLIC tinviz::io tinviz::shared fmt::fmt PkgConfig::OpenImageIO nlohmann_json::nlohmann_json
   PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog)
 
+# Generates OUTPUT, a C++ file whose function tinviz::FUNCTION() returns the text of each of
+# the FILES by name (cmake/embed_files.cmake), regenerated when any of them changes.
+function(tinviz_embed_files output function)
+  add_custom_command(
+    OUTPUT ${output}
+    COMMAND ${CMAKE_COMMAND} "-DFILES=${ARGN}" -DOUTPUT=${output} -DFUNCTION=${function}
+            -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+    DEPENDS ${ARGN} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+    COMMENT "Embedding ${function}"
+    VERBATIM)
+endfunction()
+
 # tinviz::opencl_renderer — the OpenCL host layer and the renderer that drives kernels/.
 set(TINVIZ_KERNEL_FILES
   ${CMAKE_SOURCE_DIR}/kernels/tinviz_shared.h
   ${CMAKE_SOURCE_DIR}/kernels/raycast.cl
   ${CMAKE_SOURCE_DIR}/kernels/preprocess.cl)
-set(TINVIZ_EMBEDDED_KERNELS ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)
-add_custom_command(
-  OUTPUT ${TINVIZ_EMBEDDED_KERNELS}
-  COMMAND ${CMAKE_COMMAND} "-DFILES=${TINVIZ_KERNEL_FILES}" -DOUTPUT=${TINVIZ_EMBEDDED_KERNELS}
-          -DFUNCTION=embeddedKernelFiles -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
-  DEPENDS ${TINVIZ_KERNEL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding OpenCL kernels"
-  VERBATIM)
+tinviz_embed_files(${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp embeddedKernelFiles ${TINVIZ_KERNEL_FILES})
 add_library(tinviz_opencl_renderer
   opencl/opencl_error.cpp
   opencl/devices.cpp
   opencl/program_cache.cpp
   opencl/opencl_renderer.cpp
   opencl/opencl_preprocessor.cpp
-  ${TINVIZ_EMBEDDED_KERNELS})
+  ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)
 add_library(tinviz::opencl_renderer ALIAS tinviz_opencl_renderer)
 target_link_libraries(tinviz_opencl_renderer
   PUBLIC tinviz::host tinviz::opencl
@@ -75,19 +81,12 @@ set(TINVIZ_PAGE_FILES
   ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/index.html
   ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/viewer.js
   ${CMAKE_CURRENT_SOURCE_DIR}/viewer/page/viewer.css)
-set(TINVIZ_EMBEDDED_PAGE ${CMAKE_CURRENT_BINARY_DIR}/embedded_page.cpp)
-add_custom_command(
-  OUTPUT ${TINVIZ_EMBEDDED_PAGE}
-  COMMAND ${CMAKE_COMMAND} "-DFILES=${TINVIZ_PAGE_FILES}" -DOUTPUT=${TINVIZ_EMBEDDED_PAGE}
-          -DFUNCTION=embeddedPageFiles -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
-  DEPENDS ${TINVIZ_PAGE_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding the viewer page"
-  VERBATIM)
+tinviz_embed_files(${CMAKE_CURRENT_BINARY_DIR}/embedded_page.cpp embeddedPageFiles ${TINVIZ_PAGE_FILES})
 add_library(tinviz_viewer
   viewer/render_worker.cpp
   viewer/viewer.cpp
   viewer/viewer_server.cpp
-  ${TINVIZ_EMBEDDED_PAGE})
+  ${CMAKE_CURRENT_BINARY_DIR}/embedded_page.cpp)
 add_library(tinviz::viewer ALIAS tinviz_viewer)
 target_link_libraries(tinviz_viewer
   PUBLIC tinviz::session

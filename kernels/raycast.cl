@@ -27,10 +27,26 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                        global const uchar* channel_masks, global const uint* homogeneous_flags, constant TzRenderParams* params,
                        constant TzGridParams* grid, const TzCamera camera,
                        const uint accelerations, global float* channel_images,
-                       global float* combined_image) {
-    const int x = (int)get_global_id(0);
-    const int y = (int)get_global_id(1);
-    if (x >= camera.width || y >= camera.height) return;
+                       global float* combined_image, global const uint* pixel_list,
+                       const int pixel_count, global float* opacity_image) {
+    /* pixel_count == 0: one work-item per pixel of the frame (2-D range), images at frame
+     * layout. Otherwise adaptive sampling's pass (host/sampling/adaptive_sampling.h): a 1-D
+     * range over the listed pixels (x | y << 16), results packed in list order. */
+    int x, y, pixel, plane;
+    if (pixel_count > 0) {
+        const int i = (int)get_global_id(0);
+        if (i >= pixel_count) return;
+        x = (int)(pixel_list[i] & 0xffffu);
+        y = (int)(pixel_list[i] >> 16);
+        pixel = i;
+        plane = pixel_count;
+    } else {
+        x = (int)get_global_id(0);
+        y = (int)get_global_id(1);
+        if (x >= camera.width || y >= camera.height) return;
+        pixel = y * camera.width + x;
+        plane = camera.width * camera.height;
+    }
 
     float dir[3];
     tz_ray_direction(&camera, (float)x + 0.5f, (float)y + 0.5f, dir);
@@ -52,8 +68,8 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
     const int hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
 
     if (hit) {
-        const float t_start = fmax(t_enter, 0.0f);
         const float step = params->step_um;
+        const float t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
         const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
@@ -184,10 +200,12 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                                  params->background[2]};
     tz_composite_background(TZ_CHANNELS, background, tau, composite, combined);
 
-    const int pixel = y * camera.width + x;
-    const int plane = camera.width * camera.height;
-    for (int l = 0; l < TZ_CHANNELS; ++l)
+    float min_tau = 1.0f;
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        min_tau = fmin(min_tau, tau[l]);
         for (int c = 0; c < 3; ++c)
             channel_images[(l * plane + pixel) * 3 + c] = composite[3 * l + c];
+    }
     for (int c = 0; c < 3; ++c) combined_image[pixel * 3 + c] = combined[c];
+    if (pixel_count > 0) opacity_image[pixel] = 1.0f - min_tau; /* did the ray meet material */
 }

@@ -92,7 +92,7 @@ typedef struct TzRenderParams {
     float specular;
     tz_int32 shininess;         /* specular exponent, an integer: evaluated by squaring */
     tz_int32 shading;           /* 0 = unshaded (colour · opacity), 1 = Phong */
-    tz_int32 pad0;
+    tz_int32 jitter;            /* 1: each ray's first sample offset by tz_jitter(pixel) · step */
     tz_int32 pad1;
     tz_int32 pad2;
     TzChannelParams channels[TZ_MAX_CHANNELS];
@@ -135,6 +135,21 @@ TZ_INLINE void tz_ray_direction(const TzCamera* camera, float px, float py, floa
     }
     const float inv_len = 1.0f / tz_sqrt(len2);
     for (int a = 0; a < 3; ++a) dir[a] *= inv_len;
+}
+
+/* Jittered sampling: a per-pixel offset in [0, 1) of the step for each ray's first sample, so
+ * that neighbouring rays do not all sample at the same depth behind the box's faces (which
+ * shows as concentric "wood-grain" rings on smooth surfaces). A deterministic integer hash of
+ * the pixel (a lowbias32-style mix), so frames are reproducible, a resumed animation is
+ * pixel-identical, and both casters compute the same offset bit for bit. */
+TZ_INLINE float tz_jitter(tz_int32 x, tz_int32 y) {
+    tz_uint32 h = (tz_uint32)x * 0x8da6b343u + (tz_uint32)y * 0xd8163841u + 0x9e3779b9u;
+    h ^= h >> 16;
+    h *= 0x7feb352du;
+    h ^= h >> 15;
+    h *= 0x846ca68bu;
+    h ^= h >> 16;
+    return (float)(h >> 8) * (1.0f / 16777216.0f);  /* 24 bits: exact in float, < 1 */
 }
 
 /* Ray against the box [0, box_max] (the box spanned by the voxel centres). On a hit returns

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "host/accel/acceleration.h"
+#include "host/sampling/adaptive_sampling.h"
+
 namespace tinviz {
 
 namespace {
@@ -25,7 +28,7 @@ void fetchCell(const Volume& volume, int channel, int i, int j, int k, float v[8
 }  // namespace
 
 RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
-                           const float dir[3]) {
+                           const float dir[3], float first_offset) {
     const TzRenderParams& p = setup.params;
     const int channels = p.size[3];
     RayResult ray;
@@ -37,8 +40,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
     ray.hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
 
     if (ray.hit) {
-        // An eye inside the volume starts sampling at the eye itself.
-        const float t_start = std::max(t_enter, 0.0f);
+        // An eye inside the volume starts sampling at the eye itself; jittered sampling moves
+        // the first sample by a fraction of the step (tz_jitter).
+        const float t_start = std::max(t_enter, 0.0f) + first_offset * p.step_um;
         ray.first_t = t_start;
         float og[3], dg[3];
         tz_grid_ray(origin, dir, p.spacing_um, og, dg);
@@ -105,17 +109,42 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
     return ray;
 }
 
+RayResult castReferencePixel(const Volume& volume, const RenderSetup& setup, int x, int y) {
+    float dir[3];
+    tz_ray_direction(&setup.camera, float(x) + 0.5f, float(y) + 0.5f, dir);
+    const float offset = setup.params.jitter ? tz_jitter(x, y) : 0.0f;
+    return castReferenceRay(volume, setup, setup.camera.eye, dir, offset);
+}
+
 RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
     const int w = setup.camera.width, h = setup.camera.height;
     const int channels = setup.channel_count();
+    if (setup.sampling == Sampling::Adaptive) {
+        // The same refinement as the OpenCL renderer's (host/sampling/adaptive_sampling.cpp).
+        const std::array<int, 3> cells{setup.params.size[0] - 1, setup.params.size[1] - 1, setup.params.size[2] - 1};
+        const auto footprint = materialFootprint(occupiedCells(volume, setup), cells, setup.params.spacing_um, setup.camera);
+        return renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
+            const std::size_t n = batch.size();
+            for (std::size_t i = 0; i < n; ++i) {
+                const RayResult ray =
+                    castReferencePixel(volume, setup, PixelBatch::x(batch.pixels[i]), PixelBatch::y(batch.pixels[i]));
+                float min_tau = 1.0f;
+                for (int l = 0; l < channels; ++l) {
+                    std::copy_n(ray.composite + 3 * l, 3, &batch.channel_rgb[(std::size_t(l) * n + i) * 3]);
+                    min_tau = std::min(min_tau, ray.tau[l]);
+                }
+                std::copy_n(ray.combined, 3, &batch.combined[i * 3]);
+                batch.opacity[i] = 1.0f - min_tau;
+            }
+        }, &footprint);
+    }
     RenderResult result;
     result.channels.assign(std::size_t(channels), Image(w, h));
     result.combined = Image(w, h);
+    result.rays_cast = static_cast<long long>(w) * h;
     for (int y = 0; y < h; ++y) {
         for (int x = 0; x < w; ++x) {
-            float dir[3];
-            tz_ray_direction(&setup.camera, float(x) + 0.5f, float(y) + 0.5f, dir);
-            const RayResult ray = castReferenceRay(volume, setup, setup.camera.eye, dir);
+            const RayResult ray = castReferencePixel(volume, setup, x, y);
             for (int l = 0; l < channels; ++l)
                 std::copy_n(ray.composite + 3 * l, 3, result.channels[l].pixel(x, y));
             std::copy_n(ray.combined, 3, result.combined.pixel(x, y));

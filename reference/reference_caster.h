@@ -17,11 +17,16 @@ struct RayResult {
     int samples = 0;                            // samples taken
 };
 
-// Casts one ray from `origin` along unit `dir` (µm, world space).
+// Casts one ray from `origin` along unit `dir` (µm, world space). Its first sample sits at
+// max(t_enter, 0) + first_offset · step: renderReference passes tz_jitter(pixel) when the
+// setup asks for jittered sampling, 0 otherwise.
 RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
-                           const float dir[3]);
+                           const float dir[3], float first_offset = 0.0f);
 
-// Renders every pixel of the frame the setup describes.
+// Casts the ray of pixel (x, y) of the setup's camera (through its centre, jittered if asked).
+RayResult castReferencePixel(const Volume& volume, const RenderSetup& setup, int x, int y);
+
+// Renders the frame the setup describes: every pixel, or adaptively (setup.sampling).
 RenderResult renderReference(const Volume& volume, const RenderSetup& setup);
 
 }  // namespace tinviz

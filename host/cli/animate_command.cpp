@@ -21,6 +21,7 @@
 
 #include "host/scene/camera_path.h"
 #include "host/cli/commands.h"
+#include "host/cli/run_program.h"
 #include "host/error.h"
 
 namespace tinviz::cli {
@@ -38,6 +39,8 @@ struct AnimateOptions {
     std::string out_dir, path_file, scene_file, frames, views = "combined", movie;
     BackendOptions backend;
     std::optional<int> turntable, width, height;
+    std::string jitter;  // on|off: overrides the scene's render.jitter
+    SamplingOptions sampling;
     std::string axis = "0,-1,0";  // "X,Y,Z": the turntable's axis (default: the image's vertical)
     std::string fly_through;      // "X,Y,Z;X,Y,Z;...": points to fly through, in µm
     int fly_frames = 120;
@@ -133,14 +136,14 @@ void writeMovie(const AnimateOptions& o, int count) {
             throw Error(o.movie + ": cannot write the GIF: " + out->geterror());
         }
     } else {
-        if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0)
+        if (!programOnPath("ffmpeg"))
             throw Error(o.movie + ": ffmpeg is not installed (apt-get install ffmpeg), so only --movie NAME.gif "
                                   "(an animated GIF) can be written");
-        const std::string cmd = fmt::format(
-            "ffmpeg -loglevel error -y -framerate {} -i '{}' -c:v libx264 -pix_fmt yuv420p "
-            "-vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' '{}'",
-            o.fps, pattern, tmp.string());
-        if (std::system(cmd.c_str()) != 0) {
+        // An argument vector, never a shell command line: the paths are the user's.
+        const int status = runProgram({"ffmpeg", "-loglevel", "error", "-y", "-framerate", fmt::format("{}", o.fps),
+                                       "-i", pattern, "-c:v", "libx264", "-pix_fmt", "yuv420p", "-vf",
+                                       "pad=ceil(iw/2)*2:ceil(ih/2)*2", tmp.string()});
+        if (status != 0) {
             fs::remove(tmp);
             throw Error(o.movie + ": ffmpeg failed to encode the frames");
         }
@@ -155,6 +158,8 @@ void run(const AnimateOptions& o) {
     Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(input);
     if (o.width) scene.render.width = *o.width;
     if (o.height) scene.render.height = *o.height;
+    if (!o.jitter.empty()) scene.render.jitter = o.jitter == "on";
+    applySamplingOptions(o.sampling, scene);
     LoadedStacks loaded = loadInput(input);
     const auto e = loaded.volume.extentUm();
     const Vec3 extent{e[0], e[1], e[2]};
@@ -265,6 +270,9 @@ void addAnimateCommand(CLI::App& app) {
     cmd->add_flag("--overview", o->overview, "Add the overview view (where the camera is) to the mosaic views");
     cmd->add_option("--width", o->width, "Frame width")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", o->height, "Frame height")->check(CLI::Range(1, 16384));
+    cmd->add_option("--jitter", o->jitter, "Jittered sampling (the same offsets every frame)")
+        ->check(CLI::IsMember({"on", "off"}));
+    addSamplingOptions(*cmd, o->sampling);
     addBackendOptions(*cmd, o->backend);
     cmd->callback([o] { run(*o); });
 }

@@ -22,6 +22,10 @@ void addBenchCommand(CLI::App& app) {
     cmd->add_option("--specimens", o->specimens, "Which of phantom, mesc, coloc")->delimiter(',')
         ->allow_extra_args(false)->capture_default_str();
     cmd->add_option("--data", o->data_dir, "Folder with the real stacks")->capture_default_str();
+    cmd->add_option("--sampling", o->sampling, "Sampling of the reference, opencl and 'no X' columns")
+        ->check(CLI::IsMember({"exact", "adaptive"}))->capture_default_str();
+    cmd->add_option("--adaptive-tolerance", o->adaptive_tolerance, "Tolerance of the adaptive column")
+        ->capture_default_str()->check(CLI::Range(0.0, 1.0));
     cmd->add_flag("--no-cache", *no_cache, "Compile the kernels afresh, to time the first-frame compile");
     cmd->add_flag("--layouts", o->layout_sweep, "Instead: compare brick edges and channel layouts (OpenCL only)");
     cmd->callback([o, no_cache] {

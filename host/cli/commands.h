@@ -30,6 +30,15 @@ struct BackendOptions {
 void addBackendOptions(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);
 
+// --sampling and --adaptive-tolerance (render, animate, bench): they override the scene's
+// render.sampling and render.adaptive_tolerance.
+struct SamplingOptions {
+    std::string sampling;  // "", exact or adaptive
+    std::optional<double> tolerance;
+};
+void addSamplingOptions(CLI::App& command, SamplingOptions& options);
+void applySamplingOptions(const SamplingOptions& options, Scene& scene);
+
 // Parses an "X,Y,Z" flag value, naming the flag when it is not three numbers. (Values are
 // taken as one string: CLI11's vector options would swallow a following positional input.)
 std::array<double, 3> threeNumbers(const std::string& text, const char* flag);

@@ -70,6 +70,24 @@ BackendChoice backendChoice(const BackendOptions& options) {
     return BackendChoice{parseBackendKind(options.backend), options.device};
 }
 
+void addSamplingOptions(CLI::App& command, SamplingOptions& options) {
+    command.add_option("--sampling", options.sampling,
+                       "exact: one ray per pixel; adaptive: a ray every 4th pixel, refined where neighbours "
+                       "differ, interpolated elsewhere")
+        ->check(CLI::IsMember({"exact", "adaptive"}));
+    command.add_option("--adaptive-tolerance", options.tolerance,
+                       fmt::format("Adaptive sampling: refine where corner rays differ by more than this per "
+                                   "colour component (default {})",
+                                   kDefaultAdaptiveTolerance))
+        ->check(CLI::Range(0.0, 1.0));
+}
+
+void applySamplingOptions(const SamplingOptions& options, Scene& scene) {
+    if (!options.sampling.empty())
+        scene.render.sampling = options.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact;
+    if (options.tolerance) scene.render.adaptive_tolerance = *options.tolerance;
+}
+
 }  // namespace tinviz::cli
 
 int main(int argc, char** argv) {

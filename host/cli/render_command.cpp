@@ -21,7 +21,8 @@ struct RenderOptions {
     std::optional<int> width, height;
     std::string eye, look_at, up, background;  // "X,Y,Z"
     std::optional<double> fov, step, early_termination;
-    std::string shading, classification;
+    std::string shading, classification, jitter;
+    SamplingOptions sampling;
     std::vector<std::string> formats{"png"};
     bool histograms = false;
     bool overview = false;
@@ -43,6 +44,8 @@ Scene buildScene(const RenderOptions& o) {
     if (o.step) scene.render.step_um = *o.step;
     if (o.early_termination) scene.render.termination_tau = *o.early_termination;
     if (!o.shading.empty()) scene.lighting.shading = o.shading == "on";
+    if (!o.jitter.empty()) scene.render.jitter = o.jitter == "on";
+    applySamplingOptions(o.sampling, scene);
     if (!o.classification.empty())
         scene.render.classification = o.classification == "pre" ? Classification::Pre : Classification::Post;
     if (!o.background.empty()) {
@@ -80,9 +83,13 @@ void run(const RenderOptions& o) {
     for (std::size_t c = 0; c < histograms.size(); ++c)
         files.emplace_back(fmt::format("{}/histogram-{}.png", o.out_dir, c), &histograms[c]);
     writeImagesAtomically(files);
-    fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with {} in {:.1f} ms -> {}\n", setup.channel_count(),
+    const std::string rays = setup.sampling == Sampling::Adaptive
+                                 ? fmt::format(" (adaptive: {:.3f} rays per pixel)",
+                                               double(result.rays_cast) / (double(setup.camera.width) * setup.camera.height))
+                                 : "";
+    fmt::print("rendered {} channel(s) of {}x{}x{} at {}x{} with {} in {:.1f} ms{} -> {}\n", setup.channel_count(),
                volume.size[0], volume.size[1], volume.size[2], setup.camera.width, setup.camera.height,
-               session.backend().describe(), frame_ms, o.out_dir);
+               session.backend().describe(), frame_ms, rays, o.out_dir);
 }
 
 }  // namespace
@@ -103,9 +110,13 @@ void addRenderCommand(CLI::App& app) {
     cmd->add_option("--step", opts->step, "Sampling step along rays in µm (default: half the smallest spacing)")
         ->check(CLI::PositiveNumber);
     cmd->add_option("--shading", opts->shading, "Phong shading, light at the eye")->check(CLI::IsMember({"on", "off"}));
+    cmd->add_option("--jitter", opts->jitter,
+                    "Jittered sampling: offset each ray's first sample by a per-pixel hash in [0, step)")
+        ->check(CLI::IsMember({"on", "off"}));
     cmd->add_option("--classification", opts->classification,
                     "post: interpolate then classify (default); pre: classify vertices (the paper)")
         ->check(CLI::IsMember({"post", "pre"}));
+    addSamplingOptions(*cmd, opts->sampling);
     cmd->add_option("--early-termination", opts->early_termination,
                     "Stop a ray when every channel's transmittance is below this (0 = off, exact)")
         ->check(CLI::Range(0.0, 0.999));

@@ -24,6 +24,7 @@ struct Image {
 struct RenderResult {
     std::vector<Image> channels;
     Image combined;
+    long long rays_cast = 0;  // rays actually cast: width · height, or fewer when adaptive
 };
 
 // All views side by side (channels, then the combined image), as in the paper's tool, each

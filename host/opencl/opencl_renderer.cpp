@@ -10,6 +10,7 @@
 #include "host/error.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
+#include "host/sampling/adaptive_sampling.h"
 
 namespace tinviz {
 
@@ -52,6 +53,9 @@ struct OpenClRenderer::State {
     cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     std::size_t image_capacity = 0;  // pixels the image buffers hold
+    cl::Buffer pixel_list, opacity_image;  // adaptive sampling's passes (never empty: a kernel argument)
+    std::size_t list_capacity = 0;         // pixels both hold
+    std::vector<std::uint8_t> masks;       // occupiedCells, kept for adaptive sampling's footprint
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     FrameTimes times;
@@ -91,7 +95,7 @@ struct OpenClRenderer::State {
 
     void classify(const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
-        const auto masks = occupiedCells(volume, setup);
+        masks = occupiedCells(volume, setup);
         const auto field = distanceField(masks, cells, volume.spacing_um, grid.distance_unit_um);
         distance = upload(field, "the distance field");
         channel_masks = upload(masks, "the channel masks");
@@ -198,7 +202,48 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         s.kernel.setArg(arg++, cl_uint(s.options.accelerations));
         s.kernel.setArg(arg++, s.channel_images);
         s.kernel.setArg(arg++, s.combined_image);
+        const auto kernelMs = [](const cl::Event& event) {
+            return double(event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                          event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
+        };
+        const auto ensureList = [&](std::size_t count) {
+            if (count <= s.list_capacity) return;
+            s.list_capacity = std::max<std::size_t>(count, 1);
+            s.pixel_list = cl::Buffer(s.context, CL_MEM_READ_ONLY, s.list_capacity * sizeof(std::uint32_t));
+            s.opacity_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, s.list_capacity * sizeof(float));
+        };
 
+        if (setup.sampling == Sampling::Adaptive) {
+            // The refinement is decided on the host (shared with the reference); each pass
+            // casts its list of pixels in one 1-D launch, results packed in list order.
+            s.times.kernel_ms = 0;
+            const auto footprint = materialFootprint(s.masks, s.cells.cells, setup.params.spacing_um, setup.camera);
+            RenderResult result = renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
+                const std::size_t n = batch.size();
+                ensureList(n);
+                s.queue.enqueueWriteBuffer(s.pixel_list, CL_FALSE, 0, n * sizeof(std::uint32_t), batch.pixels.data());
+                s.kernel.setArg(arg, s.pixel_list);
+                s.kernel.setArg(arg + 1, cl_int(n));
+                s.kernel.setArg(arg + 2, s.opacity_image);
+                constexpr std::size_t kGroup = 64;
+                cl::Event event;
+                s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, cl::NDRange((n + kGroup - 1) / kGroup * kGroup),
+                                             cl::NDRange(kGroup), nullptr, &event);
+                s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, 0, batch.channel_rgb.size() * sizeof(float),
+                                          batch.channel_rgb.data());
+                s.queue.enqueueReadBuffer(s.combined_image, CL_FALSE, 0, batch.combined.size() * sizeof(float),
+                                          batch.combined.data());
+                s.queue.enqueueReadBuffer(s.opacity_image, CL_TRUE, 0, n * sizeof(float), batch.opacity.data());
+                s.times.kernel_ms += kernelMs(event);
+            }, &footprint);
+            s.times.frame_ms = msSince(start);
+            return result;
+        }
+
+        ensureList(1);
+        s.kernel.setArg(arg++, s.pixel_list);
+        s.kernel.setArg(arg++, cl_int(0));
+        s.kernel.setArg(arg++, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
         const auto [lx, ly] = s.options.local_size;
         const cl::NDRange global(std::size_t((w + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
@@ -209,13 +254,13 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         RenderResult result;
         result.channels.assign(std::size_t(channels), Image(w, h));
         result.combined = Image(w, h);
+        result.rays_cast = static_cast<long long>(w) * h;
         const std::size_t plane_bytes = std::size_t(w) * std::size_t(h) * 3 * sizeof(float);
         for (int l = 0; l < channels; ++l)
             s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, plane_bytes * std::size_t(l), plane_bytes,
                                       result.channels[l].rgb.data());
         s.queue.enqueueReadBuffer(s.combined_image, CL_TRUE, 0, plane_bytes, result.combined.rgb.data());
-        s.times.kernel_ms = double(event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
-                                   event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
+        s.times.kernel_ms = kernelMs(event);
         s.times.frame_ms = msSince(start);
         return result;
     } catch (const cl::Error& e) {

@@ -216,6 +216,13 @@ Scene parseScene(const std::string& text, const std::string& origin) {
             else g.fail(g.field("classification"), "expected \"post\" or \"pre\", got \"" + *v + "\"");
         }
         if (auto v = g.number("early_termination", 0, 0.999)) s.termination_tau = *v;
+        if (auto v = g.boolean("jitter")) s.jitter = *v;
+        if (auto v = g.string("sampling")) {
+            if (*v == "exact") s.sampling = Sampling::Exact;
+            else if (*v == "adaptive") s.sampling = Sampling::Adaptive;
+            else g.fail(g.field("sampling"), "expected \"exact\" or \"adaptive\", got \"" + *v + "\"");
+        }
+        if (auto v = g.number("adaptive_tolerance", 0, 1)) s.adaptive_tolerance = *v;
         g.refuseUnknown();
     }
     if (auto bg = r.color("background")) scene.render.background = *bg;
@@ -314,6 +321,9 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
     p.step_um = float(r.step_um.value_or(0.5 * min_spacing));
     p.opacity_unit_um = float(r.opacity_unit_um.value_or(min_spacing));
     p.termination_tau = float(r.termination_tau);
+    p.jitter = r.jitter ? 1 : 0;
+    setup.sampling = r.sampling;
+    setup.adaptive_tolerance = float(r.adaptive_tolerance);
     p.classification = r.classification == Classification::Pre ? TZ_PRE_CLASSIFICATION
                                                                 : TZ_POST_CLASSIFICATION;
     const auto& l = scene.lighting;

@@ -70,6 +70,13 @@ struct LightingSettings {
 
 enum class Classification { Post, Pre };
 
+// Exact: one ray per pixel. Adaptive: a coarse grid of rays, refined where neighbours differ,
+// interpolated elsewhere (host/sampling/adaptive_sampling.h).
+enum class Sampling { Exact, Adaptive };
+
+// The default render.adaptive_tolerance, per colour component (measured: docs/decisions.md).
+inline constexpr double kDefaultAdaptiveTolerance = 0.02;
+
 struct RenderSettings {
     int width = 512;
     int height = 512;
@@ -77,6 +84,11 @@ struct RenderSettings {
     std::optional<double> opacity_unit_um;  // default: the smallest voxel spacing
     Classification classification = Classification::Post;
     double termination_tau = 1.0 / 512;     // 0 = off (exact)
+    // Offset each ray's first sample by a per-pixel hash in [0, step) (tz_jitter): trades
+    // the rings that equal sampling depths draw on smooth surfaces for fine, fixed grain.
+    bool jitter = false;
+    Sampling sampling = Sampling::Exact;
+    double adaptive_tolerance = kDefaultAdaptiveTolerance;  // in [0, 1], per colour component
     Rgb background{0, 0, 0};
     bool operator==(const RenderSettings&) const = default;
 };
@@ -113,6 +125,8 @@ struct RenderSetup {
     std::vector<float> tables;
     std::vector<float> color_tables;  // RGB per table entry, for channels with a colour ramp
     std::vector<std::string> channel_names;
+    Sampling sampling = Sampling::Exact;  // host side only: both casters drive the passes
+    float adaptive_tolerance = float(kDefaultAdaptiveTolerance);
     int channel_count() const { return params.size[3]; }
 };
 

@@ -188,7 +188,10 @@ json sceneToJson(const Scene& scene) {
     json render = {{"width", r.width},
                    {"height", r.height},
                    {"classification", r.classification == Classification::Pre ? "pre" : "post"},
-                   {"early_termination", r.termination_tau}};
+                   {"early_termination", r.termination_tau},
+                   {"jitter", r.jitter},
+                   {"sampling", r.sampling == Sampling::Adaptive ? "adaptive" : "exact"},
+                   {"adaptive_tolerance", r.adaptive_tolerance}};
     if (r.step_um) render["step_um"] = *r.step_um;
     if (r.opacity_unit_um) render["opacity_unit_um"] = *r.opacity_unit_um;
     root["render"] = render;

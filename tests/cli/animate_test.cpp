@@ -137,4 +137,26 @@ TEST(Animate, ViewsMoviesAndErrors) {
     EXPECT_FALSE(fs::exists(dir / "bad") && !frames(dir / "bad").empty());
 }
 
+TEST(Animate, Mp4MoviesRunFfmpegWithoutAShell) {
+    if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "ffmpeg is not installed (scripts/install-deps.sh installs it)";
+    const fs::path dir = scratch("mp4");
+    // A name a shell would run commands from: with an argument vector it is only a name.
+    const fs::path movie = dir / "it's; touch pwned; '.mp4";
+    const CliRun r = runCli(kDemo + "--movie \"" + movie.string() + "\" -o " + (dir / "frames").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_GT(fs::file_size(movie), 1000u);
+    EXPECT_FALSE(fs::exists(dir / "pwned"));
+    EXPECT_FALSE(fs::exists("pwned"));
+    // ffprobe (from the same package) reads it back: six frames of 40x32.
+    fs::copy_file(movie, dir / "movie.mp4");
+    const std::string probe = "ffprobe -v error -select_streams v:0 -count_frames -show_entries "
+                              "stream=width,height,nb_read_frames -of csv=p=0 " + (dir / "movie.mp4").string() + " > " +
+                              (dir / "probe.txt").string();
+    ASSERT_EQ(std::system(probe.c_str()), 0);
+    EXPECT_EQ(test::readFile(dir / "probe.txt"), "40,32,6\n");
+    for (const auto& e : fs::directory_iterator(dir))
+        EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << "temporary left: " << e.path();
+}
+
 }  // namespace

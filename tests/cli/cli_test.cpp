@@ -223,6 +223,37 @@ TEST(Cli, BothBackendsRenderTheSameImages) {
     }
 }
 
+TEST(Cli, AdaptiveSamplingFlagsOnRenderAnimateAndBench) {
+    const fs::path dir = scratch("adaptive");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    const std::string common = "render --demo --width 72 --height 56 --format exr --fov 25 ";
+    auto r = runCli(common + "--sampling adaptive --adaptive-tolerance 0.02 -o " + (dir / "adaptive").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.out.find("rays per pixel"), std::string::npos) << r.out;
+    ASSERT_EQ(runCli(common + "--sampling exact -o " + (dir / "exact").string(), dir).exit_code, 0);
+    test::ImageTolerance bound;  // issue 9's bound for adaptive sampling against exact
+    bound.agree_fraction = 0.99;
+    bound.worst = 16.0 / 255;
+    bound.mean = bound.signed_mean = 1.0;
+    for (const char* name : {"channel-0.exr", "combined.exr"}) {
+        const auto c = test::compareImages(readImage((dir / "exact" / name).string()),
+                                           readImage((dir / "adaptive" / name).string()), std::string("cli_adaptive_") + name,
+                                           bound);
+        EXPECT_TRUE(c.passed) << c.report;
+    }
+    r = runCli(common + "--sampling fast -o " + (dir / "bad").string(), dir);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.err.find("--sampling"), std::string::npos) << r.err;
+    r = runCli(common + "--adaptive-tolerance 2 -o " + (dir / "bad").string(), dir);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.err.find("--adaptive-tolerance"), std::string::npos) << r.err;
+    for (const char* command : {"animate", "bench"}) {
+        r = runCli(std::string(command) + " --help", dir);
+        EXPECT_NE(r.out.find("--sampling"), std::string::npos) << command;
+        EXPECT_NE(r.out.find("--adaptive-tolerance"), std::string::npos) << command;
+    }
+}
+
 TEST(Cli, ViewRefusesBadInputBeforeServing) {
     const fs::path dir = scratch("view-bad");
     // Each of these must end at once with one line; none may start serving.

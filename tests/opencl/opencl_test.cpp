@@ -3,6 +3,9 @@
 // default choice) and is printed. Without any OpenCL platform the tests skip, by name.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -15,6 +18,7 @@
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
 #include "host/opencl/program_cache.h"
+#include "host/sampling/adaptive_sampling.h"
 #include "host/scene/phantom.h"
 #include "host/io/stack_loader.h"
 #include "reference/reference_caster.h"
@@ -116,6 +120,7 @@ struct Case {
     View view;
     Classification classification;
     bool shading;
+    Sampling sampling = Sampling::Exact;
 };
 
 std::string caseName(const Case& c);
@@ -125,8 +130,9 @@ void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
     const char* views[] = {"outside", "grazing", "inside"};
-    return fmt::format("{}_{}_{}_{}", c.specimen, views[int(c.view)],
-                       c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat");
+    return fmt::format("{}_{}_{}_{}{}", c.specimen, views[int(c.view)],
+                       c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat",
+                       c.sampling == Sampling::Adaptive ? "_adaptive" : "");
 }
 
 RenderSetup setupFor(const Specimen& s, const Case& c) {
@@ -135,6 +141,7 @@ RenderSetup setupFor(const Specimen& s, const Case& c) {
     scene.render.height = 47;
     scene.render.classification = c.classification;
     scene.lighting.shading = c.shading;
+    scene.render.sampling = c.sampling;
     const auto e = s.volume.extentUm();
     if (c.view == View::Grazing) {
         // Eye level with the top face, looking across it: rays graze the box.
@@ -178,6 +185,14 @@ TEST_P(Conformance, OpenClMatchesTheReference) {
     renderer.setAccelerations(kAll);
     const RenderResult accelerated = renderer.render(setup);
     expectConforms(reference, accelerated, caseName(c));
+    // Adaptive sampling: the same refinement (host/sampling) on both casts' results.
+    if (c.sampling == Sampling::Adaptive) {
+        EXPECT_LT(accelerated.rays_cast, reference.rays_cast + reference.rays_cast / 20)
+            << "the two casters refined differently";
+        EXPECT_GT(accelerated.rays_cast, reference.rays_cast - reference.rays_cast / 20)
+            << "the two casters refined differently";
+        return;
+    }
     // Each acceleration alone switched off must not change the image either.
     for (unsigned off : {TZ_SKIP_EMPTY_SPACE, TZ_HOMOGENEOUS_CELLS, TZ_EARLY_TERMINATION}) {
         renderer.setAccelerations(kAll & ~off);
@@ -191,12 +206,189 @@ std::vector<Case> matrix() {
     for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
         for (View v : {View::Outside, View::Grazing, View::Inside})
             for (Classification k : {Classification::Post, Classification::Pre})
-                for (bool shading : {true, false}) cases.push_back({s, v, k, shading});
+                for (bool shading : {true, false})
+                    for (Sampling m : {Sampling::Exact, Sampling::Adaptive}) cases.push_back({s, v, k, shading, m});
     return cases;
 }
 
 INSTANTIATE_TEST_SUITE_P(Matrix, Conformance, testing::ValuesIn(matrix()),
                          [](const testing::TestParamInfo<Case>& param) { return caseName(param.param); });
+
+// ---- Adaptive sampling against exact sampling (host/sampling/adaptive_sampling.h) ----
+
+// The error distribution of one image: per pixel the largest |difference| over RGB, values
+// clamped to [0, 1] (what a display shows).
+struct ErrorStats {
+    double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;  // shares of pixels, worst in 1/255
+};
+
+ErrorStats errorStats(const Image& exact, const Image& adaptive) {
+    ErrorStats e;
+    const std::size_t n = exact.rgb.size() / 3;
+    for (std::size_t i = 0; i < n; ++i) {
+        double d = 0;
+        for (int c = 0; c < 3; ++c) {
+            const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
+            d = std::max(d, std::abs(clamp(exact.rgb[3 * i + c]) - clamp(adaptive.rgb[3 * i + c])) * 255);
+        }
+        e.within1 += d <= 1;
+        e.within2 += d <= 2;
+        e.within4 += d <= 4;
+        e.within8 += d <= 8;
+        e.worst = std::max(e.worst, d);
+    }
+    e.within1 /= double(n), e.within2 /= double(n), e.within4 /= double(n), e.within8 /= double(n);
+    return e;
+}
+
+// Issue 9's bound: >= 99 % of the pixels within 2/255 of exact, none beyond 16/255, in every
+// channel image and in the combined image. TINVIZ_ADAPTIVE_TOLERANCE overrides the default
+// (the measurement behind it in docs/decisions.md).
+void expectWithinTheAdaptiveBound(const Volume& volume, RenderSetup setup, const std::string& name, OpenClRenderer& r) {
+    if (const char* t = std::getenv("TINVIZ_ADAPTIVE_TOLERANCE"); t && *t) setup.adaptive_tolerance = std::stof(t);
+    setup.sampling = Sampling::Exact;
+    r.setAccelerations(TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION);
+    const RenderResult exact = r.render(setup);
+    setup.sampling = Sampling::Adaptive;
+    const RenderResult adaptive = r.render(setup);
+    (void)volume;
+    const double pixels = double(setup.camera.width) * setup.camera.height;
+    std::string line = fmt::format("{:<34} rays/px {:.3f}", name, double(adaptive.rays_cast) / pixels);
+    for (std::size_t l = 0; l <= exact.channels.size(); ++l) {
+        const bool combined = l == exact.channels.size();
+        const ErrorStats e = combined ? errorStats(exact.combined, adaptive.combined)
+                                      : errorStats(exact.channels[l], adaptive.channels[l]);
+        line += fmt::format(" | {}: {:.4f} {:.4f} {:.4f} max {:.1f}", combined ? "comb" : fmt::format("c{}", l),
+                            e.within1, e.within2, e.within8, e.worst);
+        EXPECT_GE(e.within2, 0.99) << name << (combined ? " combined" : fmt::format(" channel {}", l));
+        EXPECT_LE(e.worst, 16.0) << name << (combined ? " combined" : fmt::format(" channel {}", l));
+    }
+    // Shares of pixels within 1/255, 2/255 and 8/255, and the worst error in 1/255.
+    fmt::print("{}\n", line);
+}
+
+TEST(AdaptiveSampling, ErrorAgainstExactIsWithinTheBoundOnTheMatrixScenes) {
+    REQUIRE_OPENCL();
+    for (const char* name : {"phantom", "mesc", "coloc", "blobs1", "blobs5"}) {
+        const Specimen* s = specimen(name);
+        if (!s) {
+            fmt::print("{}: skipped, real stacks not found in {}\n", name, TINVIZ_SHARED_DATA_DIR);
+            continue;
+        }
+        for (View v : {View::Outside, View::Grazing, View::Inside})
+            for (Classification k : {Classification::Post, Classification::Pre})
+                for (bool shading : {true, false}) {
+                    const Case c{name, v, k, shading};
+                    expectWithinTheAdaptiveBound(s->volume, setupFor(*s, c), caseName(c), rendererFor(name, s->volume));
+                }
+    }
+}
+
+TEST(AdaptiveSampling, ErrorAgainstExactIsWithinTheBoundOnTheRealStacksAt512) {
+    REQUIRE_OPENCL();
+    for (const char* name : {"phantom", "mesc", "coloc"}) {
+        const Specimen* s = specimen(name);
+        if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+        // The default view and an oblique one, at full size.
+        for (int view = 0; view < 2; ++view) {
+            Scene scene = s->scene;
+            const auto e = s->volume.extentUm();
+            if (view > 0) {
+                const double a = view == 1 ? 0.7 : 2.3;
+                scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+                const double r = 1.6 * std::max({e[0], e[1], e[2]});
+                scene.camera.eye = Vec3{0.5 * e[0] + r * std::sin(a), 0.5 * e[1] + 0.5 * r, 0.5 * e[2] + r * std::cos(a)};
+            }
+            expectWithinTheAdaptiveBound(s->volume, resolveScene(scene, s->volume), fmt::format("{}_512_view{}", name, view),
+                                         rendererFor(name, s->volume));
+        }
+    }
+}
+
+// Uniform noise in every voxel: no two neighbouring rays agree.
+Volume noise(int channels) {
+    Volume v;
+    v.size = {23, 19, 11};
+    v.spacing_um = {0.4, 0.4, 0.8};
+    v.sample_type = SampleType::UInt8;
+    std::uint32_t state = 12345;
+    for (int c = 0; c < channels; ++c) {
+        Channel ch;
+        ch.name = fmt::format("noise{}", c);
+        ch.voxels.resize(v.voxelCount());
+        for (auto& x : ch.voxels) {
+            state = state * 1664525u + 1013904223u;
+            x = std::uint16_t(state >> 24);
+        }
+        v.channels.push_back(std::move(ch));
+    }
+    return v;
+}
+
+TEST(AdaptiveSampling, WhereEverythingIsRefinedItEqualsExact) {
+    const Volume v = noise(2);
+    Scene scene;
+    scene.render.width = 37;
+    scene.render.height = 29;
+    for (int c = 0; c < 2; ++c) {
+        ChannelSettings ch;
+        ch.window = std::array<double, 2>{0, 255};
+        ch.transfer = {0.0, 1.0, 0.3};
+        scene.channels.push_back(ch);
+    }
+    const auto e = v.extentUm();
+    scene.camera.eye = Vec3{0.5 * e[0], 0.5 * e[1], 0.3 * e[2]};  // inside: every ray meets noise
+    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], e[2]};
+    scene.camera.fov_deg = 60;
+    scene.render.adaptive_tolerance = 0;
+    RenderSetup setup = resolveScene(scene, v);
+    const RenderResult exact = renderReference(v, setup);
+    setup.sampling = Sampling::Adaptive;
+    const RenderResult adaptive = renderReference(v, setup);
+    EXPECT_EQ(adaptive.rays_cast, 37 * 29) << "tolerance 0 on noise must refine every block";
+    for (int l = 0; l < 2; ++l) EXPECT_EQ(adaptive.channels[l].rgb, exact.channels[l].rgb) << "channel " << l;
+    EXPECT_EQ(adaptive.combined.rgb, exact.combined.rgb);
+
+    REQUIRE_OPENCL();
+    OpenClOptions o;
+    o.device = testDevice();
+    OpenClRenderer r(v, o);
+    const RenderResult kernel_adaptive = r.render(setup);
+    EXPECT_EQ(kernel_adaptive.rays_cast, 37 * 29);
+    expectConforms(adaptive, kernel_adaptive, "noise_adaptive");
+    setup.sampling = Sampling::Exact;
+    const RenderResult kernel_exact = r.render(setup);
+    // The same kernel casting the same rays, listed or as a 2-D range: the same bits.
+    for (int l = 0; l < 2; ++l) EXPECT_EQ(kernel_adaptive.channels[l].rgb, kernel_exact.channels[l].rgb) << l;
+    EXPECT_EQ(kernel_adaptive.combined.rgb, kernel_exact.combined.rgb);
+}
+
+TEST(AdaptiveSampling, AnEmptySceneCastsOnlyTheCoarseGrid) {
+    const Specimen* s = specimen("phantom");
+    Scene scene = s->scene;
+    scene.render.width = 61;
+    scene.render.height = 47;
+    for (auto& ch : scene.channels) ch.visible = false;
+    scene.render.background = {0.1f, 0.2f, 0.3f};
+    scene.render.sampling = Sampling::Adaptive;
+    const RenderSetup setup = resolveScene(scene, s->volume);
+    // x: 0, 4, ..., 60 (16 columns); y: 0, 4, ..., 44 and the last row 46 (13 rows).
+    EXPECT_EQ(adaptiveCoarseRayCount(61, 47), 16 * 13);
+    const RenderResult reference = renderReference(s->volume, setup);
+    EXPECT_EQ(reference.rays_cast, 16 * 13);
+    const auto expectBackground = [](const RenderResult& result) {
+        for (std::size_t i = 0; i < result.combined.rgb.size(); i += 3) {
+            ASSERT_EQ(result.combined.rgb[i], 0.1f) << "pixel " << i / 3;
+            ASSERT_EQ(result.combined.rgb[i + 1], 0.2f) << "pixel " << i / 3;
+            ASSERT_EQ(result.combined.rgb[i + 2], 0.3f) << "pixel " << i / 3;
+        }
+    };
+    expectBackground(reference);
+    REQUIRE_OPENCL();
+    const RenderResult kernel = rendererFor("phantom", s->volume).render(setup);
+    EXPECT_EQ(kernel.rays_cast, 16 * 13);
+    expectBackground(kernel);
+}
 
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
     REQUIRE_OPENCL();
@@ -361,7 +553,7 @@ TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
     const BuiltProgram third = buildProgram(context, device, "raycast.cl", options);
     EXPECT_FALSE(third.from_cache);
     cl::Kernel kernel(third.program, "tz_raycast");
-    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 13u);
+    EXPECT_EQ(kernel.getInfo<CL_KERNEL_NUM_ARGS>(), 16u);  // 13, and adaptive sampling's pixel list
     unsetenv("TINVIZ_KERNEL_CACHE");
 }
 

@@ -55,6 +55,9 @@ Scene fullScene() {
     s.render.opacity_unit_um = 0.3;
     s.render.classification = Classification::Pre;
     s.render.termination_tau = 0.01;
+    s.render.jitter = true;
+    s.render.sampling = Sampling::Adaptive;
+    s.render.adaptive_tolerance = 0.04;
     s.render.background = Rgb{0.1f, 0.2f, 0.3f};
     return s;
 }
@@ -90,7 +93,8 @@ TEST(SceneJson, FullSceneRoundTrips) {
     EXPECT_EQ(j["channels"][2], json::parse(R"({"auto_window": [0.5, 99.8], "transfer": {"max_opacity": 0.7},
                                                 "visible": true})"));
     EXPECT_EQ(j["render"], json::parse(R"({"width": 640, "height": 360, "step_um": 0.125, "opacity_unit_um": 0.3,
-                                           "classification": "pre", "early_termination": 0.01})"));
+                                           "classification": "pre", "early_termination": 0.01, "jitter": true,
+                                           "sampling": "adaptive", "adaptive_tolerance": 0.04})"));
     EXPECT_EQ(j["lighting"], json::parse(R"({"shading": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.45,
                                              "shininess": 64})"));
 }
@@ -111,7 +115,8 @@ TEST(SceneJson, DefaultSceneRoundTripsAndWritesTheDefaultsExplicitly) {
         "channels": [],
         "camera": {},
         "lighting": {"shading": true, "ambient": 0.3, "diffuse": 0.7, "specular": 0.25, "shininess": 20},
-        "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125},
+        "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125,
+                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02},
         "background": [0, 0, 0]})"));
     Scene one_channel;
     one_channel.channels.emplace_back();
@@ -291,6 +296,31 @@ TEST(SceneMerge, ErrorsNameTheField) {
     const std::string element = mergeError(R"({"channels": [{}, 5]})");
     EXPECT_NE(element.find("PATCH /api/scene: channels[1]: expected an object"), std::string::npos) << element;
     EXPECT_NE(mergeError(R"({"channels": [[]]})").find("channels[0]"), std::string::npos);
+}
+
+TEST(SceneJson, AdaptiveSamplingRoundTripsAndBadValuesNameTheField) {
+    Scene s;
+    s.render.sampling = Sampling::Adaptive;
+    s.render.adaptive_tolerance = 0.05;
+    expectRoundTrip(s);
+    EXPECT_EQ(sceneToJson(s)["render"]["sampling"], "adaptive");
+    EXPECT_EQ(sceneToJson(s)["render"]["adaptive_tolerance"], 0.05);
+    EXPECT_EQ(sceneToJson(Scene{})["render"]["sampling"], "exact");
+    const Scene parsed = parseScene(R"({"render": {"sampling": "adaptive", "adaptive_tolerance": 0}})", "s.json");
+    EXPECT_EQ(parsed.render.sampling, Sampling::Adaptive);
+    EXPECT_EQ(parsed.render.adaptive_tolerance, 0.0);
+    EXPECT_EQ(parseScene(R"({"render": {"sampling": "exact"}})", "s.json").render.sampling, Sampling::Exact);
+
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"sampling": "fast"}})", "s.json"); }),
+              "s.json: render.sampling: expected \"exact\" or \"adaptive\", got \"fast\"");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"sampling": 4}})", "s.json"); }),
+              "s.json: render.sampling: expected a string");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"adaptive_tolerance": 1.5}})", "s.json"); }),
+              "s.json: render.adaptive_tolerance: 1.5 is outside [0, 1]");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"adaptive_tolerance": "small"}})", "s.json"); }),
+              "s.json: render.adaptive_tolerance: expected a number");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"adaptive_tolerence": 0.1}})", "s.json"); }),
+              "s.json: render.adaptive_tolerence: unknown field");
 }
 
 }  // namespace

@@ -1,0 +1,277 @@
+#include "host/sampling/adaptive_sampling.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tinviz {
+
+namespace {
+
+// The coarse grid's positions along one axis: every spacing-th pixel, and the last.
+std::vector<int> gridPositions(int size, int spacing) {
+    std::vector<int> p;
+    for (int i = 0; i < size; i += spacing) p.push_back(i);
+    if (p.back() != size - 1) p.push_back(size - 1);
+    return p;
+}
+
+struct Block {
+    int x0, y0, x1, y1;  // corner pixels, all cast; x0 <= x1, y0 <= y1
+    int spacing;         // the level's corner spacing: 4, then 2 (1: every pixel cast)
+};
+
+// The frame being built: every pixel's results, and which pixels were cast.
+class Frame {
+public:
+    Frame(int w, int h, int channels, const std::vector<std::uint8_t>* footprint)
+        : w_(w), h_(h), channels_(channels), cast_(std::size_t(w) * std::size_t(h), 0), footprint_(footprint) {
+        result_.channels.assign(std::size_t(channels), Image(w, h));
+        result_.combined = Image(w, h);
+        opacity_.assign(std::size_t(w) * std::size_t(h), 0.0f);
+    }
+
+    bool isCast(int x, int y) const { return cast_[index(x, y)] != 0; }
+
+    // Queues a pixel for the next pass unless it was cast or queued already.
+    void request(int x, int y, PixelBatch& batch) {
+        std::uint8_t& state = cast_[index(x, y)];
+        if (state) return;
+        state = 1;
+        batch.pixels.push_back(PixelBatch::pack(x, y));
+    }
+
+    void castBatch(PixelBatch& batch, const CastPixels& cast) {
+        const std::size_t n = batch.size();
+        if (n == 0) return;
+        batch.channels = channels_;
+        batch.channel_rgb.assign(n * 3 * std::size_t(channels_), 0.0f);
+        batch.combined.assign(n * 3, 0.0f);
+        batch.opacity.assign(n, 0.0f);
+        cast(batch);
+        for (std::size_t i = 0; i < n; ++i) {
+            const int x = PixelBatch::x(batch.pixels[i]), y = PixelBatch::y(batch.pixels[i]);
+            for (int l = 0; l < channels_; ++l)
+                std::copy_n(&batch.channel_rgb[(std::size_t(l) * n + i) * 3], 3, result_.channels[l].pixel(x, y));
+            std::copy_n(&batch.combined[i * 3], 3, result_.combined.pixel(x, y));
+            opacity_[index(x, y)] = batch.opacity[i];
+        }
+        result_.rays_cast += static_cast<long long>(n);
+        batch.pixels.clear();
+    }
+
+    // Levoy's test on a block, made on every ray cast in it so far: its four corners, and
+    // whatever a finer neighbour cast on the shared edges or a refined pass inside. Refine
+    // when the corners differ by more than the tolerance in any image and component, when
+    // another cast ray differs from the corners' bilinear interpolation by more, when the
+    // cast rays disagree on meeting material, or when all met none but the material's
+    // footprint reaches into the block.
+    bool needsRefinement(const Block& b, float tolerance) const {
+        const int xs[4] = {b.x0, b.x1, b.x0, b.x1}, ys[4] = {b.y0, b.y0, b.y1, b.y1};
+        int material = 0, rays = 0;
+        for (int y = b.y0; y <= b.y1; ++y)
+            for (int x = b.x0; x <= b.x1; ++x)
+                if (isCast(x, y)) {
+                    ++rays;
+                    material += opacity_[index(x, y)] > 0.0f ? 1 : 0;
+                }
+        if (material != 0 && material != rays) return true;  // an edge of the material passes here
+        if (material == 0 && footprint_) {  // material may lie between the rays
+            for (int y = b.y0; y <= b.y1; ++y)
+                for (int x = b.x0; x <= b.x1; ++x)
+                    if ((*footprint_)[index(x, y)]) return true;
+        }
+        const float dx = float(std::max(b.x1 - b.x0, 1)), dy = float(std::max(b.y1 - b.y0, 1));
+        const auto differs = [&](const Image& image) {
+            for (int c = 0; c < 3; ++c) {
+                float lo = image.pixel(xs[0], ys[0])[c], hi = lo;
+                for (int n = 1; n < 4; ++n) {
+                    const float v = image.pixel(xs[n], ys[n])[c];
+                    lo = std::min(lo, v);
+                    hi = std::max(hi, v);
+                }
+                if (hi - lo > tolerance) return true;
+            }
+            if (rays == 4 || (b.x1 - b.x0 <= 1 && b.y1 - b.y0 <= 1)) return false;
+            for (int y = b.y0; y <= b.y1; ++y)
+                for (int x = b.x0; x <= b.x1; ++x) {
+                    if (!isCast(x, y)) continue;
+                    float expected[3];
+                    bilinear(image, b, float(x - b.x0) / dx, float(y - b.y0) / dy, expected);
+                    for (int c = 0; c < 3; ++c)
+                        if (std::fabs(image.pixel(x, y)[c] - expected[c]) > tolerance) return true;
+                }
+            return false;
+        };
+        for (const Image& image : result_.channels)
+            if (differs(image)) return true;
+        return differs(result_.combined);
+    }
+
+    // The block's corners interpolated at (fx, fy) ∈ [0, 1]²: two nested lerps, so that equal
+    // corners give exactly their value.
+    static void bilinear(const Image& image, const Block& b, float fx, float fy, float out[3]) {
+        const float* c00 = image.pixel(b.x0, b.y0);
+        const float* c10 = image.pixel(b.x1, b.y0);
+        const float* c01 = image.pixel(b.x0, b.y1);
+        const float* c11 = image.pixel(b.x1, b.y1);
+        for (int c = 0; c < 3; ++c) {
+            const float top = c00[c] + (c10[c] - c00[c]) * fx;
+            const float bottom = c01[c] + (c11[c] - c01[c]) * fx;
+            out[c] = top + (bottom - top) * fy;
+        }
+    }
+
+    // Fills the block's pixels that were not cast from its corners.
+    void interpolate(const Block& b) {
+        const float dx = float(std::max(b.x1 - b.x0, 1)), dy = float(std::max(b.y1 - b.y0, 1));
+        const auto fill = [&](Image& image) {
+            for (int y = b.y0; y <= b.y1; ++y)
+                for (int x = b.x0; x <= b.x1; ++x)
+                    if (!isCast(x, y)) bilinear(image, b, float(x - b.x0) / dx, float(y - b.y0) / dy, image.pixel(x, y));
+        };
+        for (Image& image : result_.channels) fill(image);
+        fill(result_.combined);
+    }
+
+    RenderResult take() { return std::move(result_); }
+
+private:
+    std::size_t index(int x, int y) const { return std::size_t(y) * std::size_t(w_) + std::size_t(x); }
+
+    int w_, h_, channels_;
+    std::vector<std::uint8_t> cast_;  // 1: cast (or queued for the current pass)
+    std::vector<float> opacity_;
+    const std::vector<std::uint8_t>* footprint_;
+    RenderResult result_;
+};
+
+}  // namespace
+
+std::int64_t adaptiveCoarseRayCount(int width, int height) {
+    return std::int64_t(gridPositions(width, kAdaptiveGridSpacing).size()) *
+           std::int64_t(gridPositions(height, kAdaptiveGridSpacing).size());
+}
+
+std::vector<std::uint8_t> materialFootprint(const std::vector<std::uint8_t>& cell_masks, const std::array<int, 3>& cells,
+                                            const float spacing_um[3], const TzCamera& camera) {
+    const int w = camera.width, h = camera.height;
+    std::vector<std::uint8_t> mask(std::size_t(w) * std::size_t(h), 0);
+    constexpr int kGroup = 8;
+    const float f[3] = {camera.forward[0], camera.forward[1], camera.forward[2]};
+    const float* right = camera.right;
+    const float* up = camera.up;
+    const float r2 = right[0] * right[0] + right[1] * right[1] + right[2] * right[2];
+    const float u2 = up[0] * up[0] + up[1] * up[1] + up[2] * up[2];
+    for (int gk = 0; gk < cells[2]; gk += kGroup)
+        for (int gj = 0; gj < cells[1]; gj += kGroup)
+            for (int gi = 0; gi < cells[0]; gi += kGroup) {
+                const int hi[3] = {std::min(gi + kGroup, cells[0]), std::min(gj + kGroup, cells[1]),
+                                   std::min(gk + kGroup, cells[2])};
+                bool occupied = false;
+                for (int k = gk; k < hi[2] && !occupied; ++k)
+                    for (int j = gj; j < hi[1] && !occupied; ++j)
+                        for (int i = gi; i < hi[0] && !occupied; ++i)
+                            occupied = cell_masks[(std::size_t(k) * std::size_t(cells[1]) + std::size_t(j)) *
+                                                      std::size_t(cells[0]) + std::size_t(i)] != 0;
+                if (!occupied) continue;
+                // The group's box (µm) projected: its corners' image positions (TzCamera).
+                const int lo[3] = {gi, gj, gk};
+                float min_x = 1e30f, max_x = -1e30f, min_y = 1e30f, max_y = -1e30f;
+                int behind = 0;
+                for (int n = 0; n < 8; ++n) {
+                    float v[3];
+                    for (int a = 0; a < 3; ++a)
+                        v[a] = float((n >> a) & 1 ? hi[a] : lo[a]) * spacing_um[a] - camera.eye[a];
+                    const float z = v[0] * f[0] + v[1] * f[1] + v[2] * f[2];
+                    if (z <= 1e-6f) {
+                        ++behind;
+                        continue;
+                    }
+                    const float sx = (v[0] * right[0] + v[1] * right[1] + v[2] * right[2]) / (r2 * z);
+                    const float sy = (v[0] * up[0] + v[1] * up[1] + v[2] * up[2]) / (u2 * z);
+                    const float px = (sx + 1.0f) * 0.5f * float(w), py = (1.0f - sy) * 0.5f * float(h);
+                    min_x = std::min(min_x, px), max_x = std::max(max_x, px);
+                    min_y = std::min(min_y, py), max_y = std::max(max_y, py);
+                }
+                if (behind == 8) continue;  // wholly behind the eye: unseen
+                if (behind > 0) {           // around the eye: it may cover anything
+                    std::fill(mask.begin(), mask.end(), std::uint8_t(1));
+                    return mask;
+                }
+                const auto clampPx = [](float p, int size) { return std::min(std::max(p, -2.0f), float(size) + 2.0f); };
+                const int x0 = std::max(int(std::floor(clampPx(min_x, w))) - 1, 0);
+                const int x1 = std::min(int(std::ceil(clampPx(max_x, w))) + 1, w - 1);
+                const int y0 = std::max(int(std::floor(clampPx(min_y, h))) - 1, 0);
+                const int y1 = std::min(int(std::ceil(clampPx(max_y, h))) + 1, h - 1);
+                for (int y = y0; y <= y1; ++y)
+                    for (int x = x0; x <= x1; ++x) mask[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+            }
+    return mask;
+}
+
+RenderResult renderAdaptive(int width, int height, int channels, double tolerance, const CastPixels& cast,
+                            const std::vector<std::uint8_t>* footprint) {
+    Frame frame(width, height, channels, footprint);
+    const float tol = float(tolerance);
+    PixelBatch batch;
+
+    // Level 0: the coarse grid, and its blocks in row-major order.
+    const std::vector<int> xs = gridPositions(width, kAdaptiveGridSpacing);
+    const std::vector<int> ys = gridPositions(height, kAdaptiveGridSpacing);
+    for (int y : ys)
+        for (int x : xs) frame.request(x, y, batch);
+    frame.castBatch(batch, cast);
+    std::vector<Block> pending;
+    for (std::size_t j = 0; j + 1 < ys.size() || (ys.size() == 1 && j == 0); ++j)
+        for (std::size_t i = 0; i + 1 < xs.size() || (xs.size() == 1 && i == 0); ++i) {
+            const int x1 = xs.size() == 1 ? xs[0] : xs[i + 1], y1 = ys.size() == 1 ? ys[0] : ys[j + 1];
+            pending.push_back({xs[i], ys[j], x1, y1, kAdaptiveGridSpacing});
+        }
+
+    // Refinement in passes, so that each pass's new rays are cast in one batch. A block left
+    // unrefined becomes a leaf; when no block is pending the leaves are tested again on the
+    // rays their refined neighbours cast since (on the shared edges), and those that now
+    // fail go back into refinement, until none changes. Then the leaves are interpolated.
+    std::vector<Block> leaves;
+    while (!pending.empty()) {
+        std::vector<Block> next;
+        for (const Block& b : pending) {
+            if (b.x1 - b.x0 <= 1 && b.y1 - b.y0 <= 1) continue;  // every pixel is a corner
+            if (!frame.needsRefinement(b, tol)) {
+                leaves.push_back(b);
+                continue;
+            }
+            const int half = b.spacing / 2;
+            if (half <= 1) {  // the finest level: cast every pixel of the block
+                for (int y = b.y0; y <= b.y1; ++y)
+                    for (int x = b.x0; x <= b.x1; ++x) frame.request(x, y, batch);
+                continue;
+            }
+            int sx[3], sy[3], nx = 0, ny = 0;
+            sx[nx++] = b.x0;
+            if (b.x0 + half < b.x1) sx[nx++] = b.x0 + half;
+            if (b.x1 != b.x0) sx[nx++] = b.x1;
+            sy[ny++] = b.y0;
+            if (b.y0 + half < b.y1) sy[ny++] = b.y0 + half;
+            if (b.y1 != b.y0) sy[ny++] = b.y1;
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) frame.request(sx[i], sy[j], batch);
+            for (int j = 0; j + 1 < std::max(ny, 2); ++j)
+                for (int i = 0; i + 1 < std::max(nx, 2); ++i)
+                    next.push_back({sx[i], sy[j], sx[std::min(i + 1, nx - 1)], sy[std::min(j + 1, ny - 1)], half});
+        }
+        frame.castBatch(batch, cast);
+        pending = std::move(next);
+        if (pending.empty()) {
+            std::vector<Block> kept;
+            for (const Block& b : leaves) (frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
+            leaves = std::move(kept);
+        }
+    }
+    // Coarsest first: where leaves share an edge, the finer one's interpolation stands.
+    std::stable_sort(leaves.begin(), leaves.end(), [](const Block& a, const Block& b) { return a.spacing > b.spacing; });
+    for (const Block& b : leaves) frame.interpolate(b);
+    return frame.take();
+}
+
+}  // namespace tinviz
