@@ -34,7 +34,7 @@ tinviz_add_test(preprocess_test SOURCES preprocess/preprocess_test.cpp LIBS tinv
 tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
 tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
-  LIBS tinviz::viewer PkgConfig::httplib)
+  LIBS tinviz::viewer tinviz::opencl PkgConfig::httplib)
 
 # The page in a real browser: headless Chromium driven by Selenium, from Debian's packages
 # (scripts/install-deps.sh installs chromium, chromium-driver and python3-selenium). Debian's

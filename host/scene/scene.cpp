@@ -119,6 +119,8 @@ ChannelSettings parseChannel(const json& j, const std::string& path, const std::
             // the scene is resolved (the window may come from the data).
             const std::string field = tr.field("bezier");
             if (!points->is_array()) r.fail(field, "expected an array of [value, opacity] points");
+            if (points->size() > kMaxControlPoints)
+                r.fail(field, fmt::format("{} control points: at most {} are allowed", points->size(), kMaxControlPoints));
             for (std::size_t i = 0; i < points->size(); ++i) {
                 const json& p = (*points)[i];
                 if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number())
@@ -319,6 +321,17 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
     }
     p.size[3] = channel_count;
     p.step_um = float(r.step_um.value_or(0.5 * min_spacing));
+    // Bounded work per ray: a step far below the voxels adds samples that see nothing new.
+    if (r.step_um && *r.step_um < min_spacing / kMaxSamplesPerSpacing)
+        throw Error(fmt::format("render.step_um: {} µm is below the smallest voxel spacing / {} ({:g} µm)", *r.step_um,
+                                kMaxSamplesPerSpacing, min_spacing / kMaxSamplesPerSpacing));
+    // Bounded memory per frame: every channel's image and the combined one, RGB float.
+    const double frame_bytes = double(r.width) * r.height * 3 * sizeof(float) * (channel_count + 1);
+    if (frame_bytes > kMaxFrameBytes)
+        throw Error(fmt::format("render.width × height: {}×{} with {} channels needs {:.1f} GiB of images; the limit "
+                                "is {:.0f} GiB",
+                                r.width, r.height, channel_count, frame_bytes / double(1 << 30),
+                                kMaxFrameBytes / double(1 << 30)));
     p.opacity_unit_um = float(r.opacity_unit_um.value_or(min_spacing));
     p.termination_tau = float(r.termination_tau);
     p.jitter = r.jitter ? 1 : 0;

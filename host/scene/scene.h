@@ -137,6 +137,12 @@ ChannelHistograms channelHistograms(const Volume& volume);
 
 // Resolves the scene against the volume. `histograms`, when given, must be the volume's
 // (channelHistograms); without it they are computed here.
+// Limits resolveScene enforces, so that no scene makes a frame take unbounded time or memory:
+// the step at least the smallest voxel spacing / 64, and a frame's images (each channel's and
+// the combined one, RGB float) at most 2 GiB.
+inline constexpr int kMaxSamplesPerSpacing = 64;
+inline constexpr double kMaxFrameBytes = 2.0 * (1 << 30);
+
 RenderSetup resolveScene(const Scene& scene, const Volume& volume, const ChannelHistograms* histograms = nullptr);
 
 // A channel's transfer function as Bezier control points (data value, opacity), for editing:

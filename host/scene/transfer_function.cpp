@@ -79,6 +79,9 @@ BezierCurve BezierCurve::make(std::vector<ControlPoint> points, std::array<doubl
     if (points.size() < 2)
         throw Error(fmt::format("channel {}: a Bezier transfer function needs at least 2 control points, got {}",
                                 channel_name, points.size()));
+    if (points.size() > kMaxControlPoints)
+        throw Error(fmt::format("channel {}: a Bezier transfer function takes at most {} control points, got {}",
+                                channel_name, kMaxControlPoints, points.size()));
     if (!std::isfinite(window[0]) || !std::isfinite(window[1]) || window[1] <= window[0])
         throw Error(fmt::format("channel {}: the transfer function's window [{}, {}] is empty", channel_name,
                                 window[0], window[1]));

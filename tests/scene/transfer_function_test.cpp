@@ -250,4 +250,17 @@ TEST(BezierCurve, EmptyWindowAndTinyTable) {
 }
 
 }  // namespace
+TEST(BezierCurve, ControlPointsAreBoundedSoThatTablesBuildInBoundedTime) {
+    std::vector<ControlPoint> points;
+    for (std::size_t i = 0; i < kMaxControlPoints; ++i) points.push_back({double(i), 0.5});
+    EXPECT_NO_THROW(BezierCurve::make(points, {0, 255}, "c0"));
+    points.push_back({200, 0.5});
+    try {
+        BezierCurve::make(points, {0, 255}, "c0");
+        FAIL() << "65 points were accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("at most 64"), std::string::npos) << e.what();
+    }
+}
+
 }  // namespace tinviz

@@ -311,6 +311,15 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     expectRefused(patch(R"({"channels": [{"preprocess": [{"median": 4}]}]})"), 400, "median", scene);
     expectRefused(patch(R"({"camera": {"eye": [1, 1, 1], "look_at": [1, 1, 1]}})"), 400, "camera", scene);
     expectRefused(patch("[1, 2]"), 400, "object", scene);
+    // Work and memory are bounded: a step far below the voxels, images too large, a curve of
+    // too many points (each would tie the render worker up for minutes).
+    expectRefused(patch(R"({"render": {"step_um": 1e-5}})"), 400, "render.step_um", scene);
+    expectRefused(patch(R"({"render": {"width": 16384, "height": 16384}})"), 400, "render.width", scene);
+    {
+        json many = json::array();
+        for (int i = 0; i <= 64; ++i) many.push_back({10 + i, 0.5});
+        expectRefused(patch(json{{"channels", {{{"transfer", {{"bezier", many}}}}}}}.dump()), 400, "at most 64", scene);
+    }
     expectRefused(get("/api/frame?view=channel-3"), 400, "channel-3", scene);
     expectRefused(get("/api/frame?view=everything"), 400, "everything", scene);
     expectRefused(get("/api/frame?quality=best"), 400, "best", scene);
