@@ -570,7 +570,14 @@ OmePixels parseOme(const std::string& path, const std::string& xml) {
         };
         OmeBlock block;
         block.ifd = number("IFD");
-        block.first_plane = result.planeIndex(number("FirstC"), number("FirstZ"), number("FirstT"));
+        // Every number from the file is checked before it is used in index arithmetic.
+        const std::uint64_t first_c = number("FirstC"), first_z = number("FirstZ"), first_t = number("FirstT");
+        if (first_c >= result.size_c || first_z >= result.size_z || first_t >= result.time_points)
+            throw Error(fmt::format("{}: bad OME-XML: TiffData FirstC/FirstZ/FirstT = {}/{}/{} lies outside "
+                                    "SizeC/SizeZ/SizeT = {}/{}/{}",
+                                    path, first_c, first_z, first_t, result.size_c, result.size_z,
+                                    result.time_points));
+        block.first_plane = result.planeIndex(first_c, first_z, first_t);
         // PlaneCount defaults to 1 where an IFD is named; else OME says "every IFD of the
         // file", taken here as every plane so that a short file shows up as truncated.
         if (data.attribute("PlaneCount"))
@@ -606,12 +613,13 @@ std::vector<std::uint64_t> omePlanePages(const TiffFile& file, const OmePixels& 
     constexpr auto kUnset = std::numeric_limits<std::uint64_t>::max();
     std::vector<std::uint64_t> pages(wanted.size(), kUnset);
     for (const OmeBlock& block : pixels.blocks) {
-        if (block.ifd + block.count > page_count)
-            file.corrupt(fmt::format("the OME-XML promises pages up to {} but the file holds {}",
-                                     block.ifd + block.count, page_count));
+        // Compared without adding: IFD + PlaneCount from a file can wrap past 2^64.
+        if (block.ifd > page_count || block.count > page_count - block.ifd)
+            file.corrupt(fmt::format("the OME-XML promises pages from IFD {} for {} planes but the file holds {}",
+                                     block.ifd, block.count, page_count));
         auto it = std::lower_bound(wanted.begin(), wanted.end(),
                                    std::pair{block.first_plane, std::size_t(0)});
-        for (; it != wanted.end() && it->first < block.first_plane + block.count; ++it)
+        for (; it != wanted.end() && it->first - block.first_plane < block.count; ++it)
             pages[it->second] = block.ifd + (it->first - block.first_plane);
     }
     for (std::size_t slot = 0; slot < pages.size(); ++slot)

@@ -743,6 +743,29 @@ TEST(BadInput, FewerPagesThanTheOmeMetadataPromises) {
     expectLoadError({path.string()}, path.string(), "truncated");
 }
 
+// Numbers in the OME-XML that would index past the page list: IFD + PlaneCount wrapping past
+// 2^64 (was a heap-buffer-overflow), a count just past the end, a plane outside the sizes.
+TEST(BadInput, OmeTiffDataThatPointsOutsideTheFile) {
+    const fs::path path = testDir() / "wrap.ome.tif";
+    const auto write = [&](const std::string& tiff_data) {
+        std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+        pages[0].description =
+            "<OME><Image><Pixels DimensionOrder=\"XYZCT\" Type=\"uint16\" SizeX=\"4\" SizeY=\"4\" "
+            "SizeZ=\"2\" SizeC=\"2\" SizeT=\"1\">" + tiff_data + "</Pixels></Image></OME>";
+        writeRawTiff(path, pages);
+    };
+    write("<TiffData IFD=\"18446744073709551615\" PlaneCount=\"2\"/>");
+    expectLoadError({path.string()}, path.string(), "IFD 18446744073709551615 for 2 planes but the file holds 4");
+    write("<TiffData IFD=\"2\" PlaneCount=\"18446744073709551614\"/>");
+    expectLoadError({path.string()}, path.string(), "the file holds 4");
+    write("<TiffData IFD=\"1\" PlaneCount=\"4\"/>");
+    expectLoadError({path.string()}, path.string(), "IFD 1 for 4 planes");
+    write("<TiffData IFD=\"0\" FirstC=\"9\" PlaneCount=\"1\"/>");
+    expectLoadError({path.string()}, path.string(), "FirstC/FirstZ/FirstT = 9/0/0 lies outside");
+    write("<TiffData IFD=\"0\" FirstZ=\"18446744073709551615\" PlaneCount=\"1\"/>");
+    expectLoadError({path.string()}, path.string(), "lies outside");
+}
+
 TEST(BadInput, ChannelSizesDiffer) {
     const fs::path dir = testDir();
     writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt16), (dir / "a.tif").string());
