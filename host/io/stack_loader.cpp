@@ -1071,13 +1071,24 @@ private:
         record(input, "section-series", 1, expected.spacing);
     }
 
+    // A spacing far outside any microscope's makes rays take billions of samples or none:
+    // refused, naming where it came from.
+    static std::array<double, 3> checkedSpacing(const std::array<double, 3>& spacing, const std::string& source) {
+        for (std::size_t axis = 0; axis < 3; ++axis)
+            if (!(spacing[axis] >= kMinSpacingUm && spacing[axis] <= kMaxSpacingUm))
+                throw Error(fmt::format("{}: voxel spacing {:g} µm along {} is outside [{:g}, {:g}] µm{}", source,
+                                        spacing[axis], "xyz"[axis], kMinSpacingUm, kMaxSpacingUm,
+                                        source == "--spacing" ? "" : " (give --spacing X,Y,Z to override it)"));
+        return spacing;
+    }
+
     std::array<double, 3> resolveSpacing() const {
         if (options_.spacing_um) {
             const auto& s = *options_.spacing_um;
             if (!usable(s[0]) || !usable(s[1]) || !usable(s[2]))
                 throw Error(fmt::format("--spacing {},{},{}: spacing must be positive", s[0], s[1],
                                         s[2]));
-            return s;
+            return checkedSpacing(s, "--spacing");
         }
         const auto& inputs = result_.inputs;
         const auto chosen = std::find_if(spacings_.begin(), spacings_.end(),
@@ -1098,7 +1109,7 @@ private:
                     }
                 }
             }
-            return spacing;
+            return checkedSpacing(spacing, source);
         }
         // No input knows all three: fill in from the first that knows x (and y).
         for (std::size_t i = 0; i < spacings_.size(); ++i) {
@@ -1109,7 +1120,7 @@ private:
             spdlog::warn("{}: the z spacing is unknown; assuming {} µm, as along x (use --spacing "
                          "X,Y,Z to set it)",
                          inputs[i].path, spacing[2]);
-            return spacing;
+            return checkedSpacing(spacing, inputs[i].path);
         }
         spdlog::warn("{}: the voxel spacing is unknown (no calibration in the file); assuming "
                      "1x1x1 µm (use --spacing X,Y,Z to set it)",

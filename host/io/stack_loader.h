@@ -23,6 +23,10 @@
 
 namespace tinviz {
 
+// The voxel spacings tinviz accepts, from files and --spacing alike (µm).
+inline constexpr double kMinSpacingUm = 1e-4;
+inline constexpr double kMaxSpacingUm = 1e4;
+
 struct LoadOptions {
     // Overrides whatever spacing the files record (µm, x, y, z).
     std::optional<std::array<double, 3>> spacing_um;

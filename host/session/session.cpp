@@ -15,7 +15,9 @@ LoadedStacks loadInput(const InputSpec& input) {
                                : "no input: give one or more stacks, or --demo");
     if (input.spacing_um)
         for (double s : *input.spacing_um)
-            if (!(s > 0)) throw Error("--spacing: every spacing must be positive");
+            if (!(s >= kMinSpacingUm && s <= kMaxSpacingUm))
+                throw Error(fmt::format("--spacing: {:g} µm is outside [{:g}, {:g}] µm", s, kMinSpacingUm,
+                                        kMaxSpacingUm));
     if (input.demo) {
         LoadedStacks loaded;
         PhantomOptions phantom;

@@ -389,6 +389,32 @@ TEST(ImageJ, LoadsTheFirstTimePointInChannelFastestOrder) {
     expectSpacing(volume, {0.1, 0.1, 0.75});  // Latin-1 µm
 }
 
+// Spacings no microscope records would make rays take billions of samples (or none).
+TEST(BadInput, SpacingOutsideTheMicroscopesRange) {
+    const fs::path path = testDir() / "thin.tif";
+    for (const char* spacing : {"1e-30", "1e308"}) {
+        writeRawTiff(path, imagejPages(std::string("ImageJ=1.54f\nimages=12\nchannels=2\nslices=3\nframes=2\n"
+                                                   "hyperstack=true\nunit=micron\nspacing=") +
+                                           spacing + "\nloop=false\n",
+                                       [](int c, int z, int t) { return t * 6 + z * 2 + c; }));
+        expectLoadError({path.string()}, path.string(), "along z is outside [0.0001, 10000] µm");
+        expectLoadError({path.string()}, path.string(), "--spacing X,Y,Z");
+        // The override is the way out, and is itself checked.
+        LoadOptions fixed;
+        fixed.spacing_um = std::array<double, 3>{0.1, 0.1, 0.5};
+        EXPECT_EQ(loadStacks({path.string()}, fixed).volume.spacing_um[2], 0.5);
+    }
+    LoadOptions tiny;
+    tiny.spacing_um = std::array<double, 3>{1e-30, 1, 1};
+    try {
+        loadStacks({path.string()}, tiny);
+        FAIL() << "a 1e-30 µm spacing was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("--spacing: voxel spacing 1e-30 µm along x is outside"), std::string::npos)
+            << e.what();
+    }
+}
+
 TEST(ImageJ, HonoursTheOrderKey) {
     const fs::path path = testDir() / "zct.tif";
     writeRawTiff(path, imagejPages("ImageJ=1.54f\nimages=12\nchannels=2\nslices=3\nframes=2\n"
