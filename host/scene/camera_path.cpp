@@ -451,6 +451,9 @@ CameraPath CameraPath::parse(const std::string& json_text, const std::string& or
         if (time && !fps) k.fail("\"time\" needs a top-level \"fps\"");
         if (!frame && !time) k.fail("needs a \"frame\" (or a \"time\" with a top-level \"fps\")");
         key.frame = frame ? *frame : *time * *fps;
+        if (!(key.frame <= kMaxPathFrames - 1))
+            k.fail(fmt::format("frame {:g}{} is beyond the last frame a path may have, {}", key.frame,
+                               time ? " (time × fps)" : "", kMaxPathFrames - 1));
         const auto eye = k.vec3("eye");
         const auto look_at = k.vec3("look_at");
         const auto direction = k.vec3("direction");

@@ -26,6 +26,10 @@ void roll(Camera& camera, double degrees);   // about the view direction
 void orbit(Camera& camera, const Vec3& target, double azimuth_degrees, double elevation_degrees);
 void zoom(Camera& camera, double factor);    // fov' = fov / factor, clamped to (0, 179]
 
+// The most frames a path may have (frames 0 .. 999 999): beyond it a key frame is a typo or
+// an overflow (time × fps), and animate would check a million files before rendering one.
+inline constexpr int kMaxPathFrames = 1000000;
+
 struct KeyFrame {
     double frame = 0;                        // frame number (or time × fps), increasing
     Camera camera;

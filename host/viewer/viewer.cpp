@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "host/scene/camera_path.h"
 #include "host/scene/json_input.h"
 #include "host/scene/scene_json.h"
 #include "host/session/volume_info.h"
@@ -284,6 +285,10 @@ json Viewer::addKeyframe(std::optional<int> frames_after_previous) {
             settings[fmt::format("opacity.{}", i)] = visible ? 1.0 : 0.0;
         }
         const double frame = keyframes_.empty() ? 0.0 : keyframes_.back()["frame"].get<double>() + step;
+        if (frame > kMaxPathFrames - 1)
+            throw RequestError(400, fmt::format("frames_after_previous {}: the key frame would be frame {:g}, beyond the "
+                                                "last frame a path may have, {}",
+                                                step, frame, kMaxPathFrames - 1));
         keyframes_.push_back(json{{"frame", frame},
                                   {"eye", *c.eye},
                                   {"look_at", *c.look_at},

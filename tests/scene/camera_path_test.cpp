@@ -355,6 +355,18 @@ TEST(CameraPath, ErrorsNameTheFileAndTheKeyFrame) {
     EXPECT_THROW(CameraPath(std::vector<KeyFrame>{}), Error);
 
     expectKeyError(twoKeys(R"({"frame": 0, "eye": [1, 0, -10], "look_at": [0, 0, 0]})"), 1, "strictly increasing");
+    // A frame beyond a million is a typo or an overflow, not an animation to check frame by frame.
+    expectKeyError(twoKeys(R"({"frame": 1e9, "eye": [1, 0, -10], "look_at": [0, 0, 0]})"), 1,
+                   "beyond the last frame a path may have, 999999");
+    EXPECT_NO_THROW(CameraPath::parse(twoKeys(R"({"frame": 999999, "eye": [1, 0, -10], "look_at": [0, 0, 0]})"), "p"));
+    try {
+        CameraPath::parse(R"({"fps": 1e9, "keyframes": [{"time": 0, "eye": [0, 0, -10], "look_at": [0, 0, 0]},
+                             {"time": 1e9, "eye": [1, 0, -10], "look_at": [0, 0, 0]}]})",
+                          "path.json");
+        ADD_FAILURE() << "time × fps = 1e18 was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("(time × fps) is beyond"), std::string::npos) << e.what();
+    }
     expectKeyError(twoKeys(R"({"frame": 5, "eye": [1, 0, -10], "look_at": [0, 0, 0]}, )"
                            R"({"frame": 3, "eye": [2, 0, -10], "look_at": [0, 0, 0]})"), 2, "strictly increasing");
     expectKeyError(twoKeys(R"({"frame": 5, "eye": [1, 0, -10], "look_at": [0, 0, 0], "up": [0, 0, 0]})"), 1,
