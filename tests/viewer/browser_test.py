@@ -402,6 +402,18 @@ def run(args):
         driver.find_element(By.ID, 'error').click()
         settle(driver)
 
+        # Render settings reach the server: adaptive sampling from the select, still an image.
+        sampling = driver.find_element(By.ID, 'r-sampling')
+        driver.execute_script('const e = arguments[0]; e.value = "adaptive"; e.dispatchEvent(new Event("change"));',
+                              sampling)
+        wait_for(driver, 'window.tinviz.settled && window.tinviz.sceneVersion > 0', 20, 'the adaptive frame')
+        settle(driver)
+        check(get_json(url + 'api/scene')['render'].get('sampling') == 'adaptive',
+              'the sampling select did not set render.sampling')
+        stats = image_stats(driver, 'combined')
+        check(stats['mean'] > 0.25, f'the adaptive combined image is black (mean {stats["mean"]:.2f})')
+        log(f'render settings: sampling "adaptive" reached the scene; combined mean {stats["mean"]:.2f}')
+
         # (e) second screenshot
         screenshot(driver, os.path.join(args.out, 'viewer-after-edit.png'))
         log(f'(e) wrote {os.path.join(args.out, "viewer-after-edit.png")}')

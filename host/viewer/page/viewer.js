@@ -1288,6 +1288,7 @@ const R = {
   width: $('#r-width'), height: $('#r-height'), step: $('#r-step'), classification: $('#r-classification'),
   early: $('#r-early'), shading: $('#l-shading'), ambient: $('#l-ambient'), diffuse: $('#l-diffuse'),
   specular: $('#l-specular'), shininess: $('#l-shininess'), background: $('#bg-color'),
+  sampling: $('#r-sampling'), jitter: $('#r-jitter'),
 };
 const DEFAULTS = { width: 512, height: 512, ambient: 0.3, diffuse: 0.7, specular: 0.25, shininess: 20, early: 1 / 512 };
 
@@ -1312,6 +1313,8 @@ function applySceneToRenderFields(scene) {
   set(R.height, r.height ?? DEFAULTS.height);
   set(R.step, r.step_um ?? '');
   set(R.classification, r.classification || 'post');
+  set(R.sampling, r.sampling || 'exact');
+  R.jitter.checked = r.jitter === true;
   set(R.early, fmtNum(r.early_termination ?? DEFAULTS.early, 6));
   R.shading.checked = l.shading === undefined ? true : l.shading === true || l.shading === 'on';
   set(R.ambient, l.ambient ?? DEFAULTS.ambient);
@@ -1346,6 +1349,8 @@ bindRender(R.diffuse, 'lighting', 'diffuse');
 bindRender(R.specular, 'lighting', 'specular');
 bindRender(R.shininess, 'lighting', 'shininess');
 R.classification.addEventListener('change', () => patchScene({ render: { classification: R.classification.value } }));
+R.sampling.addEventListener('change', () => patchScene({ render: { sampling: R.sampling.value } }));
+R.jitter.addEventListener('change', () => patchScene({ render: { jitter: R.jitter.checked } }));
 R.shading.addEventListener('change', () => patchScene({ lighting: { shading: R.shading.checked } }));
 R.background.addEventListener('input', () => { noteInput(); patchScene({ background: fromHex(R.background.value) }); });
 
