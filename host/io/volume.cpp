@@ -20,8 +20,12 @@ double ChannelStats::percentile(double percent) const {
 }
 
 std::vector<std::uint64_t> histogram(const Volume& volume, int channel) {
-    std::vector<std::uint64_t> hist(std::size_t(sampleTypeMax(volume.sample_type)) + 1, 0);
-    for (std::uint16_t v : volume.channels[channel].voxels) ++hist[v];
+    return histogram(volume.channels[channel].voxels, volume.sample_type);
+}
+
+std::vector<std::uint64_t> histogram(const std::vector<std::uint16_t>& voxels, SampleType type) {
+    std::vector<std::uint64_t> hist(std::size_t(sampleTypeMax(type)) + 1, 0);
+    for (std::uint16_t v : voxels) ++hist[v];
     return hist;
 }
 

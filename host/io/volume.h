@@ -54,6 +54,7 @@ struct ChannelStats {
 
 // Full-depth histogram of one channel: one bin per possible value (256 or 65536 bins).
 std::vector<std::uint64_t> histogram(const Volume& volume, int channel);
+std::vector<std::uint64_t> histogram(const std::vector<std::uint16_t>& voxels, SampleType type);
 
 // Value below which `percent` % of the voxels lie, from a histogram (nearest-rank).
 double percentileFromHistogram(const std::vector<std::uint64_t>& hist, double percent);

@@ -97,11 +97,7 @@ void Session::setScene(Scene scene) {
         changed.emplace_back(c, std::move(voxels));
     }
     ChannelHistograms histograms = histograms_;
-    for (const auto& [c, voxels] : changed) {
-        auto& hist = histograms[std::size_t(c)];
-        std::fill(hist.begin(), hist.end(), 0);
-        for (std::uint16_t v : voxels) ++hist[v];
-    }
+    for (const auto& [c, voxels] : changed) histograms[std::size_t(c)] = histogram(voxels, volume.sample_type);
     // resolveScene reads the volume's shape and names only when the histograms are given, so
     // the candidate resolves before any voxel is replaced.
     RenderSetup setup = resolveScene(scene, volume, &histograms);

@@ -9,7 +9,8 @@ const std::vector<double>& infoPercentiles() {
     return percents;
 }
 
-nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDescription>& inputs) {
+nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDescription>& inputs,
+                                      const std::vector<std::vector<std::uint64_t>>* histograms) {
     nlohmann::ordered_json j;
     j["channels"] = v.channels.size();
     j["size"] = {v.size[0], v.size[1], v.size[2]};
@@ -19,7 +20,8 @@ nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDe
         j["inputs"].push_back({{"path", in.path}, {"format", in.format}, {"channels", in.channel_count},
                                {"spacing_from_file", in.spacing_from_file}});
     for (int c = 0; c < int(v.channels.size()); ++c) {
-        const ChannelStats stats = channelStats(v, c, infoPercentiles());
+        const ChannelStats stats = histograms ? statsFromHistogram((*histograms)[std::size_t(c)], infoPercentiles())
+                                              : channelStats(v, c, infoPercentiles());
         nlohmann::ordered_json s{{"name", v.channels[std::size_t(c)].name}, {"min", stats.min},
                                  {"max", stats.max}, {"mean", stats.mean}};
         for (const auto& [p, value] : stats.percentiles) s["percentiles"][fmt::format("{:g}", p)] = value;

@@ -1,6 +1,7 @@
 #pragma once
 // What `tinviz info --json` prints and the viewer's /api/info answers: channels, size, sample
 // type, spacing, the inputs, and each channel's statistics.
+#include <cstdint>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -12,6 +13,9 @@ namespace tinviz {
 // The percentiles `tinviz info` reports.
 const std::vector<double>& infoPercentiles();
 
-nlohmann::ordered_json volumeInfoJson(const Volume& volume, const std::vector<InputDescription>& inputs);
+// `histograms`, when given, are the volume's channel histograms (a session keeps them), so
+// the statistics need no pass over the voxels.
+nlohmann::ordered_json volumeInfoJson(const Volume& volume, const std::vector<InputDescription>& inputs,
+                                      const std::vector<std::vector<std::uint64_t>>* histograms = nullptr);
 
 }  // namespace tinviz

@@ -100,7 +100,7 @@ void Viewer::stop() { worker_.stop(); }
 
 nlohmann::ordered_json Viewer::info() {
     return worker_.call([this] {
-        nlohmann::ordered_json j = volumeInfoJson(session_.volume(), session_.inputs());
+        nlohmann::ordered_json j = volumeInfoJson(session_.volume(), session_.inputs(), &session_.histograms());
         const auto e = session_.volume().extentUm();
         j["extent_um"] = {e[0], e[1], e[2]};
         j["backend"] = session_.backend().describe();
