@@ -50,6 +50,7 @@ endfunction()
 set(TINVIZ_KERNEL_FILES
   ${CMAKE_SOURCE_DIR}/kernels/tinviz_shared.h
   ${CMAKE_SOURCE_DIR}/kernels/raycast.cl
+  ${CMAKE_SOURCE_DIR}/kernels/raycast_packet.cl
   ${CMAKE_SOURCE_DIR}/kernels/preprocess.cl)
 tinviz_embed_files(${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp embeddedKernelFiles ${TINVIZ_KERNEL_FILES})
 add_library(tinviz_opencl_renderer

@@ -26,6 +26,7 @@ InputSpec inputSpec(const InputOptions& options);  // parses --spacing
 struct BackendOptions {
     std::string backend = "opencl";
     std::string device;
+    std::string ray_kernel = "auto";
 };
 void addBackendOptions(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);

@@ -64,10 +64,15 @@ void addBackendOptions(CLI::App& command, BackendOptions& options) {
     command.add_option("--device", options.device,
                        "OpenCL device: N, a name substring, cpu or gpu (default: first GPU, else CPU; see tinviz "
                        "devices)");
+    command.add_option("--kernel", options.ray_kernel,
+                       "OpenCL ray casting kernel: packet (rays in SIMD lanes, for CPUs), ray (one ray per "
+                       "work-item, for GPUs) or auto (packet on CPU devices)")
+        ->check(CLI::IsMember({"auto", "ray", "packet"}))
+        ->capture_default_str();
 }
 
 BackendChoice backendChoice(const BackendOptions& options) {
-    return BackendChoice{parseBackendKind(options.backend), options.device};
+    return BackendChoice{parseBackendKind(options.backend), options.device, options.ray_kernel};
 }
 
 void addSamplingOptions(CLI::App& command, SamplingOptions& options) {

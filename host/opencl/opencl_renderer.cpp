@@ -40,6 +40,21 @@ ClassificationKey classificationKey(const RenderSetup& setup) {
 
 }  // namespace
 
+const char* rayKernelName(RayKernel kernel) {
+    switch (kernel) {
+        case RayKernel::Auto: return "auto";
+        case RayKernel::PerRay: return "ray";
+        case RayKernel::Packet: return "packet";
+    }
+    return "?";
+}
+
+RayKernel parseRayKernel(const std::string& name) {
+    for (RayKernel k : {RayKernel::Auto, RayKernel::PerRay, RayKernel::Packet})
+        if (name == rayKernelName(k)) return k;
+    throw Error(fmt::format("ray kernel \"{}\": expected auto, ray or packet", name));
+}
+
 struct OpenClRenderer::State {
     const Volume& volume;
     OpenClOptions options;
@@ -47,6 +62,8 @@ struct OpenClRenderer::State {
     cl::Context context;
     cl::CommandQueue queue;
     BuiltProgram program;
+    RayKernel kernel_kind = RayKernel::PerRay;
+    int lanes = 1;  // rays per work-item
     cl::Kernel kernel;
     TzGridParams grid{};
     CellGrid cells;
@@ -84,7 +101,10 @@ struct OpenClRenderer::State {
                                     "(use --backend reference, or crop the volume)",
                                     mib(bytes), device.name, mib(device.global_memory)));
         const std::size_t voxel_stride = std::size_t(grid.voxel_stride), channel_stride = std::size_t(grid.channel_stride);
-        std::vector<Sample> samples(layout.paddedVoxelCount() * channels, Sample(0));
+        // The packet kernel reads a voxel's channels in one 4- or 8-sample load: the last
+        // voxel's load runs past the volume, into this slack.
+        constexpr std::size_t kLoadSlack = 8;
+        std::vector<Sample> samples(layout.paddedVoxelCount() * channels + kLoadSlack, Sample(0));
         for (std::size_t l = 0; l < channels; ++l) {
             const auto bricked = brickChannel(volume, int(l), layout);
             for (std::size_t a = 0; a < bricked.size(); ++a)
@@ -119,8 +139,21 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         // Developers' switch: extra build options (e.g. -D flags for experiments).
         if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra)
             build_options = fmt::format("{} {}", build_options, extra);
-        s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
-        s.kernel = cl::Kernel(s.program.program, "tz_raycast");
+        s.kernel_kind = options.kernel;
+        if (s.kernel_kind == RayKernel::Auto)
+            s.kernel_kind = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) ? RayKernel::Packet
+                                                                                             : RayKernel::PerRay;
+        if (s.kernel_kind == RayKernel::Packet) {
+            if (options.packet_lanes < 1 || options.packet_lanes > 64)
+                throw Error(fmt::format("packet lanes must be 1 to 64, not {}", options.packet_lanes));
+            s.lanes = options.packet_lanes;
+            build_options += fmt::format(" -DTZ_LANES={}", s.lanes);
+            s.program = buildProgram(s.context, s.device, "raycast_packet.cl", build_options);
+            s.kernel = cl::Kernel(s.program.program, "tz_raycast_packet");
+        } else {
+            s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
+            s.kernel = cl::Kernel(s.program.program, "tz_raycast");
+        }
 
         const BrickLayout layout = BrickLayout::make(volume.size, options.brick_edge);
         s.grid.voxel_stride = options.interleave_channels ? channels : 1;
@@ -225,10 +258,12 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 s.kernel.setArg(arg, s.pixel_list);
                 s.kernel.setArg(arg + 1, cl_int(n));
                 s.kernel.setArg(arg + 2, s.opacity_image);
-                constexpr std::size_t kGroup = 64;
+                // 64 pixels per work-group: 64 work-items, or 64 / lanes packets.
+                const std::size_t group = std::max<std::size_t>(1, 64 / std::size_t(s.lanes));
+                const std::size_t items = (n + std::size_t(s.lanes) - 1) / std::size_t(s.lanes);
                 cl::Event event;
-                s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, cl::NDRange((n + kGroup - 1) / kGroup * kGroup),
-                                             cl::NDRange(kGroup), nullptr, &event);
+                s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, cl::NDRange((items + group - 1) / group * group),
+                                             cl::NDRange(group), nullptr, &event);
                 s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, 0, batch.channel_rgb.size() * sizeof(float),
                                           batch.channel_rgb.data());
                 s.queue.enqueueReadBuffer(s.combined_image, CL_FALSE, 0, batch.combined.size() * sizeof(float),
@@ -245,8 +280,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         s.kernel.setArg(arg++, cl_int(0));
         s.kernel.setArg(arg++, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
-        const auto [lx, ly] = s.options.local_size;
-        const cl::NDRange global(std::size_t((w + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
+        // A packet work-item covers `lanes` pixels of a row: the same pixels per group.
+        const int lx = std::max(1, s.options.local_size[0] / s.lanes), ly = s.options.local_size[1];
+        const int items_x = (w + s.lanes - 1) / s.lanes;
+        const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
         cl::Event event;
         s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
                                      nullptr, &event);
@@ -270,6 +307,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
+RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
 double OpenClRenderer::programBuildMs() const { return state_->program.build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->program.from_cache; }
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }

@@ -1,7 +1,9 @@
 #pragma once
 // The OpenCL renderer: uploads the bricked, channel-interleaved volume, the homogeneous-cell
-// flags, the distance field and the lookup tables, and launches kernels/raycast.cl with one
-// work-item per pixel. It produces what the reference caster produces, faster.
+// flags, the distance field and the lookup tables, and launches one of the two ray casting
+// kernels: kernels/raycast.cl (one ray per work-item) or kernels/raycast_packet.cl (a packet of
+// rays per work-item, which vectorises on CPUs). It produces what the reference caster
+// produces, faster.
 #include <array>
 #include <memory>
 #include <string>
@@ -13,12 +15,22 @@
 
 namespace tinviz {
 
+// Which ray casting kernel. Auto: the packet kernel on CPU devices, one ray per work-item on
+// every other device (GPUs run work-items in SIMD themselves) — chosen by measurement,
+// docs/performance.md.
+enum class RayKernel { Auto, PerRay, Packet };
+
+const char* rayKernelName(RayKernel kernel);  // "auto", "ray", "packet"
+RayKernel parseRayKernel(const std::string& name);  // an Error naming the choices otherwise
+
 struct OpenClOptions {
     std::string device;        // --device: "", N, cpu, gpu or a name substring
     int brick_edge = 8;        // E9's C
     bool interleave_channels = true;  // one bricked address serves all channels (else planes)
     unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
-    std::array<int, 2> local_size{8, 8};
+    RayKernel kernel = RayKernel::Auto;
+    int packet_lanes = 8;      // rays per work-item of the packet kernel (TZ_LANES)
+    std::array<int, 2> local_size{8, 8};  // pixels per work-group (the packet kernel's too)
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
 };
 
@@ -41,6 +53,7 @@ public:
 
     void setAccelerations(unsigned accelerations);
     const DeviceInfo& device() const;
+    RayKernel kernel() const;          // the kernel in use (never Auto)
     double programBuildMs() const;     // first-frame cost: compile or cache load
     bool programFromCache() const;
     const FrameTimes& lastFrame() const;

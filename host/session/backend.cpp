@@ -46,7 +46,8 @@ class OpenClBackend final : public Backend {
 public:
     // The renderer is made at the first frame: a backend that only pre-processes (or whose
     // volume is about to change) never bricks and uploads the volume for nothing.
-    OpenClBackend(const Volume& volume, const std::string& device) : volume_(volume), device_(device) {}
+    OpenClBackend(const Volume& volume, const BackendChoice& choice)
+        : volume_(volume), device_(choice.device), kernel_(parseRayKernel(choice.ray_kernel)) {}
 
     RenderResult render(const RenderSetup& setup) override {
         // Bricks, flags and the upload follow the voxels: rebuilt once after they change.
@@ -63,7 +64,8 @@ public:
     double lastFrameMs() const override { return last_ms_; }
     std::string describe() const override {
         if (!renderer_) return "OpenCL";
-        return fmt::format("OpenCL on {} (program {} in {:.0f} ms)", renderer_->device().name,
+        return fmt::format("OpenCL on {}, {} kernel (program {} in {:.0f} ms)", renderer_->device().name,
+                           rayKernelName(renderer_->kernel()),
                            renderer_->programFromCache() ? "loaded from cache" : "compiled",
                            renderer_->programBuildMs());
     }
@@ -72,11 +74,13 @@ private:
     OpenClOptions options() const {
         OpenClOptions o;
         o.device = device_;
+        o.kernel = kernel_;
         return o;
     }
 
     const Volume& volume_;
     std::string device_;
+    RayKernel kernel_;
     std::unique_ptr<OpenClRenderer> renderer_;
     std::unique_ptr<OpenClPreprocessor> preprocessor_;
     double last_ms_ = 0;
@@ -86,7 +90,7 @@ private:
 
 std::unique_ptr<Backend> makeBackend(const Volume& volume, const BackendChoice& choice) {
     if (choice.kind == BackendKind::Reference) return std::make_unique<ReferenceBackend>(volume);
-    return std::make_unique<OpenClBackend>(volume, choice.device);
+    return std::make_unique<OpenClBackend>(volume, choice);
 }
 
 }  // namespace tinviz

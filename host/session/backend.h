@@ -21,6 +21,7 @@ const char* backendKindName(BackendKind kind);
 struct BackendChoice {
     BackendKind kind = BackendKind::OpenCl;
     std::string device;  // OpenCL only: "", N, cpu, gpu or a name substring (tinviz devices)
+    std::string ray_kernel = "auto";  // OpenCL only: auto, ray or packet (OpenClOptions::kernel)
 };
 
 class Backend {

@@ -102,12 +102,13 @@ const Specimen* specimen(const std::string& name) {
     return (cache[name] = std::move(s)).get();
 }
 
-OpenClRenderer& rendererFor(const std::string& name, const Volume& volume) {
-    static std::map<std::string, std::unique_ptr<OpenClRenderer>> cache;
-    auto& r = cache[name];
+OpenClRenderer& rendererFor(const std::string& name, const Volume& volume, RayKernel kernel = RayKernel::PerRay) {
+    static std::map<std::pair<std::string, RayKernel>, std::unique_ptr<OpenClRenderer>> cache;
+    auto& r = cache[{name, kernel}];
     if (!r) {
         OpenClOptions o;
         o.device = testDevice();
+        o.kernel = kernel;
         r = std::make_unique<OpenClRenderer>(volume, o);
     }
     return *r;
@@ -121,6 +122,7 @@ struct Case {
     Classification classification;
     bool shading;
     Sampling sampling = Sampling::Exact;
+    RayKernel kernel = RayKernel::PerRay;  // both kernels are held to the reference
 };
 
 std::string caseName(const Case& c);
@@ -130,9 +132,10 @@ void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
     const char* views[] = {"outside", "grazing", "inside"};
-    return fmt::format("{}_{}_{}_{}{}", c.specimen, views[int(c.view)],
+    return fmt::format("{}_{}_{}_{}{}{}", c.specimen, views[int(c.view)],
                        c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat",
-                       c.sampling == Sampling::Adaptive ? "_adaptive" : "");
+                       c.sampling == Sampling::Adaptive ? "_adaptive" : "",
+                       c.kernel == RayKernel::Packet ? "_packet" : "");
 }
 
 RenderSetup setupFor(const Specimen& s, const Case& c) {
@@ -180,7 +183,8 @@ TEST_P(Conformance, OpenClMatchesTheReference) {
     for (float v : reference.combined.rgb) energy += v;
     ASSERT_GT(energy, 1.0) << "the reference rendered nothing: the scene tests nothing";
 
-    OpenClRenderer& renderer = rendererFor(c.specimen, s->volume);
+    OpenClRenderer& renderer = rendererFor(c.specimen, s->volume, c.kernel);
+    ASSERT_EQ(renderer.kernel(), c.kernel);
     constexpr unsigned kAll = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
     renderer.setAccelerations(kAll);
     const RenderResult accelerated = renderer.render(setup);
@@ -207,7 +211,9 @@ std::vector<Case> matrix() {
         for (View v : {View::Outside, View::Grazing, View::Inside})
             for (Classification k : {Classification::Post, Classification::Pre})
                 for (bool shading : {true, false})
-                    for (Sampling m : {Sampling::Exact, Sampling::Adaptive}) cases.push_back({s, v, k, shading, m});
+                    for (Sampling m : {Sampling::Exact, Sampling::Adaptive})
+                        for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
+                            cases.push_back({s, v, k, shading, m, kernel});
     return cases;
 }
 
@@ -396,16 +402,39 @@ TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
     const Specimen* s = specimen("blobs5");
     const RenderSetup setup = setupFor(*s, {"blobs5", View::Inside, Classification::Post, true});
     const RenderResult reference = renderReference(s->volume, setup);
-    for (int edge : {4, 8, 12})
-        for (bool interleaved : {true, false}) {
-            OpenClOptions o;
-            o.device = testDevice();
-            o.brick_edge = edge;
-            o.interleave_channels = interleaved;
-            OpenClRenderer renderer(s->volume, o);
-            expectConforms(reference, renderer.render(setup),
-                           fmt::format("layout_C{}_{}", edge, interleaved ? "interleaved" : "planar"));
-        }
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
+        for (int edge : {4, 8, 12})
+            for (bool interleaved : {true, false}) {
+                OpenClOptions o;
+                o.device = testDevice();
+                o.brick_edge = edge;
+                o.interleave_channels = interleaved;
+                o.kernel = kernel;
+                OpenClRenderer renderer(s->volume, o);
+                expectConforms(reference, renderer.render(setup),
+                               fmt::format("layout_C{}_{}_{}", edge, interleaved ? "interleaved" : "planar",
+                                           rayKernelName(kernel)));
+            }
+}
+
+TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
+    REQUIRE_OPENCL();
+    // Auto: packets where the work-items of a group run as a loop on one core (CPU devices),
+    // one ray per work-item where the hardware runs them in SIMD.
+    const Specimen* s = specimen("blobs1");
+    OpenClOptions o;
+    o.device = testDevice();
+    OpenClRenderer renderer(s->volume, o);
+    const bool cpu = (renderer.device().device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
+    EXPECT_EQ(renderer.kernel(), cpu ? RayKernel::Packet : RayKernel::PerRay) << renderer.device().name;
+    EXPECT_EQ(parseRayKernel("packet"), RayKernel::Packet);
+    EXPECT_EQ(parseRayKernel("ray"), RayKernel::PerRay);
+    try {
+        parseRayKernel("simd");
+        ADD_FAILURE() << "an unknown kernel name was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("expected auto, ray or packet"), std::string::npos) << e.what();
+    }
 }
 
 TEST(OpenClRenderer, BezierCurvesAndColourRampsMatchTheReference) {
@@ -427,8 +456,12 @@ TEST(OpenClRenderer, BezierCurvesAndColourRampsMatchTheReference) {
         const RenderSetup setup = resolveScene(scene, s->volume);
         ASSERT_EQ(setup.params.channels[2].color_ramp, 1);
         const RenderResult reference = renderReference(s->volume, setup);
-        const RenderResult result = rendererFor("mesc", s->volume).render(setup);
-        expectConforms(reference, result, k == Classification::Post ? "mesc_bezier_ramp_post" : "mesc_bezier_ramp_pre");
+        for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+            const RenderResult result = rendererFor("mesc", s->volume, kernel).render(setup);
+            expectConforms(reference, result,
+                           fmt::format("mesc_bezier_ramp_{}_{}", k == Classification::Post ? "post" : "pre",
+                                       rayKernelName(kernel)));
+        }
     }
 }
 

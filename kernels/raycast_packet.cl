@@ -1,0 +1,398 @@
+/* raycast_packet.cl — the ray casting kernel for CPU devices: a packet of 8 rays per work-item,
+ * the rays in the lanes of OpenCL's 8-wide vector types.
+ *
+ * Why a second kernel: on a CPU, PoCL runs a work-group's work-items as iterations of a loop and
+ * vectorises that loop only where all work-items take the same path. In raycast.cl every ray's
+ * sample loop has its own trip count (its own entry, exit, jumps and termination), so each ray
+ * runs in scalar code. Here the sample loop belongs to the packet: the lanes step together,
+ * each lane masked off once its ray has left the volume or terminated, and the per-sample
+ * arithmetic is written in float8/int8, which PoCL compiles to AVX2/AVX-512 instructions. (Lane
+ * loops left to LLVM's auto-vectoriser were not vectorised: PoCL 3.1 reports unknown
+ * dependences through the private arrays; docs/performance.md.) Reads of the volume, the tables
+ * and the encodings stay per lane (x86 has no byte gathers).
+ *
+ * It computes what raycast.cl and the reference compute, lane by lane, with the same formulas;
+ * the conformance matrix runs both kernels against the reference. Where the two differ:
+ *  - Empty-space skipping is the packet's: it jumps only when every live lane stands in free
+ *    space, by the smallest of their jumps. A lane may thus take samples its own ray would have
+ *    jumped; they lie in cells that classify to zero opacity and add nothing.
+ *  - Each lane's sample reads all channels of a vertex in one load (channels interleaved per
+ *    voxel, TzGridParams.channel_stride == 1; the host pads the voxel buffer for the last
+ *    voxel's over-read). Planar channels are read one by one.
+ * Rays of a packet are neighbours in a row, so they mostly agree on cells and jumps.
+ *
+ * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
+ *
+ * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl.
+ */
+#include "tinviz_shared.h"
+
+#ifndef TZ_CHANNELS
+#define TZ_CHANNELS 3
+#endif
+#ifndef TZ_SAMPLE_T
+#define TZ_SAMPLE_T ushort
+#endif
+
+#define TZ_LANES 8
+
+/* The channels of one voxel in one load: 4 lanes of samples for up to 4 channels, else 8. */
+#if TZ_CHANNELS <= 4
+#define TZ_VOXEL_WIDTH 4
+#define TZ_VOXEL_LOAD(p) convert_float4(vload4(0, p))
+#define TZ_VOXEL_STORE(v, out) vstore4(v, 0, out)
+#else
+#define TZ_VOXEL_WIDTH 8
+#define TZ_VOXEL_LOAD(p) convert_float8(vload8(0, p))
+#define TZ_VOXEL_STORE(v, out) vstore8(v, 0, out)
+#endif
+
+/* Per-lane reads: p[i] for each lane's index. Lanes masked off must pass a valid index (0). */
+inline float8 tz_gather_float(global const float* p, int8 i) {
+    return (float8)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7]);
+}
+inline int8 tz_gather_uchar(global const uchar* p, int8 i) {
+    return (int8)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7]);
+}
+inline int8 tz_gather_uint(global const uint* p, int8 i) {
+    return (int8)((int)p[i.s0], (int)p[i.s1], (int)p[i.s2], (int)p[i.s3], (int)p[i.s4], (int)p[i.s5],
+                  (int)p[i.s6], (int)p[i.s7]);
+}
+
+inline int tz_min_lane(int8 v) {
+    const int4 a = min(v.lo, v.hi);
+    const int2 b = min(a.lo, a.hi);
+    return min(b.x, b.y);
+}
+
+/* E3 and E4 for eight lanes (tz_interpolate, tz_trilinear_gradient). */
+inline float8 tz_interpolate8(const float8 v[8], const float8 w[8]) {
+    return v[0] * w[0] + v[1] * w[1] + v[2] * w[2] + v[3] * w[3] + v[4] * w[4] + v[5] * w[5] +
+           v[6] * w[6] + v[7] * w[7];
+}
+
+inline void tz_gradient8(const float8 v[8], float8 x, float8 y, float8 z, float8 g[3]) {
+    g[0] = (1.0f - y) * (v[1] - v[0] + z * (v[4] - v[3] + v[0] - v[1])) +
+           y * (v[6] - v[2] + z * (v[7] - v[5] + v[2] - v[6]));
+    g[1] = (1.0f - x) * (v[2] - v[0] + z * (v[5] - v[3] + v[0] - v[2])) +
+           x * (v[6] - v[1] + z * (v[7] - v[4] + v[1] - v[6]));
+    g[2] = (1.0f - x) * (v[3] - v[0] + y * (v[5] - v[2] + v[0] - v[3])) +
+           x * (v[4] - v[1] + y * (v[7] - v[6] + v[1] - v[4]));
+}
+
+inline float8 tz_window8(float8 value, float low, float high) {
+    return fmin(fmax((value - low) / (high - low), 0.0f), 1.0f);
+}
+
+/* tz_lookup for eight lanes; u in [0, 1]. */
+inline float8 tz_lookup8(global const float* table, int size, float8 u) {
+    const float8 f = u * (float)(size - 1);
+    const int8 i = clamp(convert_int8(f), 0, size - 2);
+    const float8 w = f - convert_float8(i);
+    return tz_gather_float(table, i) * (1.0f - w) + tz_gather_float(table, i + 1) * w;
+}
+
+/* tz_pow_int for eight lanes: the same multiplications in the same order. */
+inline float8 tz_pow_int8(float8 x, int n) {
+    float8 result = 1.0f;
+    while (n > 0) {
+        if (n & 1) result *= x;
+        x *= x;
+        n >>= 1;
+    }
+    return result;
+}
+
+/* The arguments are raycast.cl's, so the host drives both kernels alike. Work-item (gx, gy)
+ * casts pixels x = 8·gx + j of row gy (frame mode), or entries 8·gx + j of the pixel list
+ * (adaptive sampling's passes). */
+kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
+                              global const float* tables, global const float* color_tables,
+                              global const uchar* distance_field, global const uchar* channel_masks,
+                              global const uint* homogeneous_flags, constant TzRenderParams* params,
+                              constant TzGridParams* grid, const TzCamera camera,
+                              const uint accelerations, global float* channel_images,
+                              global float* combined_image, global const uint* pixel_list,
+                              const int pixel_count, global float* opacity_image) {
+    const int first = (int)get_global_id(0) * TZ_LANES;
+    int out[TZ_LANES]; /* where each lane's results go; -1: no pixel (past the row or the list) */
+    int plane;
+    const float step = params->step_um;
+    const float spacing[3] = {params->spacing_um[0], params->spacing_um[1], params->spacing_um[2]};
+    const float box_max[3] = {(float)(params->size[0] - 1) * spacing[0],
+                              (float)(params->size[1] - 1) * spacing[1],
+                              (float)(params->size[2] - 1) * spacing[2]};
+    const float origin[3] = {camera.eye[0], camera.eye[1], camera.eye[2]};
+
+    /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
+    float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
+    int live_l[TZ_LANES];
+    for (int j = 0; j < TZ_LANES; ++j) {
+        int x, y;
+        if (pixel_count > 0) {
+            const int i = first + j;
+            const uint packed = i < pixel_count ? pixel_list[i] : 0u;
+            x = (int)(packed & 0xffffu);
+            y = (int)(packed >> 16);
+            out[j] = i < pixel_count ? i : -1;
+        } else {
+            x = first + j;
+            y = (int)get_global_id(1);
+            out[j] = (x < camera.width && y < camera.height) ? y * camera.width + x : -1;
+        }
+        float d[3];
+        tz_ray_direction(&camera, (float)x + 0.5f, (float)y + 0.5f, d);
+        float t_enter = 0.0f, t_exit = 0.0f;
+        const int hit = tz_intersect_box(origin, d, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
+        live_l[j] = hit && out[j] >= 0 ? -1 : 0;
+        start_l[j] = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
+        exit_l[j] = t_exit;
+        float o[3], g[3];
+        tz_grid_ray(origin, d, spacing, o, g);
+        for (int a = 0; a < 3; ++a) {
+            dir_l[a][j] = d[a];
+            og_l[a][j] = o[a];
+            dg_l[a][j] = g[a];
+        }
+    }
+    plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
+
+    const float8 t_start = vload8(0, start_l), t_exit = vload8(0, exit_l);
+    int8 live = vload8(0, live_l); /* -1: still sampling (inside the volume, not terminated) */
+    float8 og[3], dg[3], dir[3];
+    for (int a = 0; a < 3; ++a) {
+        og[a] = vload8(0, og_l[a]);
+        dg[a] = vload8(0, dg_l[a]);
+        dir[a] = vload8(0, dir_l[a]);
+    }
+    float8 tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        tau[l] = 1.0f;
+        composite[3 * l] = composite[3 * l + 1] = composite[3 * l + 2] = 0.0f;
+    }
+    combined[0] = combined[1] = combined[2] = 0.0f;
+
+    const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
+    const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
+    const float termination =
+        (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
+    const int voxel_stride = grid->voxel_stride;
+    const int channel_stride = grid->channel_stride;
+    const int interleaved = channel_stride == 1;
+    const int cells_x = grid->cells[0], cells_y = grid->cells[1];
+    const int last_cell[3] = {params->size[0] - 2, params->size[1] - 2, params->size[2] - 2};
+    const float inv_spacing[3] = {1.0f / spacing[0], 1.0f / spacing[1], 1.0f / spacing[2]};
+    global const uint* G = brick_tables + grid->table_offset[0];
+    global const uint* H = brick_tables + grid->table_offset[1];
+    global const uint* I = brick_tables + grid->table_offset[2];
+    const int all_channels = (1 << TZ_CHANNELS) - 1;
+
+    /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
+    int8 cached_cell = -1;
+    int8 homogeneous = 0;
+    float8 values[TZ_CHANNELS][8];
+    for (int l = 0; l < TZ_CHANNELS; ++l)
+        for (int n = 0; n < 8; ++n) values[l][n] = 0.0f;
+
+    for (int k = 0;;) {
+        const float8 t = t_start + (float)k * step;
+        live &= t <= t_exit;
+        if (!any(live)) break;
+
+        /* tz_locate */
+        int8 cell[3];
+        float8 frac[3];
+        for (int a = 0; a < 3; ++a) {
+            const float8 g = og[a] + t * dg[a];
+            cell[a] = clamp(convert_int8(g), 0, last_cell[a]);
+            frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
+        }
+        const int8 index = (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
+        const int8 safe_index = select((int8)0, index, live); /* valid for dead lanes too */
+
+        int8 active; /* channels that may contribute at each lane's sample */
+        if (skip_empty) {
+            const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
+            /* raycast.cl's jump, per lane; the packet takes the smallest over its live lanes. */
+            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * grid->distance_unit_um / step)) - 1;
+            const int8 leave_out = select((int8)0, 1 + max(jump, 0), free_cells > 0);
+            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+            if (advance > 0) {
+                k += advance;
+                continue;
+            }
+            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), live & (free_cells == 0));
+        } else {
+            active = select((int8)0, (int8)all_channels, live);
+        }
+        const int8 sampling = active != 0;
+        if (!any(sampling)) {
+            ++k;
+            continue;
+        }
+
+        /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
+        const int8 entering = sampling & (index != cached_cell);
+        if (any(entering)) {
+            const int8 cx = select((int8)0, cell[0], entering);
+            const int8 cy = select((int8)0, cell[1], entering);
+            const int8 cz = select((int8)0, cell[2], entering);
+            const int8 g0 = tz_gather_uint(G, cx), g1 = tz_gather_uint(G, cx + 1);
+            const int8 h0 = tz_gather_uint(H, cy), h1 = tz_gather_uint(H, cy + 1);
+            const int8 i0 = tz_gather_uint(I, cz), i1 = tz_gather_uint(I, cz + 1);
+            int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                               g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+            const int8 entered = select((int8)0, index, entering);
+            const int8 flags = tz_gather_uint(homogeneous_flags, entered >> 5);
+            homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
+                                 entering);
+            cached_cell = select(cached_cell, index, entering);
+            for (int n = 0; n < 8; ++n) {
+                const int8 base = address[n] * voxel_stride;
+                float fetched[TZ_CHANNELS][TZ_LANES];
+                for (int j = 0; j < TZ_LANES; ++j) {
+                    const int b = ((int*)&base)[j];
+                    if (interleaved) {
+                        float channels[TZ_VOXEL_WIDTH];
+                        TZ_VOXEL_STORE(TZ_VOXEL_LOAD(voxels + b), channels);
+                        for (int l = 0; l < TZ_CHANNELS; ++l) fetched[l][j] = channels[l];
+                    } else {
+                        for (int l = 0; l < TZ_CHANNELS; ++l) fetched[l][j] = (float)voxels[b + l * channel_stride];
+                    }
+                }
+                for (int l = 0; l < TZ_CHANNELS; ++l)
+                    values[l][n] = select(values[l][n], vload8(0, fetched[l]), entering);
+            }
+        }
+
+        float8 weights[8]; /* tz_trilinear_weights, shared by all channels */
+        {
+            const float8 x = frac[0], y = frac[1], z = frac[2];
+            const float8 ix = 1.0f - x, iy = 1.0f - y, iz = 1.0f - z;
+            const float8 ixiy = ix * iy, xiy = x * iy, ixy = ix * y, xy = x * y;
+            weights[0] = ixiy * iz;
+            weights[1] = xiy * iz;
+            weights[2] = ixy * iz;
+            weights[3] = ixiy * z;
+            weights[4] = xiy * z;
+            weights[5] = ixy * z;
+            weights[6] = xy * iz;
+            weights[7] = xy * z;
+        }
+        const int any_homogeneous = any(homogeneous & sampling);
+        const int any_general = any(~homogeneous & sampling);
+
+        float8 alpha[TZ_CHANNELS], rgb[3 * TZ_CHANNELS];
+        for (int l = 0; l < TZ_CHANNELS; ++l) {
+            const int8 on = ((active >> l) & 1) != 0;
+            alpha[l] = 0.0f;
+            rgb[3 * l] = rgb[3 * l + 1] = rgb[3 * l + 2] = 0.0f;
+            if (!any(on)) continue;
+            constant const TzChannelParams* ch = &params->channels[l];
+            global const float* table = tables + ch->lut_offset;
+            const float low = ch->window_low, high = ch->window_high;
+            const float8* v = values[l];
+
+            /* Classification, as raycast.cl: homogeneous cells from one vertex, the rest by
+             * the scene's classification order. */
+            float8 step_alpha = 0.0f, u = 0.0f;
+            if (any_general) {
+                if (params->classification == TZ_PRE_CLASSIFICATION) {
+                    float8 a8[8];
+                    for (int n = 0; n < 8; ++n) a8[n] = tz_lookup8(table, ch->lut_size, tz_window8(v[n], low, high));
+                    step_alpha = tz_interpolate8(a8, weights);
+                    if (ch->color_ramp) u = tz_window8(tz_interpolate8(v, weights), low, high);
+                } else {
+                    u = tz_window8(tz_interpolate8(v, weights), low, high);
+                    step_alpha = tz_lookup8(table, ch->lut_size, u);
+                }
+            }
+            if (any_homogeneous) {
+                const float8 u_flat = tz_window8(v[0], low, high);
+                u = select(u, u_flat, homogeneous);
+                step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
+            }
+            step_alpha = select((float8)0.0f, step_alpha, on);
+            alpha[l] = step_alpha;
+            const int8 visible = step_alpha > 0.0f;
+            if (!any(visible)) continue;
+
+            /* tz_phong, lane by lane; a homogeneous cell has no gradient, hence no normal. */
+            float8 factor = 1.0f, spec = 0.0f;
+            if (params->shading) {
+                float8 grad[3];
+                tz_gradient8(v, frac[0], frac[1], frac[2], grad);
+                for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * inv_spacing[a], (float8)0.0f, homogeneous);
+                const float8 len2 = grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2];
+                const int8 has_normal = len2 > 1e-20f;
+                const float8 inv_len = 1.0f / sqrt(select((float8)1.0f, len2, has_normal));
+                const float8 cos_theta =
+                    fmin(fabs((grad[0] * dir[0] + grad[1] * dir[1] + grad[2] * dir[2]) * inv_len), 1.0f);
+                factor = select((float8)(params->ambient + params->diffuse), params->ambient + params->diffuse * cos_theta,
+                                has_normal);
+                spec = select((float8)0.0f, params->specular * tz_pow_int8(cos_theta, params->shininess), has_normal);
+            }
+            float8 color[3] = {ch->color[0], ch->color[1], ch->color[2]};
+            if (ch->color_ramp) {
+                /* tz_lookup_color */
+                global const float* ramp = color_tables + 3 * ch->lut_offset;
+                const float8 f = u * (float)(ch->lut_size - 1);
+                const int8 i = clamp(convert_int8(f), 0, ch->lut_size - 2);
+                const float8 w = f - convert_float8(i);
+                for (int c = 0; c < 3; ++c)
+                    color[c] = tz_gather_float(ramp, 3 * i + c) * (1.0f - w) + tz_gather_float(ramp, 3 * (i + 1) + c) * w;
+            }
+            for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+        }
+
+        /* tz_composite_sample, lane by lane. */
+        float8 alpha_sum = 0.0f;
+        for (int l = 0; l < TZ_CHANNELS; ++l) alpha_sum += alpha[l];
+        if (any(alpha_sum > 0.0f)) {
+            const float8 inv_sum = 1.0f / alpha_sum;
+            for (int l = 0; l < TZ_CHANNELS; ++l) {
+                const int8 adds = alpha[l] > 0.0f;
+                const float8 weight = alpha[l] * tau[l];
+                const float8 percentage = alpha[l] * inv_sum;
+                for (int c = 0; c < 3; ++c) {
+                    const float8 contribution = rgb[3 * l + c] * weight;
+                    composite[3 * l + c] = select(composite[3 * l + c], composite[3 * l + c] + contribution, adds);
+                    combined[c] = select(combined[c], combined[c] + contribution * percentage, adds);
+                }
+                tau[l] = select(tau[l], tau[l] * (1.0f - alpha[l]), adds);
+            }
+            if (termination > 0.0f) {
+                float8 max_tau = 0.0f;
+                for (int l = 0; l < TZ_CHANNELS; ++l) max_tau = fmax(max_tau, tau[l]);
+                live &= !(max_tau < termination);
+            }
+        }
+        ++k;
+    }
+
+    /* tz_composite_background and the stores, lane by lane. */
+    const float background[3] = {params->background[0], params->background[1], params->background[2]};
+    float tau_l[TZ_CHANNELS][TZ_LANES], composite_l[3 * TZ_CHANNELS][TZ_LANES], combined_l[3][TZ_LANES];
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        vstore8(tau[l], 0, tau_l[l]);
+        for (int c = 0; c < 3; ++c) vstore8(composite[3 * l + c], 0, composite_l[3 * l + c]);
+    }
+    for (int c = 0; c < 3; ++c) vstore8(combined[c], 0, combined_l[c]);
+    for (int j = 0; j < TZ_LANES; ++j) {
+        if (out[j] < 0) continue;
+        float lane_tau[TZ_MAX_CHANNELS], lane_composite[3 * TZ_MAX_CHANNELS], lane_combined[3];
+        for (int l = 0; l < TZ_CHANNELS; ++l) {
+            lane_tau[l] = tau_l[l][j];
+            for (int c = 0; c < 3; ++c) lane_composite[3 * l + c] = composite_l[3 * l + c][j];
+        }
+        for (int c = 0; c < 3; ++c) lane_combined[c] = combined_l[c][j];
+        tz_composite_background(TZ_CHANNELS, background, lane_tau, lane_composite, lane_combined);
+        float min_tau = 1.0f;
+        for (int l = 0; l < TZ_CHANNELS; ++l) {
+            min_tau = fmin(min_tau, lane_tau[l]);
+            for (int c = 0; c < 3; ++c) channel_images[(l * plane + out[j]) * 3 + c] = lane_composite[3 * l + c];
+        }
+        for (int c = 0; c < 3; ++c) combined_image[out[j] * 3 + c] = lane_combined[c];
+        if (pixel_count > 0) opacity_image[out[j]] = 1.0f - min_tau;
+    }
+}
