@@ -36,16 +36,23 @@
 
 #define TZ_LANES 8
 
-/* The channels of one voxel in one load: 4 lanes of samples for up to 4 channels, else 8. */
+/* The channels of one voxel in one load: 4 samples for up to 4 channels, else 8. */
 #if TZ_CHANNELS <= 4
-#define TZ_VOXEL_WIDTH 4
+typedef float4 TzVoxel;
 #define TZ_VOXEL_LOAD(p) convert_float4(vload4(0, p))
-#define TZ_VOXEL_STORE(v, out) vstore4(v, 0, out)
+inline float tz_channel(TzVoxel v, int l) { return l == 0 ? v.s0 : l == 1 ? v.s1 : l == 2 ? v.s2 : v.s3; }
 #else
-#define TZ_VOXEL_WIDTH 8
+typedef float8 TzVoxel;
 #define TZ_VOXEL_LOAD(p) convert_float8(vload8(0, p))
-#define TZ_VOXEL_STORE(v, out) vstore8(v, 0, out)
+inline float tz_channel(TzVoxel v, int l) {
+    return l == 0 ? v.s0 : l == 1 ? v.s1 : l == 2 ? v.s2 : l == 3 ? v.s3 : l == 4 ? v.s4 : l == 5 ? v.s5 : l == 6 ? v.s6 : v.s7;
+}
 #endif
+
+/* Channel l of eight voxels (one per lane), moved into lanes in registers: going through a
+ * private array instead stalls on store forwarding (measured: a third of the kernel's time). */
+#define TZ_TRANSPOSE(l) (float8)(tz_channel(f0, l), tz_channel(f1, l), tz_channel(f2, l), tz_channel(f3, l), \
+                                 tz_channel(f4, l), tz_channel(f5, l), tz_channel(f6, l), tz_channel(f7, l))
 
 /* Per-lane reads: p[i] for each lane's index. Lanes masked off must pass a valid index (0). */
 inline float8 tz_gather_float(global const float* p, int8 i) {
@@ -247,21 +254,23 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
                                  entering);
             cached_cell = select(cached_cell, index, entering);
-            for (int n = 0; n < 8; ++n) {
-                const int8 base = address[n] * voxel_stride;
-                float fetched[TZ_CHANNELS][TZ_LANES];
-                for (int j = 0; j < TZ_LANES; ++j) {
-                    const int b = ((int*)&base)[j];
-                    if (interleaved) {
-                        float channels[TZ_VOXEL_WIDTH];
-                        TZ_VOXEL_STORE(TZ_VOXEL_LOAD(voxels + b), channels);
-                        for (int l = 0; l < TZ_CHANNELS; ++l) fetched[l][j] = channels[l];
-                    } else {
-                        for (int l = 0; l < TZ_CHANNELS; ++l) fetched[l][j] = (float)voxels[b + l * channel_stride];
-                    }
+            if (interleaved) {
+                for (int n = 0; n < 8; ++n) {
+                    const int8 base = address[n] * voxel_stride;
+                    const TzVoxel f0 = TZ_VOXEL_LOAD(voxels + base.s0), f1 = TZ_VOXEL_LOAD(voxels + base.s1),
+                                  f2 = TZ_VOXEL_LOAD(voxels + base.s2), f3 = TZ_VOXEL_LOAD(voxels + base.s3),
+                                  f4 = TZ_VOXEL_LOAD(voxels + base.s4), f5 = TZ_VOXEL_LOAD(voxels + base.s5),
+                                  f6 = TZ_VOXEL_LOAD(voxels + base.s6), f7 = TZ_VOXEL_LOAD(voxels + base.s7);
+                    for (int l = 0; l < TZ_CHANNELS; ++l) values[l][n] = select(values[l][n], TZ_TRANSPOSE(l), entering);
                 }
-                for (int l = 0; l < TZ_CHANNELS; ++l)
-                    values[l][n] = select(values[l][n], vload8(0, fetched[l]), entering);
+            } else {
+                for (int n = 0; n < 8; ++n)
+                    for (int l = 0; l < TZ_CHANNELS; ++l) {
+                        const int8 i = address[n] * voxel_stride + l * channel_stride;
+                        const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
+                                                        voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
+                        values[l][n] = select(values[l][n], fetched, entering);
+                    }
             }
         }
 

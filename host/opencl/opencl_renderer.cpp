@@ -5,6 +5,7 @@
 
 #include <CL/opencl.hpp>
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include "host/accel/acceleration.h"
 #include "host/error.h"
@@ -299,6 +300,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         s.queue.enqueueReadBuffer(s.combined_image, CL_TRUE, 0, plane_bytes, result.combined.rgb.data());
         s.times.kernel_ms = kernelMs(event);
         s.times.frame_ms = msSince(start);
+        spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms, kernel {:.1f} ms, frame {:.1f} ms", w, h,
+                      rayKernelName(s.kernel_kind), s.times.classify_ms, s.times.kernel_ms, s.times.frame_ms);
         return result;
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "rendering on " + s.device.name));
