@@ -23,10 +23,10 @@ struct ControlPoint {
     bool operator==(const ControlPoint&) const = default;
 };
 
-// The most control points a curve may have (degree 63). Table building costs O(n²) per table
-// entry and bisection step: 64 points over a 16-bit channel's 4096 entries take 2.5 s here,
-// 256 points 32 s; the paper's tool and real curves use a handful.
-inline constexpr std::size_t kMaxControlPoints = 64;
+// The most control points a curve may have (degree 255). Table building costs O(n) per table
+// entry and bisection step: 256 points over a 16-bit channel's 4096 entries build in ~0.15 s
+// here (64 points took 2.5 s with de Casteljau); the paper's tool and real curves use a handful.
+inline constexpr std::size_t kMaxControlPoints = 256;
 
 class BezierCurve {
 public:

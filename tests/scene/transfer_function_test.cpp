@@ -1,5 +1,5 @@
 // Bezier transfer functions (issue 4 §2): closed forms, endpoints, monotonicity, equal-x steps,
-// stability at degree 10, and the errors for bad control points.
+// stability at degree 10 and at the largest degree allowed, and the errors for bad control points.
 #include "host/scene/transfer_function.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +7,8 @@
 #include <cmath>
 #include <string>
 #include <vector>
+
+#include <fmt/format.h>
 
 #include "host/error.h"
 
@@ -257,9 +259,39 @@ TEST(BezierCurve, ControlPointsAreBoundedSoThatTablesBuildInBoundedTime) {
     points.push_back({200, 0.5});
     try {
         BezierCurve::make(points, {0, 255}, "c0");
-        FAIL() << "65 points were accepted";
+        FAIL() << kMaxControlPoints + 1 << " points were accepted";
     } catch (const Error& e) {
-        EXPECT_NE(std::string(e.what()).find("at most 64"), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find(fmt::format("at most {}", kMaxControlPoints)), std::string::npos)
+            << e.what();
+    }
+}
+
+TEST(BezierCurve, HighDegreeCurvesAreSolvedAsAccuratelyAsDeCasteljauEvaluatesThem) {
+    // The table's solver (an O(n) Bernstein sum) against evaluate() (de Casteljau, O(n²)) on
+    // the largest curve allowed: for points (x(s), y(s)) of the curve, opacityAt(x(s)) must
+    // give y(s) back. An uneven x spacing and a wiggly y make every coefficient matter.
+    std::vector<ControlPoint> points;
+    const std::size_t n = kMaxControlPoints;
+    for (std::size_t i = 0; i < n; ++i) {
+        const double u = double(i) / double(n - 1);
+        points.push_back({4095.0 * u * u * (3 - 2 * u), 0.5 + 0.45 * std::sin(0.37 * double(i))});
+    }
+    const auto curve = BezierCurve::make(points, {0, 4095}, "c0");
+    double worst = 0;
+    for (int k = 1; k < 200; ++k) {
+        const ControlPoint p = curve.evaluate(double(k) / 200);
+        worst = std::max(worst, std::abs(curve.opacityAt(p.x) - p.y));
+    }
+    EXPECT_LT(worst, 1e-9);
+    // And the table of a 16-bit channel (4096 entries) holds those opacities at its nodes.
+    const auto table = bezierTable(curve, {0, 4095}, 4096);
+    ASSERT_EQ(table.size(), 4096u);
+    for (int i : {0, 1, 100, 2047, 4000, 4095})
+        EXPECT_FLOAT_EQ(table[std::size_t(i)], float(curve.opacityAt(double(i))));
+    // y stays in the convex hull of the points' y even at degree 255.
+    for (float a : table) {
+        EXPECT_GE(a, 0.05f - 1e-6f);
+        EXPECT_LE(a, 0.95f + 1e-6f);
     }
 }
 
