@@ -3,10 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <numbers>
 
+#include <fmt/chrono.h>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "host/error.h"
 #include "host/opencl/opencl_renderer.h"
@@ -19,60 +23,177 @@ namespace tinviz {
 namespace {
 
 double median(std::vector<double> v) {
+    if (v.empty()) return 0;
     std::sort(v.begin(), v.end());
     const std::size_t n = v.size();
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-// Frame f of an orbit around the specimen: 36 frames per turn, elevated a little.
-RenderSetup orbitFrame(RenderSetup setup, const Volume& volume, int f) {
+double msSince(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+CameraRecord record(const Camera& c, const Vec3& look_at, const Vec3& up, double angle_deg) {
+    return {c.eye, look_at, up, c.fov_deg, angle_deg};
+}
+
+// The specimens' built-in orbit: 36 frames per turn, framing the whole box, elevated a little.
+CameraRecord framedOrbitCamera(const Volume& volume, int f, int width, int height) {
     const auto e = volume.extentUm();
     const double angle = 2 * std::numbers::pi * f / 36;
-    setup.view = frameBox({e[0], e[1], e[2]}, {std::sin(angle), 0.5, std::cos(angle)}, {0, -1, 0}, 30,
-                          setup.camera.width, setup.camera.height);
+    const Vec3 extent{e[0], e[1], e[2]}, up{0, -1, 0};
+    const Camera c = frameBox(extent, {std::sin(angle), 0.5, std::cos(angle)}, up, 30, width, height);
+    return record(c, 0.5 * extent, up, 360.0 * f / 36);
+}
+
+RenderSetup atCamera(RenderSetup setup, const CameraRecord& c) {
+    setup.view = Camera::lookAt(c.eye, c.look_at, c.up, c.fov_deg, "bench camera");
     setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
     return setup;
 }
 
+// The renderer of one specimen, with the set-up and first-frame costs it took.
+struct WarmRenderer {
+    OpenClRenderer renderer;
+    WarmRenderer(const Volume& volume, const FrameBenchmarkOptions& o, const RenderSetup& first,
+                 BenchmarkResult& result)
+        : renderer(volume, [&] {
+              OpenClOptions cl;
+              cl.device = o.device;
+              return cl;
+          }()) {
+        if (result.device.empty()) {
+            result.device = renderer.device().name;
+            result.platform = renderer.device().platform;
+        }
+        // First frame: program build (or cache load), classification, upload, lazy driver work.
+        renderer.render(first);
+    }
+};
+
+// Renders the cameras with one configuration; the OpenCL ones after the warm-up frames.
+ConfigurationResult measure(const Configuration& c, OpenClRenderer& renderer, const Volume& volume,
+                            RenderSetup base, const std::vector<CameraRecord>& cameras,
+                            const std::vector<CameraRecord>& warmup, const FrameBenchmarkOptions& o) {
+    ConfigurationResult r;
+    r.configuration = &c;
+    r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+    base.sampling = r.sampling;
+    const double pixels = double(base.camera.width) * base.camera.height;
+    if (c.caster == Caster::Reference) {
+        const std::size_t n = std::min(cameras.size(), std::size_t(o.reference_frames));
+        for (std::size_t f = 0; f < n; ++f) {
+            const RenderSetup setup = atCamera(base, cameras[f]);
+            const auto start = std::chrono::steady_clock::now();
+            const RenderResult frame = renderReference(volume, setup);
+            r.frame_ms.push_back(msSince(start));
+            r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
+        }
+    } else {
+        renderer.setAccelerations(c.accelerations);
+        for (const CameraRecord& w : warmup) renderer.render(atCamera(base, w));
+        for (const CameraRecord& camera : cameras) {
+            const RenderResult frame = renderer.render(atCamera(base, camera));
+            r.frame_ms.push_back(renderer.lastFrame().frame_ms);
+            r.kernel_ms.push_back(renderer.lastFrame().kernel_ms);
+            r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
+        }
+        renderer.setAccelerations(kAllAccelerations);
+    }
+    r.median_ms = median(r.frame_ms);
+    r.median_kernel_ms = median(r.kernel_ms);
+    r.median_rays_per_pixel = median(r.rays_per_pixel);
+    return r;
+}
+
+std::vector<const Configuration*> chosenConfigurations(const FrameBenchmarkOptions& o, bool orbit) {
+    std::vector<const Configuration*> chosen;
+    if (o.configurations.empty()) {
+        if (orbit) chosen.push_back(findConfiguration("opencl"));
+        else
+            for (const Configuration& c : kConfigurations) chosen.push_back(&c);
+        return chosen;
+    }
+    // In kConfigurations order, whatever order the flag gave.
+    for (const Configuration& c : kConfigurations)
+        if (std::find(o.configurations.begin(), o.configurations.end(), c.key) != o.configurations.end())
+            chosen.push_back(&c);
+    for (const std::string& key : o.configurations)
+        if (!findConfiguration(key))
+            throw Error(fmt::format("bench: --configurations: unknown configuration {} ({})", key,
+                                    fmt::join(configurationKeys(), ", ")));
+    return chosen;
+}
+
+BenchmarkResult startResult(const FrameBenchmarkOptions& o, const char* mode, bool orbit) {
+    BenchmarkResult result;
+    result.mode = mode;
+    result.date_utc = fmt::format("{:%Y-%m-%dT%H:%M:%SZ}", fmt::gmtime(std::time(nullptr)));
+    result.frames = o.frames;
+    result.reference_frames = o.reference_frames;
+    result.warmup_frames = o.warmup_frames;
+    result.sampling = o.sampling;
+    result.adaptive_tolerance = o.adaptive_tolerance;
+    result.configurations = chosenConfigurations(o, orbit);
+    return result;
+}
+
+SpecimenResult describe(const std::string& name, const Volume& v) {
+    SpecimenResult s;
+    s.name = name;
+    s.size = v.size;
+    s.channels = int(v.channels.size());
+    s.sample_type = sampleTypeName(v.sample_type);
+    s.spacing_um = v.spacing_um;
+    return s;
+}
+
+// Renders every chosen configuration of one specimen into `s`.
+// The first frame is timed apart (set-up, program, upload) at camera `first`.
+void measureSpecimen(const Volume& volume, const RenderSetup& base, const CameraRecord& first,
+                     const std::vector<CameraRecord>& warmup, const FrameBenchmarkOptions& o, BenchmarkResult& result,
+                     SpecimenResult& s) {
+    const auto setup_start = std::chrono::steady_clock::now();
+    WarmRenderer warm(volume, o, atCamera(base, first), result);
+    s.first_frame_ms = msSince(setup_start);
+    s.program_build_ms = warm.renderer.programBuildMs();
+    s.program_from_cache = warm.renderer.programFromCache();
+    for (const Configuration* c : result.configurations)
+        s.results.push_back(measure(*c, warm.renderer, volume, base, s.cameras, warmup, o));
+}
+
 struct Specimen {
-    std::string name, description;
     Volume volume;
     Scene scene;
 };
 
-std::optional<Specimen> loadSpecimen(const std::string& name, const std::string& data_dir) {
+std::optional<Specimen> loadSpecimen(const std::string& name, const std::string& data_dir, BenchmarkResult& result) {
     Specimen s;
-    s.name = name;
     if (name == "phantom") {
         s.volume = makePhantom();
         s.scene = phantomScene();
-    } else {
-        std::vector<std::string> files;
-        if (name == "mesc") files = {data_dir + "/mesc-spindle-3ch.tif"};
-        else if (name == "coloc") files = {data_dir + "/coloc-green.tif", data_dir + "/coloc-red.tif"};
-        else throw Error("bench: unknown specimen " + name + " (phantom, mesc, coloc)");
-        for (const auto& f : files)
-            if (!std::filesystem::exists(f)) {
-                fmt::print("{}: skipped, {} not found\n", name, f);
-                return std::nullopt;
-            }
-        s.volume = loadStacks(files).volume;
+        return s;
     }
-    const auto& v = s.volume;
-    s.description = fmt::format("{} {}x{}x{}x{}ch {}", name, v.size[0], v.size[1], v.size[2], v.channels.size(),
-                                sampleTypeName(v.sample_type));
+    std::vector<std::string> files;
+    if (name == "mesc") files = {data_dir + "/mesc-spindle-3ch.tif"};
+    else if (name == "coloc") files = {data_dir + "/coloc-green.tif", data_dir + "/coloc-red.tif"};
+    else throw Error("bench: unknown specimen " + name + " (phantom, mesc, coloc)");
+    for (const auto& f : files)
+        if (!std::filesystem::exists(f)) {
+            result.skipped.emplace_back(name, f + " not found");
+            return std::nullopt;
+        }
+    s.volume = loadStacks(files).volume;
     return s;
 }
 
 // The benchmark's frame: the specimen's scene at the requested size, shading on.
-RenderSetup benchmarkSetup(const Specimen& specimen, const FrameBenchmarkOptions& o) {
-    Scene scene = specimen.scene;
-    scene.render.width = o.width;
-    scene.render.height = o.height;
+RenderSetup benchmarkSetup(Scene scene, const Volume& volume, const FrameBenchmarkOptions& o) {
+    scene.render.width = o.width.value_or(512);
+    scene.render.height = o.height.value_or(512);
     scene.lighting.shading = true;
-    scene.render.sampling = o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact;
     scene.render.adaptive_tolerance = o.adaptive_tolerance;
-    return resolveScene(scene, specimen.volume);
+    return resolveScene(scene, volume);
 }
 
 template <typename Render>
@@ -82,102 +203,260 @@ double medianFrameMs(int frames, Render&& render) {
     return median(ms);
 }
 
+nlohmann::ordered_json vec(const Vec3& v) { return {v[0], v[1], v[2]}; }
+
 }  // namespace
 
-void runFrameBenchmark(const FrameBenchmarkOptions& o) {
-    constexpr unsigned kAll = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
-    struct Switch {
-        const char* name;
-        unsigned bit;
-    };
-    const Switch switches[] = {{"no skipping", TZ_SKIP_EMPTY_SPACE},
-                               {"no homogeneous", TZ_HOMOGENEOUS_CELLS},
-                               {"no early term.", TZ_EARLY_TERMINATION}};
-    bool header = false;
+const Configuration* findConfiguration(const std::string& key) {
+    for (const Configuration& c : kConfigurations)
+        if (key == c.key) return &c;
+    return nullptr;
+}
+
+std::vector<std::string> configurationKeys() {
+    std::vector<std::string> keys;
+    for (const Configuration& c : kConfigurations) keys.emplace_back(c.key);
+    return keys;
+}
+
+std::vector<CameraRecord> orbitCameras(const Vec3& centre, double radius_um, double elevation_deg, double fov_deg,
+                                       int count) {
+    if (count < 1) throw Error("bench: --orbit needs at least one camera");
+    if (!(std::fabs(elevation_deg) < 90))
+        throw Error(fmt::format("bench: --orbit-elevation {:g}: must lie strictly between -90 and 90 degrees",
+                                elevation_deg));
+    if (!(radius_um > 0)) throw Error("bench: the scene's eye sits at the volume's centre: no orbit radius");
+    const double phi = elevation_deg * std::numbers::pi / 180;
+    std::vector<CameraRecord> cameras;
+    for (int k = 0; k < count; ++k) {
+        const double angle_deg = 360.0 * k / count, theta = angle_deg * std::numbers::pi / 180;
+        const Vec3 offset{std::cos(phi) * std::sin(theta), -std::sin(phi), -std::cos(phi) * std::cos(theta)};
+        cameras.push_back({centre + radius_um * offset, centre, {0, -1, 0}, fov_deg, angle_deg});
+    }
+    return cameras;
+}
+
+std::string SpecimenResult::description() const {
+    return fmt::format("{} {}x{}x{}x{}ch {}", name, size[0], size[1], size[2], channels, sample_type);
+}
+
+const ConfigurationResult* SpecimenResult::find(const char* key) const {
+    for (const ConfigurationResult& r : results)
+        if (std::string_view(r.configuration->key) == key) return &r;
+    return nullptr;
+}
+
+std::optional<double> SpecimenResult::ratio() const {
+    const ConfigurationResult *ref = find("reference"), *cl = find("opencl");
+    if (!ref || !cl || !(cl->median_ms > 0)) return std::nullopt;
+    return ref->median_ms / cl->median_ms;
+}
+
+std::optional<double> SpecimenResult::vsOpenCl(const ConfigurationResult& r) const {
+    const ConfigurationResult* cl = find("opencl");
+    if (!cl || !(cl->median_ms > 0)) return std::nullopt;
+    return r.median_ms / cl->median_ms;
+}
+
+BenchmarkResult runFrameBenchmark(const FrameBenchmarkOptions& o, const SpecimenDone& done) {
+    BenchmarkResult result = startResult(o, "specimens", false);
+    result.width = o.width.value_or(512);
+    result.height = o.height.value_or(512);
     for (const std::string& name : o.specimens) {
-        auto specimen = loadSpecimen(name, o.data_dir);
+        auto specimen = loadSpecimen(name, o.data_dir, result);
         if (!specimen) continue;
         const Volume& volume = specimen->volume;
-        const RenderSetup base = benchmarkSetup(*specimen, o);
-
-        OpenClOptions cl_options;
-        cl_options.device = o.device;
-        const auto setup_start = std::chrono::steady_clock::now();
-        OpenClRenderer renderer(volume, cl_options);
-        const double setup_ms =
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - setup_start).count();
-        if (!header) {
-            fmt::print("device: {} ({}), {}x{} frames, shading on, orbiting camera; OpenCL: median of {} frames\n",
-                       renderer.device().name, renderer.device().platform, o.width, o.height, o.frames);
-            fmt::print("{:<30} {:>12} {:>12} {:>8} {:>10} {:>10}", "specimen", "reference ms", "opencl ms", "ratio",
-                       "first ms", "build ms");
-            for (const auto& s : switches) fmt::print(" {:>15}", s.name);
-            fmt::print(" {:>15} {:>8} {:>10}\n", "adaptive ms", "rays/px", "kernel ms");
-            header = true;
-        }
-        // First frame: program build (or cache load), classification, upload, lazy driver work.
-        const auto first_start = std::chrono::steady_clock::now();
-        renderer.render(orbitFrame(base, volume, 0));
-        const double first_ms = setup_ms + std::chrono::duration<double, std::milli>(
-                                               std::chrono::steady_clock::now() - first_start).count();
-
-        auto openClMs = [&](unsigned accelerations) {
-            renderer.setAccelerations(accelerations);
-            for (int f = 0; f < 2; ++f) renderer.render(orbitFrame(base, volume, 18 + f));  // warm-up
-            return medianFrameMs(o.frames, [&](int f) {
-                renderer.render(orbitFrame(base, volume, f + 1));
-                return renderer.lastFrame().frame_ms;
-            });
-        };
-        const double opencl_ms = openClMs(kAll);
-        std::vector<double> without;
-        for (const auto& s : switches) without.push_back(openClMs(kAll & ~s.bit));
-        // Adaptive sampling at the bench's tolerance, all accelerations on, and the rays it cast.
-        RenderSetup adaptive = base;
-        adaptive.sampling = Sampling::Adaptive;
-        renderer.setAccelerations(kAll);
-        for (int f = 0; f < 2; ++f) renderer.render(orbitFrame(adaptive, volume, 18 + f));  // warm-up
-        std::vector<double> rays_per_pixel, adaptive_kernel_ms;
-        const double adaptive_ms = medianFrameMs(o.frames, [&](int f) {
-            const RenderResult r = renderer.render(orbitFrame(adaptive, volume, f + 1));
-            rays_per_pixel.push_back(double(r.rays_cast) / (double(o.width) * o.height));
-            adaptive_kernel_ms.push_back(renderer.lastFrame().kernel_ms);
-            return renderer.lastFrame().frame_ms;
-        });
-        const double reference_ms = medianFrameMs(o.reference_frames, [&](int f) {
-            const RenderSetup setup = orbitFrame(base, volume, f + 1);
-            const auto start = std::chrono::steady_clock::now();
-            renderReference(volume, setup);
-            return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-        });
-
-        fmt::print("{:<30} {:>12.0f} {:>12.1f} {:>7.1f}x {:>10.0f} {:>10.0f}", specimen->description, reference_ms,
-                   opencl_ms, reference_ms / opencl_ms, first_ms, renderer.programBuildMs());
-        for (double ms : without) fmt::print(" {:>8.1f} ({:.1f}x)", ms, ms / opencl_ms);
-        fmt::print(" {:>8.1f} ({:.2f}x) {:>8.3f} {:>10.1f}\n", adaptive_ms, adaptive_ms / opencl_ms, median(rays_per_pixel),
-                   median(adaptive_kernel_ms));
-        std::fflush(stdout);
+        SpecimenResult s = describe(name, volume);
+        // Timed frames 1..frames of the 36-frame turn, warm-up frames from its far side.
+        std::vector<CameraRecord> warmup;
+        for (int f = 0; f < o.frames; ++f) s.cameras.push_back(framedOrbitCamera(volume, f + 1, result.width, result.height));
+        for (int f = 0; f < o.warmup_frames; ++f)
+            warmup.push_back(framedOrbitCamera(volume, 18 + f, result.width, result.height));
+        measureSpecimen(volume, benchmarkSetup(specimen->scene, volume, o),
+                        framedOrbitCamera(volume, 0, result.width, result.height), warmup, o, result, s);
+        result.specimens.push_back(std::move(s));
+        if (done) done(result, result.specimens.back());
     }
-    fmt::print("ratio = reference / opencl; each 'no X' column: OpenCL ms with only X off (slowdown vs all on).\n"
+    return result;
+}
+
+BenchmarkResult runOrbitBenchmark(const std::string& name, const Volume& volume, const Scene& given,
+                                  const FrameBenchmarkOptions& o, const SpecimenDone& done) {
+    BenchmarkResult result = startResult(o, "orbit", true);
+    Scene scene = given;
+    if (o.width) scene.render.width = *o.width;
+    if (o.height) scene.render.height = *o.height;
+    scene.render.adaptive_tolerance = o.adaptive_tolerance;
+    const RenderSetup base = resolveScene(scene, volume);
+    result.width = base.camera.width;
+    result.height = base.camera.height;
+    result.frames = o.orbit_cameras;
+
+    SpecimenResult s = describe(name, volume);
+    const auto e = volume.extentUm();
+    const Vec3 centre = 0.5 * Vec3{e[0], e[1], e[2]};
+    s.orbit_centre_um = centre;
+    s.orbit_radius_um = length(base.view.eye - centre);
+    s.orbit_elevation_deg = o.orbit_elevation_deg;
+    s.cameras = orbitCameras(centre, s.orbit_radius_um, o.orbit_elevation_deg, base.view.fov_deg, o.orbit_cameras);
+    std::vector<CameraRecord> warmup;
+    for (int f = 0; f < o.warmup_frames; ++f) warmup.push_back(s.cameras[std::size_t(f) % s.cameras.size()]);
+    measureSpecimen(volume, base, s.cameras.front(), warmup, o, result, s);
+    result.specimens.push_back(std::move(s));
+    if (done) done(result, result.specimens.back());
+    return result;
+}
+
+void printTableHeader(const BenchmarkResult& r) {
+    const bool orbit = r.mode == "orbit";
+    fmt::print("device: {} ({}), {}x{} frames, {}; OpenCL: {} after {} warm-up frames\n", r.device, r.platform,
+               r.width, r.height, orbit ? "the scene's shading, --orbit cameras" : "shading on, orbiting camera",
+               orbit ? fmt::format("one frame per camera, median of {}", r.frames)
+                     : fmt::format("median of {} frames", r.frames),
+               r.warmup_frames);
+    fmt::print("{:<30}", "specimen");
+    for (const Configuration* c : r.configurations) fmt::print(" {:>15}", c->column);
+    fmt::print(" {:>8} {:>10} {:>10} {:>8} {:>10}\n", "ratio", "first ms", "build ms", "rays/px", "kernel ms");
+}
+
+void printTableRow(const BenchmarkResult& r, const SpecimenResult& s) {
+    fmt::print("{:<30}", s.description());
+    for (const ConfigurationResult& c : s.results) {
+        const auto vs = s.vsOpenCl(c);
+        const std::string_view key = c.configuration->key;
+        if (key == "reference" || key == "opencl" || !vs) fmt::print(" {:>15.1f}", c.median_ms);
+        else fmt::print(" {:>15}", fmt::format("{:.1f} ({:.2f}x)", c.median_ms, *vs));
+    }
+    const auto ratio = s.ratio();
+    fmt::print(" {:>8} {:>10.0f} {:>10.0f}", ratio ? fmt::format("{:.1f}x", *ratio) : "-", s.first_frame_ms,
+               s.program_build_ms);
+    // Rays per pixel and kernel time of the adaptive column (else of the first OpenCL one).
+    const ConfigurationResult* shown = s.find("adaptive");
+    if (!shown) shown = s.find("opencl");
+    if (shown) fmt::print(" {:>8.3f} {:>10.1f}\n", shown->median_rays_per_pixel, shown->median_kernel_ms);
+    else fmt::print(" {:>8} {:>10}\n", "-", "-");
+    if (r.mode == "orbit") {
+        for (std::size_t k = 0; k < s.cameras.size(); ++k) {
+            const CameraRecord& c = s.cameras[k];
+            fmt::print("  camera {:>2} θ={:>6.1f}° eye ({:.3f}, {:.3f}, {:.3f}):", k, c.angle_deg, c.eye[0], c.eye[1],
+                       c.eye[2]);
+            for (const ConfigurationResult& res : s.results)
+                if (k < res.frame_ms.size()) fmt::print(" {} {:.1f} ms", res.configuration->key, res.frame_ms[k]);
+            fmt::print("\n");
+        }
+    }
+    std::fflush(stdout);
+}
+
+void printTableNotes(const BenchmarkResult& r) {
+    for (const auto& [name, why] : r.skipped) fmt::print("{}: skipped, {}\n", name, why);
+    fmt::print("ratio = reference / opencl; the other columns: OpenCL ms (time vs the opencl column); 'no X': only X "
+               "off.\n"
                "first ms = renderer set-up + first frame; build ms = program compile, or cache load if cached.\n"
-               "adaptive ms: OpenCL with adaptive sampling at tolerance {} (time vs the opencl column), rays/px its "
-               "median rays cast per pixel, kernel ms the\n"
+               "adaptive ms: OpenCL with adaptive sampling at tolerance {}; rays/px its median rays cast per pixel, "
+               "kernel ms the\n"
                "kernel time of its passes (the rest: host decisions, footprint, transfers).\n",
-               o.adaptive_tolerance);
+               r.adaptive_tolerance);
+}
+
+std::string benchmarkJson(const BenchmarkResult& r) {
+    using json = nlohmann::ordered_json;
+    const auto samplingName = [](Sampling s) { return s == Sampling::Adaptive ? "adaptive" : "exact"; };
+    json doc;
+    doc["tinviz_bench"] = 1;  // the document's version
+    doc["mode"] = r.mode;
+    doc["date"] = r.date_utc;
+    doc["device"] = {{"name", r.device}, {"platform", r.platform}};
+    doc["width"] = r.width;
+    doc["height"] = r.height;
+    doc["frames"] = r.frames;
+    doc["reference_frames"] = r.reference_frames;
+    doc["warmup_frames"] = r.warmup_frames;
+    doc["sampling"] = r.sampling;
+    doc["adaptive_tolerance"] = r.adaptive_tolerance;
+    json configs = json::array();
+    for (const Configuration* c : r.configurations) {
+        json j = {{"key", c->key}, {"column", c->column}};
+        if (c->caster == Caster::Reference) {
+            j["caster"] = "reference";  // one thread; no skipping structures, early termination as the scene says
+        } else {
+            j["caster"] = "opencl";
+            j["skip_empty_space"] = (c->accelerations & TZ_SKIP_EMPTY_SPACE) != 0;
+            j["homogeneous_cells"] = (c->accelerations & TZ_HOMOGENEOUS_CELLS) != 0;
+            j["early_termination"] = (c->accelerations & TZ_EARLY_TERMINATION) != 0;
+        }
+        j["sampling"] = c->sampling ? json(samplingName(*c->sampling)) : json(r.sampling);
+        configs.push_back(j);
+    }
+    doc["configurations"] = configs;
+    json specimens = json::array();
+    for (const SpecimenResult& s : r.specimens) {
+        json j;
+        j["name"] = s.name;
+        j["size"] = s.size;
+        j["channels"] = s.channels;
+        j["sample_type"] = s.sample_type;
+        j["spacing_um"] = s.spacing_um;
+        j["first_frame_ms"] = s.first_frame_ms;
+        j["program_build_ms"] = s.program_build_ms;
+        j["program_from_cache"] = s.program_from_cache;
+        if (s.orbit_centre_um)
+            j["orbit"] = {{"centre_um", *s.orbit_centre_um},
+                          {"radius_um", s.orbit_radius_um},
+                          {"elevation_deg", s.orbit_elevation_deg},
+                          {"cameras", s.cameras.size()}};
+        json cameras = json::array();
+        for (const CameraRecord& c : s.cameras)
+            cameras.push_back({{"angle_deg", c.angle_deg},
+                               {"eye", vec(c.eye)},
+                               {"look_at", vec(c.look_at)},
+                               {"up", vec(c.up)},
+                               {"fov_deg", c.fov_deg}});
+        j["cameras"] = cameras;
+        json results = json::object();
+        for (const ConfigurationResult& c : s.results) {
+            json e;
+            e["sampling"] = samplingName(c.sampling);
+            e["median_ms"] = c.median_ms;
+            e["frame_ms"] = c.frame_ms;
+            if (!c.kernel_ms.empty()) {
+                e["median_kernel_ms"] = c.median_kernel_ms;
+                e["kernel_ms"] = c.kernel_ms;
+            }
+            e["median_rays_per_pixel"] = c.median_rays_per_pixel;
+            e["rays_per_pixel"] = c.rays_per_pixel;
+            const auto vs = s.vsOpenCl(c);
+            e["vs_opencl"] = vs ? json(*vs) : json(nullptr);
+            results[c.configuration->key] = e;
+        }
+        j["results"] = results;
+        const auto ratio = s.ratio();
+        j["ratio"] = ratio ? json(*ratio) : json(nullptr);  // reference / opencl
+        const ConfigurationResult* adaptive = s.find("adaptive");
+        j["adaptive_rays_per_pixel"] = adaptive ? json(adaptive->median_rays_per_pixel) : json(nullptr);
+        specimens.push_back(j);
+    }
+    doc["specimens"] = specimens;
+    json skipped = json::array();
+    for (const auto& [name, why] : r.skipped) skipped.push_back({{"name", name}, {"reason", why}});
+    doc["skipped"] = skipped;
+    return doc.dump(2) + "\n";
 }
 
 void runLayoutSweep(const FrameBenchmarkOptions& o) {
     const int edges[] = {4, 8, 16, 32};
-    fmt::print("OpenCL ms per {}x{} shaded frame (median of {}), by brick edge and channel layout\n", o.width,
-               o.height, o.frames);
+    const int w = o.width.value_or(512), h = o.height.value_or(512);
+    fmt::print("OpenCL ms per {}x{} shaded frame (median of {}), by brick edge and channel layout\n", w, h, o.frames);
     fmt::print("{:<30}", "specimen");
     for (int edge : edges) fmt::print(" {:>10} {:>10}", fmt::format("C={} int.", edge), fmt::format("C={} plan.", edge));
     fmt::print("\n");
+    BenchmarkResult skipped;
     for (const std::string& name : o.specimens) {
-        auto specimen = loadSpecimen(name, o.data_dir);
+        auto specimen = loadSpecimen(name, o.data_dir, skipped);
         if (!specimen) continue;
-        const RenderSetup base = benchmarkSetup(*specimen, o);
-        fmt::print("{:<30}", specimen->description);
+        const RenderSetup base = benchmarkSetup(specimen->scene, specimen->volume, o);
+        const auto camera = [&](int f) { return framedOrbitCamera(specimen->volume, f, w, h); };
+        fmt::print("{:<30}", describe(name, specimen->volume).description());
         for (int edge : edges)
             for (bool interleaved : {true, false}) {
                 OpenClOptions cl_options;
@@ -185,9 +464,9 @@ void runLayoutSweep(const FrameBenchmarkOptions& o) {
                 cl_options.brick_edge = edge;
                 cl_options.interleave_channels = interleaved;
                 OpenClRenderer renderer(specimen->volume, cl_options);
-                renderer.render(orbitFrame(base, specimen->volume, 0));
+                renderer.render(atCamera(base, camera(0)));
                 const double ms = medianFrameMs(o.frames, [&](int f) {
-                    renderer.render(orbitFrame(base, specimen->volume, f + 1));
+                    renderer.render(atCamera(base, camera(f + 1)));
                     return renderer.lastFrame().kernel_ms;
                 });
                 fmt::print(" {:>10.1f}", ms);
@@ -195,6 +474,7 @@ void runLayoutSweep(const FrameBenchmarkOptions& o) {
             }
         fmt::print("\n");
     }
+    for (const auto& [name, why] : skipped.skipped) fmt::print("{}: skipped, {}\n", name, why);
 }
 
 }  // namespace tinviz
