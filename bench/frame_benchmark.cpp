@@ -52,7 +52,7 @@ RenderSetup atCamera(RenderSetup setup, const CameraRecord& c) {
     return setup;
 }
 
-// The renderer of one specimen, with the set-up and first-frame costs it took.
+// The renderer of one specimen, its first frame rendered (the caller times both).
 struct WarmRenderer {
     OpenClRenderer renderer;
     WarmRenderer(const Volume& volume, const FrameBenchmarkOptions& o, const RenderSetup& first,
