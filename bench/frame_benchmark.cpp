@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
+#include <memory>
 #include <numbers>
 
 #include <fmt/chrono.h>
@@ -52,22 +53,39 @@ RenderSetup atCamera(RenderSetup setup, const CameraRecord& c) {
     return setup;
 }
 
-// The renderer of one specimen, its first frame rendered (the caller times both).
+OpenClOptions rendererOptions(const FrameBenchmarkOptions& o, RayKernel kernel) {
+    OpenClOptions cl;
+    cl.device = o.device;
+    cl.kernel = kernel;
+    return cl;
+}
+
+// The renderer of one specimen, its first frame rendered (the caller times both); and, made
+// when a configuration asks for a kernel the first one does not run, one per other kernel.
 struct WarmRenderer {
+    const Volume& volume;
+    const FrameBenchmarkOptions& options;
+    RenderSetup first_frame;
     OpenClRenderer renderer;
-    WarmRenderer(const Volume& volume, const FrameBenchmarkOptions& o, const RenderSetup& first,
-                 BenchmarkResult& result)
-        : renderer(volume, [&] {
-              OpenClOptions cl;
-              cl.device = o.device;
-              return cl;
-          }()) {
+    std::vector<std::unique_ptr<OpenClRenderer>> others;
+
+    WarmRenderer(const Volume& v, const FrameBenchmarkOptions& o, const RenderSetup& first, BenchmarkResult& result)
+        : volume(v), options(o), first_frame(first), renderer(v, rendererOptions(o, o.kernel)) {
         if (result.device.empty()) {
             result.device = renderer.device().name;
             result.platform = renderer.device().platform;
         }
         // First frame: program build (or cache load), classification, upload, lazy driver work.
         renderer.render(first);
+    }
+
+    OpenClRenderer& forKernel(std::optional<RayKernel> kernel) {
+        if (!kernel || *kernel == RayKernel::Auto || *kernel == renderer.kernel()) return renderer;
+        for (auto& r : others)
+            if (r->kernel() == *kernel) return *r;
+        others.push_back(std::make_unique<OpenClRenderer>(volume, rendererOptions(options, *kernel)));
+        others.back()->render(first_frame);
+        return *others.back();
     }
 };
 
@@ -90,6 +108,7 @@ ConfigurationResult measure(const Configuration& c, OpenClRenderer& renderer, co
             r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
         }
     } else {
+        r.kernel = renderer.kernel();
         renderer.setAccelerations(c.accelerations);
         for (const CameraRecord& w : warmup) renderer.render(atCamera(base, w));
         for (const CameraRecord& camera : cameras) {
@@ -159,7 +178,7 @@ void measureSpecimen(const Volume& volume, const RenderSetup& base, const Camera
     s.program_build_ms = warm.renderer.programBuildMs();
     s.program_from_cache = warm.renderer.programFromCache();
     for (const Configuration* c : result.configurations)
-        s.results.push_back(measure(*c, warm.renderer, volume, base, s.cameras, warmup, o));
+        s.results.push_back(measure(*c, warm.forKernel(c->kernel), volume, base, s.cameras, warmup, o));
 }
 
 struct Specimen {
@@ -384,6 +403,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
             j["skip_empty_space"] = (c->accelerations & TZ_SKIP_EMPTY_SPACE) != 0;
             j["homogeneous_cells"] = (c->accelerations & TZ_HOMOGENEOUS_CELLS) != 0;
             j["early_termination"] = (c->accelerations & TZ_EARLY_TERMINATION) != 0;
+            j["kernel"] = rayKernelName(c->kernel.value_or(RayKernel::Auto));  // auto: --kernel, else the device's
         }
         j["sampling"] = c->sampling ? json(samplingName(*c->sampling)) : json(r.sampling);
         configs.push_back(j);
@@ -417,6 +437,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
         for (const ConfigurationResult& c : s.results) {
             json e;
             e["sampling"] = samplingName(c.sampling);
+            if (c.configuration->caster == Caster::OpenCl) e["kernel"] = rayKernelName(c.kernel);
             e["median_ms"] = c.median_ms;
             e["frame_ms"] = c.frame_ms;
             if (!c.kernel_ms.empty()) {

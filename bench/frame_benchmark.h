@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "host/opencl/opencl_renderer.h"
 #include "host/scene/camera.h"
 #include "host/scene/scene.h"
 #include "host/io/volume.h"
@@ -33,17 +34,21 @@ struct Configuration {
     Caster caster;
     unsigned accelerations;
     std::optional<Sampling> sampling;  // nullopt: the bench's --sampling
+    std::optional<RayKernel> kernel;   // nullopt: the bench's --kernel (default: the device's)
 };
 
 inline constexpr Configuration kConfigurations[] = {
-    {"reference", "reference ms", Caster::Reference, kAllAccelerations, std::nullopt},
-    {"opencl", "opencl ms", Caster::OpenCl, kAllAccelerations, std::nullopt},
-    {"no_skipping", "no skipping", Caster::OpenCl, kAllAccelerations & ~unsigned(TZ_SKIP_EMPTY_SPACE), std::nullopt},
+    {"reference", "reference ms", Caster::Reference, kAllAccelerations, std::nullopt, std::nullopt},
+    {"opencl", "opencl ms", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt},
+    {"ray_kernel", "ray kernel", Caster::OpenCl, kAllAccelerations, std::nullopt, RayKernel::PerRay},
+    {"packet_kernel", "packet kernel", Caster::OpenCl, kAllAccelerations, std::nullopt, RayKernel::Packet},
+    {"no_skipping", "no skipping", Caster::OpenCl, kAllAccelerations & ~unsigned(TZ_SKIP_EMPTY_SPACE), std::nullopt,
+     std::nullopt},
     {"no_homogeneous", "no homogeneous", Caster::OpenCl, kAllAccelerations & ~unsigned(TZ_HOMOGENEOUS_CELLS),
-     std::nullopt},
+     std::nullopt, std::nullopt},
     {"no_early_termination", "no early term.", Caster::OpenCl, kAllAccelerations & ~unsigned(TZ_EARLY_TERMINATION),
-     std::nullopt},
-    {"adaptive", "adaptive ms", Caster::OpenCl, kAllAccelerations, Sampling::Adaptive},
+     std::nullopt, std::nullopt},
+    {"adaptive", "adaptive ms", Caster::OpenCl, kAllAccelerations, Sampling::Adaptive, std::nullopt},
 };
 
 // The configuration named `key`, or nullptr.
@@ -56,6 +61,7 @@ struct FrameBenchmarkOptions {
     int reference_frames = 1;          // the reference takes seconds per frame
     int warmup_frames = 2;             // untimed OpenCL frames before each configuration
     std::string device;                // --device
+    RayKernel kernel = RayKernel::Auto;  // --kernel: of the configurations without a kernel of their own
     std::vector<std::string> specimens{"phantom", "mesc", "coloc"};
     std::string data_dir = "../shared/data";
     std::vector<std::string> configurations;  // keys of kConfigurations; empty: the mode's default
@@ -90,6 +96,7 @@ struct ConfigurationResult {
     double median_rays_per_pixel = 0;
     double median_kernel_ms = 0;
     Sampling sampling = Sampling::Exact;
+    RayKernel kernel = RayKernel::PerRay;  // OpenCL: the kernel that rendered (never Auto)
 };
 
 struct SpecimenResult {

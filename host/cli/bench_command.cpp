@@ -19,6 +19,7 @@ struct BenchOptions {
     InputOptions input;
     std::string scene_file;
     std::optional<int> orbit;
+    std::string kernel = "auto";
     bool json = false;
     bool no_cache = false;
     // Flags that only one of the two modes takes, to refuse them in the other.
@@ -47,6 +48,7 @@ void run(BenchOptions& o) {
         if (o.bench.layout_sweep) throw Error("bench: --layouts runs on the built-in specimens only");
     }
     if (o.bench.layout_sweep && o.json) throw Error("bench: --layouts has no JSON output");
+    o.bench.kernel = parseRayKernel(o.kernel);
     if (o.no_cache) {
         setenv("TINVIZ_KERNEL_CACHE", "off", 1);
         setenv("POCL_KERNEL_CACHE", "0", 1);  // PoCL keeps compiled kernels of its own
@@ -108,6 +110,11 @@ void addBenchCommand(CLI::App& app) {
     cmd->add_option("--width", b.width, "Frame width (default 512, or the scene's)")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", b.height, "Frame height (default 512, or the scene's)")->check(CLI::Range(1, 16384));
     cmd->add_option("--device", b.device, "OpenCL device: N, NAME, cpu or gpu (see tinviz devices)");
+    cmd->add_option("--kernel", o->kernel,
+                    "Ray casting kernel of the opencl and 'no X' columns: auto (the device's), ray or packet; the "
+                    "'ray kernel' and 'packet kernel' columns always run their own")
+        ->check(CLI::IsMember({"auto", "ray", "packet"}))
+        ->capture_default_str();
     o->specimens_flag = cmd->add_option("--specimens", b.specimens, "Which of phantom, mesc, coloc")
                             ->delimiter(',')
                             ->allow_extra_args(false)

@@ -86,12 +86,15 @@ TEST(Bench, JsonHasEveryMeasurementOfTheTable) {
     EXPECT_EQ(doc.at("frames"), 3);
     EXPECT_EQ(doc.at("warmup_frames"), 1);
     EXPECT_EQ(doc.at("sampling"), "exact");
-    const std::vector<std::string> keys{"reference",      "opencl",  "no_skipping", "no_homogeneous",
-                                        "no_early_termination", "adaptive"};
+    const std::vector<std::string> keys{"reference",      "opencl",         "ray_kernel",           "packet_kernel",
+                                        "no_skipping",    "no_homogeneous", "no_early_termination", "adaptive"};
     ASSERT_EQ(doc.at("configurations").size(), keys.size());
     for (std::size_t i = 0; i < keys.size(); ++i) EXPECT_EQ(doc["configurations"][i].at("key"), keys[i]);
-    EXPECT_EQ(doc["configurations"][2].at("skip_empty_space"), false);
-    EXPECT_EQ(doc["configurations"][2].at("homogeneous_cells"), true);
+    EXPECT_EQ(doc["configurations"][4].at("skip_empty_space"), false);
+    EXPECT_EQ(doc["configurations"][4].at("homogeneous_cells"), true);
+    EXPECT_EQ(doc["configurations"][1].at("kernel"), "auto");
+    EXPECT_EQ(doc["configurations"][2].at("kernel"), "ray");
+    EXPECT_EQ(doc["configurations"][3].at("kernel"), "packet");
 
     ASSERT_EQ(doc.at("specimens").size(), 1u);
     const json& s = doc["specimens"][0];
@@ -107,6 +110,11 @@ TEST(Bench, JsonHasEveryMeasurementOfTheTable) {
     for (const auto& key : keys)
         expectConsistentResult(results.at(key), key == "reference" ? 1 : 3, key);
     EXPECT_EQ(results.at("adaptive").at("sampling"), "adaptive");
+    // Each kernel column ran its own kernel; the others the device's (packet on a CPU).
+    EXPECT_EQ(results.at("ray_kernel").at("kernel"), "ray");
+    EXPECT_EQ(results.at("packet_kernel").at("kernel"), "packet");
+    EXPECT_TRUE(results.at("opencl").at("kernel") == "ray" || results.at("opencl").at("kernel") == "packet");
+    EXPECT_FALSE(results.at("reference").contains("kernel"));
     const double cl = results.at("opencl").at("median_ms").get<double>();
     const double ratio = results.at("reference").at("median_ms").get<double>() / cl;
     EXPECT_NEAR(s.at("ratio").get<double>(), ratio, 1e-9 * ratio);
