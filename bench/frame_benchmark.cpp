@@ -89,40 +89,56 @@ struct WarmRenderer {
     }
 };
 
-// Renders the cameras with one configuration; the OpenCL ones after the warm-up frames.
-ConfigurationResult measure(const Configuration& c, OpenClRenderer& renderer, const Volume& volume,
-                            RenderSetup base, const std::vector<CameraRecord>& cameras,
-                            const std::vector<CameraRecord>& warmup, const FrameBenchmarkOptions& o) {
+// The reference's frames of one configuration: the first reference_frames cameras.
+ConfigurationResult measureReference(const Configuration& c, const Volume& volume, const RenderSetup& base,
+                                     const std::vector<CameraRecord>& cameras, const FrameBenchmarkOptions& o) {
     ConfigurationResult r;
     r.configuration = &c;
-    r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
-    base.sampling = r.sampling;
     const double pixels = double(base.camera.width) * base.camera.height;
-    if (c.caster == Caster::Reference) {
-        const std::size_t n = std::min(cameras.size(), std::size_t(o.reference_frames));
-        for (std::size_t f = 0; f < n; ++f) {
-            const RenderSetup setup = atCamera(base, cameras[f]);
-            const auto start = std::chrono::steady_clock::now();
-            const RenderResult frame = renderReference(volume, setup);
-            r.frame_ms.push_back(msSince(start));
-            r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
-        }
-    } else {
-        r.kernel = renderer.kernel();
-        renderer.setAccelerations(c.accelerations);
-        for (const CameraRecord& w : warmup) renderer.render(atCamera(base, w));
-        for (const CameraRecord& camera : cameras) {
-            const RenderResult frame = renderer.render(atCamera(base, camera));
-            r.frame_ms.push_back(renderer.lastFrame().frame_ms);
-            r.kernel_ms.push_back(renderer.lastFrame().kernel_ms);
-            r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
-        }
-        renderer.setAccelerations(kAllAccelerations);
+    const std::size_t n = std::min(cameras.size(), std::size_t(o.reference_frames));
+    for (std::size_t f = 0; f < n; ++f) {
+        RenderSetup setup = atCamera(base, cameras[f]);
+        setup.sampling = r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+        const auto start = std::chrono::steady_clock::now();
+        const RenderResult frame = renderReference(volume, setup);
+        r.frame_ms.push_back(msSince(start));
+        r.rays_per_pixel.push_back(double(frame.rays_cast) / pixels);
     }
-    r.median_ms = median(r.frame_ms);
-    r.median_kernel_ms = median(r.kernel_ms);
-    r.median_rays_per_pixel = median(r.rays_per_pixel);
     return r;
+}
+
+// The OpenCL configurations' frames, interleaved: camera by camera, every configuration renders
+// its frame before the next camera. The machine's load drifts over a run (other processes
+// come and go); interleaving spreads the drift over all columns alike, so the ratios between
+// columns stay meaningful where sequential runs of each column measured different loads.
+void measureOpenCl(const std::vector<const Configuration*>& configurations, WarmRenderer& warm,
+                   const RenderSetup& base, const std::vector<CameraRecord>& cameras,
+                   const std::vector<CameraRecord>& warmup, const FrameBenchmarkOptions& o,
+                   std::vector<ConfigurationResult>& results) {
+    const double pixels = double(base.camera.width) * base.camera.height;
+    const auto render = [&](const Configuration& c, ConfigurationResult& r, const CameraRecord& camera) {
+        OpenClRenderer& renderer = warm.forKernel(c.kernel);
+        r.kernel = renderer.kernel();
+        r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+        RenderSetup setup = atCamera(base, camera);
+        setup.sampling = r.sampling;
+        renderer.setAccelerations(c.accelerations);
+        const RenderResult frame = renderer.render(setup);
+        renderer.setAccelerations(kAllAccelerations);
+        return std::pair{frame.rays_cast, renderer.lastFrame()};
+    };
+    std::vector<ConfigurationResult*> opencl;
+    for (std::size_t i = 0; i < configurations.size(); ++i)
+        if (configurations[i]->caster == Caster::OpenCl) opencl.push_back(&results[i]);
+    for (ConfigurationResult* r : opencl)
+        for (const CameraRecord& w : warmup) render(*r->configuration, *r, w);
+    for (const CameraRecord& camera : cameras)
+        for (ConfigurationResult* r : opencl) {
+            const auto [rays, times] = render(*r->configuration, *r, camera);
+            r->frame_ms.push_back(times.frame_ms);
+            r->kernel_ms.push_back(times.kernel_ms);
+            r->rays_per_pixel.push_back(double(rays) / pixels);
+        }
 }
 
 std::vector<const Configuration*> chosenConfigurations(const FrameBenchmarkOptions& o, bool orbit) {
@@ -177,8 +193,17 @@ void measureSpecimen(const Volume& volume, const RenderSetup& base, const Camera
     s.first_frame_ms = msSince(setup_start);
     s.program_build_ms = warm.renderer.programBuildMs();
     s.program_from_cache = warm.renderer.programFromCache();
-    for (const Configuration* c : result.configurations)
-        s.results.push_back(measure(*c, warm.forKernel(c->kernel), volume, base, s.cameras, warmup, o));
+    for (const Configuration* c : result.configurations) {
+        s.results.push_back(c->caster == Caster::Reference ? measureReference(*c, volume, base, s.cameras, o)
+                                                           : ConfigurationResult{});
+        s.results.back().configuration = c;
+    }
+    measureOpenCl(result.configurations, warm, base, s.cameras, warmup, o, s.results);
+    for (ConfigurationResult& r : s.results) {
+        r.median_ms = median(r.frame_ms);
+        r.median_kernel_ms = median(r.kernel_ms);
+        r.median_rays_per_pixel = median(r.rays_per_pixel);
+    }
 }
 
 struct Specimen {
