@@ -2,6 +2,7 @@
 
 #include <glob.h>
 #include <tiffio.h>
+#include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
@@ -131,9 +132,58 @@ struct PageFormat {
     std::uint16_t bits = 1, samples = 1, sample_format = SAMPLEFORMAT_UINT;
     std::uint16_t photometric = PHOTOMETRIC_MINISBLACK;
     bool reduced = false;  // a thumbnail or pyramid level rather than a section
+    // Why the page's image data cannot be what its header declares (empty: it can be), found
+    // from the strip or tile table alone, so that a bad file is refused before any voxel
+    // is allocated (pageDataProblem).
+    std::string data_problem;
 };
 
-PageFormat readPageFormat(TIFF* tif) {
+// The most a codec can expand its bytes: PackBits 128 bytes from 2, Deflate ~1032:1, LZW's
+// 12-bit codes at most 4096 bytes each; the rest (JPEG, ZSTD, LZMA, …) bounded generously.
+// A header declaring more pixels than its compressed bytes can hold is corrupt.
+std::uint64_t maxExpansion(std::uint16_t compression) {
+    switch (compression) {
+        case COMPRESSION_NONE: return 1;
+        case COMPRESSION_PACKBITS: return 64;
+        case COMPRESSION_ADOBE_DEFLATE:
+        case COMPRESSION_DEFLATE: return 1100;
+        case COMPRESSION_LZW: return 4096;
+        default: return std::uint64_t(1) << 16;
+    }
+}
+
+// Checks the strip (or tile) table of the current page against the file: every strile has a
+// non-zero offset and its bytes lie inside the file, and the data could expand to the page at
+// all (uncompressed: 1:1). (libtiff itself repairs a single uncompressed strip whose byte
+// count is too small, from the file's size.)
+std::string pageDataProblem(TIFF* tif, const PageFormat& page, std::uint64_t file_size) {
+    const std::uint64_t bytes_per_sample = std::max<std::uint64_t>(page.bits / 8u, 1);
+    const std::uint64_t page_bytes = std::uint64_t(page.width) * page.height * bytes_per_sample;
+    std::uint16_t compression = COMPRESSION_NONE;
+    TIFFGetFieldDefaulted(tif, TIFFTAG_COMPRESSION, &compression);
+    const bool tiled = TIFFIsTiled(tif) != 0;
+    const char* strile = tiled ? "tile" : "strip";
+    const std::uint32_t count = tiled ? TIFFNumberOfTiles(tif) : TIFFNumberOfStrips(tif);
+    if (count == 0) return fmt::format("no {}s: the page has no image data", strile);
+    std::uint64_t data_bytes = 0;
+    for (std::uint32_t i = 0; i < count; ++i) {
+        const std::uint64_t offset = TIFFGetStrileOffset(tif, i), bytes = TIFFGetStrileByteCount(tif, i);
+        if (offset == 0) return fmt::format("{} {} has offset 0 (no image data; the file's header is not a picture)", strile, i);
+        if (bytes == 0) return fmt::format("{} {} has no bytes", strile, i);
+        if (offset > file_size || bytes > file_size - offset)
+            return fmt::format("{} {} ({} bytes at offset {}) lies beyond the end of the {}-byte file", strile, i,
+                               bytes, offset, file_size);
+        data_bytes += bytes;
+    }
+    const std::uint64_t expansion = maxExpansion(compression);
+    if (data_bytes < page_bytes / expansion)
+        return fmt::format("{}x{} {}-bit samples ({} bytes) cannot come from its {} bytes of image data "
+                           "(compression {} expands at most {}:1)",
+                           page.width, page.height, page.bits, page_bytes, data_bytes, compression, expansion);
+    return {};
+}
+
+PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size) {
     PageFormat page;
     TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &page.width);
     TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &page.height);
@@ -144,6 +194,7 @@ PageFormat readPageFormat(TIFF* tif) {
     std::uint32_t subfile_type = 0;
     TIFFGetField(tif, TIFFTAG_SUBFILETYPE, &subfile_type);
     page.reduced = (subfile_type & FILETYPE_REDUCEDIMAGE) != 0;
+    page.data_problem = pageDataProblem(tif, page, file_size);
     return page;
 }
 
@@ -216,13 +267,16 @@ bool directoryIsWhole(const TiffFile& file) {
 PageScan scanPages(const TiffFile& file) {
     TIFF* tif = file.get();
     PageScan scan;
-    scan.pages.push_back(readPageFormat(tif));
+    std::error_code error;
+    const std::uint64_t file_size = fs::file_size(file.path(), error);
+    if (error) file.corrupt("cannot tell the file's size: " + error.message());
+    scan.pages.push_back(readPageFormat(tif, file_size));
     while (!TIFFLastDirectory(tif)) {
         if (!TIFFReadDirectory(tif)) {
             scan.broken = fmt::format("cannot read the directory of page {}", scan.pages.size() + 1);
             return scan;
         }
-        scan.pages.push_back(readPageFormat(tif));
+        scan.pages.push_back(readPageFormat(tif, file_size));
     }
     if (!directoryIsWhole(file))
         scan.broken = fmt::format("the directory of page {} is cut short", scan.pages.size());
@@ -725,8 +779,10 @@ using SectionDestination = std::function<std::uint16_t*(const SectionFormat&)>;
 
 void readTiffSection(const std::string& file, const SectionDestination& destination) {
     TiffFile tiff(file);
-    const PageFormat page = readPageFormat(tiff.get());
+    std::error_code error;
+    const PageFormat page = readPageFormat(tiff.get(), fs::file_size(file, error));
     checkPageFormat(file, page, 1);
+    if (!page.data_problem.empty()) tiff.corrupt(page.data_problem);
     if (!TIFFLastDirectory(tiff.get()))
         throw Error(fmt::format("{}: unsupported: a section image with several pages; a series "
                                 "takes one section per file",
@@ -801,6 +857,12 @@ void checkNotTimeSeriesOnly(const std::string& path, std::uint64_t sections, std
             path, frames));
 }
 
+// 0 when the system does not say.
+double physicalMemoryBytes() {
+    const long pages = sysconf(_SC_PHYS_PAGES), page_size = sysconf(_SC_PAGE_SIZE);
+    return pages > 0 && page_size > 0 ? double(pages) * double(page_size) : 0;
+}
+
 std::string formatBytes(double bytes) {
     if (bytes >= double(1u << 30)) return fmt::format("{:.2f} GiB", bytes / double(1u << 30));
     if (bytes >= double(1u << 20)) return fmt::format("{:.1f} MiB", bytes / double(1u << 20));
@@ -872,12 +934,19 @@ private:
         }
         const double bytes = double(nx) * double(ny) * double(nz) * double(channels) *
                              double(sizeof(std::uint16_t));
-        if (double(bytes_) + bytes > double(options_.max_bytes))
+        // The samples are held once as loaded and again bricked for a renderer: half of the
+        // machine's memory is the most a volume may take, whatever the configured limit.
+        const double machine = physicalMemoryBytes();
+        const bool machine_bound = machine > 0 && machine / 2 < double(options_.max_bytes);
+        const double limit = machine_bound ? machine / 2 : double(options_.max_bytes);
+        if (double(bytes_) + bytes > limit)
             throw Error(fmt::format("{}: too large: {} voxels x {} need {}{}, more than the {} "
-                                    "limit",
+                                    "limit{}",
                                     path, size, channel_count, formatBytes(bytes),
-                                    bytes_ ? " on top of the inputs before it" : "",
-                                    formatBytes(double(options_.max_bytes))));
+                                    bytes_ ? " on top of the inputs before it" : "", formatBytes(limit),
+                                    machine_bound ? fmt::format(" (half of this machine's {} of memory)",
+                                                                formatBytes(machine))
+                                                  : std::string()));
         bytes_ += std::size_t(bytes);
         result_.volume.size = {int(nx), int(ny), int(nz)};
         result_.volume.sample_type = type;
@@ -988,6 +1057,11 @@ private:
         }
         if (first.photometric == PHOTOMETRIC_MINISWHITE)
             spdlog::warn("{}: stored as white-is-zero; reading the stored values unchanged", path);
+        // Every page's strips or tiles exist in the file before any voxel is allocated.
+        if (!contiguous_offset)
+            for (std::uint64_t page : pages)
+                if (!scan.pages[page].data_problem.empty())
+                    file.corrupt(fmt::format("page {}: {}", page + 1, scan.pages[page].data_problem));
 
         const std::size_t channel0 = addChannels(stemOf(path), channels);
         if (contiguous_offset)

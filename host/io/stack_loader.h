@@ -30,7 +30,8 @@ inline constexpr double kMaxSpacingUm = 1e4;
 struct LoadOptions {
     // Overrides whatever spacing the files record (µm, x, y, z).
     std::optional<std::array<double, 3>> spacing_um;
-    // Refuse volumes whose samples would need more memory than this (all channels).
+    // Refuse volumes whose samples would need more memory than this (all channels), or more
+    // than half of the machine's physical memory, whichever is less.
     std::size_t max_bytes = std::size_t(16) << 30;
 };
 

@@ -1,6 +1,7 @@
 // Tests of the confocal stack loader and the TIFF writers: the real stacks in shared/data,
 // round trips of synthetic stacks in every layout tinviz reads, and every kind of bad input.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <tiffio.h>
 
 #include <OpenImageIO/imageio.h>
@@ -169,9 +170,13 @@ void writeRawTiff(const fs::path& path, const std::vector<RawPage>& pages, const
 // A little-endian TIFF built by hand, every IFD ahead of the pixels as ImageJ lays files out;
 // it can claim whatever the tests need. Strip offsets count from the start of `pixels`.
 struct HandmadeIfd {
+    HandmadeIfd(std::uint32_t w, std::uint32_t h, std::uint16_t b, std::uint32_t offset, std::uint32_t bytes)
+        : width(w), height(h), bits(b), strip_offset(offset), strip_bytes(bytes) {}
     std::uint32_t width = 0, height = 0;
     std::uint16_t bits = 16;
-    std::uint32_t strip_offset = 0, strip_bytes = 0;
+    std::uint32_t strip_offset = 0, strip_bytes = 0;  // the offset relative to the pixel data
+    std::uint16_t compression = COMPRESSION_NONE;
+    std::optional<std::uint32_t> absolute_strip_offset;  // instead, from the file's start
 };
 
 void writeHandmadeTiff(const fs::path& path, const std::vector<HandmadeIfd>& ifds,
@@ -211,7 +216,7 @@ void writeHandmadeTiff(const fs::path& path, const std::vector<HandmadeIfd>& ifd
         entry(256, 4, ifd.width);
         entry(257, 4, ifd.height);
         entry(258, 3, ifd.bits);
-        entry(259, 3, 1);
+        entry(259, 3, ifd.compression);
         entry(262, 3, 1);
         if (i == 0 && !description.empty()) {
             put16(270);
@@ -219,7 +224,7 @@ void writeHandmadeTiff(const fs::path& path, const std::vector<HandmadeIfd>& ifd
             put32(description_size);
             put32(description_offset);
         }
-        entry(273, 4, pixel_offset + ifd.strip_offset);
+        entry(273, 4, ifd.absolute_strip_offset.value_or(pixel_offset + ifd.strip_offset));
         entry(277, 3, 1);
         entry(278, 4, ifd.height);
         entry(279, 4, ifd.strip_bytes);
@@ -748,6 +753,54 @@ TEST(BadInput, TruncatedStripData) {
     writeHandmadeTiff(path, ifds, "", std::vector<unsigned char>(4 * 512, 7));
     truncateToHalf(path);
     expectLoadError({path.string()}, path.string(), "truncated");
+}
+
+// Issue 10 §2: the strip table is checked against the file before any voxel is allocated.
+TEST(BadInput, StripOffsetsOfZeroAreRefused) {
+    // Offset 0 would read the TIFF header as image data.
+    const fs::path path = testDir() / "offset0.tif";
+    std::vector<HandmadeIfd> ifds;
+    for (int z = 0; z < 4; ++z) {
+        HandmadeIfd ifd{16, 16, 16, 0, 512};
+        ifd.absolute_strip_offset = 0;
+        ifds.push_back(ifd);
+    }
+    writeHandmadeTiff(path, ifds, "", std::vector<unsigned char>(4 * 512, 7));
+    expectLoadError({path.string()}, path.string(), "page 1: strip 0 has offset 0");
+}
+
+// Peak resident memory of this process, in bytes (each test runs in its own process).
+double peakResidentBytes() {
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    return double(usage.ru_maxrss) * 1024;
+}
+
+TEST(BadInput, HugeSectionsDeclaredByATinyFileAreRefusedWithoutAllocating) {
+    // A few hundred bytes declaring two 16384x16384 16-bit sections (1 GiB) of Deflate data
+    // whose strips hold 64 bytes each: no codec expands 64 bytes to 512 MiB.
+    const fs::path path = testDir() / "tiny-huge.tif";
+    HandmadeIfd ifd{16384, 16384, 16, 0, 64};
+    ifd.compression = COMPRESSION_ADOBE_DEFLATE;
+    HandmadeIfd second = ifd;
+    second.strip_offset = 64;
+    writeHandmadeTiff(path, {ifd, second}, "", std::vector<unsigned char>(128, 7));
+    ASSERT_LT(fs::file_size(path), 1000u);
+    const double before = peakResidentBytes();
+    expectLoadError({path.string()}, path.string(), "cannot come from its 64 bytes of image data");
+    EXPECT_LT(peakResidentBytes() - before, 64.0 * (1 << 20)) << "the loader allocated before refusing";
+}
+
+TEST(BadInput, VolumesBeyondHalfTheMachinesMemoryAreRefusedWhateverTheLimit) {
+    // 16 sections of 65535x65535 16-bit are 128 GiB: more than half of any machine this runs
+    // on, so even a limit of a petabyte does not let them through.
+    const fs::path path = testDir() / "too-big.tif";
+    std::vector<HandmadeIfd> ifds(16, HandmadeIfd{65535, 65535, 16, 0, 64});
+    writeHandmadeTiff(path, ifds, "", std::vector<unsigned char>(64, 7));
+    LoadOptions options;
+    options.max_bytes = std::size_t(1) << 50;
+    expectLoadError({path.string()}, path.string(), "of memory)", options);
+    expectLoadError({path.string()}, path.string(), "half of this machine's", options);
 }
 
 TEST(BadInput, FewerPagesThanTheImageJMetadataPromises) {
