@@ -7,6 +7,7 @@
 // renders just the missing ones. --frames A:B renders only frames A..B−1 (for a batch
 // scheduler); every frame depends only on its number, so split runs equal a straight run.
 #include <atomic>
+#include <charconv>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
@@ -82,12 +83,24 @@ std::vector<std::pair<std::string, std::string>> frameFiles(const AnimateOptions
     return files;
 }
 
-// Key-frame settings "opacity.<l>" scale channel l's opacities for that frame.
+// The channel a key-frame setting "opacity.<l>" names: l all digits, 0 <= l < channels.
+// `source` (the path file) starts the error.
+int settingChannel(const std::string& key, int channels, const std::string& source) {
+    const std::string_view digits = std::string_view(key).substr(std::min<std::size_t>(key.size(), 8));
+    int l = -1;
+    const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), l);
+    if (key.rfind("opacity.", 0) != 0 || digits.empty() || error != std::errc() || end != digits.data() + digits.size() ||
+        l < 0 || l >= channels)
+        throw Error(fmt::format("{}: setting \"{}\": expected opacity.<channel>, the channel a number from 0 to {}",
+                                source, key, channels - 1));
+    return l;
+}
+
+// Key-frame settings "opacity.<l>" scale channel l's opacities for that frame (names checked
+// by settingChannel before anything is written).
 RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>& settings) {
     for (const auto& [key, value] : settings) {
-        if (key.rfind("opacity.", 0) != 0) throw Error("path: unknown setting \"" + key + "\" (use opacity.<channel>)");
-        const int l = std::stoi(key.substr(8));
-        if (l < 0 || l >= setup.channel_count()) throw Error("path: setting " + key + " names no channel");
+        const int l = settingChannel(key, setup.channel_count(), "path");
         const TzChannelParams& ch = setup.params.channels[l];
         const float scale = float(std::clamp(value, 0.0, 1.0));
         const float step_over_unit = setup.params.step_um / setup.params.opacity_unit_um;
@@ -197,6 +210,10 @@ void run(const AnimateOptions& o) {
     const int skipped = (range.end - range.first) - int(todo.size());
     if (skipped > 0) fmt::print(stderr, "tinviz: {} of {} frames already complete; rendering the other {}\n", skipped,
                                 range.end - range.first, todo.size());
+    // Every key frame carries every setting name (camera_path.cpp fills them in), so checking
+    // one frame's names checks the path's.
+    for (const auto& entry : path.settingsAt(range.first))
+        settingChannel(entry.first, channels, o.path_file.empty() ? "path" : o.path_file);
     for (const auto& [view, file] : frameFiles(o, channels, 0)) fs::create_directories(fs::path(file).parent_path());
 
     std::signal(SIGINT, requestStop);

@@ -50,6 +50,9 @@ Scene buildScene(const RenderOptions& o) {
         scene.render.classification = o.classification == "pre" ? Classification::Pre : Classification::Post;
     if (!o.background.empty()) {
         const auto b = threeNumbers(o.background, "--background");
+        for (double v : b)
+            if (!(v >= 0 && v <= 1))
+                throw Error(fmt::format("--background {}: each of R, G, B must be in [0, 1]", o.background));
         scene.render.background = {float(b[0]), float(b[1]), float(b[2])};
     }
     return scene;

@@ -1,6 +1,7 @@
 #include "host/session/session.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "host/error.h"
 #include "host/scene/phantom.h"
@@ -36,6 +37,14 @@ Scene startingScene(const InputSpec& input) { return input.demo ? phantomScene()
 Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options)
     : loaded_(std::move(loaded)), options_(options) {
     Volume& volume = loaded_.volume;
+    if (volume.channels.size() > std::size_t(TZ_MAX_CHANNELS)) {
+        std::vector<std::string> sources;
+        for (const InputDescription& input : loaded_.inputs)
+            sources.push_back(fmt::format("{} ({} channel{})", input.path, input.channel_count,
+                                          input.channel_count == 1 ? "" : "s"));
+        throw Error(fmt::format("{}: {} channels in all; at most {} can be rendered together (give fewer inputs)",
+                                fmt::join(sources, ", "), volume.channels.size(), TZ_MAX_CHANNELS));
+    }
     if (int(scene.channels.size()) > int(volume.channels.size()))
         throw Error(fmt::format("scene: channels: the scene describes {} channels but the volume has {}",
                                 scene.channels.size(), volume.channels.size()));

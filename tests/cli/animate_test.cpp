@@ -137,6 +137,40 @@ TEST(Animate, ViewsMoviesAndErrors) {
     EXPECT_FALSE(fs::exists(dir / "bad") && !frames(dir / "bad").empty());
 }
 
+TEST(Animate, BadSettingNamesAreRefusedBeforeAnythingIsWritten) {
+    // Issue 10 §4: "opacity.x" once failed with a bare "stoi" after the output folder was made,
+    // and "opacity.1abc" was taken as channel 1.
+    const fs::path dir = scratch("settings");
+    for (const char* name : {"opacity.x", "opacity.1abc", "opacity.", "opacity.3", "opacity.-1", "brightness.0"}) {
+        std::ofstream(dir / "path.json") << fmt::format(
+            R"({{"keyframes": [{{"frame": 0, "eye": [0, 0, -50], "look_at": [10, 10, 5], "settings": {{"{}": 0.5}}}},
+                {{"frame": 3, "eye": [0, 0, -40], "look_at": [10, 10, 5]}}]}})",
+            name);
+        const CliRun r = runCli("animate --demo --width 40 --height 32 --path " + (dir / "path.json").string() + " -o " + (dir / "out").string(), dir);
+        EXPECT_NE(r.exit_code, 0) << name;
+        EXPECT_NE(r.err.find(fmt::format("path.json: setting \"{}\": expected opacity.<channel>, the channel a "
+                                         "number from 0 to 2",
+                                         name)),
+                  std::string::npos)
+            << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_FALSE(fs::exists(dir / "out")) << name << ": an output folder was made before the error";
+    }
+    // A good name renders, and the setting takes effect: channel 1 at opacity 0 is black.
+    std::ofstream(dir / "path.json") << R"({"keyframes": [{"frame": 0, "eye": [25, 25, -40], "look_at": [25, 25, 6],
+        "settings": {"opacity.1": 0.0}}, {"frame": 1, "eye": [25, 25, -39], "look_at": [25, 25, 6]}]})";
+    ASSERT_EQ(runCli("animate --demo --width 40 --height 32 --views all --path " + (dir / "path.json").string() + " -o " + (dir / "ok").string(), dir)
+                  .exit_code,
+              0);
+    const Image hidden = readImage((dir / "ok" / "channel-1" / "frame-00000.png").string());
+    const Image shown = readImage((dir / "ok" / "channel-0" / "frame-00000.png").string());
+    double hidden_light = 0, shown_light = 0;
+    for (float v : hidden.rgb) hidden_light += v;
+    for (float v : shown.rgb) shown_light += v;
+    EXPECT_EQ(hidden_light, 0.0);
+    EXPECT_GT(shown_light, 1.0);
+}
+
 TEST(Animate, Mp4MoviesRunFfmpegWithoutAShell) {
     if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0)
         GTEST_SKIP() << "ffmpeg is not installed (scripts/install-deps.sh installs it)";

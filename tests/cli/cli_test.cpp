@@ -344,6 +344,14 @@ TEST(Cli, BadInputFailsCleanly) {
                        "channels", dir / "out");
     expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --scene " + (dir / "nope.json").string() + out, dir),
                        "nope.json", dir / "out");
+
+    // Issue 10 §4: a background outside [0, 1] named by its flag; nine channels named by file.
+    expectCleanFailure(runCli("render " + (dir / "ok.tif").string() + " --background 5,5,5" + out, dir),
+                       "--background 5,5,5: each of R, G, B must be in [0, 1]", dir / "out");
+    writeImageJHyperstack(smallVolume(5, {12, 10, 6}), (dir / "five.tif").string());
+    writeImageJHyperstack(smallVolume(4, {12, 10, 6}), (dir / "four.tif").string());
+    expectCleanFailure(runCli("render " + (dir / "five.tif").string() + " " + (dir / "four.tif").string() + out, dir),
+                       "four.tif (4 channels): 9 channels in all; at most 8 can be rendered together", dir / "out");
 }
 
 }  // namespace
