@@ -9,7 +9,7 @@ add_library(tinviz::io ALIAS tinviz_io)
 target_include_directories(tinviz_io PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(tinviz_io
   PUBLIC fmt::fmt
-  PRIVATE tinviz::warnings PkgConfig::OpenImageIO TIFF::TIFF pugixml::pugixml spdlog::spdlog)
+  PRIVATE tinviz::warnings PkgConfig::OpenImageIO TIFF::TIFF pugixml::pugixml spdlog::spdlog nlohmann_json::nlohmann_json)
 
 # tinviz::host — everything a renderer needs, by layer: scene/ (scenes, cameras, paths,
 # transfer functions, the demo phantom), accel/ (bricks, flags, distance field), preprocess/

@@ -6,6 +6,8 @@
 
 #include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <nlohmann/json.hpp>
 #include <pugixml.hpp>
 #include <spdlog/spdlog.h>
 
@@ -181,6 +183,18 @@ std::string pageDataProblem(TIFF* tif, const PageFormat& page, std::uint64_t fil
                            "(compression {} expands at most {}:1)",
                            page.width, page.height, page.bits, page_bytes, data_bytes, compression, expansion);
     return {};
+}
+
+std::uint32_t pageWidth(TIFF* tif) {
+    std::uint32_t width = 0;
+    TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
+    return width;
+}
+
+std::uint32_t pageHeight(TIFF* tif) {
+    std::uint32_t height = 0;
+    TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
+    return height;
 }
 
 PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size) {
@@ -378,6 +392,77 @@ std::vector<std::uint64_t> planePages(std::string_view order, std::uint64_t chan
         for (std::uint64_t c = 0; c < channels; ++c)
             pages.push_back(c * stride['c'] + z * stride['z']);
     return pages;
+}
+
+// ---------------------------------------------------------------------------------------
+// tifffile's "shaped" files: `tifffile.imwrite(path, array)` (what napari and scikit-image
+// users save) stores the array's shape as JSON in the first page's ImageDescription, e.g.
+// {"shape": [2, 12, 48, 64]} or, with metadata={'axes': ...}, {"axes": "CZYX", "shape": [...]}.
+// The pages are the array's leading dimensions flattened in C order (the last varies fastest).
+
+struct TifffileShape {
+    std::uint64_t channels = 1, sections = 1, frames = 1;
+    std::string order;    // for planePages: the leading axes, fastest first ("zc" for CZYX)
+    std::string reading;  // how the axes were read, for the log: "C=2, Z=12 (axes CZYX)"
+};
+
+std::optional<TifffileShape> parseTifffileShape(const std::string& path, const std::string& description,
+                                                std::uint32_t width, std::uint32_t height) {
+    if (description.empty() || description.front() != '{') return std::nullopt;
+    const nlohmann::json doc = nlohmann::json::parse(description, nullptr, /*allow_exceptions=*/false);
+    if (!doc.is_object() || !doc.contains("shape")) return std::nullopt;
+    const nlohmann::json& shape_json = doc["shape"];
+    std::vector<std::uint64_t> shape;
+    if (shape_json.is_array())
+        for (const auto& n : shape_json)
+            if (n.is_number_unsigned() && n.get<std::uint64_t>() <= kMaxAxis) shape.push_back(n.get<std::uint64_t>());
+    if (shape.size() != shape_json.size() || shape.size() < 2 || shape.size() > 6)
+        throw Error(fmt::format("{}: tifffile shape {}: expected 2 to 6 whole numbers up to {}", path,
+                                shape_json.dump(), kMaxAxis));
+    const std::size_t leading = shape.size() - 2;
+    if (shape[leading] != height || shape[leading + 1] != width)
+        throw Error(fmt::format("{}: tifffile shape {} ends in {}x{} (Y, X) but page 1 is {}x{}", path,
+                                shape_json.dump(), shape[leading], shape[leading + 1], height, width));
+    // The axes: stored, or by convention (ZYX, CZYX, TCZYX: the channel-first order napari
+    // and scikit-image use).
+    std::string axes;
+    bool stored = false;
+    if (doc.contains("axes") && doc["axes"].is_string()) {
+        axes = doc["axes"].get<std::string>();
+        stored = true;
+        if (axes.size() != shape.size())
+            throw Error(fmt::format("{}: tifffile axes \"{}\" do not match its shape {}", path, axes, shape_json.dump()));
+        if (toLower(axes.substr(leading)) != "yx")
+            throw Error(fmt::format("{}: tifffile axes \"{}\": tinviz reads stacks whose last two axes are Y and X",
+                                    path, axes));
+    } else {
+        static const char* const conventions[] = {"", "Z", "CZ", "TCZ"};
+        if (leading > 3)
+            throw Error(fmt::format("{}: tifffile shape {} has {} axes before Y and X and no \"axes\" to say what "
+                                    "they are; save with metadata={{'axes': ...}}",
+                                    path, shape_json.dump(), leading));
+        axes = std::string(conventions[leading]) + "YX";
+    }
+    TifffileShape result;
+    std::vector<std::string> parts;
+    for (std::size_t i = leading; i-- > 0;) {
+        const char axis = char(std::toupper(static_cast<unsigned char>(axes[i])));
+        std::uint64_t* count = axis == 'C' ? &result.channels : axis == 'Z' ? &result.sections
+                             : axis == 'T' ? &result.frames : nullptr;
+        if (!count) {
+            if (shape[i] == 1) continue;  // a length-1 axis of any kind holds nothing to place
+            throw Error(fmt::format("{}: tifffile axes \"{}\": axis {} (length {}) is none of T, C, Z", path, axes,
+                                    axes[i], shape[i]));
+        }
+        if (result.order.find(char(std::tolower(axis))) != std::string::npos)
+            throw Error(fmt::format("{}: tifffile axes \"{}\" name {} twice", path, axes, axis));
+        *count = shape[i];
+        result.order.push_back(char(std::tolower(axis)));
+    }
+    for (std::size_t i = 0; i < leading; ++i) parts.push_back(fmt::format("{}={}", axes[i], shape[i]));
+    result.reading = fmt::format("{} (axes {}{})", fmt::join(parts, ", "), axes,
+                                 stored ? "" : ", not stored: the channel-first convention assumed");
+    return result;
 }
 
 struct ImageJShape {
@@ -978,6 +1063,8 @@ private:
             description = text;
         const bool imagej = description.rfind("ImageJ=", 0) == 0;
         const bool ome = !imagej && looksLikeOme(description);
+        const std::optional<TifffileShape> shaped =
+            imagej || ome ? std::nullopt : parseTifffileShape(path, description, pageWidth(tif), pageHeight(tif));
         // Calibration comes from the first page, so read it before scanning moves on.
         std::optional<ImageJShape> imagej_shape;
         FileSpacing spacing;
@@ -1030,6 +1117,19 @@ private:
             checkNotTimeSeriesOnly(path, sections, frames);
             admit(path, first.width, first.height, sections, channels, type);
             pages = omePlanePages(file, pixels, page_count);
+        } else if (shaped) {
+            if (!scan.broken.empty()) file.corrupt(scan.broken);
+            const std::uint64_t planes = shaped->channels * shaped->sections * shaped->frames;
+            if (planes != page_count)
+                throw Error(fmt::format("{}: the tifffile shape promises {} pages ({}) but the file holds {}", path,
+                                        planes, shaped->reading, page_count));
+            channels = shaped->channels;
+            sections = shaped->sections;
+            frames = shaped->frames;
+            spdlog::info("{}: a tifffile array, read as {}", path, shaped->reading);
+            checkNotTimeSeriesOnly(path, sections, frames);
+            admit(path, first.width, first.height, sections, channels, type);
+            pages = planePages(shaped->order, channels, sections, frames);
         } else {
             if (!scan.broken.empty()) file.corrupt(scan.broken);
             for (std::size_t page = reference; page < page_count; ++page)
@@ -1068,7 +1168,8 @@ private:
             readContiguous(file, first, *contiguous_offset, pages, channel0, channels);
         else
             readPages(file, scan, pages, channel0, channels);
-        record(path, imagej ? "imagej-hyperstack" : ome ? "ome-tiff" : "tiff", channels, spacing);
+        record(path, imagej ? "imagej-hyperstack" : ome ? "ome-tiff" : shaped ? "tifffile-shaped" : "tiff", channels,
+               spacing);
     }
 
     std::uint16_t* sectionOf(std::size_t channel, std::size_t z) {

@@ -38,7 +38,7 @@ struct LoadOptions {
 // What one input contributed: kept for `tinviz info` and for messages.
 struct InputDescription {
     std::string path;
-    std::string format;       // "tiff", "imagej-hyperstack", "ome-tiff", "section-series"
+    std::string format;  // "tiff", "imagej-hyperstack", "ome-tiff", "tifffile-shaped", "section-series"
     int channel_count = 0;
     bool spacing_from_file = false;
 };

@@ -460,6 +460,68 @@ TEST(ImageJ, ReadsPagesStoredBackToBackBehindOneIfd) {
         for (int c = 0; c < 2; ++c) EXPECT_EQ(volume.at(c, 1, 2, z), (z * 2 + c) * 100 + 9);
 }
 
+// ---- tifffile's shaped files (issue 10 §7) ---------------------------------------------------
+
+// Pages of 5x4 samples whose values say which page they are (100 · page + pixel).
+std::vector<RawPage> numberedPages(int count, const std::string& description) {
+    std::vector<RawPage> pages;
+    for (int page = 0; page < count; ++page) pages.push_back(rawPage16(5, 4, std::uint16_t(100 * page)));
+    pages[0].description = description;
+    return pages;
+}
+
+TEST(Tifffile, ShapeWithoutAxesIsReadChannelFirst) {
+    // tifffile.imwrite(path, czyx) with a (2, 3, 4, 5) array: pages in C order, z fastest.
+    const fs::path path = testDir() / "czyx.tif";
+    writeRawTiff(path, numberedPages(6, R"({"shape": [2, 3, 4, 5]})"));
+    const LoadedStacks loaded = loadStacks({path.string()});
+    EXPECT_EQ(loaded.inputs[0].format, "tifffile-shaped");
+    EXPECT_EQ(loaded.volume.size, (std::array<int, 3>{5, 4, 3}));
+    ASSERT_EQ(loaded.volume.channels.size(), 2u);
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z) EXPECT_EQ(loaded.volume.at(c, 2, 1, z), 100 * (c * 3 + z) + 7) << c << "," << z;
+}
+
+TEST(Tifffile, StoredAxesChooseTheOrderAndTimeTakesTheFirstPoint) {
+    const fs::path zcyx = testDir() / "zcyx.tif";
+    writeRawTiff(zcyx, numberedPages(6, R"({"axes": "ZCYX", "shape": [3, 2, 4, 5]})"));
+    const Volume a = loadStacks({zcyx.string()}).volume;
+    ASSERT_EQ(a.channels.size(), 2u);
+    EXPECT_EQ(a.size[2], 3);
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z) EXPECT_EQ(a.at(c, 0, 0, z), 100 * (z * 2 + c)) << c << "," << z;
+    // TZCYX, two time points: the first point's 3 sections of 2 channels.
+    const fs::path tzcyx = testDir() / "tzcyx.tif";
+    writeRawTiff(tzcyx, numberedPages(12, R"({"axes": "TZCYX", "shape": [2, 3, 2, 4, 5]})"));
+    const Volume b = loadStacks({tzcyx.string()}).volume;
+    ASSERT_EQ(b.channels.size(), 2u);
+    EXPECT_EQ(b.size[2], 3);
+    EXPECT_EQ(b.at(1, 0, 0, 2), 100 * (2 * 2 + 1));
+    // A length-1 axis of another kind (tifffile's Q) holds nothing to place.
+    const fs::path qzyx = testDir() / "qzyx.tif";
+    writeRawTiff(qzyx, numberedPages(3, R"({"axes": "QZYX", "shape": [1, 3, 4, 5]})"));
+    EXPECT_EQ(loadStacks({qzyx.string()}).volume.size[2], 3);
+}
+
+TEST(Tifffile, ShapesThatDisagreeWithTheFileAreRefused) {
+    const fs::path path = testDir() / "bad.tif";
+    writeRawTiff(path, numberedPages(5, R"({"shape": [2, 3, 4, 5]})"));
+    expectLoadError({path.string()}, path.string(), "the tifffile shape promises 6 pages (C=2, Z=3");
+    writeRawTiff(path, numberedPages(6, R"({"shape": [2, 3, 9, 9]})"));
+    expectLoadError({path.string()}, path.string(), "ends in 9x9 (Y, X) but page 1 is 4x5");
+    writeRawTiff(path, numberedPages(6, R"({"shape": [1, 1, 2, 3, 4, 5]})"));
+    expectLoadError({path.string()}, path.string(), "4 axes before Y and X and no \"axes\"");
+    writeRawTiff(path, numberedPages(6, R"({"axes": "CZXY", "shape": [2, 3, 4, 5]})"));
+    expectLoadError({path.string()}, path.string(), "last two axes are Y and X");
+    writeRawTiff(path, numberedPages(6, R"({"axes": "QZYX", "shape": [2, 3, 4, 5]})"));
+    expectLoadError({path.string()}, path.string(), "axis Q (length 2) is none of T, C, Z");
+    writeRawTiff(path, numberedPages(6, R"({"shape": [2, -3, 4, 5]})"));
+    expectLoadError({path.string()}, path.string(), "expected 2 to 6 whole numbers");
+    // JSON that is not tifffile's (no "shape") is only a description.
+    writeRawTiff(path, numberedPages(6, R"({"note": "hello"})"));
+    EXPECT_EQ(loadStacks({path.string()}).volume.size[2], 6);
+}
+
 // ---- OME-TIFF -------------------------------------------------------------------------------
 
 TEST(OmeTiff, XyzctRoundTrip) {
