@@ -12,14 +12,19 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
-# OpenImageIO through pkg-config: Debian 12's CMake config names /usr/include/opencv4, which
+# OpenImageIO through pkg-config, for the module host/oiio/ only (never the executable:
+# docs/decisions.md, "Fast start"): Debian 12's CMake config names /usr/include/opencv4, which
 # only exists when OpenCV's headers are installed.
 pkg_check_modules(OpenImageIO REQUIRED IMPORTED_TARGET OpenImageIO)
 # Debian builds cpp-httplib as a shared library; its pkg-config file carries the defines
 # (TLS, zlib, brotli support) that the header must be compiled with to match it.
 pkg_check_modules(httplib REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(TIFF REQUIRED)
+# libpng and FreeType directly, so that PNG output and the mosaic's labels need no OpenImageIO.
+find_package(PNG REQUIRED)
+find_package(Freetype REQUIRED)
 find_package(pugixml CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)

@@ -1,6 +1,7 @@
 # tinviz::io — volumes and the loaders/writers of confocal stacks.
 add_library(tinviz_io
   io/volume.cpp
+  io/png_io.cpp
   io/stack_loader.cpp
   io/tiff_writer.cpp
   io/tiff_messages.cpp
@@ -9,13 +10,15 @@ add_library(tinviz::io ALIAS tinviz_io)
 target_include_directories(tinviz_io PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(tinviz_io
   PUBLIC fmt::fmt
-  PRIVATE tinviz::warnings PkgConfig::OpenImageIO TIFF::TIFF pugixml::pugixml spdlog::spdlog)
+  PRIVATE tinviz::warnings PNG::PNG TIFF::TIFF pugixml::pugixml spdlog::spdlog)
 
 # tinviz::host — everything a renderer needs, by layer: scene/ (scenes, cameras, paths,
 # transfer functions, the demo phantom), accel/ (bricks, flags, distance field), preprocess/
-# (the reference pre-processing), views/ (overview and histogram plots), io/image_io (images).
+# (the reference pre-processing), views/ (overview and histogram plots), io/image_io (images),
+# oiio/oiio_module_loader (finds and loads the OpenImageIO module below on first use).
 add_library(tinviz_host
   io/image_io.cpp
+  oiio/oiio_module_loader.cpp
   scene/phantom.cpp
   scene/scene.cpp
   scene/scene_json.cpp
@@ -28,11 +31,24 @@ add_library(tinviz_host
   preprocess/preprocess.cpp
   views/overview.cpp
   views/histogram_plot.cpp
+  views/label_font.cpp
 )
 add_library(tinviz::host ALIAS tinviz_host)
 target_link_libraries(tinviz_host
-  PUBLIC tinviz::io tinviz::shared fmt::fmt PkgConfig::OpenImageIO nlohmann_json::nlohmann_json
-  PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog)
+  PUBLIC tinviz::io tinviz::shared fmt::fmt nlohmann_json::nlohmann_json
+  PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog Freetype::Freetype ${CMAKE_DL_LIBS})
+# Where the installed module sits, relative to the installed executable's folder.
+set_source_files_properties(oiio/oiio_module_loader.cpp PROPERTIES COMPILE_DEFINITIONS
+  TINVIZ_MODULE_DIR="../${CMAKE_INSTALL_LIBDIR}/tinviz")
+
+# libtinviz_oiio.so — every use of OpenImageIO, behind host/oiio/oiio_module.h and loaded with
+# dlopen: its ~265-library closure stays out of the executable's start-up. It lands beside
+# build/tinviz, where the loader looks first; installed to <prefix>/lib/tinviz.
+add_library(tinviz_oiio MODULE oiio/oiio_module.cpp)
+target_include_directories(tinviz_oiio PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(tinviz_oiio PRIVATE tinviz::warnings PkgConfig::OpenImageIO)
+set_target_properties(tinviz_oiio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+install(TARGETS tinviz_oiio LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/tinviz)
 
 # Generates OUTPUT, a C++ file whose function tinviz::FUNCTION() returns the text of each of
 # the FILES by name (cmake/embed_files.cmake), regenerated when any of them changes.

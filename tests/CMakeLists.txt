@@ -16,10 +16,17 @@ function(tinviz_add_test name)
     TINVIZ_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test-tmp")
   # Tests may run the CLI: it must be built first.
   add_dependencies(${name} tinviz)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # Test executables live in build/tests/, away from the OpenImageIO module beside build/tinviz,
+  # so they are told where it is; the CLI runs they start inherit this, and the tests of the
+  # search itself unset it (cli_test's OpenImageIoModule tests).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+    ENVIRONMENT "TINVIZ_OIIO_MODULE=${CMAKE_BINARY_DIR}/libtinviz_oiio.so")
+  add_dependencies(${name} tinviz_oiio)
 endfunction()
 
 tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
+# The PNG code against OpenImageIO's reader (linked directly here, as a second opinion).
+tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
 tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)
 tinviz_add_test(transfer_function_test SOURCES scene/transfer_function_test.cpp LIBS tinviz::host)
@@ -35,6 +42,13 @@ tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgC
 tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer tinviz::opencl PkgConfig::httplib)
+
+# The executable must not link OpenImageIO, directly or through anything it links (its closure
+# costs ~0.3 s of dynamic loading per start, docs/performance.md); the module must, which shows
+# the check can see it.
+add_test(NAME tinviz_links_no_openimageio
+  COMMAND ${CMAKE_COMMAND} -DEXECUTABLE=$<TARGET_FILE:tinviz> -DMODULE=$<TARGET_FILE:tinviz_oiio>
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_no_openimageio_linked.cmake)
 
 # The page in a real browser: headless Chromium driven by Selenium, from Debian's packages
 # (scripts/install-deps.sh installs chromium, chromium-driver and python3-selenium). Debian's

@@ -16,20 +16,20 @@
 #include <sstream>
 #include <unistd.h>
 
-#include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
 
 #include "host/scene/camera_path.h"
 #include "host/cli/commands.h"
 #include "host/cli/run_program.h"
 #include "host/error.h"
+#include "host/io/png_io.h"
+#include "host/oiio/oiio_module.h"
 
 namespace tinviz::cli {
 
 namespace {
 
 namespace fs = std::filesystem;
-namespace OIIO = OIIO_NAMESPACE;
 
 std::atomic<bool> g_stop{false};
 extern "C" void requestStop(int) { g_stop = true; }
@@ -110,30 +110,20 @@ void writeMovie(const AnimateOptions& o, int count) {
     const fs::path tmp = movie.parent_path() / fmt::format(".{}.tmp-{}{}", movie.filename().string(), getpid(),
                                                            movie.extension().string());
     if (movie.extension() == ".gif") {
-        // An animated GIF through OpenImageIO: one subimage per frame.
-        auto out = OIIO::ImageOutput::create("gif");
-        if (!out) throw Error(o.movie + ": OpenImageIO has no GIF writer");
-        std::vector<OIIO::ImageSpec> specs;
-        std::vector<std::vector<unsigned char>> frames;
+        // An animated GIF: the frames read back by libpng, written by the OpenImageIO module.
+        std::vector<Rgb8Frame> frames;
         for (int n = 0; n < count; ++n) {
-            auto in = OIIO::ImageInput::open((fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)).string());
-            if (!in) throw Error(o.movie + ": cannot read frame " + std::to_string(n));
-            OIIO::ImageSpec spec(in->spec().width, in->spec().height, 3, OIIO::TypeDesc::UINT8);
-            spec.attribute("FramesPerSecond", OIIO::TypeRational, std::array<int, 2>{int(o.fps), 1}.data());
-            spec.attribute("gif:LoopCount", 0);
-            std::vector<unsigned char> pixels(std::size_t(spec.width) * spec.height * 3);
-            in->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, pixels.data());
-            specs.push_back(spec);
-            frames.push_back(std::move(pixels));
+            const PngPixels png = readPng((fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)).string());
+            if (png.channels != 3 || png.bit_depth != 8)
+                throw Error(fmt::format("{}: frame {} is not an 8-bit RGB PNG", o.movie, n));
+            frames.push_back({png.width, png.height, std::vector<unsigned char>(png.samples.begin(), png.samples.end())});
         }
-        bool ok = out->open(tmp.string(), int(specs.size()), specs.data());
-        for (std::size_t n = 0; ok && n < frames.size(); ++n) {
-            if (n > 0) ok = out->open(tmp.string(), specs[n], OIIO::ImageOutput::AppendSubimage);
-            ok = ok && out->write_image(OIIO::TypeDesc::UINT8, frames[n].data());
-        }
-        if (!ok || !out->close()) {
-            fs::remove(tmp);
-            throw Error(o.movie + ": cannot write the GIF: " + out->geterror());
+        try {
+            oiioModule().writeGif(tmp.string(), frames, int(o.fps));
+        } catch (...) {
+            std::error_code ignored;
+            fs::remove(tmp, ignored);
+            throw;
         }
     } else {
         if (!programOnPath("ffmpeg"))

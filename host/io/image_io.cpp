@@ -1,22 +1,22 @@
 #include "host/io/image_io.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <filesystem>
 #include <system_error>
 #include <unistd.h>
 
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imagebufalgo.h>
-#include <OpenImageIO/filesystem.h>
-#include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
 
 #include "host/error.h"
+#include "host/io/png_io.h"
+#include "host/io/tiff_writer.h"
+#include "host/oiio/oiio_module.h"
+#include "host/views/label_font.h"
 
 namespace tinviz {
 
 namespace fs = std::filesystem;
-namespace OIIO = OIIO_NAMESPACE;
 
 Image mosaic(const std::vector<const Image*>& views, const std::vector<std::string>& labels) {
     if (views.empty()) return {};
@@ -33,38 +33,58 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
             std::copy_n(views[v]->pixel(0, y), std::size_t(w) * 3, out.pixel(ox, oy + y));
     }
     // Labels are a convenience: without a usable font the mosaic is still complete.
-    OIIO::ImageBuf buf(OIIO::ImageSpec(out.width, out.height, 3, OIIO::TypeDesc::FLOAT), out.rgb.data());
     const int font_px = std::clamp(h / 20, 10, 32);
     for (int v = 0; v < n && v < int(labels.size()); ++v) {
         const int ox = (v % columns) * (w + gap), oy = (v / columns) * (h + gap);
-        const float white[3] = {1, 1, 1};
-        OIIO::ImageBufAlgo::render_text(buf, ox + font_px / 2, oy + font_px + font_px / 4, labels[v],
-                                        font_px, "DejaVuSans", white);
+        drawLabel(out, ox + font_px / 2, oy + font_px + font_px / 4, labels[std::size_t(v)], font_px, {1, 1, 1});
     }
     return out;
 }
 
 namespace {
 
-void writeOne(const std::string& path, const std::string& tmp, const Image& image) {
+std::vector<unsigned char> toRgb8(const Image& image) {
+    std::vector<unsigned char> pixels(image.rgb.size());
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+        pixels[i] = static_cast<unsigned char>(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255.0f + 0.5f);
+    return pixels;
+}
+
+std::vector<std::uint16_t> toRgb16(const Image& image) {
+    std::vector<std::uint16_t> pixels(image.rgb.size());
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+        pixels[i] = static_cast<std::uint16_t>(std::clamp(image.rgb[i], 0.0f, 1.0f) * 65535.0f + 0.5f);
+    return pixels;
+}
+
+Image fromPng(const PngPixels& png) {
+    Image image(png.width, png.height);
+    const float scale = png.bit_depth == 16 ? 1.0f / 65535.0f : 1.0f / 255.0f;
+    for (std::size_t i = 0; i < std::size_t(png.width) * std::size_t(png.height); ++i)
+        for (int c = 0; c < 3; ++c)
+            image.rgb[i * 3 + std::size_t(c)] =
+                float(png.samples[i * std::size_t(png.channels) + std::size_t(std::min(c, png.channels - 1))]) * scale;
+    return image;
+}
+
+std::string lowerExtension(const std::string& path) {
     std::string ext = fs::path(path).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-    OIIO::TypeDesc type = OIIO::TypeDesc::UINT8;
-    std::string format;
-    if (ext == ".png") format = "png";
-    else if (ext == ".tif" || ext == ".tiff") format = "tiff", type = OIIO::TypeDesc::UINT16;
-    else if (ext == ".exr") format = "openexr", type = OIIO::TypeDesc::HALF;
-    else throw Error(path + ": unsupported image extension (use .png, .tif or .exr)");
+    return ext;
+}
 
-    auto out = OIIO::ImageOutput::create(format);
-    if (!out) throw Error(path + ": cannot create a " + format + " writer: " + OIIO::geterror());
-    OIIO::ImageSpec spec(image.width, image.height, 3, type);
-    // Display-referred formats get clamped values; EXR keeps the linear floats.
-    std::vector<float> clamped = image.rgb;
-    if (format != "openexr")
-        for (float& v : clamped) v = std::clamp(v, 0.0f, 1.0f);
-    if (!out->open(tmp, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, clamped.data()) || !out->close())
-        throw Error(path + ": cannot write image: " + out->geterror());
+// PNG through libpng, TIFF through libtiff, both already linked; only EXR needs the module.
+void writeOne(const std::string& path, const std::string& tmp, const Image& image) {
+    const std::string ext = lowerExtension(path);
+    if (ext == ".png") {
+        writePngRgb8(tmp, toRgb8(image).data(), image.width, image.height);
+    } else if (ext == ".tif" || ext == ".tiff") {
+        writeRgb16Tiff(tmp, image.width, image.height, toRgb16(image).data());
+    } else if (ext == ".exr") {
+        oiioModule().writeImage(tmp, "openexr", image);
+    } else {
+        throw Error(path + ": unsupported image extension (use .png, .tif or .exr)");
+    }
 }
 
 }  // namespace
@@ -96,61 +116,19 @@ void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*
 }
 
 std::vector<unsigned char> encodeImage(const Image& image, ImageEncoding encoding, int jpeg_quality) {
-    const char* format = encoding == ImageEncoding::Png ? "png" : "jpeg";
-    std::vector<unsigned char> bytes;
-    OIIO::Filesystem::IOVecOutput memory(bytes);
-    auto out = OIIO::ImageOutput::create(format);
-    if (!out) throw Error(std::string("cannot create a ") + format + " encoder: " + OIIO::geterror());
-    OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
-    if (encoding == ImageEncoding::Jpeg) spec.attribute("CompressionQuality", std::clamp(jpeg_quality, 1, 100));
-    // Speed over size: the viewer encodes every full frame while the user waits. zlib level 1
-    // with the "sub" filter only takes 11 ms for a 512² frame against 27 ms at OIIO's default
-    // settings, for files 5 % larger (docs/decisions.md).
-    if (encoding == ImageEncoding::Png) {
-        spec.attribute("png:compressionLevel", 1);
-        spec.attribute("png:filter", 16);  // PNG_FILTER_SUB
-    }
-    // Rounded to 8 bits here: cheaper than OIIO's float conversion, and the same values.
-    std::vector<unsigned char> pixels(image.rgb.size());
-    for (std::size_t i = 0; i < pixels.size(); ++i)
-        pixels[i] = static_cast<unsigned char>(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255.0f + 0.5f);
-    out->set_ioproxy(&memory);
-    if (!out->open("memory." + std::string(format), spec) || !out->write_image(OIIO::TypeDesc::UINT8, pixels.data()) ||
-        !out->close())
-        throw Error(std::string("cannot encode a ") + format + " image: " + out->geterror());
-    return bytes;
+    if (encoding == ImageEncoding::Jpeg) return oiioModule().encodeJpeg(image, jpeg_quality);
+    // Speed over size: the viewer encodes every full frame while the user waits (PngCompression).
+    return encodePngRgb8(toRgb8(image).data(), image.width, image.height, PngCompression::Fast);
 }
 
 Image decodeImage(const std::vector<unsigned char>& bytes) {
-    OIIO::Filesystem::IOMemReader memory(bytes.data(), bytes.size());
-    auto in = OIIO::ImageInput::create("png");
-    if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) in = OIIO::ImageInput::create("jpeg");
-    if (!in) throw Error("cannot create an image decoder: " + OIIO::geterror());
-    in->set_ioproxy(&memory);
-    OIIO::ImageSpec spec;
-    if (!in->open("memory", spec)) throw Error("cannot decode image: " + in->geterror());
-    Image image(spec.width, spec.height);
-    std::vector<float> all(std::size_t(spec.width) * spec.height * spec.nchannels);
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, all.data()))
-        throw Error("cannot decode image: " + in->geterror());
-    for (std::size_t i = 0; i < std::size_t(spec.width) * spec.height; ++i)
-        for (int c = 0; c < 3; ++c)
-            image.rgb[i * 3 + c] = all[i * spec.nchannels + std::min(c, spec.nchannels - 1)];
-    return image;
+    if (looksLikePng(bytes)) return fromPng(decodePng(bytes));
+    return oiioModule().decodeJpeg(bytes);
 }
 
 Image readImage(const std::string& path) {
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) throw Error(path + ": cannot read image: " + OIIO::geterror());
-    const auto& spec = in->spec();
-    Image image(spec.width, spec.height);
-    std::vector<float> all(std::size_t(spec.width) * spec.height * spec.nchannels);
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, all.data()))
-        throw Error(path + ": cannot read image: " + in->geterror());
-    for (std::size_t i = 0; i < std::size_t(spec.width) * spec.height; ++i)
-        for (int c = 0; c < 3; ++c)
-            image.rgb[i * 3 + c] = all[i * spec.nchannels + std::min(c, spec.nchannels - 1)];
-    return image;
+    if (lowerExtension(path) == ".png") return fromPng(readPng(path));
+    return oiioModule().readImage(path);
 }
 
 }  // namespace tinviz

@@ -33,13 +33,16 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
 
 // Writes several images so that either all of them appear or none does: each goes to a
 // temporary name in its folder, and only when all are written are they renamed. The format
-// follows the extension (png, tif/tiff, exr; PNG is 8-bit, TIFF 16-bit, EXR half float).
+// follows the extension (png, tif/tiff, exr; PNG is 8-bit, TIFF 16-bit, EXR half float). PNG and
+// TIFF are written by libpng and libtiff; EXR loads the OpenImageIO module (host/oiio/).
 void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*>>& files);
 
+// A .png through libpng; any other file through the OpenImageIO module.
 Image readImage(const std::string& path);
 
 // An image encoded in memory, for the viewer: PNG (8-bit, lossless) or JPEG (for previews;
-// `jpeg_quality` 1..100). Values are clamped to [0, 1] as the PNG files are.
+// `jpeg_quality` 1..100). Values are clamped to [0, 1] as the PNG files are. PNG is libpng's;
+// JPEG loads the OpenImageIO module, which the viewer has loaded anyway for its overview.
 enum class ImageEncoding { Png, Jpeg };
 std::vector<unsigned char> encodeImage(const Image& image, ImageEncoding encoding, int jpeg_quality = 85);
 // The inverse, for tests: PNG or JPEG bytes to an image.

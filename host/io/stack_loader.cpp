@@ -3,7 +3,6 @@
 #include <glob.h>
 #include <tiffio.h>
 
-#include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
 #include <pugixml.hpp>
 #include <spdlog/spdlog.h>
@@ -24,6 +23,7 @@
 #include <string_view>
 
 #include "host/error.h"
+#include "host/io/png_io.h"
 #include "host/io/tiff_messages.h"
 
 namespace tinviz {
@@ -32,13 +32,6 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr std::uint64_t kMaxAxis = 65536;
-
-std::string oneLine(std::string text) {
-    std::replace(text.begin(), text.end(), '\n', ' ');
-    std::replace(text.begin(), text.end(), '\r', ' ');
-    while (!text.empty() && text.back() == ' ') text.pop_back();
-    return text;
-}
 
 std::string toLower(std::string_view text) {
     std::string lower(text);
@@ -736,42 +729,18 @@ void readTiffSection(const std::string& file, const SectionDestination& destinat
     if (std::uint16_t* samples = destination(format)) readPage(tiff, page, 1, samples);
 }
 
+// Through libpng, not OpenImageIO: a section series loads without the OpenImageIO module.
 void readPngSection(const std::string& file, const SectionDestination& destination) {
-    auto input = OIIO::ImageInput::open(file);
-    if (!input) {
-        const std::string reason = oneLine(OIIO::geterror());
-        throw Error(fmt::format("{}: not a readable image{}", file,
-                                reason.empty() ? "" : " (" + reason + ")"));
-    }
-    const OIIO::ImageSpec& spec = input->spec();
-    if (spec.nchannels != 1)
+    const PngPixels png = readPng(file);  // throws "not a readable image" / "truncated or corrupt image"
+    if (png.channels != 1)
         throw Error(fmt::format("{}: unsupported: {} channels per pixel; tinviz reads greyscale "
                                 "section images",
-                                file, spec.nchannels));
-    if (spec.format != OIIO::TypeDesc::UINT8 && spec.format != OIIO::TypeDesc::UINT16)
-        throw Error(fmt::format("{}: unsupported sample type {}; tinviz reads 8- and 16-bit "
-                                "unsigned integer samples",
-                                file, spec.format.c_str()));
-    if (spec.width <= 0 || spec.height <= 0)
-        throw Error(fmt::format("{}: zero-sized image ({}x{})", file, spec.width, spec.height));
-    const SectionFormat format{std::uint32_t(spec.width), std::uint32_t(spec.height),
-                               spec.format == OIIO::TypeDesc::UINT8 ? SampleType::UInt8
-                                                                    : SampleType::UInt16,
-                               {}};
-    std::uint16_t* samples = destination(format);
-    if (!samples) return;
-    const std::size_t count = std::size_t(spec.width) * std::size_t(spec.height);
-    bool ok = true;
-    if (format.type == SampleType::UInt16) {
-        ok = input->read_image(0, 0, 0, 1, OIIO::TypeDesc::UINT16, samples);
-    } else {
-        std::vector<unsigned char> bytes(count);
-        ok = input->read_image(0, 0, 0, 1, OIIO::TypeDesc::UINT8, bytes.data());
-        std::copy(bytes.begin(), bytes.end(), samples);
-    }
-    if (!ok)
-        throw Error(fmt::format("{}: truncated or corrupt image: {}", file,
-                                oneLine(input->geterror())));
+                                file, png.channels));
+    if (png.width <= 0 || png.height <= 0)
+        throw Error(fmt::format("{}: zero-sized image ({}x{})", file, png.width, png.height));
+    const SectionFormat format{std::uint32_t(png.width), std::uint32_t(png.height),
+                               png.bit_depth == 8 ? SampleType::UInt8 : SampleType::UInt16, {}};
+    if (std::uint16_t* samples = destination(format)) std::copy(png.samples.begin(), png.samples.end(), samples);
 }
 
 void readSection(const std::string& file, const SectionDestination& destination) {

@@ -238,4 +238,34 @@ void writeOmeTiff(const Volume& volume, const std::string& path,
     writer.commit();
 }
 
+void writeRgb16Tiff(const std::string& path, int width, int height, const std::uint16_t* rgb) {
+    tiff::Messages messages{path, {}};  // libtiff holds its address until TIFFClose
+    const auto fail = [&](const std::string& what) {
+        throw Error(fmt::format("{}: {}{}", path, what,
+                                messages.last_error.empty() ? "" : " (libtiff: " + messages.last_error + ")"));
+    };
+    TIFF* tif = TIFFOpenExt(path.c_str(), "w", tiff::openOptions(&messages).get());
+    if (!tif) fail("cannot create the file");
+    const std::unique_ptr<TIFF, decltype(&TIFFClose)> closer(tif, TIFFClose);
+    TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, std::uint32_t(width));
+    TIFFSetField(tif, TIFFTAG_IMAGELENGTH, std::uint32_t(height));
+    TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 16);
+    TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 3);
+    TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_UINT);
+    TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_RGB);
+    TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+    // Deflate with the horizontal predictor, as OpenImageIO wrote these files before.
+    TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_ADOBE_DEFLATE);
+    TIFFSetField(tif, TIFFTAG_PREDICTOR, PREDICTOR_HORIZONTAL);
+    TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, TIFFDefaultStripSize(tif, 0));
+    TIFFSetField(tif, TIFFTAG_SOFTWARE, "tinviz");
+    // One row at a time through a copy: libtiff may swab or predict its input in place.
+    std::vector<std::uint16_t> row(std::size_t(width) * 3);
+    for (int y = 0; y < height; ++y) {
+        std::copy_n(rgb + std::size_t(y) * row.size(), row.size(), row.begin());
+        if (TIFFWriteScanline(tif, row.data(), std::uint32_t(y), 0) < 0) fail(fmt::format("cannot write row {}", y));
+    }
+    if (!TIFFWriteDirectory(tif)) fail("cannot write the TIFF directory");
+}
+
 }  // namespace tinviz

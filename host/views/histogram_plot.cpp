@@ -5,20 +5,16 @@
 #include <cstddef>
 #include <cstdint>
 
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imagebufalgo.h>
 #include <fmt/format.h>
 
 #include "host/error.h"
+#include "host/oiio/oiio_module.h"
 
 namespace tinviz {
 
-namespace OIIO = OIIO_NAMESPACE;
-namespace IBA = OIIO::ImageBufAlgo;
-
 namespace {
 
-using Color = std::array<float, 3>;
+using Color = Rgb;
 
 const char* const kFont = "DejaVuSans";
 // Dark greys as in the paper's tool: the plot area a shade lighter than the frame so that an
@@ -31,8 +27,6 @@ constexpr Color kLabel{0.85f, 0.85f, 0.85f};
 constexpr Color kTitle{0.95f, 0.95f, 0.95f};
 constexpr Color kPolygon{0.55f, 0.55f, 0.55f};
 constexpr Color kOutline{0.0f, 0.0f, 0.0f};
-
-OIIO::cspan<float> span(const Color& c) { return {c.data(), 3}; }
 
 int fontSize(const HistogramPlotOptions& o) { return std::clamp(std::min(o.height / 22, o.width / 40), 8, 18); }
 
@@ -51,8 +45,8 @@ Color curveColor(const ChannelPlot& plot) {
 // Width of a label in pixels. Without a usable font the labels are skipped when drawn, but
 // the margins must not depend on that, so an estimate stands in.
 int textWidth(const std::string& text, int size) {
-    const OIIO::ROI r = IBA::text_size(text, size, kFont);
-    return r.defined() ? r.width() : int(std::lround(0.6 * size * double(text.size())));
+    const std::optional<int> width = oiioModule().textWidth(text, size, kFont);
+    return width ? *width : int(std::lround(0.6 * size * double(text.size())));
 }
 
 std::string valueLabel(double v) {
@@ -190,14 +184,14 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     const int bottom_row = l.top + l.height - 1, right_col = l.left + l.width - 1;
 
     Image image(options.width, options.height);
-    OIIO::ImageBuf buf(OIIO::ImageSpec(image.width, image.height, 3, OIIO::TypeDesc::FLOAT), image.rgb.data());
-    IBA::fill(buf, span(kBackground));
-    IBA::render_box(buf, l.left, l.top, right_col, bottom_row, span(kPlotArea), true);
+    const OiioModule& draw = oiioModule();  // OpenImageIO's drawing and text (host/oiio/)
+    draw.fill(image, kBackground);
+    draw.drawBox(image, l.left, l.top, right_col, bottom_row, kPlotArea, true);
 
     // Grid first so that bars and curve cover it.
     const std::vector<double> ticks = niceTicks(plot.window[0], plot.window[1]);
-    for (double t : ticks) IBA::render_line(buf, l.column(t), l.top, l.column(t), bottom_row, span(kGrid));
-    for (double o : {0.5, 1.0}) IBA::render_line(buf, l.left, l.row(o), right_col, l.row(o), span(kGrid));
+    for (double t : ticks) draw.drawLine(image, l.column(t), l.top, l.column(t), bottom_row, kGrid, false);
+    for (double o : {0.5, 1.0}) draw.drawLine(image, l.left, l.row(o), right_col, l.row(o), kGrid, false);
 
     // Bars, scaled to the tallest column.
     const auto hist = histogram(volume, channel);
@@ -210,18 +204,18 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
             const double d = density[std::size_t(i)];
             const double h = options.log_counts ? std::log10(1 + d) / std::log10(1 + peak) : d / peak;
             const int px = int(std::lround(h * l.height));
-            if (px > 0) IBA::render_box(buf, l.left + i, bottom_row - px + 1, l.left + i, bottom_row, span(bar), true);
+            if (px > 0) draw.drawBox(image, l.left + i, bottom_row - px + 1, l.left + i, bottom_row, bar, true);
         }
 
     // Axes just outside the plot area, so that an opacity of 0 stays visible on top of them.
-    IBA::render_line(buf, l.left - 1, l.top, l.left - 1, bottom_row + 1, span(kAxis));
-    IBA::render_line(buf, l.left - 1, bottom_row + 1, right_col, bottom_row + 1, span(kAxis));
+    draw.drawLine(image, l.left - 1, l.top, l.left - 1, bottom_row + 1, kAxis, false);
+    draw.drawLine(image, l.left - 1, bottom_row + 1, right_col, bottom_row + 1, kAxis, false);
 
     // The control polygon under the curve, its points over it.
     const auto& points = plot.control_points;
     for (std::size_t k = 1; k < points.size(); ++k)
-        IBA::render_line(buf, l.column(points[k - 1].x), l.row(points[k - 1].y), l.column(points[k].x),
-                         l.row(points[k].y), span(kPolygon));
+        draw.drawLine(image, l.column(points[k - 1].x), l.row(points[k - 1].y), l.column(points[k].x),
+                         l.row(points[k].y), kPolygon, false);
 
     // The opacity curve, sampled at every column's centre and two pixels thick.
     const Color curve = curveColor(plot);
@@ -231,11 +225,11 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
             const int x = l.left + i;
             const int y = l.row(tableAt(plot.opacity, (i + 0.5) / l.width));
             if (i > 0) {
-                IBA::render_line(buf, px, py, x, y, span(curve), true);
+                draw.drawLine(image, px, py, x, y, curve, true);
                 // The second pixel row lies inside the plot area: below the line at the top
                 // row, above it elsewhere.
                 const int dpy = py == l.top ? 1 : -1, dy = y == l.top ? 1 : -1;
-                IBA::render_line(buf, px, py + dpy, x, y + dy, span(curve), true);
+                draw.drawLine(image, px, py + dpy, x, y + dy, curve, true);
             }
             px = x, py = y;
         }
@@ -243,8 +237,8 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     const int r = std::max(2, m.font / 5);
     for (const ControlPoint& p : points) {
         const int x = l.column(p.x), y = l.row(p.y);
-        IBA::render_box(buf, x - r - 1, y - r - 1, x + r + 1, y + r + 1, span(kOutline), false);
-        IBA::render_box(buf, x - r, y - r, x + r, y + r, span(curve), true);
+        draw.drawBox(image, x - r - 1, y - r - 1, x + r + 1, y + r + 1, kOutline, false);
+        draw.drawBox(image, x - r, y - r, x + r, y + r, curve, true);
     }
 
     // Tick marks and labels. Text failures (no font) leave an unlabelled but complete plot.
@@ -269,15 +263,15 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     for (double t : ticks) place(l.column(t), t);
     const int label_y = bottom_row + 2 + m.tick + 2;
     for (const Label& label : labels) {
-        IBA::render_line(buf, label.x, bottom_row + 2, label.x, bottom_row + 1 + m.tick, span(kAxis));
-        IBA::render_text(buf, label.x, label_y, label.text, m.font, kFont, span(kLabel), IBA::TextAlignX::Center,
-                         IBA::TextAlignY::Top);
+        draw.drawLine(image, label.x, bottom_row + 2, label.x, bottom_row + 1 + m.tick, kAxis, false);
+        draw.drawText(image, label.x, label_y, label.text, m.font, kFont, kLabel, TextAlignX::Center,
+                         TextAlignY::Top);
     }
     for (double o : {0.0, 0.5, 1.0}) {
         const int y = l.row(o);
-        IBA::render_line(buf, l.left - 1 - m.tick, y, l.left - 2, y, span(kAxis));
-        IBA::render_text(buf, l.left - m.tick - 4, y, valueLabel(o), m.font, kFont, span(kLabel),
-                         IBA::TextAlignX::Right, IBA::TextAlignY::Center);
+        draw.drawLine(image, l.left - 1 - m.tick, y, l.left - 2, y, kAxis, false);
+        draw.drawText(image, l.left - m.tick - 4, y, valueLabel(o), m.font, kFont, kLabel,
+                         TextAlignX::Right, TextAlignY::Center);
     }
 
     // Title, and on the right what the window leaves out, since those voxels are not drawn.
@@ -285,7 +279,7 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
         fmt::format("{}: {}, opacity", plot.name.empty() ? fmt::format("channel {}", channel) : plot.name,
                     options.log_counts ? "log counts" : "counts");
     const int baseline = int(std::lround(m.font * 1.4));
-    IBA::render_text(buf, l.left, baseline, title, m.font, kFont, span(kTitle));
+    draw.drawText(image, l.left, baseline, title, m.font, kFont, kTitle, TextAlignX::Left, TextAlignY::Baseline);
     std::uint64_t total = 0, below = 0, above = 0;
     for (std::size_t v = 0; v < hist.size(); ++v) {
         total += hist[v];
@@ -297,7 +291,8 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
         const std::string note = fmt::format("outside window: {:.1f}% below, {:.1f}% above",
                                              100.0 * double(below) / double(total), 100.0 * double(above) / double(total));
         if (l.left + textWidth(title, m.font) + m.font + textWidth(note, small) <= right_col)
-            IBA::render_text(buf, right_col, baseline, note, small, kFont, span(kLabel), IBA::TextAlignX::Right);
+            draw.drawText(image, right_col, baseline, note, small, kFont, kLabel, TextAlignX::Right,
+                          TextAlignY::Baseline);
     }
     return image;
 }

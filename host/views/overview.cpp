@@ -6,12 +6,9 @@
 #include <optional>
 #include <vector>
 
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imagebufalgo.h>
+#include "host/oiio/oiio_module.h"
 
 namespace tinviz {
-
-namespace OIIO = OIIO_NAMESPACE;
 
 namespace {
 
@@ -44,7 +41,7 @@ Camera overviewCamera(const Vec3& extent_um, const Camera& viewer, int width, in
 Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& extent_um, const Camera& viewer,
                    double viewer_aspect) {
     Image out = rendered;
-    OIIO::ImageBuf buf(OIIO::ImageSpec(out.width, out.height, 3, OIIO::TypeDesc::FLOAT), out.rgb.data());
+    const OiioModule& draw = oiioModule();  // OpenImageIO's line and box rules, as before the module
     const double tv = tanHalf(overview.fov_deg), th = tv * out.width / out.height;
     const Vec3 right = overview.right();
     auto project = [&](const Vec3& p) -> std::optional<std::array<int, 2>> {
@@ -54,12 +51,12 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
         const double x = dot(d, right) / (z * th), y = dot(d, overview.up) / (z * tv);
         return std::array<int, 2>{int(std::lround((x + 1) / 2 * out.width)), int(std::lround((1 - y) / 2 * out.height))};
     };
-    auto line = [&](const Vec3& a, const Vec3& b, const float colour[3]) {
+    auto line = [&](const Vec3& a, const Vec3& b, const Rgb& colour) {
         const auto pa = project(a), pb = project(b);
-        if (pa && pb) OIIO::ImageBufAlgo::render_line(buf, (*pa)[0], (*pa)[1], (*pb)[0], (*pb)[1], {colour, 3});
+        if (pa && pb) draw.drawLine(out, (*pa)[0], (*pa)[1], (*pb)[0], (*pb)[1], colour, false);
     };
 
-    const float box_colour[3] = {0.6f, 0.6f, 0.6f};
+    const Rgb box_colour{0.6f, 0.6f, 0.6f};
     for (int corner = 0; corner < 8; ++corner)
         for (int axis = 0; axis < 3; ++axis) {
             if (corner & (1 << axis)) continue;  // each edge once, from its lower end
@@ -70,16 +67,14 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
         }
 
     // The pyramid in yellow, its image plane a fifth of the box's diagonal in front of the eye.
-    const float pyramid_colour[3] = {1.0f, 0.85f, 0.1f};
+    const Rgb pyramid_colour{1.0f, 0.85f, 0.1f};
     const auto corners = pyramidCorners(viewer, viewer_aspect, 0.2 * length(extent_um));
     for (std::size_t i = 0; i < 4; ++i) {
         line(viewer.eye, corners[i], pyramid_colour);
         line(corners[i], corners[(i + 1) % 4], pyramid_colour);
     }
     if (const auto eye = project(viewer.eye)) {
-        const float eye_colour[3] = {1.0f, 0.2f, 0.2f};
-        OIIO::ImageBufAlgo::render_box(buf, (*eye)[0] - 3, (*eye)[1] - 3, (*eye)[0] + 3, (*eye)[1] + 3,
-                                       {eye_colour, 3}, true);
+        draw.drawBox(out, (*eye)[0] - 3, (*eye)[1] - 3, (*eye)[0] + 3, (*eye)[1] + 3, {1.0f, 0.2f, 0.2f}, true);
     }
     return out;
 }

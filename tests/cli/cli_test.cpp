@@ -346,4 +346,84 @@ TEST(Cli, BadInputFailsCleanly) {
                        "nope.json", dir / "out");
 }
 
+// The OpenImageIO module (host/oiio/) is loaded only by what needs it. The test executables are
+// told where it is (TINVIZ_OIIO_MODULE, tests/CMakeLists.txt); these tests point that at a
+// missing file, or unset it so that the CLI searches for the module itself.
+std::string missingModule(const fs::path& dir) { return "TINVIZ_OIIO_MODULE=" + (dir / "no-such-module.so").string(); }
+
+TEST(Cli, PngAndTiffOutputNeverLoadTheOpenImageIoModule) {
+    const fs::path dir = scratch("module-not-needed");
+    const std::string env = missingModule(dir);
+    CliRun r = runCli("render --demo --width 32 --height 24 --backend reference --format png,tiff -o " +
+                          (dir / "out").string(), dir, env);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(countFiles(dir / "out"), 10);  // 3 channels, combined, mosaic; PNG and TIFF each
+    writeImageJHyperstack(smallVolume(2), (dir / "small.tif").string());
+    r = runCli("info " + (dir / "small.tif").string(), dir, env);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    r = runCli("--help", dir, env);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+TEST(Cli, MissingOpenImageIoModuleIsOneClearLine) {
+    const fs::path dir = scratch("module-missing");
+    const std::string env = missingModule(dir);
+    CliRun r = runCli("render --demo --width 32 --height 24 --backend reference --format exr -o " + (dir / "out").string(),
+                      dir, env);
+    expectCleanFailure(r, "OpenImageIO module", dir / "out");
+    EXPECT_NE(r.err.find("no-such-module.so"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("TINVIZ_OIIO_MODULE"), std::string::npos) << r.err;
+
+    writeImageJHyperstack(smallVolume(1), (dir / "small.tif").string());
+    r = runCli("histogram " + (dir / "small.tif").string() + " -o " + (dir / "plots").string(), dir, env);
+    expectCleanFailure(r, "OpenImageIO module", dir / "plots");
+}
+
+TEST(Cli, OpenImageIoModuleIsFoundBesideTheExecutable) {
+    const fs::path dir = scratch("module-found");
+    const CliRun r = runCli("render --demo --width 32 --height 24 --backend reference --format exr -o " +
+                                (dir / "out").string(), dir, "env -u TINVIZ_OIIO_MODULE");
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    const Image combined = readImage((dir / "out" / "combined.exr").string());
+    EXPECT_EQ(combined.width, 32);
+    EXPECT_GT(meanValue(combined), 0.0);
+}
+
+// Which shared objects a run loads (the dynamic loader's own account: LD_DEBUG=files).
+std::string loadedObjects(const std::string& args, const fs::path& dir, const std::string& name) {
+    const fs::path log_dir = dir / ("ld-" + name);
+    fs::create_directories(log_dir);
+    const CliRun r = runCli(args, dir, "LD_DEBUG=files LD_DEBUG_OUTPUT=" + (log_dir / "log").string());
+    EXPECT_EQ(r.exit_code, 0) << args << ": " << r.err;
+    std::string all;
+    for (const auto& e : fs::directory_iterator(log_dir)) all += readFile(e.path());
+    EXPECT_NE(all.find("calling init"), std::string::npos) << "LD_DEBUG wrote nothing for " << args;
+    return all;
+}
+
+bool loads(const std::string& log, const std::string& library) { return log.find(library) != std::string::npos; }
+
+TEST(Cli, CommandsThatDoNotRenderLoadNeitherOpenClDriversNorOpenImageIo) {
+    const fs::path dir = scratch("start-up-loads");
+    writeImageJHyperstack(smallVolume(2), (dir / "small.tif").string());
+    const std::string tif = (dir / "small.tif").string();
+    for (const auto& [name, args] : {std::pair{"help", std::string("--help")}, std::pair{"render-help", std::string("render --help")},
+                                     std::pair{"info", "info " + tif}, std::pair{"info-json", "info --json " + tif}}) {
+        const std::string log = loadedObjects(args, dir, name);
+        EXPECT_FALSE(loads(log, "libpocl")) << args << " set up PoCL";
+        EXPECT_FALSE(loads(log, "libtinviz_oiio")) << args << " loaded the OpenImageIO module";
+        EXPECT_FALSE(loads(log, "libOpenImageIO")) << args << " loaded OpenImageIO";
+    }
+    // Plotting histograms needs the module (OpenImageIO's text) but still no OpenCL device; this
+    // also shows that the log does see a dlopen'ed module.
+    const std::string log = loadedObjects("histogram " + tif + " -o " + (dir / "plots").string(), dir, "histogram");
+    EXPECT_TRUE(loads(log, "libtinviz_oiio")) << "the histogram plot did not load the module";
+    EXPECT_FALSE(loads(log, "libpocl")) << "histogram set up PoCL";
+    // A PNG render with the reference backend needs neither.
+    const std::string render = loadedObjects(
+        "render " + tif + " --width 16 --height 16 --backend reference -o " + (dir / "out").string(), dir, "render");
+    EXPECT_FALSE(loads(render, "libtinviz_oiio")) << "a PNG render loaded the OpenImageIO module";
+    EXPECT_FALSE(loads(render, "libpocl")) << "a reference render set up PoCL";
+}
+
 }  // namespace

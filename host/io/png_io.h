@@ -1,0 +1,39 @@
+#pragma once
+// PNG through libpng directly: the default image format of render and animate, what the viewer
+// sends and what section series may hold. Kept out of OpenImageIO so that the commands which
+// only meet PNGs never load its module (docs/decisions.md, "Fast start").
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace tinviz {
+
+// Decoded PNG samples, row-major from the top-left pixel, channels interleaved. Low bit depths
+// (1, 2, 4) are widened to 8 bits and palettes expanded to RGB, so `bit_depth` is 8 or 16.
+struct PngPixels {
+    int width = 0;
+    int height = 0;
+    int channels = 0;   // 1 grey, 2 grey + alpha, 3 RGB, 4 RGBA
+    int bit_depth = 8;  // 8 or 16
+    std::vector<std::uint16_t> samples;  // width · height · channels, at their own bit depth
+};
+
+// How hard zlib works: Fast is what the viewer wants for every frame (level 1, "sub" filter:
+// 11 ms for a 512² frame against 27 ms at libpng's defaults, files ~5 % larger); Default is
+// libpng's own choice, for files on disk.
+enum class PngCompression { Fast, Default };
+
+// 8-bit RGB, `rgb` holding width · height · 3 bytes. Throws Error naming `what` on failure.
+std::vector<unsigned char> encodePngRgb8(const unsigned char* rgb, int width, int height, PngCompression compression,
+                                         const std::string& what = "PNG image");
+void writePngRgb8(const std::string& path, const unsigned char* rgb, int width, int height,
+                  PngCompression compression = PngCompression::Default);
+
+// Throws Error naming `path` (or "PNG image" for bytes) on anything libpng rejects.
+PngPixels readPng(const std::string& path);
+PngPixels decodePng(const std::vector<unsigned char>& bytes);
+
+// The eight bytes every PNG starts with.
+bool looksLikePng(const std::vector<unsigned char>& bytes);
+
+}  // namespace tinviz
