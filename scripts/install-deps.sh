@@ -8,7 +8,7 @@ packages=(
   build-essential cmake pkg-config
   pocl-opencl-icd ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers clinfo
   libopenimageio-dev openimageio-tools
-  libtiff-dev libpugixml-dev
+  libtiff-dev libpugixml-dev libpng-dev libfreetype-dev fonts-dejavu-core
   libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcpp-httplib-dev

@@ -58,3 +58,10 @@ add_test(NAME viewer_browser_test
   COMMAND ${TINVIZ_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/viewer/browser_test.py
           --tinviz $<TARGET_FILE:tinviz> --out ${CMAKE_BINARY_DIR}/test-tmp/browser)
 set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
+
+# `cmake --install` puts the module where the installed executable looks for it (lib/tinviz
+# beside bin/), found without TINVIZ_OIIO_MODULE.
+set(TINVIZ_INSTALL_TEST_DIR ${CMAKE_BINARY_DIR}/test-tmp/install)
+add_test(NAME installed_tinviz_finds_its_module
+  COMMAND sh -c "rm -rf \"$1\" && \"$2\" --install \"$3\" --prefix \"$1\" >/dev/null && env -u TINVIZ_OIIO_MODULE \"$1/bin/tinviz\" render --demo --width 16 --height 16 --backend reference --format exr -o \"$1/out\" && test -s \"$1/out/combined.exr\""
+          sh ${TINVIZ_INSTALL_TEST_DIR} ${CMAKE_COMMAND} ${CMAKE_BINARY_DIR})
