@@ -44,7 +44,8 @@ def run_once(tinviz, args):
     if done.returncode != 0:
         raise SystemExit(f"tinviz {' '.join(args)} failed: {done.stderr.strip()}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    frame = re.search(r" in ([0-9.]+) ms", done.stdout)
+    # "rendered ... with <backend> (program loaded from cache in N ms) in <frame> ms -> out"
+    frame = re.search(r" in ([0-9.]+) ms(?: \(adaptive[^)]*\))? -> ", done.stdout)
     return wall, cpu, float(frame.group(1)) / 1000 if frame else None
 
 

@@ -36,7 +36,7 @@ add_library(tinviz_host
 add_library(tinviz::host ALIAS tinviz_host)
 target_link_libraries(tinviz_host
   PUBLIC tinviz::io tinviz::shared fmt::fmt nlohmann_json::nlohmann_json
-  PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog Freetype::Freetype ${CMAKE_DL_LIBS})
+  PRIVATE tinviz::warnings tinviz::fp spdlog::spdlog Freetype::Freetype Threads::Threads ${CMAKE_DL_LIBS})
 # Where the installed module sits, relative to the installed executable's folder.
 set_source_files_properties(oiio/oiio_module_loader.cpp PROPERTIES COMPILE_DEFINITIONS
   TINVIZ_MODULE_DIR="../${CMAKE_INSTALL_LIBDIR}/tinviz")

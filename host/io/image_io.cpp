@@ -1,9 +1,12 @@
 #include "host/io/image_io.h"
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
 #include <cstdint>
 #include <filesystem>
 #include <system_error>
+#include <thread>
 #include <unistd.h>
 
 #include <fmt/format.h>
@@ -77,7 +80,8 @@ std::string lowerExtension(const std::string& path) {
 void writeOne(const std::string& path, const std::string& tmp, const Image& image) {
     const std::string ext = lowerExtension(path);
     if (ext == ".png") {
-        writePngRgb8(tmp, toRgb8(image).data(), image.width, image.height);
+        // Fast: encoding was the largest cost of a render process after its frame.
+        writePngRgb8(tmp, toRgb8(image).data(), image.width, image.height, PngCompression::Fast);
     } else if (ext == ".tif" || ext == ".tiff") {
         writeRgb16Tiff(tmp, image.width, image.height, toRgb16(image).data());
     } else if (ext == ".exr") {
@@ -91,19 +95,38 @@ void writeOne(const std::string& path, const std::string& tmp, const Image& imag
 
 void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*>>& files) {
     std::vector<std::string> temps;
+    for (const auto& [path, image] : files) {
+        const fs::path p(path);
+        // The temporary keeps the folder (rename stays atomic) and is hidden from globs.
+        temps.push_back((p.parent_path() / fmt::format(".{}.tmp-{}", p.filename().string(), getpid())).string());
+    }
+    // Encoded on all cores: a render's PNGs (zlib, one thread each) took ~0.15 s one after the
+    // other, most of what a render process adds to its frame (docs/performance.md, "Start-up").
+    std::vector<std::exception_ptr> errors(files.size());
+    std::atomic<std::size_t> next{0};
+    const auto work = [&] {
+        for (std::size_t i; (i = next++) < files.size();) {
+            try {
+                writeOne(files[i].first, temps[i], *files[i].second);
+            } catch (...) {
+                errors[i] = std::current_exception();
+            }
+        }
+    };
+    const std::size_t threads = std::min<std::size_t>(files.size(), std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::thread> workers;
+    for (std::size_t t = 1; t < threads; ++t) workers.emplace_back(work);
+    work();
+    for (std::thread& w : workers) w.join();
+
     auto cleanup = [&] {
         std::error_code ec;
         for (const auto& t : temps) fs::remove(t, ec);
     };
     try {
-        for (const auto& [path, image] : files) {
-            const fs::path p(path);
-            // The temporary keeps the folder (rename stays atomic) and is hidden from globs.
-            const std::string tmp =
-                (p.parent_path() / fmt::format(".{}.tmp-{}", p.filename().string(), getpid())).string();
-            temps.push_back(tmp);
-            writeOne(path, tmp, *image);
-        }
+        // The first failure in the caller's order, whichever thread met it first.
+        for (const std::exception_ptr& e : errors)
+            if (e) std::rethrow_exception(e);
         for (std::size_t i = 0; i < files.size(); ++i) {
             std::error_code ec;
             fs::rename(temps[i], files[i].first, ec);

@@ -18,16 +18,17 @@ struct PngPixels {
     std::vector<std::uint16_t> samples;  // width · height · channels, at their own bit depth
 };
 
-// How hard zlib works: Fast is what the viewer wants for every frame (level 1, "sub" filter:
-// 11 ms for a 512² frame against 27 ms at libpng's defaults, files ~5 % larger); Default is
-// libpng's own choice, for files on disk.
+// How hard zlib works. Fast (level 1, "sub" filter) is what tinviz writes, files and viewer
+// frames alike: 3× faster to encode than libpng's defaults for files ~20 % larger (measured on
+// a render's mosaic: 68 ms against 217 ms, docs/performance.md "Start-up"). Default is
+// libpng's own choice (level 6, adaptive filters), for callers that want the smaller file.
 enum class PngCompression { Fast, Default };
 
 // 8-bit RGB, `rgb` holding width · height · 3 bytes. Throws Error naming `what` on failure.
 std::vector<unsigned char> encodePngRgb8(const unsigned char* rgb, int width, int height, PngCompression compression,
                                          const std::string& what = "PNG image");
 void writePngRgb8(const std::string& path, const unsigned char* rgb, int width, int height,
-                  PngCompression compression = PngCompression::Default);
+                  PngCompression compression);
 
 // Throws Error naming `path` (or "PNG image" for bytes) on anything libpng rejects.
 PngPixels readPng(const std::string& path);

@@ -76,6 +76,9 @@ TEST(PngIo, EncodedBytesRoundTripAndOpenImageIoAgrees) {
     const std::vector<unsigned char> png = encodeImage(image, ImageEncoding::Png);
     ASSERT_TRUE(looksLikePng(png));
     EXPECT_EQ(toBytes(decodeImage(png)), bytes);
+    // libpng's default compression decodes to the same pixels.
+    const std::vector<unsigned char> smaller = encodePngRgb8(bytes.data(), 64, 48, PngCompression::Default);
+    EXPECT_EQ(toBytes(decodeImage(smaller)), bytes);
 
     OIIO::Filesystem::IOMemReader memory(png.data(), png.size());
     auto in = OIIO::ImageInput::create("png");
