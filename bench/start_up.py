@@ -60,7 +60,7 @@ def main():
             print(f"(real stacks not found in {DATA}: only --help and the demo)")
         print(f"{'command':28} {'wall ms':>8} {'cpu ms':>8} {'frame ms':>9} {'wall-frame':>10}")
         for name, args in listed:
-            runs = [run_once(o.tinviz, args) for _ in range(o.runs if "render" not in args else max(3, o.runs // 4))]
+            runs = [run_once(o.tinviz, args) for _ in range(o.runs if "render" not in args else max(3, o.runs // 2))]
             wall = statistics.median(r[0] for r in runs)
             cpu = statistics.median(r[1] for r in runs)
             frames = [r[2] for r in runs if r[2] is not None]

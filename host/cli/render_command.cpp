@@ -1,6 +1,7 @@
 // tinviz render: one frame, every channel and the combined image.
 #include <chrono>
 #include <filesystem>
+#include <future>
 #include <memory>
 
 #include <fmt/format.h>
@@ -60,7 +61,11 @@ void run(const RenderOptions& o) {
     Scene scene = buildScene(o);
     SessionOptions options;
     options.backend = backendChoice(o.backend);
-    Session session(loadInput(inputSpec(o.input)), std::move(scene), options);
+    // The OpenCL drivers load while the stacks are read: ~0.1 s of a one-frame process.
+    std::future<void> set_up = startBackendSetUp(options.backend);
+    LoadedStacks loaded = loadInput(inputSpec(o.input));
+    set_up.wait();
+    Session session(std::move(loaded), std::move(scene), options);
     const Volume& volume = session.volume();
     const RenderSetup& setup = session.setup();
     const std::vector<Image> histograms = o.histograms ? session.histogramPlots() : std::vector<Image>{};

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "host/error.h"
+#include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
 #include "reference/reference_caster.h"
 
@@ -87,6 +88,21 @@ private:
 std::unique_ptr<Backend> makeBackend(const Volume& volume, const BackendChoice& choice) {
     if (choice.kind == BackendKind::Reference) return std::make_unique<ReferenceBackend>(volume);
     return std::make_unique<OpenClBackend>(volume, choice.device);
+}
+
+std::future<void> startBackendSetUp(const BackendChoice& choice) {
+    if (choice.kind != BackendKind::OpenCl) {
+        std::promise<void> nothing;
+        nothing.set_value();
+        return nothing.get_future();
+    }
+    return std::async(std::launch::async, [] {
+        try {
+            (void)listDevices();
+        } catch (...) {
+            // No platform, no device: makeBackend says so, with what to install.
+        }
+    });
 }
 
 }  // namespace tinviz

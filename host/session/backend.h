@@ -2,6 +2,7 @@
 // The render backends behind one interface: the OpenCL kernels (the default) or the scalar
 // reference. A backend renders frames and runs the pre-processing steps; it is made once per
 // session and kept warm, so that programs, buffers and bricks are built once, not per frame.
+#include <future>
 #include <memory>
 #include <string>
 
@@ -41,5 +42,11 @@ public:
 
 // A backend for `volume`, which must outlive it.
 std::unique_ptr<Backend> makeBackend(const Volume& volume, const BackendChoice& choice);
+
+// Starts the backend's one-off set-up on another thread so that a one-frame process can read
+// its stacks meanwhile: for OpenCL, the ICD loader finding the drivers (PoCL loads LLVM and
+// probes the CPU, ~0.1 s); for the reference, nothing. Wait for it before makeBackend, so that
+// no other OpenCL call runs alongside; a failure is left for makeBackend to report.
+std::future<void> startBackendSetUp(const BackendChoice& choice);
 
 }  // namespace tinviz
