@@ -85,7 +85,7 @@ void writeOne(const std::string& path, const std::string& tmp, const Image& imag
     } else if (ext == ".tif" || ext == ".tiff") {
         writeRgb16Tiff(tmp, image.width, image.height, toRgb16(image).data());
     } else if (ext == ".exr") {
-        oiioModule().writeImage(tmp, "openexr", image);
+        oiioModule().writeExr(tmp, image);
     } else {
         throw Error(path + ": unsupported image extension (use .png, .tif or .exr)");
     }

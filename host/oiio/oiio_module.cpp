@@ -91,19 +91,11 @@ public:
         return r.width();
     }
 
-    void writeImage(const std::string& path, const std::string& format, const Image& image) const override {
-        OIIO::TypeDesc type;
-        if (format == "tiff") type = OIIO::TypeDesc::UINT16;
-        else if (format == "openexr") type = OIIO::TypeDesc::HALF;
-        else throw Error(path + ": the OpenImageIO module writes tiff and openexr, not " + format);
-        auto out = OIIO::ImageOutput::create(format);
-        if (!out) throw Error(path + ": cannot create a " + format + " writer: " + OIIO::geterror());
-        // Display-referred formats get clamped values; EXR keeps the linear floats.
-        std::vector<float> values = image.rgb;
-        if (format != "openexr")
-            for (float& v : values) v = std::clamp(v, 0.0f, 1.0f);
-        const OIIO::ImageSpec spec(image.width, image.height, 3, type);
-        if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, values.data()) || !out->close())
+    void writeExr(const std::string& path, const Image& image) const override {
+        auto out = OIIO::ImageOutput::create("openexr");
+        if (!out) throw Error(path + ": cannot create an openexr writer: " + OIIO::geterror());
+        const OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::HALF);
+        if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()) || !out->close())
             throw Error(path + ": cannot write image: " + out->geterror());
     }
 

@@ -1,12 +1,14 @@
 #pragma once
-// The one door to OpenImageIO. Everything tinviz does with OpenImageIO (TIFF/EXR/other image
-// files, JPEG, animated GIF, the drawing and text of the histogram plots and the overview) sits
-// behind this interface, in a module (libtinviz_oiio.so) loaded with dlopen on first use.
+// The one door to OpenImageIO. Everything tinviz does with OpenImageIO (EXR output, reading
+// image files other than PNG, JPEG, animated GIF, the drawing and text of the histogram plots
+// and the overview) sits behind this interface, in a module (libtinviz_oiio.so) loaded with
+// dlopen on first use.
 //
 // Why: OpenImageIO's dependency closure is ~265 shared libraries (OpenCV, GDAL, poppler,
 // ffmpeg, HDF5 …) which Debian links BIND_NOW, so merely linking it cost every command ~0.3 s of
 // start-up, `tinviz --help` included. PNG, the default output, goes through libpng instead
-// (host/io/png_io.h) and never loads the module. docs/decisions.md, "Fast start".
+// (host/io/png_io.h) and 16-bit TIFF output through libtiff, so neither loads the module.
+// docs/decisions.md, "Fast start".
 //
 // The module and the executable are built together from one tree with one compiler, so the
 // interface passes C++ types; kOiioModuleInterfaceVersion guards against a stale module.
@@ -51,9 +53,8 @@ public:
     // The width in pixels of `text`, or nothing when no font is usable.
     virtual std::optional<int> textWidth(const std::string& text, int size, const std::string& font) const = 0;
 
-    // Files other than PNG. `format` is an OpenImageIO format name ("tiff", "openexr"); TIFF is
-    // written as 16-bit and clamped to [0, 1], EXR as half floats unclamped.
-    virtual void writeImage(const std::string& path, const std::string& format, const Image& image) const = 0;
+    // OpenEXR, half floats, the linear values unclamped.
+    virtual void writeExr(const std::string& path, const Image& image) const = 0;
     // Any format OpenImageIO reads, the first three channels (a grey image repeated).
     virtual Image readImage(const std::string& path) const = 0;
 

@@ -2,7 +2,7 @@
 // Histogram plots in the style of the paper's tool: a channel's histogram in its colour, with
 // the opacity transfer function drawn over it (and, for Bezier curves, the control polygon
 // and points), axes labelled with data values. Drawn with OpenImageIO's drawing and text
-// functions.
+// functions, through its module (host/oiio/), which the first plot loads.
 #include <array>
 #include <string>
 #include <vector>
