@@ -62,28 +62,32 @@ IBA::TextAlignY alignY(TextAlignY a) {
     return IBA::TextAlignY::Baseline;
 }
 
+class OiioCanvasImpl final : public OiioCanvas {
+public:
+    explicit OiioCanvasImpl(Image& image) : buf_(wrap(image)) {}
+
+    void fill(const Rgb& colour) override { IBA::fill(buf_, span(colour)); }
+
+    void drawLine(int x1, int y1, int x2, int y2, const Rgb& colour, bool skip_first_point) override {
+        IBA::render_line(buf_, x1, y1, x2, y2, span(colour), skip_first_point);
+    }
+
+    void drawBox(int x1, int y1, int x2, int y2, const Rgb& colour, bool filled) override {
+        IBA::render_box(buf_, x1, y1, x2, y2, span(colour), filled);
+    }
+
+    bool drawText(int x, int y, const std::string& text, int size, const std::string& font, const Rgb& colour,
+                  TextAlignX align_x, TextAlignY align_y) override {
+        return IBA::render_text(buf_, x, y, text, size, font, span(colour), alignX(align_x), alignY(align_y));
+    }
+
+private:
+    OIIO::ImageBuf buf_;
+};
+
 class OiioModuleImpl final : public OiioModule {
 public:
-    void fill(Image& image, const Rgb& colour) const override {
-        OIIO::ImageBuf buf = wrap(image);
-        IBA::fill(buf, span(colour));
-    }
-
-    void drawLine(Image& image, int x1, int y1, int x2, int y2, const Rgb& colour, bool skip_first_point) const override {
-        OIIO::ImageBuf buf = wrap(image);
-        IBA::render_line(buf, x1, y1, x2, y2, span(colour), skip_first_point);
-    }
-
-    void drawBox(Image& image, int x1, int y1, int x2, int y2, const Rgb& colour, bool filled) const override {
-        OIIO::ImageBuf buf = wrap(image);
-        IBA::render_box(buf, x1, y1, x2, y2, span(colour), filled);
-    }
-
-    bool drawText(Image& image, int x, int y, const std::string& text, int size, const std::string& font,
-                  const Rgb& colour, TextAlignX align_x, TextAlignY align_y) const override {
-        OIIO::ImageBuf buf = wrap(image);
-        return IBA::render_text(buf, x, y, text, size, font, span(colour), alignX(align_x), alignY(align_y));
-    }
+    std::unique_ptr<OiioCanvas> canvas(Image& image) const override { return std::make_unique<OiioCanvasImpl>(image); }
 
     std::optional<int> textWidth(const std::string& text, int size, const std::string& font) const override {
         const OIIO::ROI r = IBA::text_size(text, size, font);

@@ -13,6 +13,7 @@
 // The module and the executable are built together from one tree with one compiler, so the
 // interface passes C++ types; kOiioModuleInterfaceVersion guards against a stale module.
 #include <array>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -36,20 +37,27 @@ struct Rgb8Frame {
     std::vector<unsigned char> rgb;  // width · height · 3
 };
 
+// Drawing on one linear RGB image, with OpenImageIO's pixel rules (ImageBufAlgo): endpoints and
+// box edges inclusive, anything outside the image clipped. One canvas serves a whole plot: it
+// wraps the image once rather than per stroke (a plot makes thousands of strokes).
+class OiioCanvas {
+public:
+    virtual ~OiioCanvas() = default;
+    virtual void fill(const Rgb& colour) = 0;
+    virtual void drawLine(int x1, int y1, int x2, int y2, const Rgb& colour, bool skip_first_point) = 0;
+    virtual void drawBox(int x1, int y1, int x2, int y2, const Rgb& colour, bool filled) = 0;
+    // Text in the named font (found on OpenImageIO's font path); false where no font is usable.
+    virtual bool drawText(int x, int y, const std::string& text, int size, const std::string& font,
+                          const Rgb& colour, TextAlignX align_x, TextAlignY align_y) = 0;
+};
+
 // Failures throw tinviz::Error with one line naming the file and what is wrong.
 class OiioModule {
 public:
     virtual ~OiioModule() = default;
 
-    // Drawing on linear RGB images, with OpenImageIO's pixel rules (ImageBufAlgo): endpoints
-    // and box edges inclusive, anything outside the image clipped.
-    virtual void fill(Image& image, const Rgb& colour) const = 0;
-    virtual void drawLine(Image& image, int x1, int y1, int x2, int y2, const Rgb& colour,
-                          bool skip_first_point) const = 0;
-    virtual void drawBox(Image& image, int x1, int y1, int x2, int y2, const Rgb& colour, bool filled) const = 0;
-    // Text in the named font (found on OpenImageIO's font path); false where no font is usable.
-    virtual bool drawText(Image& image, int x, int y, const std::string& text, int size, const std::string& font,
-                          const Rgb& colour, TextAlignX align_x, TextAlignY align_y) const = 0;
+    // A canvas that draws into `image`'s pixels; `image` must outlive it and keep its size.
+    virtual std::unique_ptr<OiioCanvas> canvas(Image& image) const = 0;
     // The width in pixels of `text`, or nothing when no font is usable.
     virtual std::optional<int> textWidth(const std::string& text, int size, const std::string& font) const = 0;
 

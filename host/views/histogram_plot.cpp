@@ -184,14 +184,14 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     const int bottom_row = l.top + l.height - 1, right_col = l.left + l.width - 1;
 
     Image image(options.width, options.height);
-    const OiioModule& draw = oiioModule();  // OpenImageIO's drawing and text (host/oiio/)
-    draw.fill(image, kBackground);
-    draw.drawBox(image, l.left, l.top, right_col, bottom_row, kPlotArea, true);
+    const std::unique_ptr<OiioCanvas> canvas = oiioModule().canvas(image);  // OpenImageIO's rules
+    canvas->fill(kBackground);
+    canvas->drawBox(l.left, l.top, right_col, bottom_row, kPlotArea, true);
 
     // Grid first so that bars and curve cover it.
     const std::vector<double> ticks = niceTicks(plot.window[0], plot.window[1]);
-    for (double t : ticks) draw.drawLine(image, l.column(t), l.top, l.column(t), bottom_row, kGrid, false);
-    for (double o : {0.5, 1.0}) draw.drawLine(image, l.left, l.row(o), right_col, l.row(o), kGrid, false);
+    for (double t : ticks) canvas->drawLine(l.column(t), l.top, l.column(t), bottom_row, kGrid, false);
+    for (double o : {0.5, 1.0}) canvas->drawLine(l.left, l.row(o), right_col, l.row(o), kGrid, false);
 
     // Bars, scaled to the tallest column.
     const auto hist = histogram(volume, channel);
@@ -204,17 +204,17 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
             const double d = density[std::size_t(i)];
             const double h = options.log_counts ? std::log10(1 + d) / std::log10(1 + peak) : d / peak;
             const int px = int(std::lround(h * l.height));
-            if (px > 0) draw.drawBox(image, l.left + i, bottom_row - px + 1, l.left + i, bottom_row, bar, true);
+            if (px > 0) canvas->drawBox(l.left + i, bottom_row - px + 1, l.left + i, bottom_row, bar, true);
         }
 
     // Axes just outside the plot area, so that an opacity of 0 stays visible on top of them.
-    draw.drawLine(image, l.left - 1, l.top, l.left - 1, bottom_row + 1, kAxis, false);
-    draw.drawLine(image, l.left - 1, bottom_row + 1, right_col, bottom_row + 1, kAxis, false);
+    canvas->drawLine(l.left - 1, l.top, l.left - 1, bottom_row + 1, kAxis, false);
+    canvas->drawLine(l.left - 1, bottom_row + 1, right_col, bottom_row + 1, kAxis, false);
 
     // The control polygon under the curve, its points over it.
     const auto& points = plot.control_points;
     for (std::size_t k = 1; k < points.size(); ++k)
-        draw.drawLine(image, l.column(points[k - 1].x), l.row(points[k - 1].y), l.column(points[k].x),
+        canvas->drawLine(l.column(points[k - 1].x), l.row(points[k - 1].y), l.column(points[k].x),
                          l.row(points[k].y), kPolygon, false);
 
     // The opacity curve, sampled at every column's centre and two pixels thick.
@@ -225,11 +225,11 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
             const int x = l.left + i;
             const int y = l.row(tableAt(plot.opacity, (i + 0.5) / l.width));
             if (i > 0) {
-                draw.drawLine(image, px, py, x, y, curve, true);
+                canvas->drawLine(px, py, x, y, curve, true);
                 // The second pixel row lies inside the plot area: below the line at the top
                 // row, above it elsewhere.
                 const int dpy = py == l.top ? 1 : -1, dy = y == l.top ? 1 : -1;
-                draw.drawLine(image, px, py + dpy, x, y + dy, curve, true);
+                canvas->drawLine(px, py + dpy, x, y + dy, curve, true);
             }
             px = x, py = y;
         }
@@ -237,8 +237,8 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     const int r = std::max(2, m.font / 5);
     for (const ControlPoint& p : points) {
         const int x = l.column(p.x), y = l.row(p.y);
-        draw.drawBox(image, x - r - 1, y - r - 1, x + r + 1, y + r + 1, kOutline, false);
-        draw.drawBox(image, x - r, y - r, x + r, y + r, curve, true);
+        canvas->drawBox(x - r - 1, y - r - 1, x + r + 1, y + r + 1, kOutline, false);
+        canvas->drawBox(x - r, y - r, x + r, y + r, curve, true);
     }
 
     // Tick marks and labels. Text failures (no font) leave an unlabelled but complete plot.
@@ -263,14 +263,14 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
     for (double t : ticks) place(l.column(t), t);
     const int label_y = bottom_row + 2 + m.tick + 2;
     for (const Label& label : labels) {
-        draw.drawLine(image, label.x, bottom_row + 2, label.x, bottom_row + 1 + m.tick, kAxis, false);
-        draw.drawText(image, label.x, label_y, label.text, m.font, kFont, kLabel, TextAlignX::Center,
+        canvas->drawLine(label.x, bottom_row + 2, label.x, bottom_row + 1 + m.tick, kAxis, false);
+        canvas->drawText(label.x, label_y, label.text, m.font, kFont, kLabel, TextAlignX::Center,
                          TextAlignY::Top);
     }
     for (double o : {0.0, 0.5, 1.0}) {
         const int y = l.row(o);
-        draw.drawLine(image, l.left - 1 - m.tick, y, l.left - 2, y, kAxis, false);
-        draw.drawText(image, l.left - m.tick - 4, y, valueLabel(o), m.font, kFont, kLabel,
+        canvas->drawLine(l.left - 1 - m.tick, y, l.left - 2, y, kAxis, false);
+        canvas->drawText(l.left - m.tick - 4, y, valueLabel(o), m.font, kFont, kLabel,
                          TextAlignX::Right, TextAlignY::Center);
     }
 
@@ -279,7 +279,7 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
         fmt::format("{}: {}, opacity", plot.name.empty() ? fmt::format("channel {}", channel) : plot.name,
                     options.log_counts ? "log counts" : "counts");
     const int baseline = int(std::lround(m.font * 1.4));
-    draw.drawText(image, l.left, baseline, title, m.font, kFont, kTitle, TextAlignX::Left, TextAlignY::Baseline);
+    canvas->drawText(l.left, baseline, title, m.font, kFont, kTitle, TextAlignX::Left, TextAlignY::Baseline);
     std::uint64_t total = 0, below = 0, above = 0;
     for (std::size_t v = 0; v < hist.size(); ++v) {
         total += hist[v];
@@ -291,7 +291,7 @@ Image plotHistogram(const Volume& volume, int channel, const ChannelPlot& plot, 
         const std::string note = fmt::format("outside window: {:.1f}% below, {:.1f}% above",
                                              100.0 * double(below) / double(total), 100.0 * double(above) / double(total));
         if (l.left + textWidth(title, m.font) + m.font + textWidth(note, small) <= right_col)
-            draw.drawText(image, right_col, baseline, note, small, kFont, kLabel, TextAlignX::Right,
+            canvas->drawText(right_col, baseline, note, small, kFont, kLabel, TextAlignX::Right,
                           TextAlignY::Baseline);
     }
     return image;

@@ -41,7 +41,7 @@ Camera overviewCamera(const Vec3& extent_um, const Camera& viewer, int width, in
 Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& extent_um, const Camera& viewer,
                    double viewer_aspect) {
     Image out = rendered;
-    const OiioModule& draw = oiioModule();  // OpenImageIO's line and box rules, as before the module
+    const std::unique_ptr<OiioCanvas> canvas = oiioModule().canvas(out);  // OpenImageIO's line and box rules
     const double tv = tanHalf(overview.fov_deg), th = tv * out.width / out.height;
     const Vec3 right = overview.right();
     auto project = [&](const Vec3& p) -> std::optional<std::array<int, 2>> {
@@ -53,7 +53,7 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
     };
     auto line = [&](const Vec3& a, const Vec3& b, const Rgb& colour) {
         const auto pa = project(a), pb = project(b);
-        if (pa && pb) draw.drawLine(out, (*pa)[0], (*pa)[1], (*pb)[0], (*pb)[1], colour, false);
+        if (pa && pb) canvas->drawLine((*pa)[0], (*pa)[1], (*pb)[0], (*pb)[1], colour, false);
     };
 
     const Rgb box_colour{0.6f, 0.6f, 0.6f};
@@ -74,7 +74,7 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
         line(corners[i], corners[(i + 1) % 4], pyramid_colour);
     }
     if (const auto eye = project(viewer.eye)) {
-        draw.drawBox(out, (*eye)[0] - 3, (*eye)[1] - 3, (*eye)[0] + 3, (*eye)[1] + 3, {1.0f, 0.2f, 0.2f}, true);
+        canvas->drawBox((*eye)[0] - 3, (*eye)[1] - 3, (*eye)[0] + 3, (*eye)[1] + 3, {1.0f, 0.2f, 0.2f}, true);
     }
     return out;
 }
