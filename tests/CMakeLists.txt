@@ -16,10 +16,17 @@ function(tinviz_add_test name)
     TINVIZ_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test-tmp")
   # Tests may run the CLI: it must be built first.
   add_dependencies(${name} tinviz)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # Test executables live in build/tests/, away from the OpenImageIO module beside build/tinviz,
+  # so they are told where it is; the CLI runs they start inherit this, and the tests of the
+  # search itself unset it (cli_test's OpenImageIoModule tests).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+    ENVIRONMENT "TINVIZ_OIIO_MODULE=${CMAKE_BINARY_DIR}/libtinviz_oiio.so")
+  add_dependencies(${name} tinviz_oiio)
 endfunction()
 
 tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
+# The PNG code against OpenImageIO's reader (linked directly here, as a second opinion).
+tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
 tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)
 tinviz_add_test(transfer_function_test SOURCES scene/transfer_function_test.cpp LIBS tinviz::host)
@@ -37,6 +44,13 @@ tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::sessi
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer tinviz::opencl PkgConfig::httplib)
 
+# The executable must not link OpenImageIO, directly or through anything it links (its closure
+# costs ~0.3 s of dynamic loading per start, docs/performance.md); the module must, which shows
+# the check can see it.
+add_test(NAME tinviz_links_no_openimageio
+  COMMAND ${CMAKE_COMMAND} -DEXECUTABLE=$<TARGET_FILE:tinviz> -DMODULE=$<TARGET_FILE:tinviz_oiio>
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_no_openimageio_linked.cmake)
+
 # The page in a real browser: headless Chromium driven by Selenium, from Debian's packages
 # (scripts/install-deps.sh installs chromium, chromium-driver and python3-selenium). Debian's
 # Python, not whichever python3 comes first on PATH: that is where python3-selenium lives.
@@ -45,3 +59,10 @@ add_test(NAME viewer_browser_test
   COMMAND ${TINVIZ_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/viewer/browser_test.py
           --tinviz $<TARGET_FILE:tinviz> --out ${CMAKE_BINARY_DIR}/test-tmp/browser)
 set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
+
+# `cmake --install` puts the module where the installed executable looks for it (lib/tinviz
+# beside bin/), found without TINVIZ_OIIO_MODULE.
+set(TINVIZ_INSTALL_TEST_DIR ${CMAKE_BINARY_DIR}/test-tmp/install)
+add_test(NAME installed_tinviz_finds_its_module
+  COMMAND sh -c "rm -rf \"$1\" && \"$2\" --install \"$3\" --prefix \"$1\" >/dev/null && env -u TINVIZ_OIIO_MODULE \"$1/bin/tinviz\" render --demo --width 16 --height 16 --backend reference --format exr -o \"$1/out\" && test -s \"$1/out/combined.exr\""
+          sh ${TINVIZ_INSTALL_TEST_DIR} ${CMAKE_COMMAND} ${CMAKE_BINARY_DIR})
