@@ -120,8 +120,8 @@ void writeMovie(const AnimateOptions& o, int count) {
         if (!fs::exists(fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)))
             throw Error(fmt::format("{}: frame {} is missing; a movie needs every frame (render them all first)",
                                     o.movie, n));
-    const fs::path tmp = movie.parent_path() / fmt::format(".{}.tmp-{}{}", movie.filename().string(), getpid(),
-                                                           movie.extension().string());
+    removeStaleTemporaries(movie.parent_path().string());
+    const fs::path tmp = temporaryPathFor(o.movie) + movie.extension().string();
     if (movie.extension() == ".gif") {
         // An animated GIF: the frames read back by libpng, written by the OpenImageIO module.
         std::vector<Rgb8Frame> frames;

@@ -2,9 +2,14 @@
 
 #include <algorithm>
 #include <atomic>
-#include <exception>
+#include <cctype>
+#include <cerrno>
+#include <csignal>
 #include <cstdint>
+#include <exception>
 #include <filesystem>
+#include <mutex>
+#include <set>
 #include <system_error>
 #include <thread>
 #include <unistd.h>
@@ -91,14 +96,61 @@ void writeOne(const std::string& path, const std::string& tmp, const Image& imag
     }
 }
 
+// This machine's name as it goes into temporary files' names: letters, digits, '.' and '-'.
+const std::string& hostTag() {
+    static const std::string tag = [] {
+        char name[256] = {};
+        if (gethostname(name, sizeof name - 1) != 0 || !name[0]) return std::string("localhost");
+        std::string t;
+        for (const char* c = name; *c; ++c)
+            t += std::isalnum(static_cast<unsigned char>(*c)) || *c == '.' || *c == '-' ? *c : '_';
+        return t;
+    }();
+    return tag;
+}
+
+bool processAlive(long pid) { return pid > 0 && (kill(pid_t(pid), 0) == 0 || errno == EPERM); }
+
 }  // namespace
 
+std::string temporaryPathFor(const std::string& target) {
+    const fs::path p(target);
+    return (p.parent_path() / fmt::format(".{}.tmp-{}-{}", p.filename().string(), hostTag(), getpid())).string();
+}
+
+int removeStaleTemporaries(const std::string& folder) {
+    // ".NAME.tmp-HOST-PID", or ".NAME.tmp-HOST-PID.EXT" for a movie (ffmpeg picks the format by
+    // the extension).
+    const std::string marker = ".tmp-" + hostTag() + "-";
+    int removed = 0;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(folder.empty() ? "." : folder, ec)) {
+        const std::string name = entry.path().filename().string();
+        const std::size_t at = name.rfind(marker);
+        if (name.empty() || name[0] != '.' || at == std::string::npos) continue;
+        const std::string rest = name.substr(at + marker.size());
+        const std::string digits = rest.substr(0, rest.find('.'));
+        if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 9) continue;
+        if (processAlive(std::stol(digits))) continue;  // its writer may still be writing
+        std::error_code remove_error;
+        if (fs::remove(entry.path(), remove_error)) ++removed;
+    }
+    return removed;
+}
+
 void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*>>& files) {
+    // Debris of killed writers on this machine goes first, once per folder and process.
+    static std::mutex cleaned_mutex;
+    static std::set<std::string> cleaned;
     std::vector<std::string> temps;
     for (const auto& [path, image] : files) {
-        const fs::path p(path);
+        const std::string folder = fs::path(path).parent_path().string();
+        {
+            const std::lock_guard lock(cleaned_mutex);
+            if (cleaned.insert(folder).second) removeStaleTemporaries(folder);
+        }
         // The temporary keeps the folder (rename stays atomic) and is hidden from globs.
-        temps.push_back((p.parent_path() / fmt::format(".{}.tmp-{}", p.filename().string(), getpid())).string());
+        temps.push_back(temporaryPathFor(path));
     }
     // Encoded on all cores: a render's PNGs (zlib, one thread each) took ~0.15 s one after the
     // other, most of what a render process adds to its frame (docs/performance.md, "Start-up").

@@ -37,6 +37,16 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
 // TIFF are written by libpng and libtiff; EXR loads the OpenImageIO module (host/oiio/).
 void writeImagesAtomically(const std::vector<std::pair<std::string, const Image*>>& files);
 
+// Where a file is written before it is renamed into place: ".NAME.tmp-HOST-PID" beside it,
+// hidden from globs, naming the machine and process that own it.
+std::string temporaryPathFor(const std::string& target);
+
+// Removes the temporaries in `folder` left by processes of this machine that no longer run (a
+// SIGKILL mid-write leaves one). Other machines' temporaries are left alone, whatever their
+// state, since their processes cannot be seen from here: that keeps split runs over a shared
+// folder safe. Returns how many were removed. writeImagesAtomically calls it once per folder.
+int removeStaleTemporaries(const std::string& folder);
+
 // A .png through libpng; any other file through the OpenImageIO module.
 Image readImage(const std::string& path);
 

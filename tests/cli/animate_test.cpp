@@ -106,9 +106,36 @@ TEST(Animate, KilledRunsLeaveWholeFramesAndResume) {
     }
     ASSERT_EQ(runCli("animate --demo --width 48 --height 40 --turntable 60 -o " + (dir / "run").string(), dir).exit_code, 0);
     EXPECT_EQ(frames(dir / "run").size(), 60u);
+    // The SIGKILLed run's half-written temporaries are gone after the rerun (issue 10 §5).
+    for (const auto& entry : fs::directory_iterator(dir / "run"))
+        EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << entry.path();
     ASSERT_EQ(runCli("animate --demo --width 48 --height 40 --turntable 60 --frames 0:60 -o " + (dir / "straight").string(),
                      dir).exit_code, 0);
     expectSameFrames(dir / "straight", dir / "run", 60);
+}
+
+// A process id that no process has (a child that has exited and been reaped).
+pid_t deadPid() {
+    const pid_t pid = fork();
+    if (pid == 0) _exit(0);
+    waitpid(pid, nullptr, 0);
+    return pid;
+}
+
+TEST(Animate, OnlyTemporariesOfDeadWritersOnThisMachineAreRemoved) {
+    const fs::path dir = scratch("debris");
+    fs::create_directories(dir / "run");
+    const std::string mine = temporaryPathFor((dir / "run" / "frame-00003.png").string());  // this live process
+    const std::string own_suffix = "-" + std::to_string(getpid());
+    ASSERT_TRUE(mine.ends_with(own_suffix)) << mine;
+    const std::string dead = mine.substr(0, mine.size() - own_suffix.size()) + "-" + std::to_string(deadPid());
+    const fs::path elsewhere = dir / "run" / (".frame-00004.png.tmp-another-host-" + std::to_string(deadPid()));
+    for (const fs::path& f : {fs::path(mine), fs::path(dead), elsewhere}) std::ofstream(f) << "half a PNG";
+    ASSERT_EQ(runCli("animate --demo --width 16 --height 16 --turntable 2 -o " + (dir / "run").string(), dir).exit_code, 0);
+    EXPECT_FALSE(fs::exists(dead)) << "a dead writer's temporary on this machine stayed";
+    EXPECT_TRUE(fs::exists(mine)) << "a live writer's temporary was removed";
+    EXPECT_TRUE(fs::exists(elsewhere)) << "another machine's temporary was removed: its writer may be alive";
+    EXPECT_EQ(frames(dir / "run").size(), 2u);
 }
 
 TEST(Animate, ViewsMoviesAndErrors) {
