@@ -4,12 +4,31 @@ project(tinviz VERSION 0.1.0 LANGUAGES CXX)
 # Options carry the project prefix so they never collide with a parent project's.
 option(TINVIZ_WARNINGS_AS_ERRORS "Treat compiler warnings as errors (CI turns this on)" OFF)
 option(TINVIZ_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TINVIZ_SANITIZE "Build everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(TINVIZ_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; implies the sanitizers)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Sanitizers apply to every target, libraries included: a bug in tinviz_io found through a
+# test or a fuzz target must be caught where it happens, not where the corruption shows.
+# Recovery is off so that undefined behaviour fails the test (or the fuzz run) instead of
+# printing a line nobody reads.
+if(TINVIZ_SANITIZE OR TINVIZ_FUZZ)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(TINVIZ_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "TINVIZ_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # The libraries get libFuzzer's coverage instrumentation without its main(); only the fuzz
+  # executables link -fsanitize=fuzzer (fuzz/CMakeLists.txt).
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(PkgConfig REQUIRED)
@@ -64,4 +83,7 @@ add_subdirectory(host/cli)
 if(TINVIZ_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(TINVIZ_FUZZ)
+  add_subdirectory(fuzz)
 endif()
