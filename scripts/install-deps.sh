@@ -6,6 +6,9 @@ set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config
+  # clang with libFuzzer and the sanitizer runtimes (scripts/fuzz.sh), llvm-symbolizer for
+  # readable sanitizer stacks (scripts/test-sanitized.sh, scripts/fuzz.sh)
+  clang libclang-rt-14-dev llvm-14
   pocl-opencl-icd ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers clinfo
   libopenimageio-dev openimageio-tools
   libtiff-dev libpugixml-dev

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The whole test suite under AddressSanitizer + UndefinedBehaviorSanitizer (TINVIZ_SANITIZE),
+# built into build-asan/. Any memory error, leak or undefined behaviour fails the test that
+# hit it. Arguments go to ctest (e.g. -R loader_test).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+# -O1 -g1: what ASan recommends (fast enough to run the reference caster, line numbers in
+# every report) and quicker to compile than -O2 -g, which matters on a 2-core CI machine.
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DTINVIZ_SANITIZE=ON
+cmake --build build-asan -j2
+# Leak detection stays on: PoCL (the OpenCL driver) gave no leak reports in this suite
+# (docs/reliability.md), so no suppressions are needed. halt_on_error: the first report fails
+# the test that made it.
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:halt_on_error=1}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+ctest --test-dir build-asan --output-on-failure -j2 "$@"
