@@ -14,6 +14,7 @@
 #include "host/io/stack_loader.h"
 #include "host/io/tiff_writer.h"
 #include "host/scene/camera_path.h"
+#include "host/scene/transfer_function.h"
 #include "host/viewer/viewer_server.h"
 #include "tests/support/image_compare.h"
 #include "tests/support/test_cli.h"
@@ -316,9 +317,12 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     expectRefused(patch(R"({"render": {"step_um": 1e-5}})"), 400, "render.step_um", scene);
     expectRefused(patch(R"({"render": {"width": 16384, "height": 16384}})"), 400, "render.width", scene);
     {
+        // One point over the limit, whatever the limit is now (it was 64, then 256).
         json many = json::array();
-        for (int i = 0; i <= 64; ++i) many.push_back({10 + i, 0.5});
-        expectRefused(patch(json{{"channels", {{{"transfer", {{"bezier", many}}}}}}}.dump()), 400, "at most 64", scene);
+        for (std::size_t i = 0; i <= kMaxControlPoints; ++i) many.push_back({10 + int(i), 0.5});
+        expectRefused(patch(json{{"channels", {{{"transfer", {{"bezier", many}}}}}}}.dump()), 400,
+                      fmt::format("{} control points: at most {} are allowed", kMaxControlPoints + 1, kMaxControlPoints),
+                      scene);
     }
     expectRefused(get("/api/frame?view=channel-3"), 400, "channel-3", scene);
     expectRefused(get("/api/frame?view=everything"), 400, "everything", scene);
