@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 # -O1 -g1: what ASan recommends (fast enough to run the reference caster, line numbers in
 # every report) and quicker to compile than -O2 -g, which matters on a 2-core CI machine.
+# Warnings are not errors here (scripts/test.sh makes them so): with ASan, gcc 12 reports
+# -Wmaybe-uninitialized inside libstdc++'s <regex>, which is not tinviz's code.
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DTINVIZ_SANITIZE=ON
 cmake --build build-asan -j2
