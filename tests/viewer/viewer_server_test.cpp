@@ -317,10 +317,12 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     expectRefused(patch(R"({"render": {"step_um": 1e-5}})"), 400, "render.step_um", scene);
     expectRefused(patch(R"({"render": {"width": 16384, "height": 16384}})"), 400, "render.width", scene);
     {
+        // One point over the limit, whatever the limit is now (it was 64, then 256).
         json many = json::array();
-        for (std::size_t i = 0; i <= kMaxControlPoints; ++i) many.push_back({10 + 0.1 * double(i), 0.5});
+        for (std::size_t i = 0; i <= kMaxControlPoints; ++i) many.push_back({10 + int(i), 0.5});
         expectRefused(patch(json{{"channels", {{{"transfer", {{"bezier", many}}}}}}}.dump()), 400,
-                      fmt::format("at most {}", kMaxControlPoints), scene);
+                      fmt::format("{} control points: at most {} are allowed", kMaxControlPoints + 1, kMaxControlPoints),
+                      scene);
     }
     expectRefused(get("/api/frame?view=channel-3"), 400, "channel-3", scene);
     expectRefused(get("/api/frame?view=everything"), 400, "everything", scene);
