@@ -24,7 +24,7 @@ function(tinviz_add_test name)
   add_dependencies(${name} tinviz_oiio)
 endfunction()
 
-tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PkgConfig::OpenImageIO)
+tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PNG::PNG PkgConfig::OpenImageIO)
 # The PNG code against OpenImageIO's reader (linked directly here, as a second opinion).
 tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
 tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)

@@ -67,7 +67,7 @@ struct ReadStructs {
 
 // `name` is the file, or "PNG image" for bytes in memory; errors in the header say the input
 // is not a PNG at all, errors after it that the image data is damaged.
-PngPixels decode(const unsigned char* data, std::size_t size, const std::string& name) {
+PngPixels decode(const unsigned char* data, std::size_t size, const std::string& name, PngPalette palette) {
     ErrorContext error;
     ReadStructs s;
     Cursor cursor{data, size};
@@ -87,9 +87,14 @@ PngPixels decode(const unsigned char* data, std::size_t size, const std::string&
     png_read_info(s.png, s.info);
     const int color_type = png_get_color_type(s.png, s.info);
     const int file_depth = png_get_bit_depth(s.png, s.info);
-    if (color_type == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(s.png);
-    if (color_type == PNG_COLOR_TYPE_GRAY && file_depth < 8) png_set_expand_gray_1_2_4_to_8(s.png);
-    if (png_get_valid(s.png, s.info, PNG_INFO_tRNS)) png_set_tRNS_to_alpha(s.png);
+    const bool indices = color_type == PNG_COLOR_TYPE_PALETTE && palette == PngPalette::Indices;
+    if (indices) {
+        if (file_depth < 8) png_set_packing(s.png);  // one index per byte
+    } else {
+        if (color_type == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(s.png);
+        if (color_type == PNG_COLOR_TYPE_GRAY && file_depth < 8) png_set_expand_gray_1_2_4_to_8(s.png);
+        if (png_get_valid(s.png, s.info, PNG_INFO_tRNS)) png_set_tRNS_to_alpha(s.png);
+    }
     // PNG stores 16-bit samples big-endian.
     if (file_depth == 16 && std::endian::native == std::endian::little) png_set_swap(s.png);
     png_set_interlace_handling(s.png);
@@ -155,14 +160,16 @@ void writePngRgb8(const std::string& path, const unsigned char* rgb, int width, 
     if (!file) throw Error(path + ": cannot write image: " + std::strerror(errno));
 }
 
-PngPixels readPng(const std::string& path) {
+PngPixels readPng(const std::string& path, PngPalette palette) {
     std::ifstream file(path, std::ios::binary);
     if (!file) throw Error(path + ": cannot open: " + std::strerror(errno));
     const std::vector<unsigned char> bytes{std::istreambuf_iterator<char>(file), std::istreambuf_iterator<char>()};
     if (file.bad()) throw Error(path + ": cannot read: " + std::strerror(errno));
-    return decode(bytes.data(), bytes.size(), path);
+    return decode(bytes.data(), bytes.size(), path, palette);
 }
 
-PngPixels decodePng(const std::vector<unsigned char>& bytes) { return decode(bytes.data(), bytes.size(), "PNG image"); }
+PngPixels decodePng(const std::vector<unsigned char>& bytes) {
+    return decode(bytes.data(), bytes.size(), "PNG image", PngPalette::Expand);
+}
 
 }  // namespace tinviz

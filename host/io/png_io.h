@@ -30,8 +30,12 @@ std::vector<unsigned char> encodePngRgb8(const unsigned char* rgb, int width, in
 void writePngRgb8(const std::string& path, const unsigned char* rgb, int width, int height,
                   PngCompression compression);
 
+// What a palette image gives: its colours (RGB, what a picture shows) or its indices (one
+// 8-bit sample per pixel: what a microscope's palette PNG stores, read like palette TIFFs).
+enum class PngPalette { Expand, Indices };
+
 // Throws Error naming `path` (or "PNG image" for bytes) on anything libpng rejects.
-PngPixels readPng(const std::string& path);
+PngPixels readPng(const std::string& path, PngPalette palette = PngPalette::Expand);
 PngPixels decodePng(const std::vector<unsigned char>& bytes);
 
 // The eight bytes every PNG starts with.

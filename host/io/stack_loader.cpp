@@ -872,7 +872,8 @@ void readTiffSection(const std::string& file, const SectionDestination& destinat
 
 // Through libpng, not OpenImageIO: a section series loads without the OpenImageIO module.
 void readPngSection(const std::string& file, const SectionDestination& destination) {
-    const PngPixels png = readPng(file);  // throws "not a readable image" / "truncated or corrupt image"
+    // A palette PNG gives its indices, as a palette TIFF does (issue 10 §7).
+    const PngPixels png = readPng(file, PngPalette::Indices);  // throws "not a readable image" / "truncated or corrupt image"
     if (png.channels != 1)
         throw Error(fmt::format("{}: unsupported: {} channels per pixel; tinviz reads greyscale "
                                 "section images",

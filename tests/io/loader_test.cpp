@@ -1,6 +1,7 @@
 // Tests of the confocal stack loader and the TIFF writers: the real stacks in shared/data,
 // round trips of synthetic stacks in every layout tinviz reads, and every kind of bad input.
 #include <gtest/gtest.h>
+#include <png.h>
 #include <sys/resource.h>
 #include <tiffio.h>
 
@@ -8,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -755,6 +757,52 @@ TEST(Series, PngFolderInNaturalOrder) {
     EXPECT_EQ(volume.at(0, 2, 1, 3), 42);
     EXPECT_EQ(volume.channels[0].name, "green");
     EXPECT_EQ(loaded.inputs[0].format, "section-series");
+}
+
+// A palette PNG of `width` × `height` indices, bit depth 8 or 4, written with libpng the way
+// image software saves an indexed section. Its palette is a red ramp, so expanding it to RGB
+// would not give the indices back.
+void writePalettePng(const fs::path& path, int width, int height, int depth, const std::vector<std::uint8_t>& indices) {
+    FILE* file = std::fopen(path.c_str(), "wb");
+    ASSERT_NE(file, nullptr);
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+    png_infop info = png_create_info_struct(png);
+    png_init_io(png, file);
+    png_set_IHDR(png, info, png_uint_32(width), png_uint_32(height), depth, PNG_COLOR_TYPE_PALETTE, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    std::vector<png_color> colours(std::size_t(1) << depth);
+    for (std::size_t i = 0; i < colours.size(); ++i) colours[i] = {png_byte(255 - i), 0, 0};
+    png_set_PLTE(png, info, colours.data(), int(colours.size()));
+    png_write_info(png, info);
+    if (depth < 8) png_set_packing(png);
+    for (int y = 0; y < height; ++y) {
+        std::vector<png_byte> row(indices.begin() + y * width, indices.begin() + (y + 1) * width);
+        png_write_row(png, row.data());
+    }
+    png_write_end(png, nullptr);
+    png_destroy_write_struct(&png, &info);
+    std::fclose(file);
+}
+
+TEST(Series, PalettePngsGiveTheirIndices) {
+    // Issue 10 §7: a palette PNG was refused as "3 channels per pixel"; like a palette TIFF it
+    // holds indices, one sample per pixel. 8-bit and 4-bit palettes.
+    for (int depth : {8, 4}) {
+        const fs::path dir = testDir() / fmt::format("palette{}", depth);
+        fs::create_directories(dir);
+        for (int z = 0; z < 3; ++z) {
+            std::vector<std::uint8_t> indices(5 * 4);
+            for (std::size_t i = 0; i < indices.size(); ++i) indices[i] = std::uint8_t((i + std::size_t(z)) % (1u << depth));
+            writePalettePng(dir / fmt::format("sec_{}.png", z), 5, 4, depth, indices);
+        }
+        const Volume volume = loadStacks({dir.string()}).volume;
+        EXPECT_EQ(volume.size, (std::array<int, 3>{5, 4, 3}));
+        EXPECT_EQ(volume.sample_type, SampleType::UInt8);
+        ASSERT_EQ(volume.channels.size(), 1u);
+        for (int z = 0; z < 3; ++z)
+            for (int x = 0; x < 5; ++x)
+                EXPECT_EQ(volume.at(0, x, 3, z), (15 + x + z) % (1 << depth)) << depth << "-bit, x " << x << ", z " << z;
+    }
 }
 
 TEST(Series, TiffGlobPatternIsOneChannel) {
