@@ -89,16 +89,22 @@ struct WarmRenderer {
     }
 };
 
+// The sampling a configuration renders with: its own, else the bench's --sampling.
+Sampling samplingOf(const Configuration& c, const FrameBenchmarkOptions& o) {
+    return c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+}
+
 // The reference's frames of one configuration: the first reference_frames cameras.
 ConfigurationResult measureReference(const Configuration& c, const Volume& volume, const RenderSetup& base,
                                      const std::vector<CameraRecord>& cameras, const FrameBenchmarkOptions& o) {
     ConfigurationResult r;
     r.configuration = &c;
     const double pixels = double(base.camera.width) * base.camera.height;
+    r.sampling = samplingOf(c, o);
     const std::size_t n = std::min(cameras.size(), std::size_t(o.reference_frames));
     for (std::size_t f = 0; f < n; ++f) {
         RenderSetup setup = atCamera(base, cameras[f]);
-        setup.sampling = r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+        setup.sampling = r.sampling;
         const auto start = std::chrono::steady_clock::now();
         const RenderResult frame = renderReference(volume, setup);
         r.frame_ms.push_back(msSince(start));
@@ -119,7 +125,7 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
     const auto render = [&](const Configuration& c, ConfigurationResult& r, const CameraRecord& camera) {
         OpenClRenderer& renderer = warm.forKernel(c.kernel);
         r.kernel = renderer.kernel();
-        r.sampling = c.sampling.value_or(o.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact);
+        r.sampling = samplingOf(c, o);
         RenderSetup setup = atCamera(base, camera);
         setup.sampling = r.sampling;
         renderer.setAccelerations(c.accelerations);
