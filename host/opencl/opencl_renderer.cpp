@@ -271,6 +271,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                                           batch.combined.data());
                 s.queue.enqueueReadBuffer(s.opacity_image, CL_TRUE, 0, n * sizeof(float), batch.opacity.data());
                 s.times.kernel_ms += kernelMs(event);
+                spdlog::debug("adaptive pass: {} rays, kernel {:.1f} ms", n, kernelMs(event));
             }, &footprint);
             s.times.frame_ms = msSince(start);
             return result;

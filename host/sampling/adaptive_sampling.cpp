@@ -44,6 +44,9 @@ public:
         const std::size_t n = batch.size();
         if (n == 0) return;
         batch.channels = channels_;
+        std::sort(batch.pixels.begin(), batch.pixels.end(), [](std::uint32_t a, std::uint32_t b) {
+            return (a >> 16) != (b >> 16) ? (a >> 16) < (b >> 16) : (a & 0xffffu) < (b & 0xffffu);
+        });
         batch.channel_rgb.assign(n * 3 * std::size_t(channels_), 0.0f);
         batch.combined.assign(n * 3, 0.0f);
         batch.opacity.assign(n, 0.0f);
