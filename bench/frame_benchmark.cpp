@@ -243,6 +243,7 @@ RenderSetup benchmarkSetup(Scene scene, const Volume& volume, const FrameBenchma
     scene.render.height = o.height.value_or(512);
     scene.lighting.shading = true;
     scene.render.adaptive_tolerance = o.adaptive_tolerance;
+    if (o.mode) scene.render.mode = *o.mode;
     return resolveScene(scene, volume);
 }
 
@@ -337,6 +338,7 @@ BenchmarkResult runOrbitBenchmark(const std::string& name, const Volume& volume,
     if (o.width) scene.render.width = *o.width;
     if (o.height) scene.render.height = *o.height;
     scene.render.adaptive_tolerance = o.adaptive_tolerance;
+    if (o.mode) scene.render.mode = *o.mode;
     const RenderSetup base = resolveScene(scene, volume);
     result.width = base.camera.width;
     result.height = base.camera.height;

@@ -68,6 +68,7 @@ struct FrameBenchmarkOptions {
     bool layout_sweep = false;  // instead: brick edges × interleaved/planar channels, OpenCL only
     std::string sampling = "exact";    // the mode of configurations without a sampling of their own
     double adaptive_tolerance = kDefaultAdaptiveTolerance;  // the adaptive column's
+    std::optional<RenderMode> mode;    // --mode: every channel's render mode (default: the scene's)
     // --orbit: the number of cameras on the orbit of a given stack, and its elevation.
     int orbit_cameras = 12;
     double orbit_elevation_deg = 20;

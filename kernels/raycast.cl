@@ -10,14 +10,14 @@
  *                 loops unroll and the private arrays stay in registers
  *   TZ_SAMPLE_T   uchar for 8-bit data, ushort for 16-bit
  */
-#include "tinviz_shared.h"
-
 #ifndef TZ_CHANNELS
 #define TZ_CHANNELS 3
 #endif
 #ifndef TZ_SAMPLE_T
 #define TZ_SAMPLE_T ushort
 #endif
+
+#include "tinviz_shared.h"
 
 /* Voxels are bricked (E9); channels interleaved per voxel (the default: one address serves all
  * channels) or kept in planes, as TzGridParams' strides say. */
@@ -55,9 +55,16 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
     float tau[TZ_MAX_CHANNELS];
     float composite[3 * TZ_MAX_CHANNELS];
     float combined[3] = {0.0f, 0.0f, 0.0f};
+    int modes[TZ_MAX_CHANNELS];
+    float mip_max[TZ_MAX_CHANNELS], iso_depth[TZ_MAX_CHANNELS];
+    int any_other_mode = 0;
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         tau[l] = 1.0f;
         composite[3 * l] = composite[3 * l + 1] = composite[3 * l + 2] = 0.0f;
+        modes[l] = params->channels[l].mode;
+        mip_max[l] = 0.0f;
+        iso_depth[l] = 1e30f;
+        any_other_mode |= modes[l] != TZ_MODE_COMPOSITE;
     }
 
     const float spacing[3] = {params->spacing_um[0], params->spacing_um[1], params->spacing_um[2]};
@@ -66,19 +73,28 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                               (float)(params->size[2] - 1) * spacing[2]};
     float t_enter = 0.0f, t_exit = 0.0f;
     const int hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
+    /* Clipping keeps one interval of the ray (tz_clip_interval). */
+    const float crop_min[3] = {params->crop_min[0], params->crop_min[1], params->crop_min[2]};
+    const float crop_max[3] = {params->crop_max[0], params->crop_max[1], params->crop_max[2]};
+    float planes[4 * TZ_MAX_CLIP_PLANES];
+    for (int i = 0; i < 4 * params->clip_plane_count; ++i) planes[i] = params->clip_planes[i / 4][i % 4];
+    float t_low = 0.0f, t_high = 0.0f;
+    const int kept = tz_clip_interval(origin, dir, crop_min, crop_max, planes, params->clip_plane_count, &t_low, &t_high);
 
-    if (hit) {
+    global const uint* G = brick_tables + grid->table_offset[0];
+    global const uint* H = brick_tables + grid->table_offset[1];
+    global const uint* I = brick_tables + grid->table_offset[2];
+    if (hit && kept) {
         const float step = params->step_um;
         const float t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
+        const float t_end = fmin(t_exit, t_high);
+        const int k_first = tz_first_sample(t_start, t_low, step);
         const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
             (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
         const uint voxel_stride = (uint)grid->voxel_stride;
         const uint channel_stride = (uint)grid->channel_stride;
-        global const uint* G = brick_tables + grid->table_offset[0];
-        global const uint* H = brick_tables + grid->table_offset[1];
-        global const uint* I = brick_tables + grid->table_offset[2];
 
         float og[3], dg[3];
         tz_grid_ray(origin, dir, spacing, og, dg);
@@ -92,9 +108,9 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         int homogeneous = 0;
         float values[8 * TZ_CHANNELS];
 
-        for (int k = 0;; ++k) {
+        for (int k = k_first;; ++k) {
             const float t = t_start + (float)k * step;
-            if (t > t_exit) break;
+            if (t > t_end) break;
 
             int cell[3];
             float frac[3]; /* local coordinates in the cell ("local" is an OpenCL keyword) */
@@ -137,6 +153,14 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         for (int n = 0; n < 8; ++n)
                             values[8 * l + n] = (float)voxels[address[n] * voxel_stride + l * channel_stride];
                     }
+                    /* MIP: a cell whose vertices all lie at or below the running maximum
+                     * cannot raise it (trilinear values stay within their vertices'). */
+                    if (modes[l] == TZ_MODE_MIP && skip_empty) {
+                        float top = values[8 * l];
+                        for (int n = 1; n < 8; ++n) top = fmax(top, values[8 * l + n]);
+                        constant const TzChannelParams* ch = &params->channels[l];
+                        if (tz_window(top, ch->window_low, ch->window_high) <= mip_max[l]) active &= ~(1u << l);
+                    }
                 }
             }
             if (active == 0u) continue; /* near material, but none in this cell */
@@ -146,13 +170,23 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
             float alpha[TZ_MAX_CHANNELS];
             float rgb[3 * TZ_MAX_CHANNELS];
             for (int l = 0; l < TZ_CHANNELS; ++l) {
-                if (((active >> l) & 1u) == 0u) {
-                    alpha[l] = 0.0f; /* classified transparent everywhere in this cell */
+                alpha[l] = 0.0f; /* transparent everywhere in this cell, or not a composite channel */
+                if (((active >> l) & 1u) == 0u) continue;
+                if (modes[l] != TZ_MODE_COMPOSITE && tz_channel_done(modes[l], tau[l], mip_max[l], termination))
                     continue;
-                }
                 constant const TzChannelParams* ch = &params->channels[l];
                 global const float* table = tables + ch->lut_offset;
                 const float* v = values + 8 * l;
+                if (modes[l] == TZ_MODE_ISO) {
+                    /* Interpolated even in homogeneous cells, as the reference: the test
+                     * against the iso value must not depend on rounding. */
+                    if (!(tz_interpolate(v, weights) >= ch->iso_value)) continue;
+                    iso_depth[l] = tz_iso_surface(voxels, G, H, I, (int)voxel_stride, (int)channel_stride, l, params,
+                                                  color_tables, og, dg, dir, t, k > k_first, last_cell, inv_spacing,
+                                                  composite + 3 * l);
+                    tau[l] = 0.0f;
+                    continue;
+                }
                 float step_alpha; /* the tables hold opacity per step */
                 float u;          /* the sample's place in the window (for a colour ramp) */
                 if (homogeneous) {
@@ -171,10 +205,13 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     u = tz_window(tz_interpolate(v, weights), ch->window_low, ch->window_high);
                     step_alpha = tz_lookup(table, ch->lut_size, u);
                 }
-                alpha[l] = step_alpha;
+                if (modes[l] == TZ_MODE_MIP) {
+                    if (step_alpha > 0.0f) mip_max[l] = fmax(mip_max[l], u);
+                    continue;
+                }
 
                 float factor = 1.0f, spec = 0.0f;
-                if (params->shading && step_alpha > 0.0f) {
+                if (params->shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
                     float grad[3] = {0.0f, 0.0f, 0.0f}; /* a homogeneous cell has none */
                     if (!homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
@@ -184,28 +221,34 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                 if (ch->color_ramp)
                     tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, u, color);
                 for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+                if (modes[l] == TZ_MODE_ADDITIVE) {
+                    for (int c = 0; c < 3; ++c) composite[3 * l + c] += rgb[3 * l + c] * step_alpha;
+                    continue;
+                }
+                alpha[l] = step_alpha;
             }
 
             tz_composite_sample(TZ_CHANNELS, alpha, rgb, tau, composite, combined);
 
-            if (termination > 0.0f) {
-                float max_tau = 0.0f;
-                for (int l = 0; l < TZ_CHANNELS; ++l) max_tau = fmax(max_tau, tau[l]);
-                if (max_tau < termination) break;
-            }
+            int done = 1;
+            for (int l = 0; l < TZ_CHANNELS; ++l) done &= tz_channel_done(modes[l], tau[l], mip_max[l], termination);
+            if (done) break;
         }
     }
+    if (any_other_mode) {
+        for (int l = 0; l < TZ_CHANNELS; ++l)
+            if (modes[l] == TZ_MODE_MIP) tz_mip_color(&params->channels[l], color_tables, mip_max[l], composite + 3 * l);
+        tz_combine_modes(TZ_CHANNELS, modes, composite, iso_depth, combined);
+    }
+    const float coverage = tz_ray_coverage(TZ_CHANNELS, modes, tau, composite);
 
     const float background[3] = {params->background[0], params->background[1],
                                  params->background[2]};
     tz_composite_background(TZ_CHANNELS, background, tau, composite, combined);
 
-    float min_tau = 1.0f;
-    for (int l = 0; l < TZ_CHANNELS; ++l) {
-        min_tau = fmin(min_tau, tau[l]);
+    for (int l = 0; l < TZ_CHANNELS; ++l)
         for (int c = 0; c < 3; ++c)
             channel_images[(l * plane + pixel) * 3 + c] = composite[3 * l + c];
-    }
     for (int c = 0; c < 3; ++c) combined_image[pixel * 3 + c] = combined[c];
-    if (pixel_count > 0) opacity_image[pixel] = 1.0f - min_tau; /* did the ray meet material */
+    if (pixel_count > 0) opacity_image[pixel] = coverage; /* did the ray meet material */
 }

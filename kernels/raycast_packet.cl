@@ -25,14 +25,14 @@
  *
  * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl.
  */
-#include "tinviz_shared.h"
-
 #ifndef TZ_CHANNELS
 #define TZ_CHANNELS 3
 #endif
 #ifndef TZ_SAMPLE_T
 #define TZ_SAMPLE_T ushort
 #endif
+
+#include "tinviz_shared.h"
 
 #define TZ_LANES 8
 
@@ -131,9 +131,15 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                               (float)(params->size[2] - 1) * spacing[2]};
     const float origin[3] = {camera.eye[0], camera.eye[1], camera.eye[2]};
 
+    /* Clipping keeps one interval of each ray (tz_clip_interval). */
+    const float crop_min[3] = {params->crop_min[0], params->crop_min[1], params->crop_min[2]};
+    const float crop_max[3] = {params->crop_max[0], params->crop_max[1], params->crop_max[2]};
+    float planes[4 * TZ_MAX_CLIP_PLANES];
+    for (int i = 0; i < 4 * params->clip_plane_count; ++i) planes[i] = params->clip_planes[i / 4][i % 4];
+
     /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
-    int live_l[TZ_LANES];
+    int live_l[TZ_LANES], first_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) {
         int x, y;
         if (pixel_count > 0) {
@@ -151,9 +157,12 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         tz_ray_direction(&camera, (float)x + 0.5f, (float)y + 0.5f, d);
         float t_enter = 0.0f, t_exit = 0.0f;
         const int hit = tz_intersect_box(origin, d, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
-        live_l[j] = hit && out[j] >= 0 ? -1 : 0;
+        float t_low = 0.0f, t_high = 0.0f;
+        const int kept = tz_clip_interval(origin, d, crop_min, crop_max, planes, params->clip_plane_count, &t_low, &t_high);
+        live_l[j] = hit && kept && out[j] >= 0 ? -1 : 0;
         start_l[j] = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
-        exit_l[j] = t_exit;
+        exit_l[j] = fmin(t_exit, t_high);
+        first_l[j] = live_l[j] ? tz_first_sample(start_l[j], t_low, step) : 0x7fffffff;
         float o[3], g[3];
         tz_grid_ray(origin, d, spacing, o, g);
         for (int a = 0; a < 3; ++a) {
@@ -166,6 +175,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 
     const float8 t_start = vload8(0, start_l), t_exit = vload8(0, exit_l);
     int8 live = vload8(0, live_l); /* -1: still sampling (inside the volume, not terminated) */
+    const int8 k_first = vload8(0, first_l); /* each lane's first sample (clipping) */
     float8 og[3], dg[3], dir[3];
     for (int a = 0; a < 3; ++a) {
         og[a] = vload8(0, og_l[a]);
@@ -178,6 +188,17 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         composite[3 * l] = composite[3 * l + 1] = composite[3 * l + 2] = 0.0f;
     }
     combined[0] = combined[1] = combined[2] = 0.0f;
+    /* The other modes' state (TZ_MODE_*): MIP maxima; iso surfaces met, lane by lane. */
+    int modes[TZ_MAX_CHANNELS];
+    int any_other_mode = 0;
+    float8 mip_max[TZ_CHANNELS];
+    float iso_rgb_l[TZ_CHANNELS][3][TZ_LANES], iso_depth_l[TZ_CHANNELS][TZ_LANES];
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        modes[l] = params->channels[l].mode;
+        any_other_mode |= modes[l] != TZ_MODE_COMPOSITE;
+        mip_max[l] = 0.0f;
+        for (int j = 0; j < TZ_LANES; ++j) iso_depth_l[l][j] = 1e30f;
+    }
 
     const int skip_empty = (accelerations & TZ_SKIP_EMPTY_SPACE) != 0u;
     const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
@@ -201,10 +222,12 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     for (int l = 0; l < TZ_CHANNELS; ++l)
         for (int n = 0; n < 8; ++n) values[l][n] = 0.0f;
 
-    for (int k = 0;;) {
+    int k = tz_min_lane(k_first);
+    for (;;) {
         const float8 t = t_start + (float)k * step;
         live &= t <= t_exit;
         if (!any(live)) break;
+        const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
 
         /* tz_locate */
         int8 cell[3];
@@ -222,15 +245,17 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
             /* raycast.cl's jump, per lane; the packet takes the smallest over its live lanes. */
             const int8 jump = convert_int8(ceil(convert_float8(free_cells) * grid->distance_unit_um / step)) - 1;
-            const int8 leave_out = select((int8)0, 1 + max(jump, 0), free_cells > 0);
+            int8 leave_out = select((int8)0, 1 + max(jump, 0), free_cells > 0);
+            /* A lane before its clipped start takes no sample until then anyway. */
+            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
             const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
             if (advance > 0) {
                 k += advance;
                 continue;
             }
-            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), live & (free_cells == 0));
+            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), live & started & (free_cells == 0));
         } else {
-            active = select((int8)0, (int8)all_channels, live);
+            active = select((int8)0, (int8)all_channels, live & started);
         }
         const int8 sampling = active != 0;
         if (!any(sampling)) {
@@ -293,14 +318,47 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 
         float8 alpha[TZ_CHANNELS], rgb[3 * TZ_CHANNELS];
         for (int l = 0; l < TZ_CHANNELS; ++l) {
-            const int8 on = ((active >> l) & 1) != 0;
+            int8 on = ((active >> l) & 1) != 0;
             alpha[l] = 0.0f;
             rgb[3 * l] = rgb[3 * l + 1] = rgb[3 * l + 2] = 0.0f;
-            if (!any(on)) continue;
             constant const TzChannelParams* ch = &params->channels[l];
-            global const float* table = tables + ch->lut_offset;
             const float low = ch->window_low, high = ch->window_high;
             const float8* v = values[l];
+            if (modes[l] == TZ_MODE_ISO) {
+                on &= tau[l] != 0.0f; /* not yet at its surface */
+                const int8 crossing = on & (tz_interpolate8(v, weights) >= ch->iso_value);
+                if (!any(crossing)) continue;
+                int crossing_l[TZ_LANES], start_l_k[TZ_LANES];
+                float t_l[TZ_LANES];
+                vstore8(crossing, 0, crossing_l);
+                vstore8(k_first, 0, start_l_k);
+                vstore8(t, 0, t_l);
+                for (int j = 0; j < TZ_LANES; ++j) {
+                    if (!crossing_l[j]) continue;
+                    const float lane_og[3] = {og_l[0][j], og_l[1][j], og_l[2][j]};
+                    const float lane_dg[3] = {dg_l[0][j], dg_l[1][j], dg_l[2][j]};
+                    const float lane_dir[3] = {dir_l[0][j], dir_l[1][j], dir_l[2][j]};
+                    float surface[3];
+                    iso_depth_l[l][j] = tz_iso_surface(voxels, G, H, I, voxel_stride, channel_stride, l, params,
+                                                       color_tables, lane_og, lane_dg, lane_dir, t_l[j],
+                                                       k > start_l_k[j], last_cell, inv_spacing, surface);
+                    for (int c = 0; c < 3; ++c) iso_rgb_l[l][c][j] = surface[c];
+                }
+                tau[l] = select(tau[l], (float8)0.0f, crossing);
+                continue;
+            }
+            if (modes[l] == TZ_MODE_MIP) {
+                on &= mip_max[l] < 1.0f;
+                if (skip_empty && any(on)) {
+                    /* A cell whose vertices all lie at or below the running maximum cannot
+                     * raise it (trilinear values stay within their vertices'). */
+                    float8 top = v[0];
+                    for (int n = 1; n < 8; ++n) top = fmax(top, v[n]);
+                    on &= tz_window8(top, low, high) > mip_max[l];
+                }
+            }
+            if (!any(on)) continue;
+            global const float* table = tables + ch->lut_offset;
 
             /* Classification, as raycast.cl: homogeneous cells from one vertex, the rest by
              * the scene's classification order. */
@@ -322,13 +380,17 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
             }
             step_alpha = select((float8)0.0f, step_alpha, on);
-            alpha[l] = step_alpha;
             const int8 visible = step_alpha > 0.0f;
+            if (modes[l] == TZ_MODE_MIP) {
+                /* The opacity table gates which samples count. */
+                mip_max[l] = select(mip_max[l], fmax(mip_max[l], u), visible);
+                continue;
+            }
             if (!any(visible)) continue;
 
             /* tz_phong, lane by lane; a homogeneous cell has no gradient, hence no normal. */
             float8 factor = 1.0f, spec = 0.0f;
-            if (params->shading) {
+            if (params->shading && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
                 float8 grad[3];
                 tz_gradient8(v, frac[0], frac[1], frac[2], grad);
                 for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * inv_spacing[a], (float8)0.0f, homogeneous);
@@ -352,6 +414,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                     color[c] = tz_gather_float(ramp, 3 * i + c) * (1.0f - w) + tz_gather_float(ramp, 3 * (i + 1) + c) * w;
             }
             for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+            if (modes[l] == TZ_MODE_ADDITIVE) {
+                for (int c = 0; c < 3; ++c) composite[3 * l + c] += select((float8)0.0f, rgb[3 * l + c] * step_alpha, visible);
+                continue;
+            }
+            alpha[l] = step_alpha;
         }
 
         /* tz_composite_sample, lane by lane. */
@@ -370,20 +437,26 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 }
                 tau[l] = select(tau[l], tau[l] * (1.0f - alpha[l]), adds);
             }
-            if (termination > 0.0f) {
-                float8 max_tau = 0.0f;
-                for (int l = 0; l < TZ_CHANNELS; ++l) max_tau = fmax(max_tau, tau[l]);
-                live &= !(max_tau < termination);
-            }
         }
+        /* tz_channel_done for every channel, lane by lane: a lane stops when all are. */
+        int8 done = -1;
+        for (int l = 0; l < TZ_CHANNELS; ++l) {
+            if (modes[l] == TZ_MODE_COMPOSITE) done &= termination > 0.0f ? tau[l] < termination : (int8)0;
+            else if (modes[l] == TZ_MODE_ISO) done &= tau[l] == 0.0f;
+            else if (modes[l] == TZ_MODE_MIP) done &= mip_max[l] >= 1.0f;
+            else done = 0;
+        }
+        live &= ~done;
         ++k;
     }
 
     /* tz_composite_background and the stores, lane by lane. */
     const float background[3] = {params->background[0], params->background[1], params->background[2]};
     float tau_l[TZ_CHANNELS][TZ_LANES], composite_l[3 * TZ_CHANNELS][TZ_LANES], combined_l[3][TZ_LANES];
+    float mip_l[TZ_CHANNELS][TZ_LANES];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         vstore8(tau[l], 0, tau_l[l]);
+        vstore8(mip_max[l], 0, mip_l[l]);
         for (int c = 0; c < 3; ++c) vstore8(composite[3 * l + c], 0, composite_l[3 * l + c]);
     }
     for (int c = 0; c < 3; ++c) vstore8(combined[c], 0, combined_l[c]);
@@ -395,13 +468,21 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             for (int c = 0; c < 3; ++c) lane_composite[3 * l + c] = composite_l[3 * l + c][j];
         }
         for (int c = 0; c < 3; ++c) lane_combined[c] = combined_l[c][j];
-        tz_composite_background(TZ_CHANNELS, background, lane_tau, lane_composite, lane_combined);
-        float min_tau = 1.0f;
-        for (int l = 0; l < TZ_CHANNELS; ++l) {
-            min_tau = fmin(min_tau, lane_tau[l]);
-            for (int c = 0; c < 3; ++c) channel_images[(l * plane + out[j]) * 3 + c] = lane_composite[3 * l + c];
+        if (any_other_mode) {
+            float lane_depth[TZ_MAX_CHANNELS];
+            for (int l = 0; l < TZ_CHANNELS; ++l) {
+                lane_depth[l] = iso_depth_l[l][j];
+                if (modes[l] == TZ_MODE_MIP) tz_mip_color(&params->channels[l], color_tables, mip_l[l][j], lane_composite + 3 * l);
+                if (modes[l] == TZ_MODE_ISO && lane_depth[l] < 1e29f)
+                    for (int c = 0; c < 3; ++c) lane_composite[3 * l + c] = iso_rgb_l[l][c][j];
+            }
+            tz_combine_modes(TZ_CHANNELS, modes, lane_composite, lane_depth, lane_combined);
         }
+        const float coverage = tz_ray_coverage(TZ_CHANNELS, modes, lane_tau, lane_composite);
+        tz_composite_background(TZ_CHANNELS, background, lane_tau, lane_composite, lane_combined);
+        for (int l = 0; l < TZ_CHANNELS; ++l)
+            for (int c = 0; c < 3; ++c) channel_images[(l * plane + out[j]) * 3 + c] = lane_composite[3 * l + c];
         for (int c = 0; c < 3; ++c) combined_image[out[j] * 3 + c] = lane_combined[c];
-        if (pixel_count > 0) opacity_image[out[j]] = 1.0f - min_tau;
+        if (pixel_count > 0) opacity_image[out[j]] = coverage;
     }
 }

@@ -13,6 +13,12 @@
 #define TINVIZ_SHARED_H
 
 #if defined(__OPENCL_C_VERSION__)
+/* The host compiles the reference with -ffp-contract=off; OpenCL C contracts a·b + c into
+ * fused multiply-adds by default. Off here too, so both casters round alike: an iso surface's
+ * first crossing must not move by a step on a ray that grazes the value. */
+#ifndef TZ_ALLOW_FP_CONTRACT /* developers' switch, to measure what fused multiply-adds would save */
+#pragma OPENCL FP_CONTRACT OFF
+#endif
 #define TZ_GLOBAL __global
 #define TZ_INLINE inline
 typedef int tz_int32;
@@ -20,6 +26,7 @@ typedef uint tz_uint32;
 #define tz_sqrt(x) sqrt(x)
 #define tz_pow(x, y) pow(x, y)
 #define tz_floor(x) floor(x)
+#define tz_ceil(x) ceil(x)
 #define tz_fabs(x) fabs(x)
 #define tz_fmin(x, y) fmin(x, y)
 #define tz_fmax(x, y) fmax(x, y)
@@ -33,6 +40,7 @@ typedef std::uint32_t tz_uint32;
 #define tz_sqrt(x) std::sqrt(x)
 #define tz_pow(x, y) std::pow(x, y)
 #define tz_floor(x) std::floor(x)
+#define tz_ceil(x) std::ceil(x)
 #define tz_fabs(x) std::fabs(x)
 #define tz_fmin(x, y) std::fmin(x, y)
 #define tz_fmax(x, y) std::fmax(x, y)
@@ -44,6 +52,25 @@ typedef std::uint32_t tz_uint32;
 /* Classification order (TzRenderParams.classification). */
 #define TZ_POST_CLASSIFICATION 0 /* interpolate the value, then classify (default) */
 #define TZ_PRE_CLASSIFICATION 1  /* classify the 8 vertices, interpolate opacity (the paper) */
+
+/* Render modes, per channel (TzChannelParams.mode): how a channel's samples make its image,
+ * and how that image enters the combined one (tz_finish_ray; docs/render-modes.md).
+ *   composite  front-to-back compositing of the classified samples (E5); combined per voxel (E6)
+ *   mip        the largest windowed value among the samples the opacity table classifies as
+ *              visible (the table is a gate), shown as the channel colour scaled by it;
+ *              combined: the per-component maximum of the MIP channels
+ *   additive   Σ colour · opacity over the samples, unshaded (fluorescence emits), no
+ *              occlusion; combined: added
+ *   iso        the first sample at or above iso_value, refined by bisection between it and
+ *              the sample before, shaded; combined: the nearest iso channel's surface */
+#define TZ_MODE_COMPOSITE 0
+#define TZ_MODE_MIP 1
+#define TZ_MODE_ADDITIVE 2
+#define TZ_MODE_ISO 3
+#define TZ_ISO_BISECTIONS 10 /* halvings of the step: the surface within step / 1024 */
+
+/* Clipping: an axis-aligned crop box and up to this many planes (TzRenderParams). */
+#define TZ_MAX_CLIP_PLANES 4
 
 /* ---------------------------------------------------------------------------------------
  * Structs crossing the host/kernel boundary. All members are 4-byte scalars; arrays of 4
@@ -77,6 +104,10 @@ typedef struct TzChannelParams {
     float window_high;    /* data value mapped to the last table entry */
     tz_int32 lut_offset;  /* first entry of this channel's table in the shared table buffer */
     tz_int32 lut_size;    /* entries, >= 2 */
+    tz_int32 mode;        /* TZ_MODE_* */
+    float iso_value;      /* data value of the surface, for TZ_MODE_ISO */
+    tz_int32 pad0;
+    tz_int32 pad1;
 } TzChannelParams;
 
 typedef struct TzRenderParams {
@@ -93,8 +124,14 @@ typedef struct TzRenderParams {
     tz_int32 shininess;         /* specular exponent, an integer: evaluated by squaring */
     tz_int32 shading;           /* 0 = unshaded (colour · opacity), 1 = Phong */
     tz_int32 jitter;            /* 1: each ray's first sample offset by tz_jitter(pixel) · step */
-    tz_int32 pad1;
+    tz_int32 clip_plane_count;  /* planes in use in clip_planes, 0..TZ_MAX_CLIP_PLANES */
     tz_int32 pad2;
+    /* Clipping (tz_clip_interval): samples outside the crop box [crop_min, crop_max] (µm), or
+     * where n·p + d < 0 for a plane (n, d) = clip_planes[i], are empty. No crop: a box
+     * around the whole volume. */
+    float crop_min[4];
+    float crop_max[4];
+    float clip_planes[TZ_MAX_CLIP_PLANES][4];
     TzChannelParams channels[TZ_MAX_CHANNELS];
 } TzRenderParams;
 
@@ -155,18 +192,18 @@ TZ_INLINE float tz_jitter(tz_int32 x, tz_int32 y) {
 /* Ray against the box [0, box_max] (the box spanned by the voxel centres). On a hit returns
  * 1 and the parametric interval [t_enter, t_exit]; t_enter may be negative when the eye is
  * inside the box, and callers clamp it to 0 so that sampling starts at the eye. */
-TZ_INLINE int tz_intersect_box(const float origin[3], const float dir[3], const float box_max[3],
-                               float* t_enter, float* t_exit) {
+TZ_INLINE int tz_intersect_slabs(const float origin[3], const float dir[3], const float box_min[3],
+                                 const float box_max[3], float* t_enter, float* t_exit) {
     float t0 = -1e30f;
     float t1 = 1e30f;
     for (int a = 0; a < 3; ++a) {
         if (dir[a] == 0.0f) {
             /* Parallel to this slab: inside it or a miss. */
-            if (origin[a] < 0.0f || origin[a] > box_max[a]) return 0;
+            if (origin[a] < box_min[a] || origin[a] > box_max[a]) return 0;
             continue;
         }
         const float inv = 1.0f / dir[a];
-        float ta = (0.0f - origin[a]) * inv;
+        float ta = (box_min[a] - origin[a]) * inv;
         float tb = (box_max[a] - origin[a]) * inv;
         if (ta > tb) {
             const float swap = ta;
@@ -179,6 +216,42 @@ TZ_INLINE int tz_intersect_box(const float origin[3], const float dir[3], const 
     *t_enter = t0;
     *t_exit = t1;
     return t0 <= t1 ? 1 : 0;
+}
+
+TZ_INLINE int tz_intersect_box(const float origin[3], const float dir[3], const float box_max[3],
+                               float* t_enter, float* t_exit) {
+    const float box_min[3] = {0.0f, 0.0f, 0.0f};
+    return tz_intersect_slabs(origin, dir, box_min, box_max, t_enter, t_exit);
+}
+
+/* Clipping as a narrower ray interval: a crop box and half-spaces are convex, so what the ray
+ * keeps of them is one interval, [t_low, t_high]. Returns 0 when the ray keeps nothing.
+ * planes: plane_count × (n, d), kept where n·p + d >= 0. */
+TZ_INLINE int tz_clip_interval(const float origin[3], const float dir[3], const float crop_min[3],
+                               const float crop_max[3], const float* planes, tz_int32 plane_count,
+                               float* t_low, float* t_high) {
+    if (!tz_intersect_slabs(origin, dir, crop_min, crop_max, t_low, t_high)) return 0;
+    for (tz_int32 i = 0; i < plane_count; ++i) {
+        const float* q = planes + 4 * i;
+        const float at_origin = q[0] * origin[0] + q[1] * origin[1] + q[2] * origin[2] + q[3];
+        const float rate = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
+        if (rate == 0.0f) {
+            if (at_origin < 0.0f) return 0; /* parallel, on the removed side */
+            continue;
+        }
+        const float t_plane = -at_origin / rate;
+        if (rate > 0.0f) *t_low = tz_fmax(*t_low, t_plane);
+        else *t_high = tz_fmin(*t_high, t_plane);
+    }
+    return *t_low <= *t_high ? 1 : 0;
+}
+
+/* The first sample of a ray (samples at t_start + k·step) that lies at or beyond t_low: clipping
+ * removes samples without moving the others, so a plane sweeping through the volume does not
+ * shift the sampling phase of what it leaves. */
+TZ_INLINE tz_int32 tz_first_sample(float t_start, float t_low, float step) {
+    if (!(t_low > t_start)) return 0;
+    return (tz_int32)tz_ceil((t_low - t_start) / step);
 }
 
 /* The ray in grid coordinates (voxel (i,j,k) at (i,j,k)): computed once per ray, so that a
@@ -367,14 +440,124 @@ TZ_INLINE void tz_composite_background(tz_int32 channel_count, const float backg
     for (int c = 0; c < 3; ++c) combined[c] += background[c] * min_tau;
 }
 
+/* After a ray's last sample, for frames with channels in other modes than composite: what the
+ * modes left per channel becomes the combined image (composite channels are already in it,
+ * merged per voxel). composite[l] holds each channel's foreground: the composited colour, the
+ * additive sum, the MIP colour (set by the caster), or the iso surface's shaded colour, whose
+ * ray parameter is iso_depth[l] (a huge value where the ray met no surface). The background
+ * follows (tz_composite_background): iso channels that met a surface have tau 0, MIP and
+ * additive channels keep tau 1 (they do not occlude). */
+TZ_INLINE void tz_combine_modes(tz_int32 channel_count, const tz_int32 modes[TZ_MAX_CHANNELS],
+                                const float composite[3 * TZ_MAX_CHANNELS],
+                                const float iso_depth[TZ_MAX_CHANNELS], float combined[3]) {
+    float brightest[3] = {0.0f, 0.0f, 0.0f};
+    tz_int32 nearest = -1;
+    for (tz_int32 l = 0; l < channel_count; ++l) {
+        if (modes[l] == TZ_MODE_ADDITIVE) {
+            for (int c = 0; c < 3; ++c) combined[c] += composite[3 * l + c];
+        } else if (modes[l] == TZ_MODE_MIP) {
+            for (int c = 0; c < 3; ++c) brightest[c] = tz_fmax(brightest[c], composite[3 * l + c]);
+        } else if (modes[l] == TZ_MODE_ISO && iso_depth[l] < 1e29f &&
+                   (nearest < 0 || iso_depth[l] < iso_depth[nearest])) {
+            nearest = l;
+        }
+    }
+    for (int c = 0; c < 3; ++c) combined[c] += brightest[c] + (nearest >= 0 ? composite[3 * nearest + c] : 0.0f);
+}
+
+/* Did the ray meet material (adaptive sampling's edge test, > 0 when it did): 1 − the least
+ * transmittance, or the brightest foreground component of a MIP or additive channel (they
+ * keep tau 1). Called before the background is added. */
+TZ_INLINE float tz_ray_coverage(tz_int32 channel_count, const tz_int32 modes[TZ_MAX_CHANNELS],
+                                const float tau[TZ_MAX_CHANNELS], const float composite[3 * TZ_MAX_CHANNELS]) {
+    float coverage = 0.0f;
+    for (tz_int32 l = 0; l < channel_count; ++l) {
+        coverage = tz_fmax(coverage, 1.0f - tau[l]);
+        if (modes[l] == TZ_MODE_MIP || modes[l] == TZ_MODE_ADDITIVE)
+            for (int c = 0; c < 3; ++c) coverage = tz_fmax(coverage, composite[3 * l + c]);
+    }
+    return coverage;
+}
+
+/* Is channel l finished with the ray: no later sample can change its image. */
+TZ_INLINE int tz_channel_done(tz_int32 mode, float tau, float mip_max, float termination_tau) {
+    if (mode == TZ_MODE_COMPOSITE) return termination_tau > 0.0f && tau < termination_tau;
+    if (mode == TZ_MODE_ISO) return tau == 0.0f; /* met its surface */
+    if (mode == TZ_MODE_MIP) return mip_max >= 1.0f; /* the window's top */
+    return 0; /* additive: every sample adds */
+}
+
+#if defined(__OPENCL_C_VERSION__) && defined(TZ_SAMPLE_T)
+/* The kernels' read of one channel at any ray parameter, for the iso surfaces' bisection (the
+ * sample loop reads cells through its per-cell cache instead). Bricked addressing, E9. */
+inline float tz_value_at(global const TZ_SAMPLE_T* voxels, global const uint* G, global const uint* H,
+                         global const uint* I, int voxel_stride, int channel_stride, int l, const float og[3],
+                         const float dg[3], float t, const int last_cell[3], float v[8], float frac[3]) {
+    int cell[3];
+    tz_locate(og, dg, t, last_cell, cell, frac);
+    const uint g0 = G[cell[0]], g1 = G[cell[0] + 1];
+    const uint h0 = H[cell[1]], h1 = H[cell[1] + 1];
+    const uint i0 = I[cell[2]], i1 = I[cell[2] + 1];
+    const uint address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                             g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+    for (int n = 0; n < 8; ++n) v[n] = (float)voxels[address[n] * (uint)voxel_stride + (uint)(l * channel_stride)];
+    return tz_trilinear(v, frac[0], frac[1], frac[2]);
+}
+
+/* Channel l's iso surface, met by the sample at t (at or above the value): bisected between
+ * the sample before and t unless t is the ray's first sample, then shaded there. Returns the
+ * surface's ray parameter; rgb gets its colour. As castReferenceRay. */
+inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint* G, global const uint* H,
+                            global const uint* I, int voxel_stride, int channel_stride, int l,
+                            constant TzRenderParams* params, global const float* color_tables,
+                            const float og[3], const float dg[3], const float dir[3], float t, int bisect,
+                            const int last_cell[3], const float inv_spacing[3], float rgb[3]) {
+    constant const TzChannelParams* ch = &params->channels[l];
+    float lo = t - params->step_um, hi = t, v[8], frac[3];
+    if (bisect)
+        for (int i = 0; i < TZ_ISO_BISECTIONS; ++i) {
+            const float mid = 0.5f * (lo + hi);
+            if (tz_value_at(voxels, G, H, I, voxel_stride, channel_stride, l, og, dg, mid, last_cell, v, frac) >=
+                ch->iso_value)
+                hi = mid;
+            else
+                lo = mid;
+        }
+    tz_value_at(voxels, G, H, I, voxel_stride, channel_stride, l, og, dg, hi, last_cell, v, frac);
+    float factor = 1.0f, spec = 0.0f;
+    if (params->shading) {
+        float g[3];
+        tz_physical_gradient(v, frac, inv_spacing, g);
+        tz_phong(g, dir, params->ambient, params->diffuse, params->specular, params->shininess, &factor, &spec);
+    }
+    float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
+    if (ch->color_ramp)
+        tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size,
+                        tz_window(ch->iso_value, ch->window_low, ch->window_high), color);
+    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * factor + spec;
+    return hi;
+}
+
+/* A MIP channel's foreground: its colour (or ramp colour) at the maximum, scaled by it. */
+inline void tz_mip_color(constant const TzChannelParams* ch, global const float* color_tables, float mip_max,
+                         float rgb[3]) {
+    float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
+    if (ch->color_ramp) tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, mip_max, color);
+    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * mip_max;
+}
+#endif
+
 #ifdef __cplusplus
 #include <cstddef>
 static_assert(sizeof(TzCamera) == 80, "TzCamera layout must match the OpenCL side");
-static_assert(sizeof(TzChannelParams) == 32, "TzChannelParams layout must match");
+static_assert(sizeof(TzChannelParams) == 48, "TzChannelParams layout must match");
+static_assert(offsetof(TzChannelParams, mode) == 32, "TzChannelParams layout must match");
 static_assert(offsetof(TzChannelParams, lut_offset) == 24, "TzChannelParams layout must match");
 static_assert(offsetof(TzRenderParams, step_um) == 48, "TzRenderParams layout must match");
-static_assert(offsetof(TzRenderParams, channels) == 96, "TzRenderParams layout must match");
-static_assert(sizeof(TzRenderParams) == 96 + 32 * TZ_MAX_CHANNELS, "TzRenderParams layout");
+static_assert(offsetof(TzRenderParams, crop_min) == 96, "TzRenderParams layout must match");
+static_assert(offsetof(TzRenderParams, clip_planes) == 128, "TzRenderParams layout must match");
+static_assert(offsetof(TzRenderParams, channels) == 192, "TzRenderParams layout must match");
+static_assert(sizeof(TzRenderParams) == 192 + 48 * TZ_MAX_CHANNELS, "TzRenderParams layout");
 static_assert(sizeof(TzGridParams) == 64, "TzGridParams layout must match");
 static_assert(offsetof(TzGridParams, distance_unit_um) == 48, "TzGridParams layout must match");
 #endif

@@ -27,22 +27,50 @@ void fetchCell(const Volume& volume, int channel, int i, int j, int k, float v[8
 
 }  // namespace
 
+namespace {
+
+// The interpolated value of channel l at ray parameter t (iso surfaces' bisection).
+float valueAt(const Volume& volume, int l, const float og[3], const float dg[3], float t, const tz_int32 last_cell[3],
+              float v[8], float frac[3]) {
+    tz_int32 cell[3];
+    tz_locate(og, dg, t, last_cell, cell, frac);
+    fetchCell(volume, l, cell[0], cell[1], cell[2], v);
+    return tz_trilinear(v, frac[0], frac[1], frac[2]);
+}
+
+}  // namespace
+
 RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
                            const float dir[3], float first_offset) {
     const TzRenderParams& p = setup.params;
     const int channels = p.size[3];
     RayResult ray;
-    for (int l = 0; l < channels; ++l) ray.tau[l] = 1.0f;
+    tz_int32 modes[TZ_MAX_CHANNELS] = {};
+    float mip_max[TZ_MAX_CHANNELS] = {};
+    float iso_depth[TZ_MAX_CHANNELS];
+    bool any_other_mode = false;
+    for (int l = 0; l < channels; ++l) {
+        ray.tau[l] = 1.0f;
+        modes[l] = p.channels[l].mode;
+        iso_depth[l] = 1e30f;
+        any_other_mode = any_other_mode || modes[l] != TZ_MODE_COMPOSITE;
+    }
 
     float box_max[3];
     for (int a = 0; a < 3; ++a) box_max[a] = float(p.size[a] - 1) * p.spacing_um[a];
     float t_enter = 0, t_exit = 0;
     ray.hit = tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
+    // Clipping keeps one interval of the ray; the samples outside it are left out.
+    float t_low = 0, t_high = 0;
+    const bool kept = tz_clip_interval(origin, dir, p.crop_min, p.crop_max, &p.clip_planes[0][0], p.clip_plane_count,
+                                       &t_low, &t_high);
 
-    if (ray.hit) {
+    if (ray.hit && kept) {
         // An eye inside the volume starts sampling at the eye itself; jittered sampling moves
         // the first sample by a fraction of the step (tz_jitter).
         const float t_start = std::max(t_enter, 0.0f) + first_offset * p.step_um;
+        const float t_end = std::min(t_exit, t_high);
+        const int k_first = tz_first_sample(t_start, t_low, p.step_um);
         ray.first_t = t_start;
         float og[3], dg[3];
         tz_grid_ray(origin, dir, p.spacing_um, og, dg);
@@ -52,9 +80,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
         // step) keeps the positions exact on long rays.
-        for (int k = 0;; ++k) {
+        for (int k = k_first;; ++k) {
             const float t = t_start + float(k) * p.step_um;
-            if (t > t_exit) break;
+            if (t > t_end) break;
             ++ray.samples;
 
             // The cell holding the sample, its local coordinates and E3's weights: shared by
@@ -67,13 +95,46 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
 
             for (int l = 0; l < channels; ++l) {
                 const TzChannelParams& ch = p.channels[l];
+                alpha[l] = 0.0f;  // only composite channels take part in E6
+                // A finished iso or MIP channel is left alone; composite channels go on until
+                // every channel is done (their share of E6 depends on all of them).
+                if (modes[l] != TZ_MODE_COMPOSITE && tz_channel_done(modes[l], ray.tau[l], mip_max[l], p.termination_tau))
+                    continue;
                 const float* table = setup.tables.data() + ch.lut_offset;
                 float v[8];
                 fetchCell(volume, l, cell[0], cell[1], cell[2], v);
-                // The interpolated value's place in the window: for the opacity (post-
-                // classification) and for a colour ramp.
-                const float u = tz_window(tz_interpolate(v, weights), ch.window_low, ch.window_high);
+                const float value = tz_interpolate(v, weights);
 
+                if (modes[l] == TZ_MODE_ISO) {
+                    if (!(value >= ch.iso_value)) continue;
+                    // The surface lies between the sample before (below the value) and this
+                    // one: halve that step. The first sample has no sample before it.
+                    float lo = t - p.step_um, hi = t, hv[8], hfrac[3];
+                    if (k > k_first)
+                        for (int i = 0; i < TZ_ISO_BISECTIONS; ++i) {
+                            const float mid = 0.5f * (lo + hi);
+                            (valueAt(volume, l, og, dg, mid, last_cell, hv, hfrac) >= ch.iso_value ? hi : lo) = mid;
+                        }
+                    valueAt(volume, l, og, dg, hi, last_cell, hv, hfrac);
+                    float factor = 1.0f, spec = 0.0f;
+                    if (p.shading) {
+                        float g[3];
+                        tz_physical_gradient(hv, hfrac, inv_spacing, g);
+                        tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
+                    }
+                    float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
+                    if (ch.color_ramp)
+                        tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size,
+                                        tz_window(ch.iso_value, ch.window_low, ch.window_high), color);
+                    for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] = color[c] * factor + spec;
+                    ray.tau[l] = 0.0f;
+                    iso_depth[l] = hi;
+                    continue;
+                }
+
+                // The interpolated value's place in the window: for the opacity (post-
+                // classification), a colour ramp, and MIP.
+                const float u = tz_window(value, ch.window_low, ch.window_high);
                 float step_alpha;  // the tables hold opacity per step (see resolveScene)
                 if (p.classification == TZ_PRE_CLASSIFICATION) {
                     // The paper: classify the vertices, interpolate their opacities.
@@ -84,10 +145,16 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 } else {
                     step_alpha = tz_lookup(table, ch.lut_size, u);
                 }
-                alpha[l] = step_alpha;
+                if (modes[l] == TZ_MODE_MIP) {
+                    // The opacity table gates which samples count: what it makes transparent
+                    // (background, noise) never becomes the maximum.
+                    if (step_alpha > 0.0f) mip_max[l] = std::max(mip_max[l], u);
+                    continue;
+                }
 
+                // Additive is emission only, unshaded: fluorescence glows, it does not reflect.
                 float factor = 1.0f, spec = 0.0f;
-                if (p.shading && alpha[l] > 0.0f) {
+                if (p.shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) {
                     float g[3];
                     tz_physical_gradient(v, frac, inv_spacing, g);
                     tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
@@ -96,15 +163,33 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 if (ch.color_ramp)
                     tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size, u, color);
                 for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+                if (modes[l] == TZ_MODE_ADDITIVE) {
+                    for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] += rgb[3 * l + c] * step_alpha;
+                    continue;
+                }
+                alpha[l] = step_alpha;
             }
 
             tz_composite_sample(channels, alpha, rgb, ray.tau, ray.composite, ray.combined);
 
-            if (p.termination_tau > 0.0f &&
-                *std::max_element(ray.tau, ray.tau + channels) < p.termination_tau)
-                break;
+            bool done = true;
+            for (int l = 0; l < channels && done; ++l)
+                done = tz_channel_done(modes[l], ray.tau[l], mip_max[l], p.termination_tau);
+            if (done) break;
         }
     }
+    if (any_other_mode) {
+        for (int l = 0; l < channels; ++l) {
+            if (modes[l] != TZ_MODE_MIP) continue;
+            const TzChannelParams& ch = p.channels[l];
+            float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
+            if (ch.color_ramp)
+                tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size, mip_max[l], color);
+            for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] = color[c] * mip_max[l];
+        }
+        tz_combine_modes(channels, modes, ray.composite, iso_depth, ray.combined);
+    }
+    ray.coverage = tz_ray_coverage(channels, modes, ray.tau, ray.composite);
     tz_composite_background(channels, p.background, ray.tau, ray.composite, ray.combined);
     return ray;
 }
@@ -128,13 +213,10 @@ RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
             for (std::size_t i = 0; i < n; ++i) {
                 const RayResult ray =
                     castReferencePixel(volume, setup, PixelBatch::x(batch.pixels[i]), PixelBatch::y(batch.pixels[i]));
-                float min_tau = 1.0f;
-                for (int l = 0; l < channels; ++l) {
+                for (int l = 0; l < channels; ++l)
                     std::copy_n(ray.composite + 3 * l, 3, &batch.channel_rgb[(std::size_t(l) * n + i) * 3]);
-                    min_tau = std::min(min_tau, ray.tau[l]);
-                }
                 std::copy_n(ray.combined, 3, &batch.combined[i * 3]);
-                batch.opacity[i] = 1.0f - min_tau;
+                batch.opacity[i] = ray.coverage;
             }
         }, &footprint);
     }

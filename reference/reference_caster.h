@@ -15,6 +15,7 @@ struct RayResult {
     bool hit = false;                           // did the ray meet the volume's box
     float first_t = 0;                          // ray parameter (µm) of the first sample
     int samples = 0;                            // samples taken
+    float coverage = 0;                         // > 0: the ray met material (tz_ray_coverage)
 };
 
 // Casts one ray from `origin` along unit `dir` (µm, world space). Its first sample sits at

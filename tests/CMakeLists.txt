@@ -36,7 +36,8 @@ tinviz_add_test(reference_test SOURCES kernels/shared_math_test.cpp scene/camera
   LIBS tinviz::reference)
 tinviz_add_test(cli_test SOURCES cli/cli_test.cpp support/image_compare.cpp LIBS tinviz::host TIFF::TIFF nlohmann_json::nlohmann_json)
 tinviz_add_test(bench_test SOURCES cli/bench_test.cpp LIBS tinviz::host nlohmann_json::nlohmann_json)
-tinviz_add_test(opencl_test SOURCES opencl/opencl_test.cpp opencl/jitter_test.cpp support/image_compare.cpp
+tinviz_add_test(opencl_test SOURCES opencl/opencl_test.cpp opencl/jitter_test.cpp opencl/render_modes_test.cpp
+  support/image_compare.cpp
   LIBS tinviz::opencl_renderer tinviz::reference)
 tinviz_add_test(preprocess_test SOURCES preprocess/preprocess_test.cpp LIBS tinviz::opencl_renderer)
 tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)

@@ -337,12 +337,25 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
     const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
     for (int l = 0; l < setup.channel_count(); ++l) {
         const TzChannelParams& ch = setup.params.channels[l];
+        const std::uint8_t channel_bit = std::uint8_t(1u << l);
+        if (ch.mode == TZ_MODE_ISO) {
+            // An iso surface's first sample at or above the value lies in a cell whose largest
+            // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
+            // the field is continuous, and a crossing's cell reaches the value).
+            forEachCellLayer(volume, l, [&](int k, const std::uint16_t*, const std::uint16_t* mx) {
+                std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
+                for (std::size_t c = 0; c < layer; ++c)
+                    out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
+            });
+            continue;
+        }
+        // Composite, additive and MIP channels: where the opacity table may be non-zero (MIP
+        // counts only the samples the table classifies as visible).
         const float* table = setup.tables.data() + ch.lut_offset;
         const std::vector<std::uint16_t>& voxels = volume.channels[l].voxels;
         const std::uint16_t max_value = voxels.empty() ? 0 : *std::max_element(voxels.begin(), voxels.end());
         const ReachableEntries entries(ch, table, max_value);
         if (!entries.any()) continue;  // a fully transparent channel occupies nothing
-        const std::uint8_t channel_bit = std::uint8_t(1u << l);
         forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
             std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
             for (std::size_t c = 0; c < layer; ++c)

@@ -42,6 +42,7 @@ struct AnimateOptions {
     std::optional<int> turntable, width, height;
     std::string jitter;  // on|off: overrides the scene's render.jitter
     SamplingOptions sampling;
+    ModeOptions modes;
     std::string axis = "0,-1,0";  // "X,Y,Z": the turntable's axis (default: the image's vertical)
     std::string fly_through;      // "X,Y,Z;X,Y,Z;...": points to fly through, in µm
     int fly_frames = 120;
@@ -163,6 +164,7 @@ void run(const AnimateOptions& o) {
     if (o.height) scene.render.height = *o.height;
     if (!o.jitter.empty()) scene.render.jitter = o.jitter == "on";
     applySamplingOptions(o.sampling, scene);
+    applyModeOptions(o.modes, scene);
     LoadedStacks loaded = loadInput(input);
     const auto e = loaded.volume.extentUm();
     const Vec3 extent{e[0], e[1], e[2]};
@@ -280,6 +282,7 @@ void addAnimateCommand(CLI::App& app) {
     cmd->add_option("--jitter", o->jitter, "Jittered sampling (the same offsets every frame)")
         ->check(CLI::IsMember({"on", "off"}));
     addSamplingOptions(*cmd, o->sampling);
+    addModeOptions(*cmd, o->modes);
     addBackendOptions(*cmd, o->backend);
     cmd->callback([o] { run(*o); });
 }

@@ -130,6 +130,10 @@ void addBenchCommand(CLI::App& app) {
         ->check(CLI::IsMember({"exact", "adaptive"}))->capture_default_str();
     cmd->add_option("--adaptive-tolerance", b.adaptive_tolerance, "Tolerance of the adaptive column")
         ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+    cmd->add_option_function<std::string>(
+           "--mode", [&b](const std::string& name) { b.mode = parseRenderMode(name, "--mode"); },
+           "Render mode of every channel: composite, mip, additive or iso (default: the scene's, composite)")
+        ->check(CLI::IsMember({"composite", "mip", "additive", "iso"}));
     cmd->add_flag("--no-cache", o->no_cache, "Compile the kernels afresh, to time the first-frame compile");
     cmd->add_flag("--layouts", b.layout_sweep, "Instead: compare brick edges and channel layouts (OpenCL only)");
     cmd->callback([o] { run(*o); });

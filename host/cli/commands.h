@@ -40,6 +40,16 @@ struct SamplingOptions {
 void addSamplingOptions(CLI::App& command, SamplingOptions& options);
 void applySamplingOptions(const SamplingOptions& options, Scene& scene);
 
+// --mode, --crop and --clip (render, animate, bench): they override the scene's render.mode,
+// render.crop and render.clip_planes.
+struct ModeOptions {
+    std::string mode;               // "", composite, mip, additive or iso
+    std::string crop;               // X0,Y0,Z0,X1,Y1,Z1
+    std::vector<std::string> clip;  // PX,PY,PZ,NX,NY,NZ each
+};
+void addModeOptions(CLI::App& command, ModeOptions& options);
+void applyModeOptions(const ModeOptions& options, Scene& scene);
+
 // Parses an "X,Y,Z" flag value, naming the flag when it is not three numbers. (Values are
 // taken as one string: CLI11's vector options would swallow a following positional input.)
 std::array<double, 3> threeNumbers(const std::string& text, const char* flag);

@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <memory>
 #include <sstream>
@@ -85,6 +86,55 @@ void addSamplingOptions(CLI::App& command, SamplingOptions& options) {
                                    "colour component (default {})",
                                    kDefaultAdaptiveTolerance))
         ->check(CLI::Range(0.0, 1.0));
+}
+
+void addModeOptions(CLI::App& command, ModeOptions& options) {
+    command.add_option("--mode", options.mode,
+                       "Render mode of every channel: composite (the method's), mip (maximum intensity), additive "
+                       "or iso (surface at channels[i].iso_value); a scene's channels[i].mode overrides it")
+        ->check(CLI::IsMember({"composite", "mip", "additive", "iso"}));
+    command.add_option("--crop", options.crop, "Crop box X0,Y0,Z0,X1,Y1,Z1 in µm: samples outside it are empty");
+    command.add_option("--clip", options.clip,
+                       "Clipping plane PX,PY,PZ,NX,NY,NZ (a point and a normal, µm): the side the normal points to "
+                       "is kept; repeatable, at most 4")
+        ->allow_extra_args(false);  // one token per flag, so a following input file is not swallowed
+}
+
+// "A,B,C,..." as exactly n numbers, naming the flag when it is not.
+std::vector<double> numberList(const std::string& text, std::size_t n, const char* flag) {
+    std::vector<double> values;
+    std::size_t start = 0;
+    for (;;) {
+        const std::size_t comma = text.find(',', start);
+        const std::string part = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+        char* end = nullptr;
+        const double v = std::strtod(part.c_str(), &end);
+        if (part.empty() || end != part.c_str() + part.size() || !std::isfinite(v))
+            throw Error(fmt::format("{} {}: expected {} comma-separated numbers", flag, text, n));
+        values.push_back(v);
+        if (comma == std::string::npos) break;
+        start = comma + 1;
+    }
+    if (values.size() != n) throw Error(fmt::format("{} {}: expected {} comma-separated numbers, got {}", flag, text, n, values.size()));
+    return values;
+}
+
+void applyModeOptions(const ModeOptions& options, Scene& scene) {
+    if (!options.mode.empty()) scene.render.mode = parseRenderMode(options.mode, "--mode");
+    if (!options.crop.empty()) {
+        const auto c = numberList(options.crop, 6, "--crop");
+        scene.render.crop = std::array<double, 6>{c[0], c[1], c[2], c[3], c[4], c[5]};
+    }
+    if (!options.clip.empty()) {
+        if (options.clip.size() > TZ_MAX_CLIP_PLANES)
+            throw Error(fmt::format("--clip: {} planes given: at most {} are allowed", options.clip.size(), TZ_MAX_CLIP_PLANES));
+        scene.render.clip_planes.clear();
+        for (const std::string& text : options.clip) {
+            const auto c = numberList(text, 6, "--clip");
+            if (!(c[3] != 0 || c[4] != 0 || c[5] != 0)) throw Error(fmt::format("--clip {}: the normal NX,NY,NZ is zero", text));
+            scene.render.clip_planes.push_back({Vec3{c[0], c[1], c[2]}, Vec3{c[3], c[4], c[5]}});
+        }
+    }
 }
 
 void applySamplingOptions(const SamplingOptions& options, Scene& scene) {

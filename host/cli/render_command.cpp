@@ -24,6 +24,7 @@ struct RenderOptions {
     std::optional<double> fov, step, early_termination;
     std::string shading, classification, jitter;
     SamplingOptions sampling;
+    ModeOptions modes;
     std::vector<std::string> formats{"png"};
     bool histograms = false;
     bool overview = false;
@@ -47,6 +48,7 @@ Scene buildScene(const RenderOptions& o) {
     if (!o.shading.empty()) scene.lighting.shading = o.shading == "on";
     if (!o.jitter.empty()) scene.render.jitter = o.jitter == "on";
     applySamplingOptions(o.sampling, scene);
+    applyModeOptions(o.modes, scene);
     if (!o.classification.empty())
         scene.render.classification = o.classification == "pre" ? Classification::Pre : Classification::Post;
     if (!o.background.empty()) {
@@ -125,6 +127,7 @@ void addRenderCommand(CLI::App& app) {
                     "post: interpolate then classify (default); pre: classify vertices (the paper)")
         ->check(CLI::IsMember({"post", "pre"}));
     addSamplingOptions(*cmd, opts->sampling);
+    addModeOptions(*cmd, opts->modes);
     cmd->add_option("--early-termination", opts->early_termination,
                     "Stop a ray when every channel's transmittance is below this (0 = off, exact)")
         ->check(CLI::Range(0.0, 0.999));

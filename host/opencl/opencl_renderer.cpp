@@ -29,13 +29,18 @@ std::string mib(std::uint64_t bytes) { return fmt::format("{:.1f} MiB", double(b
 struct ClassificationKey {
     std::vector<float> unit_tables;
     std::vector<std::array<float, 2>> windows;
+    std::vector<std::pair<int, float>> modes;  // mode and iso value per channel (iso: emptiness follows the value)
     bool operator==(const ClassificationKey&) const = default;
 };
 
 ClassificationKey classificationKey(const RenderSetup& setup) {
-    ClassificationKey key{setup.unit_tables, {}};
+    ClassificationKey key{setup.unit_tables, {}, {}};
     for (int l = 0; l < setup.channel_count(); ++l)
-        key.windows.push_back({setup.params.channels[l].window_low, setup.params.channels[l].window_high});
+    {
+        const TzChannelParams& ch = setup.params.channels[l];
+        key.windows.push_back({ch.window_low, ch.window_high});
+        key.modes.emplace_back(ch.mode, ch.iso_value);
+    }
     return key;
 }
 

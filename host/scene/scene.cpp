@@ -155,6 +155,8 @@ ChannelSettings parseChannel(const json& j, const std::string& path, const std::
     }
     if (const json* steps = r.find("preprocess")) c.preprocess = parsePipeline(*steps, r.field("preprocess"), origin);
     if (auto v = r.boolean("visible")) c.visible = *v;
+    if (auto v = r.string("mode")) c.mode = parseRenderMode(*v, fmt::format("{}: {}", origin, r.field("mode")));
+    c.iso_value = r.number("iso_value", -kHuge, kHuge);
     r.refuseUnknown();
     return c;
 }
@@ -165,7 +167,40 @@ std::optional<Vec3> vec3(FieldReader& r, const char* key) {
     return Vec3{(*v)[0], (*v)[1], (*v)[2]};
 }
 
+// render.clip_planes: [{"point": [x, y, z], "normal": [x, y, z]}, ...]
+std::vector<ClipPlane> parseClipPlanes(const json& planes, const std::string& field, const std::string& origin) {
+    if (!planes.is_array()) throw Error(fmt::format("{}: {}: expected an array of {{\"point\", \"normal\"}} objects", origin, field));
+    if (planes.size() > TZ_MAX_CLIP_PLANES)
+        throw Error(fmt::format("{}: {}: {} planes: at most {} are allowed", origin, field, planes.size(), TZ_MAX_CLIP_PLANES));
+    std::vector<ClipPlane> out;
+    for (std::size_t i = 0; i < planes.size(); ++i) {
+        FieldReader p(planes[i], fmt::format("{}[{}]", field, i), origin);
+        const auto point = vec3(p, "point");
+        const auto normal = vec3(p, "normal");
+        if (!point || !normal) p.fail(p.field(point ? "normal" : "point"), "missing (a plane needs a point and a normal)");
+        p.refuseUnknown();
+        out.push_back({*point, *normal});
+    }
+    return out;
+}
+
 }  // namespace
+
+const char* renderModeName(RenderMode mode) {
+    switch (mode) {
+        case RenderMode::Composite: return "composite";
+        case RenderMode::Mip: return "mip";
+        case RenderMode::Additive: return "additive";
+        case RenderMode::Iso: return "iso";
+    }
+    return "?";
+}
+
+RenderMode parseRenderMode(const std::string& name, const std::string& field) {
+    for (RenderMode m : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
+        if (name == renderModeName(m)) return m;
+    throw Error(fmt::format("{}: \"{}\": expected composite, mip, additive or iso", field, name));
+}
 
 Scene parseScene(const std::string& text, const std::string& origin) {
     const json root = parseJson(text, origin);
@@ -225,6 +260,9 @@ Scene parseScene(const std::string& text, const std::string& origin) {
             else g.fail(g.field("sampling"), "expected \"exact\" or \"adaptive\", got \"" + *v + "\"");
         }
         if (auto v = g.number("adaptive_tolerance", 0, 1)) s.adaptive_tolerance = *v;
+        if (auto v = g.string("mode")) s.mode = parseRenderMode(*v, fmt::format("{}: {}", origin, g.field("mode")));
+        s.crop = g.numbers<6>("crop", -kHuge, kHuge);
+        if (const json* planes = g.find("clip_planes")) s.clip_planes = parseClipPlanes(*planes, g.field("clip_planes"), origin);
         g.refuseUnknown();
     }
     if (auto bg = r.color("background")) scene.render.background = *bg;
@@ -298,6 +336,50 @@ ChannelHistograms channelHistograms(const Volume& volume) {
     for (int c = 0; c < int(volume.channels.size()); ++c) all.push_back(histogram(volume, c));
     return all;
 }
+
+namespace {
+
+// The crop box, clamped to the volume's box (so that a box holding the whole volume changes
+// nothing, bit for bit), and the planes as (unit normal, offset).
+void resolveClipping(const RenderSettings& r, const Volume& volume, TzRenderParams& p) {
+    const auto extent = volume.extentUm();
+    for (int a = 0; a < 3; ++a) {
+        p.crop_min[a] = 0.0f;
+        p.crop_max[a] = float(extent[a]);
+    }
+    if (r.crop) {
+        const auto& c = *r.crop;
+        for (int a = 0; a < 3; ++a) {
+            if (!(c[a] < c[a + 3]))
+                throw Error(fmt::format("render.crop: {} = {} must be below {} = {}", "XYZ"[a] + std::string("0"), c[a],
+                                        "XYZ"[a] + std::string("1"), c[a + 3]));
+            p.crop_min[a] = float(std::clamp(c[a], 0.0, extent[a]));
+            p.crop_max[a] = float(std::clamp(c[a + 3], 0.0, extent[a]));
+        }
+        // A box that holds no part of the volume (at most a face of it): a point outside
+        // the volume's box, which no sample reaches.
+        for (int a = 0; a < 3; ++a)
+            if (!(p.crop_min[a] < p.crop_max[a])) {
+                for (int b = 0; b < 3; ++b) p.crop_min[b] = p.crop_max[b] = -1.0f;
+                break;
+            }
+    }
+    if (r.clip_planes.size() > TZ_MAX_CLIP_PLANES)
+        throw Error(fmt::format("render.clip_planes: {} planes: at most {} are allowed", r.clip_planes.size(),
+                                TZ_MAX_CLIP_PLANES));
+    p.clip_plane_count = int(r.clip_planes.size());
+    for (std::size_t i = 0; i < r.clip_planes.size(); ++i) {
+        const ClipPlane& plane = r.clip_planes[i];
+        const double len = length(plane.normal);
+        if (!(len > 1e-12))
+            throw Error(fmt::format("render.clip_planes[{}].normal: a plane needs a non-zero normal", i));
+        const Vec3 n = (1.0 / len) * plane.normal;
+        for (int a = 0; a < 3; ++a) p.clip_planes[i][a] = float(n[a]);
+        p.clip_planes[i][3] = float(-(n[0] * plane.point[0] + n[1] * plane.point[1] + n[2] * plane.point[2]));
+    }
+}
+
+}  // namespace
 
 RenderSetup resolveScene(const Scene& scene, const Volume& volume, const ChannelHistograms* histograms) {
     const int channel_count = int(volume.channels.size());
@@ -380,6 +462,15 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
             }
         }
         if (!s.visible) std::fill(table.begin(), table.end(), 0.0f);
+        const RenderMode mode = s.mode.value_or(r.mode);
+        ch.mode = int(mode);
+        if (r.classification == Classification::Pre && (mode == RenderMode::Mip || mode == RenderMode::Iso))
+            throw Error(fmt::format("channel {} ({}): mode {} has no meaning with pre-classification (it reads the "
+                                    "interpolated value, not classified vertices): use render.classification \"post\"",
+                                    c, setup.channel_names.back(), renderModeName(mode)));
+        ch.iso_value = float(s.iso_value.value_or(0.5 * (window[0] + window[1])));
+        // An invisible iso channel shows no surface: a value above every sample.
+        if (!s.visible && mode == RenderMode::Iso) ch.iso_value = 1e30f;
         setup.unit_tables.insert(setup.unit_tables.end(), table.begin(), table.end());
         if (!s.color_ramp.empty()) {
             ch.color_ramp = 1;
@@ -391,6 +482,8 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
             }
         }
     }
+    resolveClipping(r, volume, p);
+
     // The casters read opacity per step: correcting each entry once here spares every
     // sample a pow(). Both casters interpolate the corrected entries alike.
     const float step_over_unit = p.step_um / p.opacity_unit_um;

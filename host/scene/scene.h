@@ -34,6 +34,21 @@ struct RampTransfer {
     bool operator==(const RampTransfer&) const = default;
 };
 
+// How a channel's samples make its image (TZ_MODE_* in tinviz_shared.h; docs/render-modes.md):
+// front-to-back compositing (the method's), the maximum-intensity projection, the additive
+// sum, or the first crossing of an iso value.
+enum class RenderMode { Composite, Mip, Additive, Iso };
+const char* renderModeName(RenderMode mode);
+// Parses "composite", "mip", "additive" or "iso"; `field` names the setting in the error.
+RenderMode parseRenderMode(const std::string& name, const std::string& field);
+
+// A clipping plane: the side the normal points to is kept, the other is empty (µm).
+struct ClipPlane {
+    Vec3 point;
+    Vec3 normal;
+    bool operator==(const ClipPlane&) const = default;
+};
+
 struct ChannelSettings {
     std::optional<std::string> name;
     std::optional<Rgb> color;
@@ -46,6 +61,8 @@ struct ChannelSettings {
     std::vector<ControlPoint> bezier;  // a Bezier transfer function; when given, replaces the ramp
     Pipeline preprocess;               // applied to the channel before rendering
     bool visible = true;
+    std::optional<RenderMode> mode;    // default: the scene's render.mode
+    std::optional<double> iso_value;   // data value of the iso surface; default: the window's middle
     bool operator==(const ChannelSettings&) const = default;
 };
 
@@ -90,6 +107,11 @@ struct RenderSettings {
     Sampling sampling = Sampling::Exact;
     double adaptive_tolerance = kDefaultAdaptiveTolerance;  // in [0, 1], per colour component
     Rgb background{0, 0, 0};
+    RenderMode mode = RenderMode::Composite;  // every channel's, unless it sets its own
+    // Clipping: samples outside the crop box (X0, Y0, Z0, X1, Y1, Z1 in µm) or on the removed
+    // side of a plane are empty.
+    std::optional<std::array<double, 6>> crop;
+    std::vector<ClipPlane> clip_planes;  // at most TZ_MAX_CLIP_PLANES
     bool operator==(const RenderSettings&) const = default;
 };
 

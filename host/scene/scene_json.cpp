@@ -63,6 +63,8 @@ json channelToJson(const ChannelSettings& c) {
     j["transfer"] = transferToJson(c);
     if (!c.preprocess.empty()) j["preprocess"] = pipelineToJson(c.preprocess);
     j["visible"] = c.visible;
+    if (c.mode) j["mode"] = renderModeName(*c.mode);
+    if (c.iso_value) j["iso_value"] = *c.iso_value;
     return j;
 }
 
@@ -194,6 +196,14 @@ json sceneToJson(const Scene& scene) {
                    {"adaptive_tolerance", r.adaptive_tolerance}};
     if (r.step_um) render["step_um"] = *r.step_um;
     if (r.opacity_unit_um) render["opacity_unit_um"] = *r.opacity_unit_um;
+    render["mode"] = renderModeName(r.mode);
+    if (r.crop) render["crop"] = *r.crop;
+    if (!r.clip_planes.empty()) {
+        json planes = json::array();
+        for (const ClipPlane& plane : r.clip_planes)
+            planes.push_back({{"point", vec3ToJson(plane.point)}, {"normal", vec3ToJson(plane.normal)}});
+        render["clip_planes"] = planes;
+    }
     root["render"] = render;
     root["background"] = rgbToJson(r.background);
     return root;

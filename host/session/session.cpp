@@ -150,7 +150,10 @@ Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image
     std::vector<std::string> labels;
     for (int c = 0; c < setup.channel_count(); ++c) {
         views.push_back(&result.channels[std::size_t(c)]);
-        labels.push_back(fmt::format("{}: {}", c, setup.channel_names[std::size_t(c)]));
+        // A channel in another mode than the method's compositing says which.
+        const int mode = setup.params.channels[c].mode;
+        labels.push_back(fmt::format("{}: {}{}", c, setup.channel_names[std::size_t(c)],
+                                     mode == TZ_MODE_COMPOSITE ? "" : fmt::format(" ({})", renderModeName(RenderMode(mode)))));
     }
     views.push_back(&result.combined);
     labels.push_back("combined");

@@ -123,6 +123,8 @@ struct Case {
     bool shading;
     Sampling sampling = Sampling::Exact;
     RayKernel kernel = RayKernel::PerRay;  // both kernels are held to the reference
+    RenderMode mode = RenderMode::Composite;
+    bool clipped = false;  // a crop box and two planes cut the volume
 };
 
 std::string caseName(const Case& c);
@@ -132,9 +134,10 @@ void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
     const char* views[] = {"outside", "grazing", "inside"};
-    return fmt::format("{}_{}_{}_{}{}{}", c.specimen, views[int(c.view)],
+    return fmt::format("{}_{}_{}_{}{}{}{}{}", c.specimen, views[int(c.view)],
                        c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat",
-                       c.sampling == Sampling::Adaptive ? "_adaptive" : "",
+                       c.mode == RenderMode::Composite ? "" : std::string("_") + renderModeName(c.mode),
+                       c.clipped ? "_clipped" : "", c.sampling == Sampling::Adaptive ? "_adaptive" : "",
                        c.kernel == RayKernel::Packet ? "_packet" : "");
 }
 
@@ -145,7 +148,15 @@ RenderSetup setupFor(const Specimen& s, const Case& c) {
     scene.render.classification = c.classification;
     scene.lighting.shading = c.shading;
     scene.render.sampling = c.sampling;
+    scene.render.mode = c.mode;
     const auto e = s.volume.extentUm();
+    if (c.clipped) {
+        // A crop box inside the volume, a plane through its middle at a slant, and one that
+        // removes a corner: every way a ray's interval can be narrowed.
+        scene.render.crop = std::array<double, 6>{0.1 * e[0], 0.05 * e[1], 0.1 * e[2], 0.95 * e[0], 0.9 * e[1], 0.85 * e[2]};
+        scene.render.clip_planes = {{Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]}, Vec3{1, 0.3, -0.2}},
+                                    {Vec3{0.9 * e[0], 0.9 * e[1], 0.5 * e[2]}, Vec3{-1, -1, 0}}};
+    }
     if (c.view == View::Grazing) {
         // Eye level with the top face, looking across it: rays graze the box.
         scene.camera.eye = Vec3{-0.5 * e[0], 0.5 * e[1], 0.98 * e[2]};
@@ -214,6 +225,19 @@ std::vector<Case> matrix() {
                     for (Sampling m : {Sampling::Exact, Sampling::Adaptive})
                         for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
                             cases.push_back({s, v, k, shading, m, kernel});
+    // The other render modes (post-classified: MIP and iso have no pre-classified meaning),
+    // and every mode clipped; adaptive sampling once per mode, on its material test.
+    for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
+        for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+            for (RenderMode mode : {RenderMode::Mip, RenderMode::Additive, RenderMode::Iso}) {
+                for (View v : {View::Outside, View::Grazing, View::Inside})
+                    cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode});
+                cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Adaptive, kernel, mode});
+            }
+            for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
+                for (View v : {View::Outside, View::Inside})
+                    cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode, true});
+        }
     return cases;
 }
 
