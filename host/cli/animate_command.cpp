@@ -154,9 +154,22 @@ void writeMovie(const AnimateOptions& o, int count) {
     fs::rename(tmp, movie);
 }
 
+// What --movie needs, checked before anything is rendered or created (issue 10 §4: these
+// were found only after every frame had been written): a folder that exists, and ffmpeg for
+// anything but a GIF.
+void checkMovie(const std::string& movie) {
+    const fs::path folder = fs::path(movie).parent_path();
+    if (!folder.empty() && !fs::is_directory(folder))
+        throw Error(fmt::format("{}: the movie's folder {} does not exist", movie, folder.string()));
+    if (fs::path(movie).extension() != ".gif" && !programOnPath("ffmpeg"))
+        throw Error(movie + ": ffmpeg is not installed (apt-get install ffmpeg), so only --movie NAME.gif "
+                            "(an animated GIF) can be written");
+}
+
 void run(const AnimateOptions& o) {
     if (int(!o.path_file.empty()) + int(o.turntable.has_value()) + int(!o.fly_through.empty()) != 1)
         throw Error("give exactly one camera path: --path PATH.json, --turntable N or --fly-through POINTS");
+    if (!o.movie.empty()) checkMovie(o.movie);
     const InputSpec input = inputSpec(o.input);
     Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(input);
     if (o.width) scene.render.width = *o.width;
