@@ -15,10 +15,10 @@ LoadedStacks loadInput(const InputSpec& input) {
         throw Error(input.demo ? "give either input files or --demo, not both"
                                : "no input: give one or more stacks, or --demo");
     if (input.spacing_um)
-        for (double s : *input.spacing_um)
-            if (!(s >= kMinSpacingUm && s <= kMaxSpacingUm))
-                throw Error(fmt::format("--spacing: {:g} µm is outside [{:g}, {:g}] µm", s, kMinSpacingUm,
-                                        kMaxSpacingUm));
+        for (std::size_t axis = 0; axis < 3; ++axis)
+            if (const double s = (*input.spacing_um)[axis]; !(s >= kMinSpacingUm && s <= kMaxSpacingUm))
+                throw Error(fmt::format("--spacing: voxel spacing {:g} µm along {} is outside [{:g}, {:g}] µm", s,
+                                        "xyz"[axis], kMinSpacingUm, kMaxSpacingUm));
     if (input.demo) {
         LoadedStacks loaded;
         PhantomOptions phantom;
