@@ -40,6 +40,9 @@ tinviz_add_test(opencl_test SOURCES opencl/opencl_test.cpp opencl/jitter_test.cp
   LIBS tinviz::opencl_renderer tinviz::reference)
 tinviz_add_test(preprocess_test SOURCES preprocess/preprocess_test.cpp LIBS tinviz::opencl_renderer)
 tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
+# Issue 10's bad-input corpus: every class of bad input, refused by the real executable in
+# bounded time and memory (docs/reliability.md).
+tinviz_add_test(bad_input_test SOURCES cli/bad_input_test.cpp LIBS tinviz::host PNG::PNG)
 tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer tinviz::opencl PkgConfig::httplib)
