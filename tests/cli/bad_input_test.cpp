@@ -65,7 +65,7 @@ std::string commandLine(const Args& args) {
 // Runs tinviz with `args` in `cwd`, TMPDIR=`tmp`, and `env` ("NAME=VALUE") set on top of this
 // process's environment. stdout and stderr go to files in `logs`, which must lie outside `cwd`.
 ChildRun runTinviz(const Args& args, const fs::path& cwd, const fs::path& tmp, const fs::path& logs,
-              const std::vector<std::string>& env = {}) {
+                   const std::vector<std::string>& env = {}, double kill_after_seconds = kKillAfterSeconds) {
     fs::create_directories(logs);
     const std::string out_path = (logs / "stdout.txt").string(), err_path = (logs / "stderr.txt").string();
     // Everything the child needs is made before fork: it only opens, dups and execs.
@@ -105,7 +105,7 @@ ChildRun runTinviz(const Args& args, const fs::path& cwd, const fs::path& tmp, c
             return r;
         }
         const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        if (!r.killed && elapsed > kKillAfterSeconds) {
+        if (!r.killed && elapsed > kill_after_seconds) {
             kill(pid, SIGKILL);
             r.killed = true;
         }
@@ -414,7 +414,13 @@ TEST(BadInputHarness, SeesWhatARunCreatesAndMeasuresIt) {
         EXPECT_GT(r.peak_kib, 1024) << "ru_maxrss of a render below 1 MiB: not the child's";
         EXPECT_LE(r.peak_kib, kMaxPeakKiB) << "a good 32x32 render already needs " << r.peak_kib / 1024 << " MiB";
     }
-    // A child that outlives the limit is killed and reported; exit statuses come through.
+    // A child that does not end (a viewer serving a good stack) is killed and reported as such.
+    const ChildRun serving = runTinviz({"view", "ok.tif", "--port", "0", "--backend", "reference"}, c.dir, c.tmp, c.logs,
+                                       {}, 2.0);
+    EXPECT_TRUE(serving.killed);
+    EXPECT_EQ(serving.signal, SIGKILL);
+    EXPECT_GE(serving.seconds, 2.0);
+    // Exit statuses and messages come through.
     const ChildRun failed = runTinviz({"render", "missing.tif", "-o", "out"}, c.dir, c.tmp, c.logs);
     EXPECT_GT(failed.exit_code, 0);
     EXPECT_NE(failed.err.find("missing.tif"), std::string::npos) << failed.err;
