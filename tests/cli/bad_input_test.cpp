@@ -202,10 +202,22 @@ void expectRefused(const CaseDir& c, const Args& args, const std::string& what, 
 
 const char* const kBackends[] = {"reference", "opencl"};
 
+// Whether this machine has an OpenCL device (`tinviz devices` succeeds); asked once. Without
+// one the opencl runs are skipped, as the other CLI tests skip theirs, and the log says so.
+bool haveOpenCl(const CaseDir& c) {
+    static const bool have = [&] {
+        const bool found = runTinviz({"devices"}, c.dir, c.tmp, c.logs).exit_code == 0;
+        if (!found) std::printf("[ corpus   ] no OpenCL device on this machine: the opencl runs are skipped\n");
+        return found;
+    }();
+    return have;
+}
+
 // `args` once per backend (`--backend NAME` appended).
 void expectRefusedOnBothBackends(const CaseDir& c, const Args& args, const std::string& what,
                                  const Problem& problem, const std::vector<std::string>& env = {}) {
     for (const char* backend : kBackends) {
+        if (std::string(backend) == "opencl" && !haveOpenCl(c)) continue;
         Args with = args;
         with.insert(with.end(), {"--backend", backend});
         expectRefused(c, with, what, problem, env);
@@ -403,6 +415,7 @@ TEST(BadInputHarness, SeesWhatARunCreatesAndMeasuresIt) {
     const CaseDir c = caseDir("harness");
     writeImageJHyperstack(smallVolume(2), c.str("ok.tif"));
     for (const char* backend : kBackends) {
+        if (std::string(backend) == "opencl" && !haveOpenCl(c)) continue;
         const auto before = treeOf(c.dir);
         const ChildRun r = runTinviz({"render", "ok.tif", "--width", "32", "--height", "32", "--backend", backend, "-o",
                                  std::string("out-") + backend},
@@ -477,17 +490,17 @@ TEST(BadInputCorpus, SectionsTheFileCannotHold) {
         writeBytes(c.dir / "tiny-huge.tif", tiffBytes(pages, std::string(128, '\7')));
         ASSERT_LT(fs::file_size(c.dir / "tiny-huge.tif"), 400u);
     }
-    // 64 Deflate pages of 4096x4096 16-bit (2 GiB) from 100 bytes each: a 7 KB file.
+    // 64 Deflate pages of 4096x4096 16-bit (2 GiB) from 10 bytes each: a file under 8 KB.
     {
         std::vector<Page> pages(64);
         for (std::uint32_t i = 0; i < 64; ++i) {
             pages[i].width = pages[i].height = 4096;
             pages[i].compression = 8;
-            pages[i].offsets = {i * 100};
-            pages[i].counts = {100};
+            pages[i].offsets = {i * 10};
+            pages[i].counts = {10};
         }
-        writeBytes(c.dir / "deflate-4096.tif", tiffBytes(pages, std::string(6400, '\1')));
-        ASSERT_LT(fs::file_size(c.dir / "deflate-4096.tif"), 16000u);
+        writeBytes(c.dir / "deflate-4096.tif", tiffBytes(pages, std::string(640, '\1')));
+        ASSERT_LT(fs::file_size(c.dir / "deflate-4096.tif"), 8192u);
     }
     // StripOffsets 0 on every page: would read the file's header as image data.
     {
@@ -552,7 +565,7 @@ TEST(BadInputCorpus, SectionsTheFileCannotHold) {
              // as more than its 64 bytes of strips can hold.
              {"tiny-huge.tif", {"too large: 65535x65535x2 voxels x 1 channel need 16.00 GiB, more than the",
                                 "cannot come from its 64 bytes of image data"}},
-             {"deflate-4096.tif", "cannot come from its 100 bytes of image data"},
+             {"deflate-4096.tif", "cannot come from its 10 bytes of image data"},
              {"offset0.tif", "page 1: strip 0 has offset 0"},
              {"past-eof.tif", "page 3: strip 0 (32 bytes at offset"},
              {"runs-past-eof.tif", "page 3: strip 0 (5000 bytes at offset"},
@@ -676,7 +689,7 @@ TEST(BadInputCorpus, NineChannelsAndBackgroundsOutsideTheUnitCube) {
                                 "--background 5,5,5", "each of R, G, B must be in [0, 1]");
     std::ofstream(c.dir / "background.json") << R"({"background": [5, 5, 5]})";
     expectRefusedOnBothBackends(c, {"render", "ok.tif", "--scene", "background.json", "-o", c.str("out")},
-                                "background.json", "background");
+                                "background.json: background", "element 0 = 5 is outside [0, 1]");
 }
 
 TEST(BadInputCorpus, CorruptPngInASectionFolder) {
