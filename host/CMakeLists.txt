@@ -1,8 +1,18 @@
-# tinviz::io — volumes and the loaders/writers of confocal stacks.
+# tinviz::io — volumes and the loaders/writers of confocal stacks: stack_loader.cpp dispatches
+# each input to a reader in io/readers/ (one file per format).
 add_library(tinviz_io
   io/volume.cpp
   io/png_io.cpp
   io/stack_loader.cpp
+  io/readers/stack_builder.cpp
+  io/readers/metadata_text.cpp
+  io/readers/tiff_pages.cpp
+  io/readers/tiff_stack.cpp
+  io/readers/imagej_layout.cpp
+  io/readers/ome_layout.cpp
+  io/readers/tifffile_layout.cpp
+  io/readers/plain_tiff_layout.cpp
+  io/readers/section_series.cpp
   io/tiff_writer.cpp
   io/tiff_messages.cpp
 )

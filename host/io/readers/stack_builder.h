@@ -1,0 +1,61 @@
+#pragma once
+// What every reader writes into: the volume being assembled from the inputs, in order.
+//
+// A reader (tiff_stack.h, section_series.h) checks its file's headers, then calls, in order:
+//   admit()       with the sizes the headers declare: every check that needs no voxel, the
+//                 memory cap included, before anything is allocated;
+//   addChannels() to get zeroed channels, and section() to find where each section goes;
+//   record()      to say what the input was and what spacing it recorded.
+// The first input's size and sample type are the ones the others must match.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "host/io/stack_loader.h"
+
+namespace tinviz::readers {
+
+// The most voxels along any axis, and channels in one input: larger is a corrupt header.
+inline constexpr std::uint64_t kMaxAxis = 65536;
+
+// Spacing (µm) one input records; any axis may be missing.
+struct FileSpacing {
+    std::array<std::optional<double>, 3> um;
+    bool complete() const { return um[0] && um[1] && um[2]; }
+};
+
+class StackBuilder {
+public:
+    explicit StackBuilder(const LoadOptions& options) : options_(options) {}
+
+    // Throws, naming `path`, for a volume that is empty, absurd, too thin, too large for the
+    // memory cap, or of another size or sample type than the inputs before it.
+    void admit(const std::string& path, std::uint64_t nx, std::uint64_t ny, std::uint64_t nz,
+               std::uint64_t channels, SampleType type);
+
+    // Appends `count` zeroed channels named after `stem` ("stem", or "stem:c0", "stem:c1", …)
+    // and returns the index of the first.
+    std::size_t addChannels(const std::string& stem, std::size_t count);
+
+    // Where section z of a channel starts (x fastest, then y).
+    std::uint16_t* section(std::size_t channel, std::size_t z);
+
+    void record(const std::string& path, std::string format, std::size_t channels,
+                const FileSpacing& spacing);
+
+    // The volume, its spacing decided from --spacing or the inputs (warning where it must guess).
+    LoadedStacks finish();
+
+private:
+    std::array<double, 3> resolveSpacing() const;
+
+    const LoadOptions& options_;
+    LoadedStacks result_;
+    std::vector<FileSpacing> spacings_;  // one per input
+    std::size_t bytes_ = 0;              // voxel memory of the inputs admitted so far
+};
+
+}  // namespace tinviz::readers
