@@ -6,6 +6,7 @@ add_library(tinviz_io
   io/stack_loader.cpp
   io/readers/stack_builder.cpp
   io/readers/metadata_text.cpp
+  io/readers/sample_mapping.cpp
   io/readers/tiff_pages.cpp
   io/readers/tiff_stack.cpp
   io/readers/imagej_layout.cpp

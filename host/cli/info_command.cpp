@@ -39,6 +39,9 @@ void run(const InfoOptions& o) {
                    stats[c].max, stats[c].mean);
         for (const auto& [p, value] : stats[c].percentiles) fmt::print("  p{:g} {:g}", p, value);
         fmt::print("\n");
+        // Stored values are what windows and statistics are in; say what they stand for.
+        if (const auto& source = v.channels[c].source)
+            fmt::print("   values mapped from {} {:g}..{:g} onto 0..65535\n", source->type, source->min, source->max);
     }
 }
 

@@ -9,7 +9,10 @@
 //   - a folder, or a glob pattern such as "sec_*.tif", of numbered single-section TIFF or PNG
 //     images: one channel, sections in natural numeric order of their names.
 // Several inputs give their channels in order. Palette (indexed-colour) TIFFs are read as
-// their indices, which are the intensities; the colour map is only a display LUT.
+// their indices, which are the intensities; the colour map is only a display LUT. 8- and
+// 16-bit unsigned samples are kept as they are; float32 and int16 samples are mapped onto
+// 0..65535 from each channel's own range, recorded in Channel::source (NaN and infinity are
+// refused). Each format's reader is in host/io/readers/.
 // Only the first time point of a time series is loaded.
 //
 // Every failure throws tinviz::Error with one line naming the file and the problem, before

@@ -4,9 +4,12 @@
 // Samples are kept at their full recorded depth: 8-bit data stays 0..255 and 12/16-bit data
 // stays 0..65535 (both are stored as uint16 so that one code path serves every depth; the
 // OpenCL upload packs 8-bit data back to bytes). Nothing is quantised before rendering.
+// int16 and float32 files are the exception: their values are mapped onto 0..65535 when
+// loaded, and the channel keeps the range they came from (SourceRange).
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -17,9 +20,20 @@ enum class SampleType { UInt8, UInt16 };
 const char* sampleTypeName(SampleType type);  // "uint8" / "uint16"
 std::uint32_t sampleTypeMax(SampleType type); // 255 / 65535
 
+// What a mapped channel's stored values stand for: the loader maps int16 and float32 samples by
+// stored = round((value − min) · 65535 / (max − min)), min and max being the channel's own
+// range in the file (docs/decisions.md, "Float and signed samples").
+struct SourceRange {
+    std::string type;         // the file's sample type: "int16" or "float32"
+    double min = 0, max = 0;  // what stored 0 and 65535 stand for
+    // The file's value that a stored value (or a window bound) stands for.
+    double valueOf(double stored) const { return min + stored * (max - min) / 65535.0; }
+};
+
 struct Channel {
-    std::string name;                  // e.g. the file it came from, "c1" of a hyperstack
-    std::vector<std::uint16_t> voxels; // x fastest, then y, then z
+    std::string name;                   // e.g. the file it came from, "c1" of a hyperstack
+    std::vector<std::uint16_t> voxels;  // x fastest, then y, then z
+    std::optional<SourceRange> source;  // set when the values were mapped on loading
 };
 
 struct Volume {

@@ -72,7 +72,8 @@ void Session::preprocessChannel(int channel, const Pipeline& pipeline, std::vect
     one.size = volume.size;
     one.spacing_um = volume.spacing_um;
     one.sample_type = volume.sample_type;
-    one.channels.push_back({volume.channels[std::size_t(channel)].name, std::move(voxels)});
+    one.channels.push_back(
+        {volume.channels[std::size_t(channel)].name, std::move(voxels), volume.channels[std::size_t(channel)].source});
     try {
         backend_->preprocess(one, 0, pipeline);
     } catch (...) {

@@ -25,6 +25,9 @@ nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDe
         nlohmann::ordered_json s{{"name", v.channels[std::size_t(c)].name}, {"min", stats.min},
                                  {"max", stats.max}, {"mean", stats.mean}};
         for (const auto& [p, value] : stats.percentiles) s["percentiles"][fmt::format("{:g}", p)] = value;
+        // A mapped channel (int16, float32 files) says what its stored 0..65535 stand for.
+        if (const auto& source = v.channels[std::size_t(c)].source)
+            s["mapped_from"] = {{"dtype", source->type}, {"min", source->min}, {"max", source->max}};
         j["stats"].push_back(s);
     }
     return j;

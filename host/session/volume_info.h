@@ -1,6 +1,7 @@
 #pragma once
 // What `tinviz info --json` prints and the viewer's /api/info answers: channels, size, sample
-// type, spacing, the inputs, and each channel's statistics.
+// type, spacing, the inputs, and each channel's statistics (with, for channels mapped from int16
+// or float32 samples, "mapped_from": the file's type and the range stored 0..65535 stand for).
 #include <cstdint>
 #include <vector>
 

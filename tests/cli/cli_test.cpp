@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -158,6 +159,49 @@ TEST(Cli, InfoJsonReportsTheFacts) {
     r = runCli("info " + data("mesc-spindle-3ch.tif"), dir);
     ASSERT_EQ(r.exit_code, 0);
     EXPECT_NE(r.out.find("100 x 100 x 40"), std::string::npos) << r.out;
+}
+
+// A float32 stack (what deconvolution writes), 4x3x2, values -1..2; `with_nan` puts a NaN at
+// x=1, y=1 of page 2.
+void writeFloatStack(const fs::path& path, bool with_nan = false) {
+    TIFF* tif = TIFFOpen(path.c_str(), "w");
+    ASSERT_NE(tif, nullptr);
+    for (int z = 0; z < 2; ++z) {
+        TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, 4u);
+        TIFFSetField(tif, TIFFTAG_IMAGELENGTH, 3u);
+        TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 32);
+        TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 1);
+        TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_IEEEFP);
+        TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+        TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, 3u);
+        std::array<float, 12> values{};
+        for (int i = 0; i < 12; ++i) values[std::size_t(i)] = float((i + z) % 4) - 1.0f;
+        if (with_nan && z == 1) values[5] = std::nanf("");
+        ASSERT_GE(TIFFWriteEncodedStrip(tif, 0, values.data(), tmsize_t(sizeof(values))), 0);
+        ASSERT_TRUE(TIFFWriteDirectory(tif));
+    }
+    TIFFClose(tif);
+}
+
+TEST(Cli, InfoSaysWhatFloatSamplesWereMappedFrom) {
+    const fs::path dir = scratch("info-float");
+    writeFloatStack(dir / "deconvolved.tif");
+    CliRun r = runCli("info --json " + (dir / "deconvolved.tif").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["dtype"], "uint16");
+    EXPECT_EQ(j["stats"][0]["min"], 0);
+    EXPECT_EQ(j["stats"][0]["max"], 65535);
+    // -1, 0, 1, 2 in equal numbers: stored 0, 21845, 43690, 65535.
+    EXPECT_EQ(j["stats"][0]["mean"].get<double>(), 32767.5);
+    EXPECT_EQ(j["stats"][0]["mapped_from"], nlohmann::json({{"dtype", "float32"}, {"min", -1.0}, {"max", 2.0}}));
+    r = runCli("info " + (dir / "deconvolved.tif").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.out.find("values mapped from float32 -1..2 onto 0..65535"), std::string::npos) << r.out;
+    // A NaN is refused in one line naming the file.
+    writeFloatStack(dir / "nan.tif", true);
+    expectCleanFailure(runCli("info " + (dir / "nan.tif").string(), dir), (dir / "nan.tif").string() +
+                       ": a NaN sample on page 2 at x=1, y=1", dir / "out");
 }
 
 TEST(Cli, SpacingOverrideAndCameraFlags) {

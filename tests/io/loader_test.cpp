@@ -11,7 +11,9 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <cmath>
 #include <filesystem>
+#include <limits>
 #include <fstream>
 #include <optional>
 #include <string>
@@ -1028,8 +1030,10 @@ TEST(BadInput, UnsupportedSampleTypes) {
         std::uint16_t bits, sample_format;
         const char* phrase;
     };
-    for (const Case& kase : {Case{"float.tif", 32, SAMPLEFORMAT_IEEEFP, "32-bit floating point"},
-                             Case{"signed.tif", 16, SAMPLEFORMAT_INT, "16-bit signed integer"},
+    // float32 and int16 are read (the Mapped tests); wider floats and other integers are not.
+    for (const Case& kase : {Case{"double.tif", 64, SAMPLEFORMAT_IEEEFP, "64-bit floating point"},
+                             Case{"signed8.tif", 8, SAMPLEFORMAT_INT, "8-bit signed integer"},
+                             Case{"signed32.tif", 32, SAMPLEFORMAT_INT, "32-bit signed integer"},
                              Case{"u32.tif", 32, SAMPLEFORMAT_UINT, "32-bit unsigned integer"},
                              Case{"bilevel.tif", 1, SAMPLEFORMAT_UINT, "1-bit"}}) {
         RawPage page;
@@ -1043,6 +1047,14 @@ TEST(BadInput, UnsupportedSampleTypes) {
         expectLoadError({path.string()}, path.string(), "unsupported sample type");
         expectLoadError({path.string()}, path.string(), kase.phrase);
     }
+    // OME names its types too; "double" is refused from the XML already.
+    const fs::path ome = dir / "double.ome.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), rawPage16(4, 4, 0)};
+    pages[0].description =
+        "<OME><Image><Pixels DimensionOrder=\"XYZCT\" Type=\"double\" SizeX=\"4\" SizeY=\"4\" "
+        "SizeZ=\"2\" SizeC=\"1\" SizeT=\"1\"/></Image></OME>";
+    writeRawTiff(ome, pages);
+    expectLoadError({ome.string()}, ome.string(), "unsupported sample type double (OME Pixels Type)");
 }
 
 TEST(BadInput, RgbIsUnsupported) {
@@ -1104,6 +1116,278 @@ TEST(BadInput, InconsistentImageJMetadata) {
     pages[0].description = "ImageJ=1.54f\nimages=6\nchannels=4\nslices=2\n";
     writeRawTiff(path, pages);
     expectLoadError({path.string()}, path.string(), "inconsistent ImageJ metadata");
+}
+
+// ---- float32 and int16 samples, mapped onto 16 bits (issue 10 §7) -------------------------
+
+RawPage floatPage(std::uint32_t width, std::uint32_t height, const std::vector<float>& values) {
+    RawPage page;
+    page.width = width;
+    page.height = height;
+    page.bits = 32;
+    page.sample_format = SAMPLEFORMAT_IEEEFP;
+    page.data.resize(values.size() * sizeof(float));
+    std::memcpy(page.data.data(), values.data(), page.data.size());
+    return page;
+}
+
+RawPage int16Page(std::uint32_t width, std::uint32_t height, const std::vector<std::int16_t>& values) {
+    RawPage page;
+    page.width = width;
+    page.height = height;
+    page.bits = 16;
+    page.sample_format = SAMPLEFORMAT_INT;
+    page.data.resize(values.size() * sizeof(std::int16_t));
+    std::memcpy(page.data.data(), values.data(), page.data.size());
+    return page;
+}
+
+// Pages of width x height whose sample (x, y) on page z is f(x, y, z).
+template <typename Page, typename F>
+std::vector<RawPage> pagesOf(int width, int height, int count, F f, Page page) {
+    std::vector<RawPage> pages;
+    for (int z = 0; z < count; ++z) {
+        std::vector<decltype(f(0, 0, 0))> values;
+        for (int y = 0; y < height; ++y)
+            for (int x = 0; x < width; ++x) values.push_back(f(x, y, z));
+        pages.push_back(page(std::uint32_t(width), std::uint32_t(height), values));
+    }
+    return pages;
+}
+
+// The documented map (docs/decisions.md), written out here on its own:
+// stored = round((value − min) · 65535 / (max − min)).
+std::uint16_t mapped(double value, double min, double max) {
+    return std::uint16_t(std::lround((value - min) * 65535.0 / (max - min)));
+}
+
+void expectSource(const Channel& channel, const std::string& type, double min, double max) {
+    ASSERT_TRUE(channel.source.has_value()) << channel.name;
+    EXPECT_EQ(channel.source->type, type);
+    EXPECT_EQ(channel.source->min, min);
+    EXPECT_EQ(channel.source->max, max);
+}
+
+// Values from -1 to 2 in steps that land exactly on stored values: -1, 0, 1, 2 are 0, 21845,
+// 43690 and 65535 (65535 / 3 = 21845); 0.5 and 0.25 fall between.
+float gridValue(int x, int y, int z) {
+    if (z == 1 && y == 1) return x == 0 ? 0.5f : 0.25f;
+    return float((x + y + z) % 4) - 1.0f;
+}
+
+TEST(Mapped, Float32PlainStackIsMappedFromItsRangeOntoSixteenBits) {
+    const fs::path dir = testDir();
+    const auto pages = pagesOf(4, 3, 3, gridValue, floatPage);
+    writeRawTiff(dir / "little.tif", pages);
+    writeRawTiff(dir / "big.tif", pages, "wb");  // big-endian floats: libtiff swaps them
+    const LoadedStacks loaded = loadStacks({(dir / "little.tif").string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(loaded.inputs[0].format, "tiff");
+    EXPECT_EQ(volume.sample_type, SampleType::UInt16);
+    ASSERT_EQ(volume.channels.size(), 1u);
+    expectSource(volume.channels[0], "float32", -1, 2);
+    EXPECT_EQ(volume.at(0, 0, 0, 0), 0);      // -1, the minimum
+    EXPECT_EQ(volume.at(0, 1, 0, 0), 21845);  // 0
+    EXPECT_EQ(volume.at(0, 2, 0, 0), 43690);  // 1
+    EXPECT_EQ(volume.at(0, 3, 0, 0), 65535);  // 2, the maximum
+    EXPECT_EQ(volume.at(0, 0, 1, 1), 32768);  // 0.5: 32767.5, rounded up
+    EXPECT_EQ(volume.at(0, 1, 1, 1), 27306);  // 0.25: 27306.25
+    for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 3; ++y)
+            for (int x = 0; x < 4; ++x) {
+                EXPECT_EQ(volume.at(0, x, y, z), mapped(gridValue(x, y, z), -1, 2)) << x << "," << y << "," << z;
+                // The recorded range turns stored values back into the file's, to half a step
+                // (0.5 lies exactly half a step from its stored value; 1e-9 of that for rounding).
+                EXPECT_NEAR(volume.channels[0].source->valueOf(volume.at(0, x, y, z)), gridValue(x, y, z),
+                            0.5 * 3 / 65535.0 * (1 + 1e-9));
+            }
+    expectSameVoxels(volume, loadStacks({(dir / "big.tif").string()}).volume);
+}
+
+TEST(Mapped, Int16PlainStackIsMappedFromItsRange) {
+    const fs::path dir = testDir();
+    // -5 to 10: a span of 15, so every value lands on a multiple of 65535 / 15 = 4369.
+    const auto value = [](int x, int y, int z) { return std::int16_t(-5 + (x + 3 * y + 5 * z) % 16); };
+    writeRawTiff(dir / "narrow.tif", pagesOf(4, 3, 3, value, int16Page));
+    const Volume narrow = loadStacks({(dir / "narrow.tif").string()}).volume;
+    expectSource(narrow.channels[0], "int16", -5, 10);
+    EXPECT_EQ(narrow.sample_type, SampleType::UInt16);
+    for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 3; ++y)
+            for (int x = 0; x < 4; ++x)
+                EXPECT_EQ(narrow.at(0, x, y, z), (value(x, y, z) + 5) * 4369) << x << "," << y << "," << z;
+    EXPECT_EQ(narrow.at(0, 0, 0, 0), 0);      // -5
+    EXPECT_EQ(narrow.at(0, 0, 0, 1), 21845);  // 0
+    EXPECT_EQ(narrow.at(0, 2, 1, 2), 65535);  // 10
+    // The whole int16 range: a span of 65535, so the map is an offset of 32768.
+    const auto full = [](int x, int y, int z) {
+        return std::int16_t(z == 0 && y == 0 && x == 0 ? -32768 : z == 1 && y == 2 && x == 3 ? 32767 : x - y * z);
+    };
+    writeRawTiff(dir / "full.tif", pagesOf(4, 3, 2, full, int16Page));
+    const Volume whole = loadStacks({(dir / "full.tif").string()}).volume;
+    expectSource(whole.channels[0], "int16", -32768, 32767);
+    for (int z = 0; z < 2; ++z)
+        for (int y = 0; y < 3; ++y)
+            for (int x = 0; x < 4; ++x) EXPECT_EQ(whole.at(0, x, y, z), full(x, y, z) + 32768);
+}
+
+TEST(Mapped, ImageJFloatHyperstackMapsEachChannelFromItsOwnRange) {
+    // Fiji saves 32-bit hyperstacks as float pages, channel fastest.
+    const fs::path path = testDir() / "deconvolved.tif";
+    // Channel 0 spans 0..1, channel 1 spans -100..100.
+    const auto value = [](int x, int y, int z, int c) {
+        if (c == 0) return float(x + 4 * y + 12 * z) / 35.0f;
+        static const float steps[4] = {-100, 0, 50, 100};
+        return steps[(x + y + z) % 4];
+    };
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 3; ++z)
+        for (int c = 0; c < 2; ++c)
+            pages.push_back(pagesOf(4, 3, 1, [&](int x, int y, int) { return value(x, y, z, c); }, floatPage)[0]);
+    pages[0].description = "ImageJ=1.54f\nimages=6\nchannels=2\nslices=3\nhyperstack=true\nmode=composite\n"
+                           "unit=micron\nspacing=0.5\nloop=false\nmin=-100.0\nmax=100.0\n";
+    pages[0].resolution = {{5.0f, RESUNIT_NONE}};
+    writeRawTiff(path, pages);
+    const LoadedStacks loaded = loadStacks({path.string()});
+    const Volume& volume = loaded.volume;
+    EXPECT_EQ(loaded.inputs[0].format, "imagej-hyperstack");
+    ASSERT_EQ(volume.channels.size(), 2u);
+    expectSpacing(volume, {0.2, 0.2, 0.5});
+    expectSource(volume.channels[0], "float32", 0, 1);
+    expectSource(volume.channels[1], "float32", -100, 100);
+    EXPECT_EQ(volume.at(0, 0, 0, 0), 0);
+    EXPECT_EQ(volume.at(0, 3, 2, 2), 65535);  // 35 / 35
+    EXPECT_EQ(volume.at(1, 0, 0, 0), 0);      // -100
+    EXPECT_EQ(volume.at(1, 1, 0, 0), 32768);  // 0: 32767.5, rounded up
+    EXPECT_EQ(volume.at(1, 2, 0, 0), 49151);  // 50: 49151.25
+    EXPECT_EQ(volume.at(1, 3, 0, 0), 65535);  // 100
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 3; ++z)
+            for (int y = 0; y < 3; ++y)
+                for (int x = 0; x < 4; ++x)
+                    EXPECT_EQ(volume.at(c, x, y, z),
+                              mapped(value(x, y, z, c), c == 0 ? 0 : -100, c == 0 ? 1 : 100))
+                        << c << ":" << x << "," << y << "," << z;
+}
+
+TEST(Mapped, OmeTiffFloatAndInt16Planes) {
+    const fs::path dir = testDir();
+    const auto xml = [](const char* type) {
+        return std::string("<OME><Image><Pixels DimensionOrder=\"XYZCT\" Type=\"") + type +
+               "\" SizeX=\"4\" SizeY=\"3\" SizeZ=\"2\" SizeC=\"2\" SizeT=\"1\"/></Image></OME>";
+    };
+    // XYZCT: page = z + 2c. Channel c's sample (x, y, z) is (c + 1) · (x - 2 + 4z), so channel
+    // 0 spans -2..5 and channel 1 spans -4..10.
+    const auto value = [](int x, int z, int c) { return (c + 1) * (x - 2 + 4 * z); };
+    std::vector<RawPage> floats, ints;
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 2; ++z) {
+            floats.push_back(pagesOf(4, 3, 1, [&](int x, int, int) { return float(value(x, z, c)) / 4.0f; }, floatPage)[0]);
+            ints.push_back(pagesOf(4, 3, 1, [&](int x, int, int) { return std::int16_t(value(x, z, c)); }, int16Page)[0]);
+        }
+    floats[0].description = xml("float");
+    ints[0].description = xml("int16");
+    writeRawTiff(dir / "float.ome.tif", floats);
+    writeRawTiff(dir / "int.ome.tif", ints);
+    const LoadedStacks f = loadStacks({(dir / "float.ome.tif").string()});
+    const LoadedStacks i = loadStacks({(dir / "int.ome.tif").string()});
+    EXPECT_EQ(f.inputs[0].format, "ome-tiff");
+    ASSERT_EQ(f.volume.channels.size(), 2u);
+    ASSERT_EQ(i.volume.channels.size(), 2u);
+    expectSource(f.volume.channels[0], "float32", -0.5, 1.25);
+    expectSource(f.volume.channels[1], "float32", -1, 2.5);
+    expectSource(i.volume.channels[0], "int16", -2, 5);
+    expectSource(i.volume.channels[1], "int16", -4, 10);
+    // The same values over the same ranges map alike, whatever their scale.
+    expectSameVoxels(f.volume, i.volume);
+    EXPECT_EQ(i.volume.at(1, 0, 0, 0), 0);      // -4
+    EXPECT_EQ(i.volume.at(1, 3, 2, 1), 65535);  // 10
+    EXPECT_EQ(i.volume.at(0, 2, 1, 0), 18724);  // 0 in -2..5: 2 · 65535 / 7 = 18724.29
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 2; ++z)
+            for (int x = 0; x < 4; ++x)
+                EXPECT_EQ(i.volume.at(c, x, 1, z), mapped(value(x, z, c), -2.0 * (c + 1), 5.0 * (c + 1)));
+}
+
+TEST(Mapped, SectionSeriesTakeTheRangeOfTheWholeSeries) {
+    const fs::path dir = testDir();
+    // Float sections: -2 in the first, 3 in the last, so no one section holds the whole range
+    // (a span of 5: multiples of 65535 / 5 = 13107).
+    const auto value = [](int x, int, int z) { return float(-2 + 2 * z + x % 2); };
+    fs::create_directories(dir / "float");
+    for (int z = 0; z < 3; ++z)
+        writeRawTiff(dir / "float" / fmt::format("z{}.tif", z + 1), pagesOf(4, 3, 1, [&](int x, int y, int) {
+                         return value(x, y, z);
+                     }, floatPage));
+    const Volume f = loadStacks({(dir / "float").string()}).volume;
+    expectSource(f.channels[0], "float32", -2, 3);
+    for (int z = 0; z < 3; ++z)
+        for (int x = 0; x < 4; ++x) EXPECT_EQ(f.at(0, x, 2, z), std::uint16_t((value(x, 0, z) + 2) * 13107));
+    EXPECT_EQ(f.at(0, 1, 0, 1), 39321);  // 1
+    // int16 sections through a pattern.
+    const auto count = [](int x, int y, int z) { return std::int16_t(100 * z - 50 + x + y); };
+    for (int z = 0; z < 3; ++z)
+        writeRawTiff(dir / fmt::format("sec_{}.tif", z + 1), pagesOf(4, 3, 1, [&](int x, int y, int) {
+                         return count(x, y, z);
+                     }, int16Page));
+    const Volume i = loadStacks({(dir / "sec_*.tif").string()}).volume;
+    expectSource(i.channels[0], "int16", -50, 155);
+    EXPECT_EQ(i.at(0, 0, 0, 0), 0);
+    EXPECT_EQ(i.at(0, 3, 2, 2), 65535);
+    for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 3; ++y)
+            for (int x = 0; x < 4; ++x) EXPECT_EQ(i.at(0, x, y, z), mapped(count(x, y, z), -50, 155));
+    // A section of another type in the series is refused.
+    writeRawTiff(dir / "float" / "z4.tif", {rawPage16(4, 3, 0)});
+    expectLoadError({(dir / "float").string()}, (dir / "float" / "z4.tif").string(),
+                    "section sample types differ: uint16 here but float32 in");
+}
+
+TEST(Mapped, AConstantChannelIsStoredAsZero) {
+    const fs::path path = testDir() / "flat.tif";
+    writeRawTiff(path, pagesOf(3, 3, 2, [](int, int, int) { return 7.5f; }, floatPage));
+    const Volume volume = loadStacks({path.string()}).volume;
+    expectSource(volume.channels[0], "float32", 7.5, 7.5);
+    EXPECT_EQ(channelStats(volume, 0).max, 0u);
+}
+
+TEST(Mapped, MappedChannelsGoWithSixteenBitChannelsButNotEightBit) {
+    const fs::path dir = testDir();
+    writeRawTiff(dir / "float.tif", pagesOf(4, 4, 3, gridValue, floatPage));
+    writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt16), (dir / "u16.tif").string());
+    writeImageJHyperstack(patternVolume({4, 4, 3}, 1, SampleType::UInt8), (dir / "u8.tif").string());
+    const Volume both = loadStacks({(dir / "float.tif").string(), (dir / "u16.tif").string()}).volume;
+    ASSERT_EQ(both.channels.size(), 2u);
+    EXPECT_TRUE(both.channels[0].source.has_value());
+    EXPECT_FALSE(both.channels[1].source.has_value());
+    EXPECT_EQ(both.at(1, 1, 1, 1), patternValue(SampleType::UInt16, 0, 1, 1, 1));
+    expectLoadError({(dir / "float.tif").string(), (dir / "u8.tif").string()}, (dir / "u8.tif").string(),
+                    "sample types differ: uint8 here but float32 (mapped to uint16) in " + (dir / "float.tif").string());
+}
+
+TEST(BadInput, NonFiniteFloatSamplesAreRefused) {
+    const fs::path dir = testDir();
+    const auto with = [](float odd, int odd_x, int odd_y, int odd_z) {
+        return [=](int x, int y, int z) { return x == odd_x && y == odd_y && z == odd_z ? odd : float(x + y + z); };
+    };
+    writeRawTiff(dir / "nan.tif", pagesOf(4, 3, 3, with(std::nanf(""), 1, 2, 1), floatPage));
+    expectLoadError({(dir / "nan.tif").string()}, (dir / "nan.tif").string(), "a NaN sample on page 2 at x=1, y=2");
+    fs::create_directories(dir / "sections");
+    for (int z = 0; z < 3; ++z)
+        writeRawTiff(dir / "sections" / fmt::format("s{}.tif", z),
+                     pagesOf(4, 3, 1, [&](int x, int y, int) {
+                         return with(-std::numeric_limits<float>::infinity(), 3, 0, 2)(x, y, z);
+                     }, floatPage));
+    expectLoadError({(dir / "sections").string()}, (dir / "sections" / "s2.tif").string(),
+                    "an infinite sample at x=3, y=0; tinviz maps float32 samples linearly");
+}
+
+TEST(BadInput, PageSampleFormatsDiffer) {
+    const fs::path path = testDir() / "mixed.tif";
+    std::vector<RawPage> pages{rawPage16(4, 4, 0), int16Page(4, 4, std::vector<std::int16_t>(16, -3))};
+    writeRawTiff(path, pages);
+    expectLoadError({path.string()}, path.string(),
+                    "page sample types differ: page 2 is 16-bit signed integer but page 1 is 16-bit unsigned integer");
 }
 
 std::string descriptionOf(const fs::path& path) {

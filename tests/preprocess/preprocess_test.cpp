@@ -41,7 +41,7 @@ Volume volumeOf(std::array<int, 3> size, const Values& values, SampleType type =
     v.size = size;
     v.spacing_um = {0.25, 0.25, 0.75};
     v.sample_type = type;
-    v.channels.push_back({"c0", values});
+    v.channels.push_back({"c0", values, std::nullopt});
     return v;
 }
 
@@ -170,7 +170,7 @@ TEST(Pipeline, StepsRunInTheGivenOrder) {
 
 TEST(Pipeline, OnlyTheNamedChannelChanges) {
     Volume v = volumeOf({3, 1, 1}, {1, 2, 3});
-    v.channels.push_back({"c1", {1, 2, 3}});
+    v.channels.push_back({"c1", {1, 2, 3}, std::nullopt});
     preprocessReference(v, 1, {ThresholdStep{3}});
     EXPECT_EQ(v.channels[0].voxels, (Values{1, 2, 3}));
     EXPECT_EQ(v.channels[1].voxels, (Values{0, 0, 3}));

@@ -107,9 +107,12 @@ OmePixels parseOme(const std::string& path, const std::string& xml) {
     result.order = toLower(letters);
 
     const std::string type = pixels.attribute("Type").value();
-    if (!type.empty() && type != "uint8" && type != "uint16")
+    // The pages' own tags decide how samples are read; the Type only refuses early what no page
+    // could hold in a form tinviz reads ("float" is OME's name for float32).
+    if (!type.empty() && type != "uint8" && type != "uint16" && type != "int16" && type != "float")
         throw Error(fmt::format("{}: unsupported sample type {} (OME Pixels Type); tinviz reads "
-                                "8- and 16-bit unsigned integer samples",
+                                "8- and 16-bit unsigned integer, 16-bit signed integer and 32-bit "
+                                "floating-point samples",
                                 path, type));
 
     // OME's default length unit is the micrometre.

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <string_view>
@@ -96,15 +97,17 @@ std::string seriesName(const std::string& input, bool is_folder) {
 
 struct SectionFormat {
     std::uint32_t width = 0, height = 0;
-    SampleType type = SampleType::UInt8;
+    FileSamples samples = FileSamples::UInt8;
     FileSpacing spacing;  // x and y at most
 };
 
-// Reads one section. `destination` sees the format first and returns where the samples go,
-// or null to read only the format.
-using SectionDestination = std::function<std::uint16_t*(const SectionFormat&)>;
+// Sees a section's format before its samples are decoded, to refuse a section that does not
+// match the others before anything is allocated for it.
+using SectionCheck = std::function<void(const SectionFormat&)>;
 
-void readTiffSection(const std::string& file, const SectionDestination& destination) {
+// Reads one section's format and, unless `raw` is null, its samples: width × height of the
+// file's sample type, decoded, in host byte order.
+SectionFormat readTiffSection(const std::string& file, const SectionCheck& check, std::vector<unsigned char>* raw) {
     TiffFile tiff(file);
     std::error_code error;
     const PageFormat page = readPageFormat(tiff.get(), fs::file_size(file, error));
@@ -114,17 +117,15 @@ void readTiffSection(const std::string& file, const SectionDestination& destinat
         throw Error(fmt::format("{}: unsupported: a section image with several pages; a series "
                                 "takes one section per file",
                                 file));
-    SectionFormat format{page.width, page.height, *sampleTypeOf(page), {}};
+    SectionFormat format{page.width, page.height, *fileSamplesOf(page), {}};
     setXYFromResolution(tiff.get(), micronsPerResolutionUnit(tiff.get()), format.spacing);
-    if (std::uint16_t* samples = destination(format)) {
-        std::vector<unsigned char> raw;
-        decodePage(tiff, page, 1, raw);
-        storeSamples(raw.data(), std::size_t(page.width) * page.height, page.bits, samples);
-    }
+    check(format);
+    if (raw) decodePage(tiff, page, 1, *raw);
+    return format;
 }
 
 // Through libpng, not OpenImageIO: a section series loads without the OpenImageIO module.
-void readPngSection(const std::string& file, const SectionDestination& destination) {
+SectionFormat readPngSection(const std::string& file, const SectionCheck& check, std::vector<unsigned char>* raw) {
     // A palette PNG gives its indices, as a palette TIFF does (issue 10 §7).
     const PngPixels png = readPng(file, PngPalette::Indices);  // throws "not a readable image" / "truncated or corrupt image"
     if (png.channels != 1)
@@ -134,14 +135,22 @@ void readPngSection(const std::string& file, const SectionDestination& destinati
     if (png.width <= 0 || png.height <= 0)
         throw Error(fmt::format("{}: zero-sized image ({}x{})", file, png.width, png.height));
     const SectionFormat format{std::uint32_t(png.width), std::uint32_t(png.height),
-                               png.bit_depth == 8 ? SampleType::UInt8 : SampleType::UInt16, {}};
-    if (std::uint16_t* samples = destination(format)) std::copy(png.samples.begin(), png.samples.end(), samples);
+                               png.bit_depth == 8 ? FileSamples::UInt8 : FileSamples::UInt16, {}};
+    check(format);
+    if (raw) {
+        raw->resize(png.samples.size() * bytesPerSample(format.samples));
+        if (format.samples == FileSamples::UInt8)
+            std::copy(png.samples.begin(), png.samples.end(), raw->begin());  // 8-bit values, one byte each
+        else
+            std::memcpy(raw->data(), png.samples.data(), raw->size());
+    }
+    return format;
 }
 
-void readSection(const std::string& file, const SectionDestination& destination) {
+SectionFormat readSection(const std::string& file, const SectionCheck& check, std::vector<unsigned char>* raw) {
     switch (sectionKind(file)) {
-        case SectionKind::Tiff: return readTiffSection(file, destination);
-        case SectionKind::Png: return readPngSection(file, destination);
+        case SectionKind::Tiff: return readTiffSection(file, check, raw);
+        case SectionKind::Png: return readPngSection(file, check, raw);
         case SectionKind::Other: break;
     }
     throw Error(fmt::format("{}: unsupported section image; tinviz reads TIFF and PNG sections", file));
@@ -153,23 +162,35 @@ bool hasGlobCharacters(const std::string& input) { return input.find_first_of("*
 
 void readSectionSeries(const std::string& input, bool is_folder, StackBuilder& builder) {
     const std::vector<std::string> files = listSections(input, is_folder);
-    SectionFormat expected;
-    readSection(files.front(), [&](const SectionFormat& format) -> std::uint16_t* {
-        expected = format;
-        return nullptr;
-    });
-    builder.admit(input, expected.width, expected.height, files.size(), 1, expected.type);
+    const SectionFormat expected = readSection(files.front(), [](const SectionFormat&) {}, nullptr);
+    builder.admit(input, expected.width, expected.height, files.size(), 1, expected.samples);
     const std::size_t channel = builder.addChannels(seriesName(input, is_folder), 1);
-    for (std::size_t z = 0; z < files.size(); ++z) {
-        readSection(files[z], [&](const SectionFormat& format) {
+    const auto matching = [&](const std::string& file) {
+        return [&, file](const SectionFormat& format) {
             if (format.width != expected.width || format.height != expected.height)
-                throw Error(fmt::format("{}: section sizes differ: {}x{} here but {}x{} in {}", files[z], format.width,
+                throw Error(fmt::format("{}: section sizes differ: {}x{} here but {}x{} in {}", file, format.width,
                                         format.height, expected.width, expected.height, files.front()));
-            if (format.type != expected.type)
-                throw Error(fmt::format("{}: section sample types differ: {} here but {} in {}", files[z],
-                                        sampleTypeName(format.type), sampleTypeName(expected.type), files.front()));
-            return builder.section(channel, z);
-        });
+            if (format.samples != expected.samples)
+                throw Error(fmt::format("{}: section sample types differ: {} here but {} in {}", file,
+                                        fileSamplesName(format.samples), fileSamplesName(expected.samples),
+                                        files.front()));
+        };
+    };
+    const std::size_t plane_samples = std::size_t(expected.width) * expected.height;
+    std::vector<unsigned char> raw;
+    // Mapped samples (int16, float32) take the range of the whole series: a first pass over
+    // the files finds it (tiff_stack.cpp does the same over pages).
+    ValueRange range;
+    if (isMapped(expected.samples)) {
+        for (const std::string& file : files) {
+            readSection(file, matching(file), &raw);
+            widenRange(range, raw.data(), plane_samples, expected.width, expected.samples, file, "");
+        }
+        builder.setSource(channel, sourceRangeOf(expected.samples, range));
+    }
+    for (std::size_t z = 0; z < files.size(); ++z) {
+        readSection(files[z], matching(files[z]), &raw);
+        storeSamples(raw.data(), plane_samples, expected.samples, range, builder.section(channel, z));
     }
     builder.record(input, "section-series", 1, expected.spacing);
 }

@@ -44,7 +44,8 @@ std::array<double, 3> checkedSpacing(const std::array<double, 3>& spacing, const
 }  // namespace
 
 void StackBuilder::admit(const std::string& path, std::uint64_t nx, std::uint64_t ny, std::uint64_t nz,
-                         std::uint64_t channels, SampleType type) {
+                         std::uint64_t channels, FileSamples samples) {
+    const SampleType type = storedType(samples);
     const std::string size = formatSize(nx, ny, nz);
     const std::string channel_count = fmt::format("{} channel{}", channels, channels == 1 ? "" : "s");
     if (nx == 0 || ny == 0 || nz == 0 || channels == 0)
@@ -69,7 +70,7 @@ void StackBuilder::admit(const std::string& path, std::uint64_t nx, std::uint64_
         if (type != volume.sample_type)
             throw Error(fmt::format("{}: sample types differ: {} here but {} in {}; all "
                                     "channels must share one sample type",
-                                    path, sampleTypeName(type), sampleTypeName(volume.sample_type), first));
+                                    path, describeKept(samples), describeKept(first_samples_), first));
     }
     const double bytes = double(nx) * double(ny) * double(nz) * double(channels) * double(sizeof(std::uint16_t));
     // The samples are held once as loaded and again bricked for a renderer: half of the
@@ -86,6 +87,7 @@ void StackBuilder::admit(const std::string& path, std::uint64_t nx, std::uint64_
                                                             formatBytes(machine))
                                               : std::string()));
     bytes_ += std::size_t(bytes);
+    if (result_.inputs.empty()) first_samples_ = samples;
     result_.volume.size = {int(nx), int(ny), int(nz)};
     result_.volume.sample_type = type;
 }
@@ -104,6 +106,10 @@ std::size_t StackBuilder::addChannels(const std::string& stem, std::size_t count
 std::uint16_t* StackBuilder::section(std::size_t channel, std::size_t z) {
     const std::size_t plane = std::size_t(result_.volume.size[0]) * std::size_t(result_.volume.size[1]);
     return result_.volume.channels[channel].voxels.data() + z * plane;
+}
+
+void StackBuilder::setSource(std::size_t channel, SourceRange source) {
+    result_.volume.channels[channel].source = std::move(source);
 }
 
 void StackBuilder::record(const std::string& path, std::string format, std::size_t channels,

@@ -4,9 +4,11 @@
 // A reader (tiff_stack.h, section_series.h) checks its file's headers, then calls, in order:
 //   admit()       with the sizes the headers declare: every check that needs no voxel, the
 //                 memory cap included, before anything is allocated;
-//   addChannels() to get zeroed channels, and section() to find where each section goes;
+//   addChannels() to get zeroed channels, and section() to find where each section goes
+//                 (setSource() for channels whose values were mapped, sample_mapping.h);
 //   record()      to say what the input was and what spacing it recorded.
-// The first input's size and sample type are the ones the others must match.
+// The first input's size and stored sample type are the ones the others must match (int16 and
+// float32 inputs are stored as uint16, so they go with uint16 inputs).
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -14,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "host/io/readers/sample_mapping.h"
 #include "host/io/stack_loader.h"
 
 namespace tinviz::readers {
@@ -32,9 +35,9 @@ public:
     explicit StackBuilder(const LoadOptions& options) : options_(options) {}
 
     // Throws, naming `path`, for a volume that is empty, absurd, too thin, too large for the
-    // memory cap, or of another size or sample type than the inputs before it.
+    // memory cap, or of another size or stored sample type than the inputs before it.
     void admit(const std::string& path, std::uint64_t nx, std::uint64_t ny, std::uint64_t nz,
-               std::uint64_t channels, SampleType type);
+               std::uint64_t channels, FileSamples samples);
 
     // Appends `count` zeroed channels named after `stem` ("stem", or "stem:c0", "stem:c1", …)
     // and returns the index of the first.
@@ -42,6 +45,9 @@ public:
 
     // Where section z of a channel starts (x fastest, then y).
     std::uint16_t* section(std::size_t channel, std::size_t z);
+
+    // Records what a mapped channel's values stand for.
+    void setSource(std::size_t channel, SourceRange source);
 
     void record(const std::string& path, std::string format, std::size_t channels,
                 const FileSpacing& spacing);
@@ -55,6 +61,7 @@ private:
     const LoadOptions& options_;
     LoadedStacks result_;
     std::vector<FileSpacing> spacings_;  // one per input
+    FileSamples first_samples_ = FileSamples::UInt8;  // the first input's, for messages
     std::size_t bytes_ = 0;              // voxel memory of the inputs admitted so far
 };
 

@@ -60,17 +60,6 @@ std::string pageDataProblem(TIFF* tif, const PageFormat& page, std::uint64_t fil
     return {};
 }
 
-std::string describeSamples(std::uint16_t bits, std::uint16_t sample_format) {
-    switch (sample_format) {
-        case SAMPLEFORMAT_UINT: return fmt::format("{}-bit unsigned integer", bits);
-        case SAMPLEFORMAT_INT: return fmt::format("{}-bit signed integer", bits);
-        case SAMPLEFORMAT_IEEEFP: return fmt::format("{}-bit floating point", bits);
-        case SAMPLEFORMAT_COMPLEXINT:
-        case SAMPLEFORMAT_COMPLEXIEEEFP: return fmt::format("{}-bit complex", bits);
-        default: return fmt::format("{}-bit untyped", bits);
-    }
-}
-
 // libtiff takes a missing link to the next IFD for "no next IFD", so a file cut just after
 // a directory would pass for a shorter stack: check that the current directory is whole.
 bool directoryIsWhole(const TiffFile& file) {
@@ -128,12 +117,25 @@ PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size) {
     return page;
 }
 
-std::optional<SampleType> sampleTypeOf(const PageFormat& page) {
-    if (page.sample_format != SAMPLEFORMAT_UINT) return std::nullopt;
-    if (page.bits == 8) return SampleType::UInt8;
-    if (page.bits == 16) return SampleType::UInt16;
+std::optional<FileSamples> fileSamplesOf(const PageFormat& page) {
+    if (page.sample_format == SAMPLEFORMAT_UINT && page.bits == 8) return FileSamples::UInt8;
+    if (page.sample_format == SAMPLEFORMAT_UINT && page.bits == 16) return FileSamples::UInt16;
+    if (page.sample_format == SAMPLEFORMAT_INT && page.bits == 16) return FileSamples::Int16;
+    if (page.sample_format == SAMPLEFORMAT_IEEEFP && page.bits == 32) return FileSamples::Float32;
     return std::nullopt;
 }
+
+std::string describeSamples(std::uint16_t bits, std::uint16_t sample_format) {
+    switch (sample_format) {
+        case SAMPLEFORMAT_UINT: return fmt::format("{}-bit unsigned integer", bits);
+        case SAMPLEFORMAT_INT: return fmt::format("{}-bit signed integer", bits);
+        case SAMPLEFORMAT_IEEEFP: return fmt::format("{}-bit floating point", bits);
+        case SAMPLEFORMAT_COMPLEXINT:
+        case SAMPLEFORMAT_COMPLEXIEEEFP: return fmt::format("{}-bit complex", bits);
+        default: return fmt::format("{}-bit untyped", bits);
+    }
+}
+
 
 void checkPageFormat(const std::string& path, const PageFormat& page, std::size_t page_number) {
     if (page.width == 0 || page.height == 0)
@@ -144,10 +146,10 @@ void checkPageFormat(const std::string& path, const PageFormat& page, std::size_
             "tinviz reads one greyscale or palette sample per pixel, so split the channels "
             "first (Fiji: Image > Color > Split Channels)",
             path, page_number, page.samples));
-    if (!sampleTypeOf(page))
+    if (!fileSamplesOf(page))
         throw Error(fmt::format(
             "{}: unsupported sample type {} on page {}; tinviz reads 8- and 16-bit unsigned "
-            "integer samples",
+            "integer, 16-bit signed integer and 32-bit floating-point samples",
             path, describeSamples(page.bits, page.sample_format), page_number));
     if (page.photometric != PHOTOMETRIC_MINISBLACK && page.photometric != PHOTOMETRIC_MINISWHITE &&
         page.photometric != PHOTOMETRIC_PALETTE)
@@ -256,13 +258,6 @@ void decodePage(const TiffFile& file, const PageFormat& page, std::size_t page_n
             expected)
             file.corrupt(fmt::format("cannot read strip {} of page {}", strip, page_number));
     }
-}
-
-void storeSamples(const unsigned char* raw, std::size_t count, int bits, std::uint16_t* destination) {
-    if (bits == 8)
-        std::copy(raw, raw + count, destination);
-    else
-        std::memcpy(destination, raw, count * sizeof(std::uint16_t));
 }
 
 }  // namespace tinviz::readers

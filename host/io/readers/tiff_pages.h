@@ -11,6 +11,7 @@
 #include <string_view>
 #include <vector>
 
+#include "host/io/readers/sample_mapping.h"
 #include "host/io/readers/stack_builder.h"
 #include "host/io/tiff_messages.h"
 #include "host/io/volume.h"
@@ -51,8 +52,11 @@ struct PageFormat {
 // The format of the current page; `file_size` bounds where its strips or tiles may lie.
 PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size);
 
-// The type tinviz stores a page's samples as, or nothing for samples it does not read.
-std::optional<SampleType> sampleTypeOf(const PageFormat& page);
+// The page's sample type, or nothing for samples tinviz does not read.
+std::optional<FileSamples> fileSamplesOf(const PageFormat& page);
+
+// "16-bit unsigned integer", "32-bit floating point", … for messages.
+std::string describeSamples(std::uint16_t bits, std::uint16_t sample_format);
 
 // Throws, naming `path` and the page (1-based, as Fiji counts slices), for a page tinviz cannot
 // read: zero-sized, several samples per pixel, an unsupported sample type or photometric.
@@ -90,8 +94,5 @@ std::uint32_t pageHeight(TIFF* tif);
 // byte order, row-major. libtiff undoes compression, predictors and byte order.
 void decodePage(const TiffFile& file, const PageFormat& page, std::size_t page_number,
                 std::vector<unsigned char>& raw);
-
-// Copies `count` decoded samples of `bits` (8 or 16) into tinviz's uint16 voxels.
-void storeSamples(const unsigned char* raw, std::size_t count, int bits, std::uint16_t* destination);
 
 }  // namespace tinviz::readers

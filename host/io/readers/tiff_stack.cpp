@@ -64,6 +64,10 @@ void checkPlanePages(const TiffFile& file, const PageScan& scan, const std::vect
             throw Error(fmt::format("{}: page sample types differ: page {} is {}-bit but "
                                     "page {} is {}-bit",
                                     path, page + 1, other.bits, reference + 1, first.bits));
+        if (other.sample_format != first.sample_format)
+            throw Error(fmt::format("{}: page sample types differ: page {} is {} but page {} is {}", path, page + 1,
+                                    describeSamples(other.bits, other.sample_format), reference + 1,
+                                    describeSamples(first.bits, first.sample_format)));
     }
 }
 
@@ -144,11 +148,11 @@ void readTiffStack(const std::string& path, StackBuilder& builder) {
     const std::size_t reference = layout->referencePage(scan);
     const PageFormat& first = scan.pages[reference];
     checkPageFormat(path, first, reference + 1);
-    const SampleType type = *sampleTypeOf(first);
+    const FileSamples samples = *fileSamplesOf(first);
 
     const StackShape shape = layout->shape(file, scan, first);
     checkNotTimeSeriesOnly(path, shape.sections, shape.frames);
-    builder.admit(path, first.width, first.height, shape.sections, shape.channels, type);
+    builder.admit(path, first.width, first.height, shape.sections, shape.channels, samples);
     const std::vector<std::uint64_t> pages = layout->planePages(file, scan);
     if (shape.frames > 1) spdlog::info("{}: a time series of {} time points; loading the first", path, shape.frames);
 
@@ -159,15 +163,30 @@ void readTiffStack(const std::string& path, StackBuilder& builder) {
     if (!contiguous) checkPlaneData(file, scan, pages);
 
     const std::size_t channel0 = builder.addChannels(stemOf(path), shape.channels);
-    const std::size_t samples = std::size_t(first.width) * first.height;
-    const PlaneSink store = [&](std::size_t slot, const std::vector<unsigned char>& raw) {
-        storeSamples(raw.data(), samples, first.bits,
-                     builder.section(channel0 + slot % shape.channels, slot / shape.channels));
+    const auto readPlanes = [&](const PlaneSink& sink) {
+        if (contiguous)
+            readContiguousPlanes(file, first, *contiguous, pages, sink);
+        else
+            readPlanesThroughIfds(file, scan, pages, sink);
     };
-    if (contiguous)
-        readContiguousPlanes(file, first, *contiguous, pages, store);
-    else
-        readPlanesThroughIfds(file, scan, pages, store);
+    const std::size_t plane_samples = std::size_t(first.width) * first.height;
+    // Mapped samples (int16, float32) need each channel's whole range before the first is
+    // stored: a first pass finds it, decoding page by page rather than holding the file's
+    // values, so the memory is the same as for 16-bit data.
+    std::vector<ValueRange> ranges(shape.channels);
+    if (isMapped(samples)) {
+        readPlanes([&](std::size_t slot, const std::vector<unsigned char>& raw) {
+            widenRange(ranges[slot % shape.channels], raw.data(), plane_samples, first.width, samples,
+                       path, fmt::format(" on page {}", pages[slot] + 1));
+        });
+        for (std::size_t c = 0; c < shape.channels; ++c)
+            builder.setSource(channel0 + c, sourceRangeOf(samples, ranges[c]));
+    }
+    readPlanes([&](std::size_t slot, const std::vector<unsigned char>& raw) {
+        const std::size_t channel = slot % shape.channels;
+        storeSamples(raw.data(), plane_samples, samples, ranges[channel],
+                     builder.section(channel0 + channel, slot / shape.channels));
+    });
     builder.record(path, layout->format(), shape.channels, shape.spacing);
 }
 
