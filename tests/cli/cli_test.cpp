@@ -333,26 +333,27 @@ TEST(Cli, BadInputFailsCleanly) {
     expectCleanFailure(runCli("render " + (dir / "a.tif").string() + " " + (dir / "b.tif").string() + out, dir),
                        "b.tif", dir / "out");
 
-    // Unsupported sample type: 32-bit float.
+    // Unsupported sample type: 64-bit float (32-bit float is read: InfoSaysWhatFloatSamplesWereMappedFrom).
     {
         TIFF* t = TIFFOpen((dir / "float.tif").c_str(), "w");
         ASSERT_NE(t, nullptr);
         for (int page = 0; page < 3; ++page) {
             TIFFSetField(t, TIFFTAG_IMAGEWIDTH, 4);
             TIFFSetField(t, TIFFTAG_IMAGELENGTH, 4);
-            TIFFSetField(t, TIFFTAG_BITSPERSAMPLE, 32);
+            TIFFSetField(t, TIFFTAG_BITSPERSAMPLE, 64);
             TIFFSetField(t, TIFFTAG_SAMPLESPERPIXEL, 1);
             TIFFSetField(t, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_IEEEFP);
             TIFFSetField(t, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
             TIFFSetField(t, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
             TIFFSetField(t, TIFFTAG_ROWSPERSTRIP, 4);
-            float row[16] = {};
+            double row[16] = {};
             TIFFWriteEncodedStrip(t, 0, row, sizeof row);
             TIFFWriteDirectory(t);
         }
         TIFFClose(t);
     }
-    expectCleanFailure(runCli("render " + (dir / "float.tif").string() + out, dir), "float.tif", dir / "out");
+    expectCleanFailure(runCli("render " + (dir / "float.tif").string() + out, dir),
+                       "float.tif: unsupported sample type 64-bit floating point", dir / "out");
 
     // Absurd dimensions: a header that claims 60000 x 60000 pixels per page and 2 pages.
     {
