@@ -397,6 +397,20 @@ TEST(Cli, BadInputFailsCleanly) {
     writeImageJHyperstack(smallVolume(4, {12, 10, 6}), (dir / "four.tif").string());
     expectCleanFailure(runCli("render " + (dir / "five.tif").string() + " " + (dir / "four.tif").string() + out, dir),
                        "four.tif (4 channels): 9 channels in all; at most 8 can be rendered together", dir / "out");
+
+    // Issue 11: render modes and clipping, refused by flag or field before anything is written.
+    const std::string ok = " " + (dir / "ok.tif").string();
+    expectCleanFailure(runCli("render" + ok + " --crop 1,2,3" + out, dir),
+                       "--crop 1,2,3: expected 6 comma-separated numbers, got 3", dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --crop 5,0,0,1,1,1" + out, dir), "render.crop: X0 = 5 must be below X1 = 1",
+                       dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --clip 1,1,1,0,0,0" + out, dir), "--clip 1,1,1,0,0,0: the normal NX,NY,NZ is zero",
+                       dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --clip 1,1,1,0,0,x" + out, dir),
+                       "--clip 1,1,1,0,0,x: expected 6 comma-separated numbers", dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --mode iso --classification pre" + out, dir),
+                       "mode iso has no meaning with pre-classification", dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --mode maximum" + out, dir), "--mode", dir / "out");
 }
 
 // The OpenImageIO module (host/oiio/) is loaded only by what needs it. The test executables are

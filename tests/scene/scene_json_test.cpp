@@ -94,7 +94,7 @@ TEST(SceneJson, FullSceneRoundTrips) {
                                                 "visible": true})"));
     EXPECT_EQ(j["render"], json::parse(R"({"width": 640, "height": 360, "step_um": 0.125, "opacity_unit_um": 0.3,
                                            "classification": "pre", "early_termination": 0.01, "jitter": true,
-                                           "sampling": "adaptive", "adaptive_tolerance": 0.04})"));
+                                           "sampling": "adaptive", "adaptive_tolerance": 0.04, "mode": "composite"})"));
     EXPECT_EQ(j["lighting"], json::parse(R"({"shading": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.45,
                                              "shininess": 64})"));
 }
@@ -116,7 +116,7 @@ TEST(SceneJson, DefaultSceneRoundTripsAndWritesTheDefaultsExplicitly) {
         "camera": {},
         "lighting": {"shading": true, "ambient": 0.3, "diffuse": 0.7, "specular": 0.25, "shininess": 20},
         "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125,
-                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02},
+                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02, "mode": "composite"},
         "background": [0, 0, 0]})"));
     Scene one_channel;
     one_channel.channels.emplace_back();
@@ -321,6 +321,43 @@ TEST(SceneJson, AdaptiveSamplingRoundTripsAndBadValuesNameTheField) {
               "s.json: render.adaptive_tolerance: expected a number");
     EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"adaptive_tolerence": 0.1}})", "s.json"); }),
               "s.json: render.adaptive_tolerence: unknown field");
+}
+
+TEST(SceneJson, ModesAndClippingRoundTripAndBadValuesNameTheField) {
+    Scene s;
+    s.render.mode = RenderMode::Mip;
+    s.render.crop = std::array<double, 6>{1, 2, 3, 10.5, 20, 30};
+    s.render.clip_planes = {{Vec3{1, 2, 3}, Vec3{0, 0, 1}}, {Vec3{4, 5, 6}, Vec3{-1, 0.5, 0}}};
+    ChannelSettings iso;
+    iso.mode = RenderMode::Iso;
+    iso.iso_value = 1234.5;
+    s.channels = {iso, ChannelSettings{}};
+    expectRoundTrip(s);
+    const json written = sceneToJson(s);
+    EXPECT_EQ(written["render"]["mode"], "mip");
+    EXPECT_EQ(written["channels"][0]["mode"], "iso");
+    EXPECT_EQ(written["channels"][0]["iso_value"], 1234.5);
+    EXPECT_FALSE(written["channels"][1].contains("mode")) << "an unset mode follows the scene's";
+    EXPECT_EQ(written["render"]["clip_planes"][1]["normal"], json::array({-1, 0.5, 0}));
+    EXPECT_EQ(sceneToJson(Scene{})["render"]["mode"], "composite");
+
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"mode": "maximum"}})", "s.json"); }),
+              "s.json: render.mode: \"maximum\": expected composite, mip, additive or iso");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"channels": [{"mode": "iso", "iso_value": "high"}]})", "s.json"); }),
+              "s.json: channels[0].iso_value: expected a number");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"crop": [0, 0, 0, 1, 1]}})", "s.json"); }),
+              "s.json: render.crop: expected an array of 6 numbers");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"clip_planes": [{"point": [0, 0, 0]}]}})", "s.json"); }),
+              "s.json: render.clip_planes[0].normal: missing (a plane needs a point and a normal)");
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"clip_planes": [{"point": [0, 0, 0], "normal": [0, 0, 1], "side": 1}]}})",
+                                      "s.json"); }),
+              "s.json: render.clip_planes[0].side: unknown field");
+    EXPECT_EQ(errorOf([] {
+                  parseScene(R"({"render": {"clip_planes": [{"point": [0,0,0], "normal": [0,0,1]}, {"point": [0,0,0], "normal": [0,0,1]},
+                      {"point": [0,0,0], "normal": [0,0,1]}, {"point": [0,0,0], "normal": [0,0,1]}, {"point": [0,0,0], "normal": [0,0,1]}]}})",
+                             "s.json");
+              }),
+              "s.json: render.clip_planes: 5 planes: at most 4 are allowed");
 }
 
 }  // namespace
