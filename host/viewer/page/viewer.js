@@ -1171,6 +1171,61 @@ class Channel {
     for (const [key, el] of Object.entries(this.pp)) if (el && el.tagName === 'INPUT') el.id = `pp-${index}-${key}`;
     this.pp.apply.addEventListener('click', () => { const steps = this.buildPipeline(); if (steps) this.runPipeline(steps); });
     this.pp.raw.addEventListener('click', () => this.runPipeline([]));
+
+    // Render mode: "" is "as scene" (the field removed: null), else the channel's own mode.
+    this.modeSelect = $('.ch-mode', root);
+    this.modeSelect.id = `ch-mode-${index}`;
+    this.isoBox = $('.ch-iso', root);
+    this.isoBox.id = `ch-iso-${index}`;
+    this.isoSlider = $('.ch-iso-slider', root);
+    this.isoSlider.id = `ch-iso-slider-${index}`;
+    this.isoInput = $('.ch-iso-value', root);
+    this.isoInput.id = `ch-iso-value-${index}`;
+    this.mode = null;        // the scene's channels[i].mode, null = as scene
+    this.isoValue = null;    // the scene's channels[i].iso_value, null = the window's middle
+    this.modeSelect.addEventListener('change', () => {
+      this.mode = this.modeSelect.value || null;
+      this.paintMode();
+      this.panel.sendPatch({ mode: this.mode });
+    });
+    // The slider sends while it moves (previews, as a drag does); the number on change.
+    this.isoSlider.addEventListener('input', () => {
+      const v = this.panel.roundX(Number(this.isoSlider.value));
+      this.isoValue = v;
+      this.isoInput.value = this.panel.fmtX(v);
+      noteInput();
+      this.panel.sendPatch({ iso_value: v });
+    });
+    this.isoInput.addEventListener('change', () => {
+      const v = numberOrNull(this.isoInput);
+      this.isoInput.classList.toggle('invalid', v === undefined);
+      if (v === undefined) return showError(`${this.name}: iso value "${this.isoInput.value}" is not a number`);
+      this.isoValue = v;
+      this.paintMode();
+      this.panel.sendPatch({ iso_value: v });  // null: back to the window's middle
+    });
+  }
+
+  // The mode this channel is rendered with: its own, else the scene's.
+  effectiveMode() {
+    const r = (state.scene && state.scene.render) || {};
+    return this.mode || r.mode || 'composite';
+  }
+
+  // The mode select and, for an iso channel only, the iso value over the channel's window.
+  paintMode() {
+    if (document.activeElement !== this.modeSelect) this.modeSelect.value = this.mode || '';
+    const iso = this.effectiveMode() === 'iso';
+    this.isoBox.hidden = !iso;
+    const w = this.panel.window;
+    const value = this.isoValue ?? (w[0] + w[1]) / 2;
+    this.isoSlider.min = String(w[0]);
+    this.isoSlider.max = String(w[1]);
+    this.isoSlider.step = state.integerData ? '1' : 'any';
+    if (document.activeElement !== this.isoSlider) this.isoSlider.value = String(value);
+    if (document.activeElement !== this.isoInput) this.isoInput.value = this.panel.fmtX(value);
+    this.isoInput.placeholder = this.isoValue === null ? 'middle' : '';
+    this.isoSlider.title = `iso value ${this.panel.fmtX(value)} (window ${this.panel.fmtX(w[0])}–${this.panel.fmtX(w[1])})`;
   }
 
   paintLabels() {
@@ -1194,6 +1249,7 @@ class Channel {
     if (Array.isArray(data.color) && !this.colorRamp) this.color = data.color;
     if (typeof data.visible === 'boolean') this.visible = data.visible;
     this.paintLabels();
+    this.paintMode();  // the iso slider spans the window the histogram reports
   }
 
   // From the scene: colour ramp, colour, visibility, pre-processing.
@@ -1208,7 +1264,10 @@ class Channel {
     // move must not undo steps the user has ticked but not applied yet.
     const pipeline = JSON.stringify(sc.preprocess || []);
     if (!this.busy && pipeline !== this.serverPipeline) this.showPipeline(sc.preprocess || []);
+    this.mode = typeof sc.mode === 'string' ? sc.mode : null;
+    this.isoValue = Number.isFinite(sc.iso_value) ? sc.iso_value : null;
     this.paintLabels();
+    this.paintMode();
   }
 
   showPipeline(steps) {
@@ -1322,6 +1381,8 @@ function applySceneToRenderFields(scene) {
   set(R.specular, l.specular ?? DEFAULTS.specular);
   set(R.shininess, l.shininess ?? DEFAULTS.shininess);
   R.background.value = toHex(Array.isArray(scene.background) ? scene.background : [0, 0, 0]);
+  set(modeSelect, r.mode || 'composite');
+  paintClip(scene);
 }
 
 // A number field: empty means "back to the default" (null).
@@ -1353,6 +1414,146 @@ R.sampling.addEventListener('change', () => patchScene({ render: { sampling: R.s
 R.jitter.addEventListener('change', () => patchScene({ render: { jitter: R.jitter.checked } }));
 R.shading.addEventListener('change', () => patchScene({ lighting: { shading: R.shading.checked } }));
 R.background.addEventListener('input', () => { noteInput(); patchScene({ background: fromHex(R.background.value) }); });
+
+// The scene's render mode; the channels "as scene" follow it (their iso rows too).
+const modeSelect = $('#r-mode');
+modeSelect.addEventListener('change', () => {
+  patchScene({ render: { mode: modeSelect.value } }).then(() => state.channels.forEach((c) => c.paintMode()));
+});
+
+// ---------------------------------------------------------------------------------------------
+// Clipping: the crop box (render.crop) and one plane (render.clip_planes[0]).
+//
+// The box is six numbers in µm; a box equal to the volume's extent is "no crop" (the field is
+// removed), so the scene stays what it was. The server checks the box (X0 < X1, ...) and
+// refuses a bad one whole; the page shows its message and re-syncs the fields from the scene.
+//
+// The plane is what a biologist asks for: "cut across x at 12 µm, keep this side". The page
+// keeps it axis-aligned through the box's centre, so its point is the centre with the axis's
+// coordinate replaced, and its normal ±the axis (the kept side is where the normal points).
+// A plane from a scene file with another normal shows as "custom": the slider then moves it
+// along its normal (the offset from the box's centre) and flip reverses its normal.
+// Planes after the first (a scene file may hold up to 4) are kept as they are.
+
+const C = {
+  crop: ['x0', 'y0', 'z0', 'x1', 'y1', 'z1'].map((k) => $(`#crop-${k}`)),
+  reset: $('#crop-reset'), extent: $('#crop-extent'),
+  enable: $('#clip-enable'), axis: $('#clip-axis'), flip: $('#clip-flip'), pos: $('#clip-pos'),
+  posText: $('#clip-pos-text'), side: $('#clip-side'), more: $('#clip-more'),
+};
+// The page's plane, also while it is off (so that "on" again brings back the same cut).
+const clipPlane = { axis: 0, sign: 1, pos: null, normal: null, offset: 0 };
+
+const boxCentre = () => vscale(state.extent, 0.5);
+const cropOf = (scene) => (scene && scene.render && Array.isArray(scene.render.crop) ? scene.render.crop : null);
+const planesOf = (scene) => (scene && scene.render && Array.isArray(scene.render.clip_planes) ? scene.render.clip_planes : []);
+
+// The scene's plane as the page's: axis-aligned when its normal is ±x, ±y or ±z.
+function adoptPlane(p) {
+  const n = vnorm(p.normal);
+  const a = [0, 1, 2].find((k) => Math.abs(Math.abs(n[k]) - 1) < 1e-9);
+  if (a !== undefined) {
+    Object.assign(clipPlane, { axis: a, sign: n[a] > 0 ? 1 : -1, pos: p.point[a], normal: null });
+  } else {
+    Object.assign(clipPlane, { axis: 'custom', normal: n, offset: vdot(vsub(p.point, boxCentre()), n) });
+  }
+}
+
+function planeJson() {
+  if (clipPlane.axis === 'custom') {
+    const n = clipPlane.normal;
+    return { point: round6(vadd(boxCentre(), vscale(n, clipPlane.offset))), normal: round6(n) };
+  }
+  const a = clipPlane.axis, point = boxCentre(), normal = [0, 0, 0];
+  point[a] = clipPlane.pos ?? state.extent[a] / 2;
+  normal[a] = clipPlane.sign;
+  return { point: round6(point), normal };
+}
+
+function paintClip(scene) {
+  const e = state.extent;
+  const crop = cropOf(scene) || [0, 0, 0, e[0], e[1], e[2]];
+  C.crop.forEach((el, i) => {
+    if (document.activeElement !== el) el.value = fmtNum(crop[i], 3);
+    el.min = '0';
+    el.max = String(e[i % 3]);
+    el.step = String(Number((e[i % 3] / 100).toPrecision(2)));  // arrows move by 1 % of the axis
+    el.classList.remove('invalid');
+  });
+  C.extent.textContent = `volume ${e.map((x) => fmtNum(x, 2)).join(' × ')}`;
+  C.reset.disabled = !cropOf(scene);
+  const planes = planesOf(scene);
+  if (planes.length) adoptPlane(planes[0]);
+  C.enable.checked = planes.length > 0;
+  C.more.hidden = planes.length < 2;
+  C.more.textContent = `+ ${planes.length - 1} more plane(s) from the scene, kept as they are`;
+  const custom = clipPlane.axis === 'custom';
+  C.axis.value = String(clipPlane.axis);
+  C.axis.options[3].disabled = !custom;
+  let lo, hi, v, text;
+  if (custom) {
+    lo = -state.diag / 2; hi = state.diag / 2; v = clipPlane.offset;
+    text = `${fmtNum(v, 2)} µm from the centre`;
+    C.side.textContent = `keeps n = ${fmtVec(clipPlane.normal, 2)}`;
+  } else {
+    const a = clipPlane.axis, name = 'xyz'[a];
+    lo = 0; hi = e[a]; v = clipPlane.pos ?? e[a] / 2;
+    text = `${name} = ${fmtNum(v, 2)} µm`;
+    C.side.textContent = `keeps ${name} ${clipPlane.sign > 0 ? '>' : '<'} ${fmtNum(v, 2)}`;
+  }
+  C.pos.min = String(lo);
+  C.pos.max = String(hi);
+  if (document.activeElement !== C.pos) C.pos.value = String(v);
+  C.posText.textContent = text;
+  for (const el of [C.axis, C.flip, C.pos]) el.disabled = !C.enable.checked;
+}
+
+// Plane 0 (the page's whenever the scene has planes) replaced or removed, the others kept.
+function sendPlane(enabled) {
+  const rest = planesOf(state.scene).slice(1);
+  return patchScene({ render: { clip_planes: enabled ? [planeJson(), ...rest] : (rest.length ? rest : null) } });
+}
+
+C.crop.forEach((el) => el.addEventListener('change', () => {
+  const values = C.crop.map((x) => numberOrNull(x));
+  const bad = values.findIndex((v) => v === undefined || v === null);
+  if (bad >= 0) {
+    C.crop[bad].classList.add('invalid');
+    return showError(`render.crop: ${'XYZ'[bad % 3]}${bad < 3 ? 0 : 1} "${C.crop[bad].value}" is not a number`);
+  }
+  const e = state.extent;
+  const whole = values.every((v, i) => Math.abs(v - (i < 3 ? 0 : e[i % 3])) < 1e-9);
+  // A bad box (X0 ≥ X1, ...) is sent as it is: the server's message says what is wrong.
+  patchScene({ render: { crop: whole ? null : values } }).then(() => paintClip(state.scene));
+}));
+C.reset.addEventListener('click', () => patchScene({ render: { crop: null } }).then(() => paintClip(state.scene)));
+
+C.enable.addEventListener('change', () => {
+  const on = C.enable.checked;
+  sendPlane(on).then(() => paintClip(state.scene));
+  // Until the answer the page's plane is what it shows.
+  for (const el of [C.axis, C.flip, C.pos]) el.disabled = !on;
+});
+C.axis.addEventListener('change', () => {
+  if (C.axis.value === 'custom') return;
+  const a = Number(C.axis.value);
+  Object.assign(clipPlane, { axis: a, sign: 1, pos: state.extent[a] / 2, normal: null });
+  sendPlane(true).then(() => paintClip(state.scene));
+});
+C.flip.addEventListener('click', () => {
+  if (clipPlane.axis === 'custom') clipPlane.normal = vscale(clipPlane.normal, -1).map((x) => x + 0);
+  else clipPlane.sign = -clipPlane.sign;
+  sendPlane(true).then(() => paintClip(state.scene));
+});
+// The slider sends while it moves (previews, as a drag does).
+C.pos.addEventListener('input', () => {
+  const v = Number(C.pos.value);
+  if (clipPlane.axis === 'custom') clipPlane.offset = v; else clipPlane.pos = v;
+  noteInput();
+  sendPlane(true);
+  C.posText.textContent = clipPlane.axis === 'custom' ? `${fmtNum(v, 2)} µm from the centre` : `${'xyz'[clipPlane.axis]} = ${fmtNum(v, 2)} µm`;
+});
+C.pos.addEventListener('change', () => paintClip(state.scene));
 
 // ---------------------------------------------------------------------------------------------
 // Outputs: scene, key frames, path, snapshots
