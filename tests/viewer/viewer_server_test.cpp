@@ -345,6 +345,102 @@ TEST_F(ViewerServerTest, BadRequestsAreRefusedAndChangeNothing) {
     EXPECT_GT(meanValue(frame("view=combined")), 0.01);
 }
 
+// Issue 11 in the viewer: render.mode, channels[i].mode / iso_value, render.crop and
+// render.clip_planes travel through PATCH like any other field and change the frames.
+TEST_F(ViewerServerTest, RenderModeThroughPatchChangesTheFrame) {
+    const Image composite = frame("view=combined");
+    auto r = patch(R"({"render": {"mode": "mip"}})");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(json::parse(r->body)["render"]["mode"], "mip");
+    EXPECT_EQ(getJson("/api/scene")["render"]["mode"], "mip");
+    const Image mip = frame("view=combined");
+    // The maximum projection of three bright objects over a dim background: not the composite.
+    EXPECT_GT(maxDifference(composite, mip), 0.1);
+    // Back to the default: the composite image again, bit for bit (the same scene renders the
+    // same pixels; only the mode changed in between).
+    ASSERT_EQ(patch(R"({"render": {"mode": null}})")->status, 200);
+    EXPECT_EQ(getJson("/api/scene")["render"]["mode"], "composite");
+    EXPECT_EQ(maxDifference(composite, frame("view=combined")), 0.0);
+
+    // A channel's own mode: channel 0 as an iso surface at 100 (between its background, 10..14,
+    // and its ball, 200) changes channel 0's view and no other.
+    const std::vector<Image> before{frame("view=channel-0"), frame("view=channel-1"), frame("view=channel-2")};
+    r = patch(R"({"channels": [{"mode": "iso", "iso_value": 100}]})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    const json scene = getJson("/api/scene");
+    EXPECT_EQ(scene["channels"][0]["mode"], "iso");
+    EXPECT_EQ(scene["channels"][0]["iso_value"], 100.0);
+    EXPECT_FALSE(scene["channels"][1].contains("mode")) << "the others stay \"as scene\"";
+    EXPECT_EQ(scene["render"]["mode"], "composite");
+    EXPECT_GT(maxDifference(before[0], frame("view=channel-0")), 0.1);
+    EXPECT_LE(maxDifference(before[1], frame("view=channel-1")), 2.0 / 255);
+    EXPECT_LE(maxDifference(before[2], frame("view=channel-2")), 2.0 / 255);
+    // "as scene" again (null removes the field).
+    ASSERT_EQ(patch(R"({"channels": [{"mode": null, "iso_value": null}]})")->status, 200);
+    EXPECT_FALSE(getJson("/api/scene")["channels"][0].contains("mode"));
+    EXPECT_EQ(maxDifference(before[0], frame("view=channel-0")), 0.0);
+}
+
+TEST_F(ViewerServerTest, AClipPlaneAndACropBoxEmptyTheirSide) {
+    // The specimen is 8 x 7.2 x 10 µm. Channel 0's ball lies at x <= 4.4 µm, channel 1's slab
+    // at x >= 5.0 µm: a plane across x at 4.7 µm separates them.
+    const Image ch0 = frame("view=channel-0"), ch1 = frame("view=channel-1");
+    ASSERT_GT(meanValue(ch0), 0.002);
+    ASSERT_GT(meanValue(ch1), 0.002);
+    auto r = patch(R"({"render": {"clip_planes": [{"point": [4.7, 3.6, 5], "normal": [1, 0, 0]}]}})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    EXPECT_EQ(getJson("/api/scene")["render"]["clip_planes"],
+              json::parse(R"([{"point": [4.7, 3.6, 5], "normal": [1, 0, 0]}])"));
+    // x > 4.7 kept: the ball is gone, the slab is as it was.
+    const Image ch0_cut = frame("view=channel-0");
+    EXPECT_LT(meanValue(ch0_cut), 0.1 * meanValue(ch0));
+    EXPECT_LE(maxDifference(ch1, frame("view=channel-1")), 2.0 / 255);
+    // Flipped (x < 4.7 kept): the other way round.
+    r = patch(R"({"render": {"clip_planes": [{"point": [4.7, 3.6, 5], "normal": [-1, 0, 0]}]}})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    const Image ch1_flipped = frame("view=channel-1");
+    EXPECT_LE(maxDifference(ch0, frame("view=channel-0")), 2.0 / 255);
+    EXPECT_LT(meanValue(ch1_flipped), 0.1 * meanValue(ch1));
+    // The same cut as a crop box (x from 0 to 4.7, y and z whole) shows the same channel 1.
+    r = patch(R"({"render": {"clip_planes": null, "crop": [0, 0, 0, 4.7, 7.2, 10]}})");
+    ASSERT_EQ(r->status, 200) << r->body;
+    const json scene = getJson("/api/scene");
+    EXPECT_FALSE(scene["render"].contains("clip_planes"));
+    EXPECT_EQ(scene["render"]["crop"], json::parse("[0, 0, 0, 4.7, 7.2, 10]"));
+    EXPECT_LE(maxDifference(ch1_flipped, frame("view=channel-1")), 2.0 / 255);
+    // No crop: everything back.
+    ASSERT_EQ(patch(R"({"render": {"crop": null}})")->status, 200);
+    EXPECT_LE(maxDifference(ch1, frame("view=channel-1")), 2.0 / 255);
+}
+
+TEST_F(ViewerServerTest, BadModesAndClippingAreRefusedWhole) {
+    ASSERT_EQ(patch(R"({"render": {"mode": "mip"}})")->status, 200);
+    const json scene = getJson("/api/scene");
+    expectRefused(patch(R"({"render": {"mode": "max"}})"), 400,
+                  "render.mode: \"max\": expected composite, mip, additive or iso", scene);
+    expectRefused(patch(R"({"channels": [{"mode": "surface"}]})"), 400, "channels[0].mode: \"surface\"", scene);
+    expectRefused(patch(R"({"channels": [{"iso_value": "high"}]})"), 400, "channels[0].iso_value", scene);
+    expectRefused(patch(R"({"render": {"crop": [5, 0, 0, 4, 7.2, 10]}})"), 400,
+                  "render.crop: X0 = 5 must be below X1 = 4", scene);
+    expectRefused(patch(R"({"render": {"crop": [0, 0, 0, 4]}})"), 400, "render.crop", scene);
+    expectRefused(patch(R"({"render": {"clip_planes": [{"point": [1, 1, 1], "normal": [0, 0, 0]}]}})"), 400,
+                  "render.clip_planes[0].normal: a plane needs a non-zero normal", scene);
+    expectRefused(patch(R"({"render": {"clip_planes": [{"point": [1, 1, 1]}]}})"), 400, "render.clip_planes[0].normal",
+                  scene);
+    {
+        json planes = json::array();
+        for (int i = 0; i < 5; ++i) planes.push_back({{"point", {1, 1, 1}}, {"normal", {0, 0, 1}}});
+        expectRefused(patch(json{{"render", {{"clip_planes", planes}}}}.dump()), 400, "5 planes: at most 4", scene);
+    }
+    // MIP reads interpolated values, which pre-classification does not have.
+    expectRefused(patch(R"({"render": {"classification": "pre"}})"), 400, "pre-classification", scene);
+    // Not half-applied: a good field beside a bad one is refused with it.
+    expectRefused(patch(R"({"render": {"mode": "iso", "crop": [0, 5, 0, 8, 5, 10]}})"), 400,
+                  "render.crop: Y0 = 5 must be below Y1 = 5", scene);
+    EXPECT_EQ(getJson("/api/scene")["render"]["mode"], "mip");
+}
+
 TEST_F(ViewerServerTest, APatchIsReadFromTheBodyWhateverItsContentType) {
     // curl -d labels its body a form; the body is still the JSON patch, not query parameters.
     auto r = client_->Patch("/api/scene", R"({"lighting": {"ambient": 0.45}})", "application/x-www-form-urlencoded");
