@@ -13,6 +13,13 @@ chromium-driver and python3-selenium), and checks with real mouse input:
   (d) the combined, overview and channel images are not black;
   (e) screenshots DIR/viewer.png and DIR/viewer-after-edit.png (whole page);
   (f) SIGINT stops the server with exit status 0;
+  (g) render mode: MIP chosen in the render panel's select changes the combined image (and
+      reaches the scene); composite brings the same image back; channel 0 set to "iso surface"
+      shows its iso-value row, and the slider's value reaches channels[0].iso_value;
+  (h) clipping: ticking the clip plane empties part of the combined image (pixels become
+      background, none becomes lit), flip keeps the other side, a crop box with x from ≥ x to
+      is refused by the server and its message is shown, and unticking brings the image back;
+      screenshots DIR/viewer-mip.png and DIR/viewer-clip.png;
 plus: a value the server rejects (render width 0) shows its 4xx error in the error line and
 the field is re-synced, and the page raised no script errors.
 Prints what it checked; on any failure one line "FAIL: reason" and exit status 1.
@@ -39,6 +46,7 @@ try:
     from selenium.webdriver.common.actions.wheel_input import ScrollOrigin
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import Select
 except ImportError:
     if (os.path.exists('/usr/bin/python3') and not os.environ.get('TINVIZ_BROWSER_TEST_REEXEC')
             and os.path.realpath(sys.executable) != os.path.realpath('/usr/bin/python3')):
@@ -191,6 +199,47 @@ for (let i = 0; i < d.length; i += 4) {
 }
 return {meanAbsDiff: sum / (d.length / 4 * 3), maxDiff: max, changedFraction: changed / (d.length / 4)};
 """
+
+
+# Background pixels of the displayed image (the scene's background is black: every component
+# <= 2 of 255), and, against a kept snapshot, the pixels that were lit and are background now
+# and those that were background and are lit now (> 8: clipping only removes samples, so a
+# ray that showed nothing cannot show something).
+BACKGROUND_JS = """
+const img = document.getElementById(arguments[0]);
+const c = document.createElement('canvas');
+c.width = img.naturalWidth; c.height = img.naturalHeight;
+const g = c.getContext('2d');
+g.drawImage(img, 0, 0);
+const d = g.getImageData(0, 0, c.width, c.height).data;
+const snap = arguments[1] ? window.__snaps[arguments[1]] : null;
+let bg = 0, emptied = 0, lit = 0;
+const n = d.length / 4;
+for (let i = 0; i < d.length; i += 4) {
+  const m = Math.max(d[i], d[i + 1], d[i + 2]);
+  if (m <= 2) bg++;
+  if (snap) {
+    const m0 = Math.max(snap.d[i], snap.d[i + 1], snap.d[i + 2]);
+    if (m0 > 8 && m <= 2) emptied++;
+    if (m0 <= 2 && m > 8) lit++;
+  }
+}
+return {background: bg / n, emptied: emptied / n, lit: lit / n};
+"""
+
+
+def background(driver, element_id, kept=None):
+    return driver.execute_script(BACKGROUND_JS, element_id, kept)
+
+
+def scene_version(driver):
+    return driver.execute_script('return window.tinviz.sceneVersion;')
+
+
+def settle_after(driver, version, what):
+    """Waits for a frame of a scene newer than `version`, then for the page to settle."""
+    wait_for(driver, f'window.tinviz.sceneVersion > {version}', 20, what)
+    settle(driver)
 
 
 def image_stats(driver, element_id, keep=None):
@@ -413,6 +462,122 @@ def run(args):
         stats = image_stats(driver, 'combined')
         check(stats['mean'] > 0.25, f'the adaptive combined image is black (mean {stats["mean"]:.2f})')
         log(f'render settings: sampling "adaptive" reached the scene; combined mean {stats["mean"]:.2f}')
+
+        # (g) render mode: MIP from the render panel's select.
+        mode = driver.find_element(By.ID, 'r-mode')
+        scroll_into_view(driver, mode)
+        image_stats(driver, 'combined', 'composite')
+        v = scene_version(driver)
+        Select(mode).select_by_value('mip')
+        settle_after(driver, v, 'the MIP frame')
+        mode_on_server = get_json(url + 'api/scene')['render'].get('mode')
+        check(mode_on_server == 'mip', f'the mode select set render.mode to {mode_on_server!r}, not "mip"')
+        d = image_diff(driver, 'combined', 'composite')
+        check(d['meanAbsDiff'] > 0.5 and d['changedFraction'] > 0.02,
+              f'the combined image did not change with MIP (mean |diff| {d["meanAbsDiff"]:.3f}, '
+              f'{100 * d["changedFraction"]:.2f} % of pixels changed)')
+        s = image_stats(driver, 'combined')
+        check(s['max'] > 32, f'the MIP image is (nearly) black: max {s["max"]}')
+        screenshot(driver, os.path.join(args.out, 'viewer-mip.png'))
+        log(f'(g) MIP: render.mode "mip" on the server; combined image changed (mean |diff| {d["meanAbsDiff"]:.2f}, '
+            f'{100 * d["changedFraction"]:.1f} % of pixels); wrote {os.path.join(args.out, "viewer-mip.png")}')
+        v = scene_version(driver)
+        Select(mode).select_by_value('composite')
+        settle_after(driver, v, 'the composite frame')
+        d = image_diff(driver, 'combined', 'composite')
+        # The same scene again: the same pixels, exactly.
+        check(d['maxDiff'] == 0, f'composite again is not the composite image of before (max |diff| {d["maxDiff"]})')
+        log('(g) composite again: the image of before, max |diff| 0')
+
+        # (g) channel 0 as an iso surface: its iso row appears; the slider sets iso_value.
+        ch_mode = driver.find_element(By.ID, 'ch-mode-0')
+        scroll_into_view(driver, ch_mode)
+        check(not driver.find_element(By.ID, 'ch-iso-0').is_displayed(), 'the iso row shows for a composite channel')
+        v = scene_version(driver)
+        Select(ch_mode).select_by_value('iso')
+        settle_after(driver, v, 'the frame with channel 0 as iso')
+        sc = get_json(url + 'api/scene')
+        check(sc['channels'][0].get('mode') == 'iso' and 'mode' not in sc['channels'][1],
+              f'channel modes on the server: {[c.get("mode") for c in sc["channels"]]}, expected iso for channel 0 only')
+        slider = driver.find_element(By.ID, 'ch-iso-slider-0')
+        check(slider.is_displayed(), 'channel 0 is in iso mode but its iso row is hidden')
+        v = scene_version(driver)
+        slider.click()  # focus (the middle of the window, where it already is)
+        for _ in range(3):
+            slider.send_keys(Keys.ARROW_RIGHT)
+        settle_after(driver, v, 'the frame for the new iso value')
+        page_iso = float(slider.get_attribute('value'))
+        server_iso = get_json(url + 'api/scene')['channels'][0].get('iso_value')
+        check(server_iso is not None and abs(server_iso - page_iso) < 1e-6,
+              f'the iso slider shows {page_iso} but channels[0].iso_value is {server_iso}')
+        log(f'(g) channel 0 iso: the iso row shows; slider {page_iso} = channels[0].iso_value {server_iso}')
+        v = scene_version(driver)
+        Select(ch_mode).select_by_value('')
+        settle_after(driver, v, 'channel 0 back to "as scene"')
+        check('mode' not in get_json(url + 'api/scene')['channels'][0], '"as scene" did not remove channels[0].mode')
+        check(not driver.find_element(By.ID, 'ch-iso-0').is_displayed(), 'the iso row still shows after "as scene"')
+
+        # (h) the clip plane: across x through the box's centre, x > centre kept.
+        enable = driver.find_element(By.ID, 'clip-enable')
+        scroll_into_view(driver, enable)
+        image_stats(driver, 'combined', 'unclipped')
+        bg0 = background(driver, 'combined')['background']
+        v = scene_version(driver)
+        enable.click()
+        settle_after(driver, v, 'the clipped frame')
+        planes = get_json(url + 'api/scene')['render'].get('clip_planes')
+        centre = [e / 2 for e in extent]
+        check(planes and len(planes) == 1 and planes[0]['normal'] == [1, 0, 0]
+              and dist(planes[0]['point'], centre) < 1e-4,
+              f'ticking the plane set render.clip_planes to {planes}, expected x through the centre {centre}')
+        b = background(driver, 'combined', 'unclipped')
+        check(b['background'] > bg0 + 0.05 and b['emptied'] > 0.05,
+              f'the clip plane emptied too little of the image (background {100 * bg0:.1f} % -> '
+              f'{100 * b["background"]:.1f} %, {100 * b["emptied"]:.1f} % of pixels lit before are background now)')
+        check(b['lit'] < 0.001, f'{100 * b["lit"]:.2f} % of the pixels were background and are lit after clipping')
+        screenshot(driver, os.path.join(args.out, 'viewer-clip.png'))
+        log(f'(h) clip plane {planes[0]}: background {100 * bg0:.1f} % -> {100 * b["background"]:.1f} % of the image '
+            f'({100 * b["emptied"]:.1f} % emptied, {100 * b["lit"]:.2f} % newly lit); wrote '
+            f'{os.path.join(args.out, "viewer-clip.png")}')
+        image_stats(driver, 'combined', 'clipped')
+        v = scene_version(driver)
+        driver.find_element(By.ID, 'clip-flip').click()
+        settle_after(driver, v, 'the flipped clip frame')
+        planes = get_json(url + 'api/scene')['render'].get('clip_planes')
+        check(planes and planes[0]['normal'] == [-1, 0, 0], f'flip set the planes to {planes}, expected normal [-1, 0, 0]')
+        b = background(driver, 'combined', 'unclipped')
+        d = image_diff(driver, 'combined', 'clipped')
+        check(b['emptied'] > 0.05 and b['lit'] < 0.001 and d['changedFraction'] > 0.05,
+              f'flip: {100 * b["emptied"]:.1f} % emptied, {100 * b["lit"]:.2f} % newly lit, '
+              f'{100 * d["changedFraction"]:.1f} % changed from the first side')
+        log(f'(h) flip: normal [-1, 0, 0]; {100 * b["emptied"]:.1f} % of the unclipped image emptied, '
+            f'{100 * d["changedFraction"]:.1f} % differs from the other side')
+
+        # (h) a bad crop box (x from = the extent, not below x to): the server's message, no change.
+        before = get_json(url + 'api/scene')
+        x0 = driver.find_element(By.ID, 'crop-x0')
+        scroll_into_view(driver, x0)
+        x0.send_keys(Keys.CONTROL, 'a')
+        x0.send_keys(str(extent[0]), Keys.TAB)
+        msg = wait_for(driver, '!document.getElementById("error").hidden && document.getElementById("error").textContent', 10,
+                       'the error line after a crop with x from = x to')
+        check('render.crop' in msg and 'X0' in msg and 'must be below X1' in msg and msg.count('\n') == 0,
+              f'the error line for a bad crop box says "{msg}"')
+        wait_for(driver, 'Number(document.getElementById("crop-x0").value) === 0', 10,
+                 'the crop field to be re-synced from the server')
+        check(get_json(url + 'api/scene') == before, 'a refused crop box changed the scene')
+        driver.find_element(By.ID, 'error').click()
+        settle(driver)
+        log(f'(h) bad crop: error line "{msg}"; the scene unchanged, x from re-synced to 0')
+
+        # (h) unticked: the unclipped image again, exactly.
+        v = scene_version(driver)
+        enable.click()
+        settle_after(driver, v, 'the unclipped frame')
+        check('clip_planes' not in get_json(url + 'api/scene')['render'], 'unticking the plane left clip_planes in the scene')
+        d = image_diff(driver, 'combined', 'unclipped')
+        check(d['maxDiff'] == 0, f'without the plane the image is not the unclipped one (max |diff| {d["maxDiff"]})')
+        log('(h) plane off: render.clip_planes removed, the unclipped image back (max |diff| 0)')
 
         # (e) second screenshot
         screenshot(driver, os.path.join(args.out, 'viewer-after-edit.png'))
