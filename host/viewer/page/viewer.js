@@ -566,8 +566,12 @@ combinedBox.addEventListener('wheel', (e) => {
 
 // ---- keys (only when no text field has the focus) ----
 
+// A focused slider (iso value, clip position) keeps the keys that move it; the others still fly.
+const SLIDER_KEYS = new Set(['ArrowLeft', 'ArrowRight', 'ArrowUp', 'ArrowDown', 'Home', 'End', 'PageUp', 'PageDown']);
 document.addEventListener('keydown', (e) => {
   if (isTextInput(document.activeElement) || e.ctrlKey || e.metaKey || e.altKey) return;
+  const a = document.activeElement;
+  if (a && a.tagName === 'INPUT' && a.type === 'range' && SLIDER_KEYS.has(e.key)) return;
   const t = now();
   const boost = e.shiftKey ? 5 : 1;
   const step = state.diag / 100 * boost;  // fly speed: 1/100 of the diagonal per press
