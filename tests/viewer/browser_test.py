@@ -15,7 +15,8 @@ chromium-driver and python3-selenium), and checks with real mouse input:
   (f) SIGINT stops the server with exit status 0;
   (g) render mode: MIP chosen in the render panel's select changes the combined image (and
       reaches the scene); composite brings the same image back; channel 0 set to "iso surface"
-      shows its iso-value row, and the slider's value reaches channels[0].iso_value;
+      shows its iso-value row, and the slider's value reaches channels[0].iso_value
+      (screenshot DIR/viewer-iso.png);
   (h) clipping: ticking the clip plane empties part of the combined image (pixels become
       background, none becomes lit), flip keeps the other side, a crop box with x from ≥ x to
       is refused by the server and its message is shown, and unticking brings the image back;
@@ -510,7 +511,9 @@ def run(args):
         server_iso = get_json(url + 'api/scene')['channels'][0].get('iso_value')
         check(server_iso is not None and abs(server_iso - page_iso) < 1e-6,
               f'the iso slider shows {page_iso} but channels[0].iso_value is {server_iso}')
-        log(f'(g) channel 0 iso: the iso row shows; slider {page_iso} = channels[0].iso_value {server_iso}')
+        screenshot(driver, os.path.join(args.out, 'viewer-iso.png'))
+        log(f'(g) channel 0 iso: the iso row shows; slider {page_iso} = channels[0].iso_value {server_iso}; '
+            f'wrote {os.path.join(args.out, "viewer-iso.png")}')
         v = scene_version(driver)
         Select(ch_mode).select_by_value('')
         settle_after(driver, v, 'channel 0 back to "as scene"')
