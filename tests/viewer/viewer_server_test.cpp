@@ -6,6 +6,8 @@
 #include <future>
 #include <thread>
 
+#include <unistd.h>
+
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
@@ -57,11 +59,16 @@ Image decode(const std::string& body) { return decodeImage(std::vector<unsigned 
 class ViewerServerTest : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
-        dir_ = new fs::path(test::scratchDir("viewer", "server"));
+        // One folder per process: ctest runs each test of this suite as a process of its own,
+        // and with -j2 one process's scratchDir (which empties the folder) deleted the stack
+        // another was about to load ("specimen.tif: no such file or folder").
+        dir_ = new fs::path(test::scratchDir("viewer", fmt::format("server-{}", ::getpid())));
         stack_ = new std::string((*dir_ / "specimen.tif").string());
         writeImageJHyperstack(specimen(), *stack_);
     }
     static void TearDownTestSuite() {
+        std::error_code ignored;
+        fs::remove_all(*dir_, ignored);
         delete dir_;
         delete stack_;
     }
