@@ -528,8 +528,8 @@ TEST(BadInputCorpus, SectionsTheFileCannotHold) {
         pages[2].compression = 8;
         writeBytes(c.dir / "runs-past-eof.tif", tiffBytes(pages, std::string(128, '\7')));
     }
-    // Tiled pages whose second tile lies past the end of the file.
-    {
+    // Two 32×32 pages of four 16×16 tiles each, stored one after the other.
+    const auto tiledPages = [] {
         std::vector<Page> pages(2);
         for (std::uint32_t i = 0; i < 2; ++i) {
             pages[i].width = pages[i].height = 32;
@@ -539,20 +539,17 @@ TEST(BadInputCorpus, SectionsTheFileCannotHold) {
                 pages[i].counts.push_back(512);
             }
         }
+        return pages;
+    };
+    // Tiled pages whose second tile lies past the end of the file.
+    {
+        std::vector<Page> pages = tiledPages();
         pages[1].offsets[1] = 1u << 30;
         writeBytes(c.dir / "tile-past-eof.tif", tiffBytes(pages, std::string(8 * 512, '\7')));
     }
     // The tiled layout itself is sound: without the bad offset the file loads.
     {
-        std::vector<Page> pages(2);
-        for (std::uint32_t i = 0; i < 2; ++i) {
-            pages[i].width = pages[i].height = 32;
-            pages[i].tile = 16;
-            for (std::uint32_t t = 0; t < 4; ++t) {
-                pages[i].offsets.push_back((i * 4 + t) * 512);
-                pages[i].counts.push_back(512);
-            }
-        }
+        const std::vector<Page> pages = tiledPages();
         writeBytes(c.dir / "tiles.tif", tiffBytes(pages, std::string(8 * 512, '\7')));
         const ChildRun good = runTinviz({"info", "--spacing", "1,1,1", "tiles.tif"}, c.dir, c.tmp, c.logs);
         ASSERT_EQ(good.exit_code, 0) << good.err;
