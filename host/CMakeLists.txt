@@ -36,6 +36,7 @@ add_library(tinviz_host
   scene/json_input.cpp
   scene/camera.cpp
   scene/camera_path.cpp
+  scene/clip_settings.cpp
   scene/transfer_function.cpp
   accel/acceleration.cpp
   sampling/adaptive_sampling.cpp

@@ -30,7 +30,8 @@ tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConf
 tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)
 tinviz_add_test(transfer_function_test SOURCES scene/transfer_function_test.cpp LIBS tinviz::host)
-tinviz_add_test(camera_path_test SOURCES scene/camera_path_test.cpp LIBS tinviz::host)
+tinviz_add_test(camera_path_test SOURCES scene/camera_path_test.cpp scene/clip_settings_test.cpp LIBS tinviz::host)
+tinviz_add_test(overview_test SOURCES views/overview_test.cpp LIBS tinviz::host)
 tinviz_add_test(scene_json_test SOURCES scene/scene_json_test.cpp LIBS tinviz::host)
 tinviz_add_test(reference_test SOURCES kernels/shared_math_test.cpp scene/camera_test.cpp reference/reference_test.cpp
   LIBS tinviz::reference)

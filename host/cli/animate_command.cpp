@@ -20,6 +20,7 @@
 #include <fmt/format.h>
 
 #include "host/scene/camera_path.h"
+#include "host/scene/clip_settings.h"
 #include "host/cli/commands.h"
 #include "host/cli/run_program.h"
 #include "host/error.h"
@@ -98,9 +99,14 @@ int settingChannel(const std::string& key, int channels, const std::string& sour
 }
 
 // Key-frame settings "opacity.<l>" scale channel l's opacities for that frame (names checked
-// by settingChannel before anything is written).
-RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>& settings) {
+// by settingChannel before anything is written); the clipping settings ("crop.*", "clip.*",
+// host/scene/clip_settings.h) replace the scene's crop box and planes for that frame.
+RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>& settings,
+                          const RenderSettings& scene_render, const std::array<double, 3>& extent_um,
+                          bool moves_clipping) {
+    if (moves_clipping) resolveClipping(withClippingSettings(scene_render, settings, extent_um), extent_um, setup.params);
     for (const auto& [key, value] : settings) {
+        if (isClippingSetting(key)) continue;
         const int l = settingChannel(key, setup.channel_count(), "path");
         const TzChannelParams& ch = setup.params.channels[l];
         const float scale = float(std::clamp(value, 0.0, 1.0));
@@ -216,9 +222,14 @@ void run(const AnimateOptions& o) {
     if (skipped > 0) fmt::print(stderr, "tinviz: {} of {} frames already complete; rendering the other {}\n", skipped,
                                 range.end - range.first, todo.size());
     // Every key frame carries every setting name (camera_path.cpp fills them in), so checking
-    // one frame's names checks the path's.
+    // one frame's names checks the path's. The clipping settings are checked at every key
+    // frame (and between them), all before the first folder is created.
+    const std::string path_source = o.path_file.empty() ? "path" : o.path_file;
     for (const auto& entry : path.settingsAt(range.first))
-        settingChannel(entry.first, channels, o.path_file.empty() ? "path" : o.path_file);
+        if (!isClippingSetting(entry.first)) settingChannel(entry.first, channels, path_source);
+    const RenderSettings& scene_render = session.scene().render;
+    checkClippingSettings(path, scene_render, e, path_source);
+    const bool moves_clipping = pathMovesClipping(path);
     for (const auto& [view, file] : frameFiles(o, channels, 0)) fs::create_directories(fs::path(file).parent_path());
 
     std::signal(SIGINT, requestStop);
@@ -228,7 +239,7 @@ void run(const AnimateOptions& o) {
     int done = 0;
     for (int n : todo) {
         if (g_stop) break;
-        RenderSetup setup = applySettings(base, path.settingsAt(n));
+        RenderSetup setup = applySettings(base, path.settingsAt(n), scene_render, e, moves_clipping);
         setup.view = path.cameraAt(n);
         setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
         const RenderResult result = session.render(setup);

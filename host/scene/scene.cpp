@@ -337,12 +337,9 @@ ChannelHistograms channelHistograms(const Volume& volume) {
     return all;
 }
 
-namespace {
-
 // The crop box, clamped to the volume's box (so that a box holding the whole volume changes
 // nothing, bit for bit), and the planes as (unit normal, offset).
-void resolveClipping(const RenderSettings& r, const Volume& volume, TzRenderParams& p) {
-    const auto extent = volume.extentUm();
+void resolveClipping(const RenderSettings& r, const std::array<double, 3>& extent, TzRenderParams& p) {
     for (int a = 0; a < 3; ++a) {
         p.crop_min[a] = 0.0f;
         p.crop_max[a] = float(extent[a]);
@@ -378,8 +375,6 @@ void resolveClipping(const RenderSettings& r, const Volume& volume, TzRenderPara
         p.clip_planes[i][3] = float(-(n[0] * plane.point[0] + n[1] * plane.point[1] + n[2] * plane.point[2]));
     }
 }
-
-}  // namespace
 
 RenderSetup resolveScene(const Scene& scene, const Volume& volume, const ChannelHistograms* histograms) {
     const int channel_count = int(volume.channels.size());
@@ -482,7 +477,7 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
             }
         }
     }
-    resolveClipping(r, volume, p);
+    resolveClipping(r, volume.extentUm(), p);
 
     // The casters read opacity per step: correcting each entry once here spares every
     // sample a pow(). Both casters interpolate the corrected entries alike.

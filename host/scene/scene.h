@@ -167,6 +167,11 @@ inline constexpr double kMaxFrameBytes = 2.0 * (1 << 30);
 
 RenderSetup resolveScene(const Scene& scene, const Volume& volume, const ChannelHistograms* histograms = nullptr);
 
+// The clipping part of resolveScene alone: render.crop and render.clip_planes into p's crop box
+// and planes, for a volume of `extent_um`. animate calls it per frame when key frames move the
+// clipping, so that a frame's clipping costs no whole-scene resolve.
+void resolveClipping(const RenderSettings& render, const std::array<double, 3>& extent_um, TzRenderParams& p);
+
 // A channel's transfer function as Bezier control points (data value, opacity), for editing:
 // its own points, or for a ramp the equivalent curve — two points (from, 0) and (to, top), a
 // degree-1 piece that is constant beyond its ends, exactly as the ramp is.

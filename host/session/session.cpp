@@ -139,7 +139,7 @@ Image Session::overview(const RenderSetup& setup) {
     outside.view = overviewCamera(extent, setup.view, w, h);
     outside.camera = viewingPyramid(outside.view, w, h);
     const RenderResult seen = render(outside);
-    return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h);
+    return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h, setup.params);
 }
 
 std::vector<Image> Session::histogramPlots(const HistogramPlotOptions& options) const {

@@ -198,6 +198,69 @@ TEST(Animate, BadSettingNamesAreRefusedBeforeAnythingIsWritten) {
     EXPECT_GT(shown_light, 1.0);
 }
 
+// Issue 11 §2: a clipping plane swept across the demo volume by two key frames. The camera
+// stays put; the plane x = px keeps x > px and px runs from −1 µm (nothing clipped) to beyond
+// the box's far side (everything clipped), so the clipped part of the image grows frame by
+// frame: each frame's dark pixels include the previous frame's, with more of them each time.
+TEST(Animate, ASweptClippingPlaneClipsMoreEveryFrame) {
+    const fs::path dir = scratch("clip-sweep");
+    const std::string camera = R"("eye": [25.6, 25.6, -60], "look_at": [25.6, 25.6, 19])";
+    std::ofstream(dir / "sweep.json") << R"({"keyframes": [{"frame": 0, )" << camera
+        << R"(, "settings": {"clip.0.px": -1, "clip.0.py": 0, "clip.0.pz": 0, "clip.0.nx": 1, "clip.0.ny": 0,
+              "clip.0.nz": 0}}, {"frame": 5, )" << camera << R"(, "settings": {"clip.0.px": 53}}]})";
+    std::ofstream(dir / "still.json") << R"({"keyframes": [{"frame": 0, )" << camera << R"(}]})";
+    const std::string common = "animate --demo --width 64 --height 48 --backend reference ";
+    ASSERT_EQ(runCli(common + "--path " + (dir / "sweep.json").string() + " -o " + (dir / "sweep").string(), dir).exit_code, 0);
+    ASSERT_EQ(runCli(common + "--path " + (dir / "still.json").string() + " -o " + (dir / "still").string(), dir).exit_code, 0);
+    std::vector<Image> frame;
+    for (int n = 0; n < 6; ++n) frame.push_back(readImage((dir / "sweep" / fmt::format("frame-{:05d}.png", n)).string()));
+    // A plane that keeps the whole box changes nothing, bit for bit.
+    EXPECT_EQ(frame[0].rgb, readImage((dir / "still" / "frame-00000.png").string()).rgb);
+    const auto lit = [](const Image& image, std::size_t pixel) {
+        return image.rgb[3 * pixel] > 0 || image.rgb[3 * pixel + 1] > 0 || image.rgb[3 * pixel + 2] > 0;
+    };
+    const std::size_t pixels = std::size_t(64 * 48);
+    std::vector<int> lit_count;
+    for (int n = 0; n < 6; ++n) {
+        int count = 0;
+        for (std::size_t p = 0; p < pixels; ++p) {
+            count += lit(frame[std::size_t(n)], p);
+            if (n > 0 && lit(frame[std::size_t(n)], p)) {
+                EXPECT_TRUE(lit(frame[std::size_t(n - 1)], p)) << "frame " << n << " lights pixel " << p
+                                                               << ", which frame " << n - 1 << " clipped";
+            }
+        }
+        lit_count.push_back(count);
+    }
+    EXPECT_GT(lit_count[0], int(pixels) / 4) << "the demo volume should fill much of the frame";
+    for (int n = 1; n < 6; ++n) EXPECT_LT(lit_count[std::size_t(n)], lit_count[std::size_t(n - 1)]) << "frame " << n;
+    EXPECT_EQ(lit_count[5], 0) << "a plane beyond the box's far side keeps nothing";
+}
+
+// Bad clipping values in a key frame: one line naming the file, the key frame and the field,
+// before any folder is made.
+TEST(Animate, BadClippingSettingsAreRefusedBeforeAnythingIsWritten) {
+    const fs::path dir = scratch("clip-errors");
+    const std::string camera = R"("eye": [25, 25, -40], "look_at": [25, 25, 6])";
+    const std::vector<std::pair<std::string, std::string>> cases{
+        {R"({"crop.x0": 60})", "path.json: key frame 1: crop.x0 = 60 must be below crop.x1 = "},
+        {R"({"clip.0.nx": 0})", "path.json: key frame 1: clip.0: the normal (clip.0.nx, .ny, .nz) = (0, 0, 0) has zero length"},
+        {R"({"clip.0.nx": -1})", "path.json: key frames 0 and 1: clip.0: the normal turns from (1, 0, 0) to the opposite"},
+        {R"({"clip.7.nx": 1})", "path.json: setting \"clip.7.nx\": expected clip.<plane>.px"},
+    };
+    for (const auto& [settings, message] : cases) {
+        std::ofstream(dir / "path.json") << R"({"keyframes": [{"frame": 0, )" << camera
+            << R"(, "settings": {"clip.0.px": 1, "clip.0.py": 0, "clip.0.pz": 0, "clip.0.nx": 1, "clip.0.ny": 0,
+                  "clip.0.nz": 0}}, {"frame": 3, )" << camera << R"(, "settings": )" << settings << "}]}";
+        const CliRun r = runCli("animate --demo --width 40 --height 32 --path " + (dir / "path.json").string() +
+                                    " -o " + (dir / "out").string(), dir);
+        EXPECT_NE(r.exit_code, 0) << settings;
+        EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_FALSE(fs::exists(dir / "out")) << settings << ": an output folder was made before the error";
+    }
+}
+
 TEST(Animate, Mp4MoviesRunFfmpegWithoutAShell) {
     if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0)
         GTEST_SKIP() << "ffmpeg is not installed (scripts/install-deps.sh installs it)";
