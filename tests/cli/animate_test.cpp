@@ -204,14 +204,17 @@ TEST(Animate, BadSettingNamesAreRefusedBeforeAnythingIsWritten) {
 // frame: each frame's dark pixels include the previous frame's, with more of them each time.
 TEST(Animate, ASweptClippingPlaneClipsMoreEveryFrame) {
     const fs::path dir = scratch("clip-sweep");
-    const std::string camera = R"("eye": [25.6, 25.6, -60], "look_at": [25.6, 25.6, 19])";
+    // Far enough back that the whole box is in view, so every part of the sweep clips something.
+    const std::string camera = R"("eye": [25.5, 25.5, -130], "look_at": [25.5, 25.5, 18.9])";
     std::ofstream(dir / "sweep.json") << R"({"keyframes": [{"frame": 0, )" << camera
         << R"(, "settings": {"clip.0.px": -1, "clip.0.py": 0, "clip.0.pz": 0, "clip.0.nx": 1, "clip.0.ny": 0,
               "clip.0.nz": 0}}, {"frame": 5, )" << camera << R"(, "settings": {"clip.0.px": 53}}]})";
-    std::ofstream(dir / "still.json") << R"({"keyframes": [{"frame": 0, )" << camera << R"(}]})";
+    // The same cameras without clipping (two keys, so that the camera is computed alike).
+    std::ofstream(dir / "still.json") << R"({"keyframes": [{"frame": 0, )" << camera << R"(}, {"frame": 5, )" << camera
+                                      << "}]}";
     const std::string common = "animate --demo --width 64 --height 48 --backend reference ";
     ASSERT_EQ(runCli(common + "--path " + (dir / "sweep.json").string() + " -o " + (dir / "sweep").string(), dir).exit_code, 0);
-    ASSERT_EQ(runCli(common + "--path " + (dir / "still.json").string() + " -o " + (dir / "still").string(), dir).exit_code, 0);
+    ASSERT_EQ(runCli(common + "--frames 0:1 --path " + (dir / "still.json").string() + " -o " + (dir / "still").string(), dir).exit_code, 0);
     std::vector<Image> frame;
     for (int n = 0; n < 6; ++n) frame.push_back(readImage((dir / "sweep" / fmt::format("frame-{:05d}.png", n)).string()));
     // A plane that keeps the whole box changes nothing, bit for bit.
@@ -232,7 +235,7 @@ TEST(Animate, ASweptClippingPlaneClipsMoreEveryFrame) {
         }
         lit_count.push_back(count);
     }
-    EXPECT_GT(lit_count[0], int(pixels) / 4) << "the demo volume should fill much of the frame";
+    EXPECT_GT(lit_count[0], int(pixels) / 10) << "the demo volume should fill a good part of the frame";
     for (int n = 1; n < 6; ++n) EXPECT_LT(lit_count[std::size_t(n)], lit_count[std::size_t(n - 1)]) << "frame " << n;
     EXPECT_EQ(lit_count[5], 0) << "a plane beyond the box's far side keeps nothing";
 }
