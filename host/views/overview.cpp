@@ -97,7 +97,7 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
     // and boxes), so that the outlines drawn after them stay crisp. The polygon is convex, so
     // a pixel centre lies inside where it is on the same side of every edge.
     const Vec3 origin{0, 0, 0};
-    std::vector<std::pair<std::vector<Vec3>, Vec3>> polygons;  // each plane's polygon and unit normal
+    std::vector<std::vector<Vec3>> polygons;
     for (int i = 0; i < clipping.clip_plane_count && i < TZ_MAX_CLIP_PLANES; ++i) {
         const std::vector<Vec3> polygon = planeInBox(clipping.clip_planes[i], origin, extent_um);
         std::vector<std::array<double, 2>> projected;
@@ -127,8 +127,7 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
                 for (int c = 0; c < 3; ++c)
                     pixel[c] = (1 - kOverviewPlaneFill) * pixel[c] + kOverviewPlaneFill * kOverviewPlaneColour[std::size_t(c)];
             }
-        const float* plane = clipping.clip_planes[i];
-        polygons.emplace_back(polygon, normalize(Vec3{plane[0], plane[1], plane[2]}));
+        polygons.push_back(polygon);
     }
 
     const std::unique_ptr<OiioCanvas> canvas = oiioModule().canvas(out);  // OpenImageIO's line and box rules
@@ -167,16 +166,11 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
                 line(at(corner), at(corner | (1 << axis)), kOverviewCropColour);
             }
 
-    // Each plane's outline, and a short line from its centre along the normal: the kept side.
-    for (const auto& [polygon, normal] : polygons) {
-        Vec3 centre{0, 0, 0};
-        for (std::size_t k = 0; k < polygon.size(); ++k) {
+    // Each plane's outline. Which side is kept needs no mark: the volume under the overview is
+    // rendered with the same clipping, so the removed side is missing from it.
+    for (const std::vector<Vec3>& polygon : polygons)
+        for (std::size_t k = 0; k < polygon.size(); ++k)
             line(polygon[k], polygon[(k + 1) % polygon.size()], kOverviewPlaneColour);
-            centre = centre + polygon[k];
-        }
-        centre = (1.0 / double(polygon.size())) * centre;
-        line(centre, centre + (0.1 * length(extent_um)) * normal, kOverviewPlaneColour);
-    }
 
     // The pyramid in yellow, its image plane a fifth of the box's diagonal in front of the eye.
     const Rgb pyramid_colour{1.0f, 0.85f, 0.1f};

@@ -253,8 +253,8 @@ TEST(Animate, BadClippingSettingsAreRefusedBeforeAnythingIsWritten) {
     };
     for (const auto& [settings, message] : cases) {
         std::ofstream(dir / "path.json") << R"({"keyframes": [{"frame": 0, )" << camera
-            << R"(, "settings": {"clip.0.px": 1, "clip.0.py": 0, "clip.0.pz": 0, "clip.0.nx": 1, "clip.0.ny": 0,
-                  "clip.0.nz": 0}}, {"frame": 3, )" << camera << R"(, "settings": )" << settings << "}]}";
+            << R"(, "settings": {"crop.x0": 0, "clip.0.px": 1, "clip.0.py": 0, "clip.0.pz": 0, "clip.0.nx": 1,
+                  "clip.0.ny": 0, "clip.0.nz": 0}}, {"frame": 3, )" << camera << R"(, "settings": )" << settings << "}]}";
         const CliRun r = runCli("animate --demo --width 40 --height 32 --path " + (dir / "path.json").string() +
                                     " -o " + (dir / "out").string(), dir);
         EXPECT_NE(r.exit_code, 0) << settings;

@@ -5,6 +5,8 @@
 
 #include <string>
 
+#include <fmt/format.h>
+
 #include "host/error.h"
 #include "host/scene/clip_settings.h"
 
@@ -18,9 +20,10 @@ const std::array<double, 3> kExtent{40, 30, 20};
 CameraPath pathWith(const std::vector<std::pair<int, std::string>>& keys) {
     std::string json = R"({"keyframes": [)";
     for (std::size_t i = 0; i < keys.size(); ++i)
-        json += (i ? "," : "") + std::string(R"({"frame": )") + std::to_string(keys[i].first) +
-                R"(, "eye": [20, 15, -60], "look_at": [20, 15, 10], "settings": )" + keys[i].second + "}";
-    return CameraPath::parse(json + "]}", "path.json");
+        json += fmt::format(R"({}{{"frame": {}, "eye": [20, 15, -60], "look_at": [20, 15, 10], "settings": {}}})",
+                            i ? "," : "", keys[i].first, keys[i].second);
+    json += "]}";
+    return CameraPath::parse(json, "path.json");
 }
 
 std::string errorOf(const CameraPath& path, const RenderSettings& render) {

@@ -50,7 +50,8 @@ TzRenderParams unclipped() {
 }
 
 struct Views {
-    Camera viewer = Camera::lookAt({20, 15, -70}, {20, 15, 10}, {0, -1, 0}, 30);
+    // Near the box, so that the overview (which frames the box and the eye) shows the box large.
+    Camera viewer = Camera::lookAt({20, 15, -25}, {20, 15, 10}, {0, -1, 0}, 30);
     Camera overview = overviewCamera(kExtent, viewer, kWidth, kHeight);
     Image dark{kWidth, kHeight};
     Image draw(const TzRenderParams& clipping) const {
@@ -101,8 +102,11 @@ TEST(Overview, APlaneChangesOnlyWhereItsPolygonProjects) {
             const float* b = with.pixel(x, y);
             if (a[0] == b[0] && a[1] == b[1] && a[2] == b[2]) continue;
             ++changed;
-            // The outline's pixels straddle the edges: within one pixel of the polygon.
-            EXPECT_LE(distance, 1.0) << "pixel " << x << ", " << y << " changed outside the plane's polygon";
+            // The outline runs between corners rounded to the nearest pixel index, the centre of
+            // which lies up to 1 px off the exact corner per axis (√2 px in all), one pixel per
+            // step, each up to ½ px off the line between the rounded corners: its pixel centres
+            // lie at most √2 + ½ < 2 px from the exact polygon.
+            EXPECT_LE(distance, 2.0) << "pixel " << x << ", " << y << " changed outside the plane's polygon";
         }
     // The polygon covers a good part of the image, and the fill reaches nearly all of it (a
     // few pixels under the box's and pyramid's lines, drawn after the fill, stay as they were).
