@@ -94,7 +94,8 @@ TEST(SceneJson, FullSceneRoundTrips) {
                                                 "visible": true})"));
     EXPECT_EQ(j["render"], json::parse(R"({"width": 640, "height": 360, "step_um": 0.125, "opacity_unit_um": 0.3,
                                            "classification": "pre", "early_termination": 0.01, "jitter": true,
-                                           "sampling": "adaptive", "adaptive_tolerance": 0.04})"));
+                                           "sampling": "adaptive", "adaptive_tolerance": 0.04,
+                                           "mode": "composite"})"));
     EXPECT_EQ(j["lighting"], json::parse(R"({"shading": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.45,
                                              "shininess": 64})"));
 }
@@ -116,7 +117,7 @@ TEST(SceneJson, DefaultSceneRoundTripsAndWritesTheDefaultsExplicitly) {
         "camera": {},
         "lighting": {"shading": true, "ambient": 0.3, "diffuse": 0.7, "specular": 0.25, "shininess": 20},
         "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125,
-                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02},
+                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02, "mode": "composite"},
         "background": [0, 0, 0]})"));
     Scene one_channel;
     one_channel.channels.emplace_back();
