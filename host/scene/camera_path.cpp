@@ -11,6 +11,7 @@
 //        "up": [x, y, z],                // optional, default [0, -1, 0] (image rows run along −up)
 //        "fov_deg": 30,                  // optional, default the previous key's (or 30)
 //        "settings": {"opacity.1": 0.0}} // optional; missing names take the previous key's value
+//                                        // ("crop.x0", "clip.0.px", ...: host/scene/clip_settings.h)
 //     ]
 //   }
 // Frame numbers must be ≥ 0 and strictly increasing. Every error names the file and the key

@@ -109,8 +109,11 @@ Image drawOverview(const Image& rendered, const Camera& overview, const Vec3& ex
             x_lo = std::min(x_lo, q[0]), x_hi = std::max(x_hi, q[0]);
             y_lo = std::min(y_lo, q[1]), y_hi = std::max(y_hi, q[1]);
         }
-        const int x0 = std::max(0, int(std::floor(x_lo))), x1 = std::min(out.width - 1, int(std::ceil(x_hi)));
-        const int y0 = std::max(0, int(std::floor(y_lo))), y1 = std::min(out.height - 1, int(std::ceil(y_hi)));
+        // Clamped before the conversion: a corner near the overview camera's plane projects far off.
+        const int x0 = int(std::floor(std::clamp(x_lo, 0.0, double(out.width - 1))));
+        const int x1 = int(std::ceil(std::clamp(x_hi, 0.0, double(out.width - 1))));
+        const int y0 = int(std::floor(std::clamp(y_lo, 0.0, double(out.height - 1))));
+        const int y1 = int(std::ceil(std::clamp(y_hi, 0.0, double(out.height - 1))));
         for (int y = y0; y <= y1; ++y)
             for (int x = x0; x <= x1; ++x) {
                 const double px = x + 0.5, py = y + 0.5;
