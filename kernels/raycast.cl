@@ -217,9 +217,8 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
                              params->shininess, &factor, &spec);
                 }
-                float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
-                if (ch->color_ramp)
-                    tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, u, color);
+                float color[3];
+                tz_channel_color(ch, color_tables, u, color);
                 for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
                 if (modes[l] == TZ_MODE_ADDITIVE) {
                     for (int c = 0; c < 3; ++c) composite[3 * l + c] += rgb[3 * l + c] * step_alpha;

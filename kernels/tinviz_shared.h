@@ -20,6 +20,7 @@
 #pragma OPENCL FP_CONTRACT OFF
 #endif
 #define TZ_GLOBAL __global
+#define TZ_CONSTANT __constant
 #define TZ_INLINE inline
 typedef int tz_int32;
 typedef uint tz_uint32;
@@ -34,6 +35,7 @@ typedef uint tz_uint32;
 #include <cmath>
 #include <cstdint>
 #define TZ_GLOBAL
+#define TZ_CONSTANT
 #define TZ_INLINE inline
 typedef std::int32_t tz_int32;
 typedef std::uint32_t tz_uint32;
@@ -356,6 +358,21 @@ TZ_INLINE void tz_lookup_color(TZ_GLOBAL const float* table, tz_int32 size, floa
     for (int c = 0; c < 3; ++c) rgb[c] = table[3 * i + c] * (1.0f - w) + table[3 * (i + 1) + c] * w;
 }
 
+/* A channel's colour at window position u: its one colour, or its ramp's (tz_lookup_color). */
+TZ_INLINE void tz_channel_color(TZ_CONSTANT const TzChannelParams* ch, TZ_GLOBAL const float* color_tables, float u,
+                                float color[3]) {
+    for (int c = 0; c < 3; ++c) color[c] = ch->color[c];
+    if (ch->color_ramp) tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, u, color);
+}
+
+/* A MIP channel's foreground: its colour at the maximum, scaled by it. */
+TZ_INLINE void tz_mip_color(TZ_CONSTANT const TzChannelParams* ch, TZ_GLOBAL const float* color_tables, float mip_max,
+                            float rgb[3]) {
+    float color[3];
+    tz_channel_color(ch, color_tables, mip_max, color);
+    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * mip_max;
+}
+
 /* Opacity correction for the step: an opacity a given for a path of opacity_unit_um lets a
  * step of step_um transmit (1 − a)^(step/unit). Applied to table entries on the host. */
 TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
@@ -530,20 +547,10 @@ inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint*
         tz_physical_gradient(v, frac, inv_spacing, g);
         tz_phong(g, dir, params->ambient, params->diffuse, params->specular, params->shininess, &factor, &spec);
     }
-    float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
-    if (ch->color_ramp)
-        tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size,
-                        tz_window(ch->iso_value, ch->window_low, ch->window_high), color);
+    float color[3];
+    tz_channel_color(ch, color_tables, tz_window(ch->iso_value, ch->window_low, ch->window_high), color);
     for (int c = 0; c < 3; ++c) rgb[c] = color[c] * factor + spec;
     return hi;
-}
-
-/* A MIP channel's foreground: its colour (or ramp colour) at the maximum, scaled by it. */
-inline void tz_mip_color(constant const TzChannelParams* ch, global const float* color_tables, float mip_max,
-                         float rgb[3]) {
-    float color[3] = {ch->color[0], ch->color[1], ch->color[2]};
-    if (ch->color_ramp) tz_lookup_color(color_tables + 3 * ch->lut_offset, ch->lut_size, mip_max, color);
-    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * mip_max;
 }
 #endif
 

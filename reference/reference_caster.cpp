@@ -122,10 +122,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                         tz_physical_gradient(hv, hfrac, inv_spacing, g);
                         tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
                     }
-                    float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
-                    if (ch.color_ramp)
-                        tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size,
-                                        tz_window(ch.iso_value, ch.window_low, ch.window_high), color);
+                    float color[3];
+                    tz_channel_color(&ch, setup.color_tables.data(), tz_window(ch.iso_value, ch.window_low, ch.window_high),
+                                     color);
                     for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] = color[c] * factor + spec;
                     ray.tau[l] = 0.0f;
                     iso_depth[l] = hi;
@@ -159,9 +158,8 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     tz_physical_gradient(v, frac, inv_spacing, g);
                     tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
                 }
-                float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
-                if (ch.color_ramp)
-                    tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size, u, color);
+                float color[3];
+                tz_channel_color(&ch, setup.color_tables.data(), u, color);
                 for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
                 if (modes[l] == TZ_MODE_ADDITIVE) {
                     for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] += rgb[3 * l + c] * step_alpha;
@@ -179,14 +177,8 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         }
     }
     if (any_other_mode) {
-        for (int l = 0; l < channels; ++l) {
-            if (modes[l] != TZ_MODE_MIP) continue;
-            const TzChannelParams& ch = p.channels[l];
-            float color[3] = {ch.color[0], ch.color[1], ch.color[2]};
-            if (ch.color_ramp)
-                tz_lookup_color(setup.color_tables.data() + 3 * ch.lut_offset, ch.lut_size, mip_max[l], color);
-            for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] = color[c] * mip_max[l];
-        }
+        for (int l = 0; l < channels; ++l)
+            if (modes[l] == TZ_MODE_MIP) tz_mip_color(&p.channels[l], setup.color_tables.data(), mip_max[l], ray.composite + 3 * l);
         tz_combine_modes(channels, modes, ray.composite, iso_depth, ray.combined);
     }
     ray.coverage = tz_ray_coverage(channels, modes, ray.tau, ray.composite);
