@@ -9,6 +9,7 @@ add_library(tinviz_io
   io/readers/sample_mapping.cpp
   io/readers/tiff_pages.cpp
   io/readers/tiff_stack.cpp
+  io/readers/parallel_planes.cpp
   io/readers/imagej_layout.cpp
   io/readers/ome_layout.cpp
   io/readers/tifffile_layout.cpp
@@ -98,6 +99,7 @@ target_link_libraries(tinviz_opencl_renderer
 add_library(tinviz_session
   session/backend.cpp
   session/session.cpp
+  session/load_progress.cpp
   session/volume_info.cpp)
 add_library(tinviz::session ALIAS tinviz_session)
 target_link_libraries(tinviz_session

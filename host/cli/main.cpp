@@ -16,6 +16,7 @@
 
 #include "host/cli/commands.h"
 #include "host/error.h"
+#include "host/session/load_progress.h"
 
 namespace tinviz::cli {
 
@@ -53,6 +54,7 @@ InputSpec inputSpec(const InputOptions& options) {
     InputSpec spec;
     spec.paths = options.paths;
     spec.demo = options.demo;
+    spec.progress = stderrLoadProgress();
     if (!options.spacing.empty()) spec.spacing_um = threeNumbers(options.spacing, "--spacing");
     return spec;
 }

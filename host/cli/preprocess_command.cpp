@@ -54,6 +54,9 @@ StretchStep stretchFlag(const std::string& text) {
 // The steps in the one fixed order the help text promises, validated before any input is read.
 Pipeline pipelineFrom(const PreprocessOptions& o) {
     Pipeline pipeline;
+    // Room for all five steps up front: growing the vector of variants inline made gcc 12
+    // report a false -Wstringop-overflow in the reallocation.
+    pipeline.reserve(5);
     if (const auto k = o.median) {
         if (*k < 3 || *k > kMaxMedianSize2d || *k % 2 == 0)
             throw Error(fmt::format("--median {}: not an odd size from 3 to {}", *k, kMaxMedianSize2d));

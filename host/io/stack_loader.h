@@ -18,6 +18,8 @@
 // Every failure throws tinviz::Error with one line naming the file and the problem, before
 // any large allocation.
 #include <array>
+#include <cstddef>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -30,12 +32,22 @@ namespace tinviz {
 inline constexpr double kMinSpacingUm = 1e-4;
 inline constexpr double kMaxSpacingUm = 1e4;
 
+// How far the load of one input has got: planes (sections of one channel) decoded of all.
+// Inputs read in two passes (int16 and float32: their range first) count each plane twice.
+struct LoadStatus {
+    std::string path;
+    std::size_t planes_done = 0, planes_total = 0;
+};
+// Called on the loading thread, a few times a second while planes are decoded.
+using LoadProgress = std::function<void(const LoadStatus&)>;
+
 struct LoadOptions {
     // Overrides whatever spacing the files record (µm, x, y, z).
     std::optional<std::array<double, 3>> spacing_um;
     // Refuse volumes whose samples would need more memory than this (all channels), or more
     // than half of the machine's physical memory, whichever is less.
     std::size_t max_bytes = std::size_t(16) << 30;
+    LoadProgress progress;  // may be empty
 };
 
 // What one input contributed: kept for `tinviz info` and for messages.

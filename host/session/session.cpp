@@ -29,6 +29,7 @@ LoadedStacks loadInput(const InputSpec& input) {
     }
     LoadOptions load;
     load.spacing_um = input.spacing_um;
+    load.progress = input.progress;
     return loadStacks(input.paths, load);
 }
 

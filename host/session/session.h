@@ -25,6 +25,7 @@ struct InputSpec {
     std::vector<std::string> paths;
     std::optional<std::array<double, 3>> spacing_um;  // overrides the files'
     bool demo = false;
+    LoadProgress progress;  // told as planes are decoded (may be empty)
 };
 
 // Loads the input; errors (tinviz::Error) are one line naming the file or the problem.

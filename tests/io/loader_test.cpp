@@ -8,6 +8,7 @@
 #include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -643,6 +644,105 @@ TEST(Tiff, BigEndianLzwStripsWithPredictor) {
         for (int y = 0; y < 7; ++y)
             for (int x = 0; x < 11; ++x)
                 ASSERT_EQ(volume.at(0, x, y, z), z * 4000 + 250 + y * 11 + x);
+}
+
+// Pages are decoded on several threads (host/io/readers/parallel_planes.h); the voxels are the
+// ones a page-by-page read gives, and the progress told counts every page once, in order.
+TEST(Tiff, PagesDecodedInParallelLandInTheirSectionsWithProgress) {
+    const fs::path path = testDir() / "parallel.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 24; ++z) {
+        RawPage page = rawPage16(37, 29, std::uint16_t(z * 2000 + 9));
+        page.compression = COMPRESSION_LZW;
+        page.rows_per_strip = 5;
+        pages.push_back(page);
+    }
+    writeRawTiff(path, pages);
+    std::vector<LoadStatus> told;
+    LoadOptions options;
+    options.progress = [&](const LoadStatus& status) { told.push_back(status); };
+    const Volume volume = loadStacks({path.string()}, options).volume;
+    for (int z = 0; z < 24; ++z)
+        for (int y = 0; y < 29; ++y)
+            for (int x = 0; x < 37; ++x) ASSERT_EQ(volume.at(0, x, y, z), z * 2000 + 9 + y * 37 + x) << z;
+    ASSERT_FALSE(told.empty());
+    for (std::size_t i = 0; i < told.size(); ++i) {
+        EXPECT_EQ(told[i].path, path.string());
+        EXPECT_EQ(told[i].planes_total, 24u);
+        if (i > 0) {
+            EXPECT_GE(told[i].planes_done, told[i - 1].planes_done);
+        }
+    }
+    EXPECT_EQ(told.back().planes_done, 24u);
+}
+
+// float32 is read twice (its range, then its values): progress runs once over both passes.
+TEST(Tiff, MappedSamplesTellProgressOverBothPasses) {
+    const fs::path path = testDir() / "float-progress.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 6; ++z) {
+        RawPage page;
+        page.width = 8;
+        page.height = 4;
+        page.bits = 32;
+        page.sample_format = SAMPLEFORMAT_IEEEFP;
+        std::vector<float> values(32, float(z) * 0.5f);
+        page.data.resize(values.size() * sizeof(float));
+        std::memcpy(page.data.data(), values.data(), page.data.size());
+        pages.push_back(page);
+    }
+    writeRawTiff(path, pages);
+    std::vector<LoadStatus> told;
+    LoadOptions options;
+    options.progress = [&](const LoadStatus& status) { told.push_back(status); };
+    const Volume volume = loadStacks({path.string()}, options).volume;
+    EXPECT_EQ(volume.at(0, 3, 2, 0), 0);
+    EXPECT_EQ(volume.at(0, 3, 2, 5), 65535);
+    ASSERT_FALSE(told.empty());
+    for (const LoadStatus& status : told) EXPECT_EQ(status.planes_total, 12u);
+    EXPECT_EQ(told.back().planes_done, 12u);
+    // The first pass ends half way.
+    EXPECT_TRUE(std::any_of(told.begin(), told.end(), [](const LoadStatus& s) { return s.planes_done == 6; }));
+}
+
+// Overwrites the first strip of each listed page (1-based) with bytes LZW cannot decode.
+void corruptFirstStrips(const fs::path& path, const std::vector<int>& page_numbers) {
+    std::vector<std::pair<std::uint64_t, std::uint64_t>> strips;  // offset, bytes
+    TIFF* tif = TIFFOpen(path.c_str(), "r");
+    ASSERT_NE(tif, nullptr);
+    int page = 1;
+    do {
+        if (std::find(page_numbers.begin(), page_numbers.end(), page) != page_numbers.end())
+            strips.push_back({TIFFGetStrileOffset(tif, 0), TIFFGetStrileByteCount(tif, 0)});
+        ++page;
+    } while (TIFFReadDirectory(tif));
+    TIFFClose(tif);
+    std::fstream file(path, std::ios::in | std::ios::out | std::ios::binary);
+    for (const auto& [offset, bytes] : strips) {
+        file.seekp(std::streamoff(offset));
+        const std::vector<char> garbage(bytes, char(0xff));
+        file.write(garbage.data(), std::streamsize(garbage.size()));
+    }
+}
+
+// Whichever thread meets its broken page first, the message names the first broken page in the
+// file, as a page-by-page read would: the same file gets the same message every time.
+TEST(BadInput, TheFirstBrokenPageIsTheOneNamedWhateverThreadFindsOne) {
+    const fs::path path = testDir() / "two-broken.tif";
+    std::vector<RawPage> pages;
+    for (int z = 0; z < 16; ++z) {
+        RawPage page = rawPage16(64, 64, std::uint16_t(z));
+        page.compression = COMPRESSION_LZW;
+        page.rows_per_strip = 64;
+        pages.push_back(page);
+    }
+    writeRawTiff(path, pages);
+    corruptFirstStrips(path, {6, 14});
+    for (int run = 0; run < 10; ++run) expectLoadError({path.string()}, path.string(), "strip 0 of page 6");
+    const fs::path late = testDir() / "late-broken.tif";
+    writeRawTiff(late, pages);
+    corruptFirstStrips(late, {14});
+    expectLoadError({late.string()}, late.string(), "strip 0 of page 14");
 }
 
 TEST(Tiff, TiledPagesWithPartialEdgeTiles) {

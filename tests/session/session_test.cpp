@@ -1,7 +1,12 @@
 // The session: the per-frame pipeline behind every command and the viewer.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
 #include "host/error.h"
+#include "host/session/load_progress.h"
 #include "host/session/session.h"
 #include "tests/support/test_volumes.h"
 
@@ -127,6 +132,53 @@ TEST(Session, InputsAreCheckedBeforeLoading) {
     EXPECT_THROW(loadInput(bad_spacing), Error);
     EXPECT_EQ(parseBackendKind("reference"), BackendKind::Reference);
     EXPECT_THROW(parseBackendKind("vulkan"), Error);
+}
+
+
+// What a LoadProgressLine prints for a load told as `statuses`, into a file or onto a terminal.
+std::string progressPrinted(bool terminal, std::chrono::milliseconds quiet_for, const std::vector<LoadStatus>& statuses) {
+    char* text = nullptr;
+    std::size_t size = 0;
+    std::FILE* out = open_memstream(&text, &size);
+    {
+        LoadProgressLine line(out, terminal, quiet_for);
+        for (const LoadStatus& status : statuses) line(status);
+    }
+    std::fclose(out);
+    std::string printed(text, size);
+    std::free(text);
+    return printed;
+}
+
+std::vector<LoadStatus> planeByPlane(const std::string& path, std::size_t total) {
+    std::vector<LoadStatus> statuses;
+    for (std::size_t done = 0; done <= total; ++done) statuses.push_back({path, done, total});
+    return statuses;
+}
+
+TEST(LoadProgress, IntoALogOneLinePerQuarter) {
+    EXPECT_EQ(progressPrinted(false, std::chrono::milliseconds(0), planeByPlane("/data/big.tif", 8)),
+              "loading big.tif: 0 % (0 of 8 planes)\n"
+              "loading big.tif: 25 % (2 of 8 planes)\n"
+              "loading big.tif: 50 % (4 of 8 planes)\n"
+              "loading big.tif: 75 % (6 of 8 planes)\n"
+              "loading big.tif: 100 % (8 of 8 planes)\n");
+}
+
+TEST(LoadProgress, OnATerminalOneLineRewrittenAndEnded) {
+    const std::string printed = progressPrinted(true, std::chrono::milliseconds(0), planeByPlane("a.tif", 3));
+    EXPECT_EQ(printed,
+              "\rloading a.tif: 0 % (0 of 3 planes)\rloading a.tif: 33 % (1 of 3 planes)"
+              "\rloading a.tif: 66 % (2 of 3 planes)\rloading a.tif: 100 % (3 of 3 planes)\n");
+}
+
+TEST(LoadProgress, QuickLoadsPrintNothingAndEachInputHasItsOwnLine) {
+    EXPECT_EQ(progressPrinted(false, std::chrono::hours(1), planeByPlane("a.tif", 100)), "");
+    std::vector<LoadStatus> two = planeByPlane("a.tif", 1);
+    for (const LoadStatus& status : planeByPlane("b.tif", 1)) two.push_back(status);
+    EXPECT_EQ(progressPrinted(false, std::chrono::milliseconds(0), two),
+              "loading a.tif: 0 % (0 of 1 planes)\nloading a.tif: 100 % (1 of 1 planes)\n"
+              "loading b.tif: 0 % (0 of 1 planes)\nloading b.tif: 100 % (1 of 1 planes)\n");
 }
 
 }  // namespace

@@ -8,11 +8,13 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string_view>
 
 #include "host/error.h"
 #include "host/io/png_io.h"
 #include "host/io/readers/metadata_text.h"
+#include "host/io/readers/parallel_planes.h"
 #include "host/io/readers/tiff_pages.h"
 
 namespace tinviz::readers {
@@ -177,21 +179,39 @@ void readSectionSeries(const std::string& input, bool is_folder, StackBuilder& b
         };
     };
     const std::size_t plane_samples = std::size_t(expected.width) * expected.height;
-    std::vector<unsigned char> raw;
+    std::vector<std::size_t> order(files.size());
+    for (std::size_t z = 0; z < files.size(); ++z) order[z] = z;
+    const std::size_t passes = isMapped(expected.samples) ? 2 : 1;
+    // Each section is its own file: the threads of decodePlanes read different files.
+    const auto readSections = [&](std::size_t pass, const std::function<void(std::size_t z, const std::vector<unsigned char>&)>& sink) {
+        decodePlanes(
+            order,
+            [&]() -> PlaneDecoder {
+                auto raw = std::make_shared<std::vector<unsigned char>>();
+                return [&, raw](std::size_t z) {
+                    readSection(files[z], matching(files[z]), raw.get());
+                    sink(z, *raw);
+                };
+            },
+            input, passProgress(builder.progress(), pass, passes));
+    };
     // Mapped samples (int16, float32) take the range of the whole series: a first pass over
-    // the files finds it (tiff_stack.cpp does the same over pages).
+    // the files finds each section's (tiff_stack.cpp does the same over pages).
     ValueRange range;
     if (isMapped(expected.samples)) {
-        for (const std::string& file : files) {
-            readSection(file, matching(file), &raw);
-            widenRange(range, raw.data(), plane_samples, expected.width, expected.samples, file, "");
+        std::vector<ValueRange> section_ranges(files.size());
+        readSections(0, [&](std::size_t z, const std::vector<unsigned char>& raw) {
+            widenRange(section_ranges[z], raw.data(), plane_samples, expected.width, expected.samples, files[z], "");
+        });
+        for (const ValueRange& section : section_ranges) {
+            range.min = std::min(range.min, section.min);
+            range.max = std::max(range.max, section.max);
         }
         builder.setSource(channel, sourceRangeOf(expected.samples, range));
     }
-    for (std::size_t z = 0; z < files.size(); ++z) {
-        readSection(files[z], matching(files[z]), &raw);
+    readSections(passes - 1, [&](std::size_t z, const std::vector<unsigned char>& raw) {
         storeSamples(raw.data(), plane_samples, expected.samples, range, builder.section(channel, z));
-    }
+    });
     builder.record(input, "section-series", 1, expected.spacing);
 }
 

@@ -52,6 +52,9 @@ public:
     void record(const std::string& path, std::string format, std::size_t channels,
                 const FileSpacing& spacing);
 
+    // What to tell as planes are decoded (may be empty).
+    const LoadProgress& progress() const { return options_.progress; }
+
     // The volume, its spacing decided from --spacing or the inputs (warning where it must guess).
     LoadedStacks finish();
 

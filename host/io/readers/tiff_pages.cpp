@@ -90,7 +90,9 @@ std::optional<double> pixelSizeFromResolution(TIFF* tif, ttag_t tag, double micr
 }  // namespace
 
 TiffFile::TiffFile(const std::string& path) : messages_(std::make_unique<tiff::Messages>(tiff::Messages{path, {}})) {
-    tif_ = TIFFOpenExt(path.c_str(), "r", tiff::openOptions(messages_.get()).get());
+    // "m": read, not memory-map: mapped pages count in the process's resident memory (a 600 MB
+    // stack showed as 1.2 GB), and with several threads decoding, each would map the file.
+    tif_ = TIFFOpenExt(path.c_str(), "rm", tiff::openOptions(messages_.get()).get());
     if (!tif_) throw Error(fmt::format("{}: not a readable TIFF file{}", path, detail()));
 }
 
@@ -100,6 +102,11 @@ std::string TiffFile::detail() const {
 
 void TiffFile::corrupt(std::string_view what) const {
     throw Error(fmt::format("{}: truncated or corrupt TIFF: {}{}", path(), what, detail()));
+}
+
+void TiffFile::goToPage(const PageFormat& page, std::size_t page_number) const {
+    if (!TIFFSetSubDirectory(tif_, page.ifd_offset))
+        corrupt(fmt::format("cannot read the directory of page {}", page_number));
 }
 
 PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size) {
@@ -113,6 +120,7 @@ PageFormat readPageFormat(TIFF* tif, std::uint64_t file_size) {
     std::uint32_t subfile_type = 0;
     TIFFGetField(tif, TIFFTAG_SUBFILETYPE, &subfile_type);
     page.reduced = (subfile_type & FILETYPE_REDUCEDIMAGE) != 0;
+    page.ifd_offset = TIFFCurrentDirOffset(tif);
     page.data_problem = pageDataProblem(tif, page, file_size);
     return page;
 }

@@ -18,6 +18,8 @@
 
 namespace tinviz::readers {
 
+struct PageFormat;
+
 // An open TIFF whose libtiff errors end up in tinviz's messages instead of on stderr.
 class TiffFile {
 public:
@@ -31,6 +33,8 @@ public:
     // " (libtiff: …)" with libtiff's last error, or nothing.
     std::string detail() const;
     [[noreturn]] void corrupt(std::string_view what) const;  // "truncated or corrupt TIFF: …"
+    // Makes `page` (scanned by scanPages, 1-based `page_number` for messages) the current one.
+    void goToPage(const PageFormat& page, std::size_t page_number) const;
 
 private:
     std::unique_ptr<tiff::Messages> messages_;  // libtiff holds its address
@@ -43,6 +47,9 @@ struct PageFormat {
     std::uint16_t bits = 1, samples = 1, sample_format = SAMPLEFORMAT_UINT;
     std::uint16_t photometric = PHOTOMETRIC_MINISBLACK;
     bool reduced = false;  // a thumbnail or pyramid level rather than a section
+    // Where the page's IFD starts in the file: what lets another handle on the file go
+    // straight to this page (TiffFile::goToPage) when pages are decoded in parallel.
+    std::uint64_t ifd_offset = 0;
     // Why the page's image data cannot be what its header declares (empty: it can be), found
     // from the strip or tile table alone, so that a bad file is refused before any voxel
     // is allocated (pageDataProblem).

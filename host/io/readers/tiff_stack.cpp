@@ -9,9 +9,11 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
 
 #include "host/error.h"
 #include "host/io/readers/metadata_text.h"
+#include "host/io/readers/parallel_planes.h"
 #include "host/io/readers/tiff_layout.h"
 
 namespace tinviz::readers {
@@ -77,51 +79,68 @@ void checkPlaneData(const TiffFile& file, const PageScan& scan, const std::vecto
             file.corrupt(fmt::format("page {}: {}", page + 1, scan.pages[page].data_problem));
 }
 
-// Receives the decoded samples of the plane at `slot` (z·C + c).
+// Receives the decoded samples of the plane at `slot` (z·C + c). Called from several threads
+// at once, for different slots.
 using PlaneSink = std::function<void(std::size_t slot, const std::vector<unsigned char>& raw)>;
 
-// One pass through the IFDs in file order, decoding the pages that are wanted.
+// The slots in the order their pages lie in the file, each thread reading forwards; a page
+// given to two planes is corrupt metadata.
+std::vector<std::size_t> slotsInFileOrder(const TiffFile& file, const std::vector<std::uint64_t>& pages) {
+    std::vector<std::size_t> order(pages.size());
+    for (std::size_t slot = 0; slot < pages.size(); ++slot) order[slot] = slot;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return pages[a] < pages[b]; });
+    for (std::size_t i = 1; i < order.size(); ++i)
+        if (pages[order[i]] == pages[order[i - 1]])
+            throw Error(fmt::format("{}: bad metadata: page {} is given to two planes", file.path(), pages[order[i]] + 1));
+    return order;
+}
+
+// The wanted pages through their IFDs, each thread with its own handle on the file going
+// straight to its pages by the IFD offsets the scan recorded.
 void readPlanesThroughIfds(const TiffFile& file, const PageScan& scan, const std::vector<std::uint64_t>& pages,
-                           const PlaneSink& sink) {
-    constexpr std::size_t kUnused = std::numeric_limits<std::size_t>::max();
-    const std::uint64_t last = *std::max_element(pages.begin(), pages.end());
-    std::vector<std::size_t> slot_of_page(last + 1, kUnused);
-    for (std::size_t slot = 0; slot < pages.size(); ++slot) {
-        if (slot_of_page[pages[slot]] != kUnused)
-            throw Error(fmt::format("{}: bad metadata: page {} is given to two planes", file.path(), pages[slot] + 1));
-        slot_of_page[pages[slot]] = slot;
-    }
-    TIFF* tif = file.get();
-    if (!TIFFSetDirectory(tif, 0)) file.corrupt("cannot return to page 1");
-    std::vector<unsigned char> raw;
-    for (std::uint64_t page = 0;; ++page) {
-        if (const std::size_t slot = slot_of_page[page]; slot != kUnused) {
-            decodePage(file, scan.pages[page], page + 1, raw);
-            sink(slot, raw);
-        }
-        if (page == last) break;
-        if (!TIFFReadDirectory(tif)) file.corrupt(fmt::format("cannot read the directory of page {}", page + 2));
-    }
+                           const PlaneSink& sink, const LoadProgress& progress) {
+    const std::vector<std::size_t> order = slotsInFileOrder(file, pages);
+    decodePlanes(
+        order,
+        [&]() -> PlaneDecoder {
+            auto own = std::make_shared<TiffFile>(file.path());
+            auto raw = std::make_shared<std::vector<unsigned char>>();
+            return [&, own, raw](std::size_t slot) {
+                const PageFormat& page = scan.pages[pages[slot]];
+                own->goToPage(page, pages[slot] + 1);
+                decodePage(*own, page, pages[slot] + 1, *raw);
+                sink(slot, *raw);
+            };
+        },
+        file.path(), progress);
 }
 
 // Planes stored back to back from `offset`, uncompressed, in the file's byte order.
 void readContiguousPlanes(const TiffFile& file, const PageFormat& first, std::uint64_t offset,
-                          const std::vector<std::uint64_t>& pages, const PlaneSink& sink) {
+                          const std::vector<std::uint64_t>& pages, const PlaneSink& sink,
+                          const LoadProgress& progress) {
     spdlog::debug("{}: reading the ImageJ pages as one contiguous block", file.path());
     const std::size_t bytes_per_sample = first.bits / 8u;
     const std::size_t page_bytes = std::size_t(first.width) * first.height * bytes_per_sample;
     const bool swap = TIFFIsByteSwapped(file.get()) != 0;
-    std::ifstream stream(file.path(), std::ios::binary);
-    std::vector<unsigned char> raw(page_bytes);
-    for (std::size_t slot = 0; slot < pages.size(); ++slot) {
-        stream.seekg(std::streamoff(offset + pages[slot] * page_bytes));
-        if (!stream.read(reinterpret_cast<char*>(raw.data()), std::streamsize(page_bytes)))
-            file.corrupt(fmt::format("cannot read page {}", pages[slot] + 1));
-        if (swap && bytes_per_sample > 1)
-            for (std::size_t i = 0; i < page_bytes; i += bytes_per_sample)
-                std::reverse(raw.begin() + std::ptrdiff_t(i), raw.begin() + std::ptrdiff_t(i + bytes_per_sample));
-        sink(slot, raw);
-    }
+    const std::vector<std::size_t> order = slotsInFileOrder(file, pages);
+    decodePlanes(
+        order,
+        [&]() -> PlaneDecoder {
+            auto stream = std::make_shared<std::ifstream>(file.path(), std::ios::binary);
+            auto raw = std::make_shared<std::vector<unsigned char>>(page_bytes);
+            return [&, stream, raw](std::size_t slot) {
+                stream->seekg(std::streamoff(offset + pages[slot] * page_bytes));
+                if (!stream->read(reinterpret_cast<char*>(raw->data()), std::streamsize(page_bytes)))
+                    file.corrupt(fmt::format("cannot read page {}", pages[slot] + 1));
+                if (swap && bytes_per_sample > 1)
+                    for (std::size_t i = 0; i < page_bytes; i += bytes_per_sample)
+                        std::reverse(raw->begin() + std::ptrdiff_t(i),
+                                     raw->begin() + std::ptrdiff_t(i + bytes_per_sample));
+                sink(slot, *raw);
+            };
+        },
+        file.path(), progress);
 }
 
 }  // namespace
@@ -163,26 +182,34 @@ void readTiffStack(const std::string& path, StackBuilder& builder) {
     if (!contiguous) checkPlaneData(file, scan, pages);
 
     const std::size_t channel0 = builder.addChannels(stemOf(path), shape.channels);
-    const auto readPlanes = [&](const PlaneSink& sink) {
+    const std::size_t passes = isMapped(samples) ? 2 : 1;
+    const auto readPlanes = [&](std::size_t pass, const PlaneSink& sink) {
+        const LoadProgress progress = passProgress(builder.progress(), pass, passes);
         if (contiguous)
-            readContiguousPlanes(file, first, *contiguous, pages, sink);
+            readContiguousPlanes(file, first, *contiguous, pages, sink, progress);
         else
-            readPlanesThroughIfds(file, scan, pages, sink);
+            readPlanesThroughIfds(file, scan, pages, sink, progress);
     };
     const std::size_t plane_samples = std::size_t(first.width) * first.height;
     // Mapped samples (int16, float32) need each channel's whole range before the first is
-    // stored: a first pass finds it, decoding page by page rather than holding the file's
-    // values, so the memory is the same as for 16-bit data.
+    // stored: a first pass finds each plane's, decoding page by page rather than holding the
+    // file's values, so the memory is the same as for 16-bit data.
     std::vector<ValueRange> ranges(shape.channels);
     if (isMapped(samples)) {
-        readPlanes([&](std::size_t slot, const std::vector<unsigned char>& raw) {
-            widenRange(ranges[slot % shape.channels], raw.data(), plane_samples, first.width, samples,
-                       path, fmt::format(" on page {}", pages[slot] + 1));
+        std::vector<ValueRange> plane_ranges(pages.size());
+        readPlanes(0, [&](std::size_t slot, const std::vector<unsigned char>& raw) {
+            widenRange(plane_ranges[slot], raw.data(), plane_samples, first.width, samples, path,
+                       fmt::format(" on page {}", pages[slot] + 1));
         });
+        for (std::size_t slot = 0; slot < pages.size(); ++slot) {
+            ValueRange& range = ranges[slot % shape.channels];
+            range.min = std::min(range.min, plane_ranges[slot].min);
+            range.max = std::max(range.max, plane_ranges[slot].max);
+        }
         for (std::size_t c = 0; c < shape.channels; ++c)
             builder.setSource(channel0 + c, sourceRangeOf(samples, ranges[c]));
     }
-    readPlanes([&](std::size_t slot, const std::vector<unsigned char>& raw) {
+    readPlanes(passes - 1, [&](std::size_t slot, const std::vector<unsigned char>& raw) {
         const std::size_t channel = slot % shape.channels;
         storeSamples(raw.data(), plane_samples, samples, ranges[channel],
                      builder.section(channel0 + channel, slot / shape.channels));
