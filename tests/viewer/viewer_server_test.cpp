@@ -378,7 +378,8 @@ TEST_F(ViewerServerTest, RenderModeThroughPatchChangesTheFrame) {
     const json scene = getJson("/api/scene");
     EXPECT_EQ(scene["channels"][0]["mode"], "iso");
     EXPECT_EQ(scene["channels"][0]["iso_value"], 100.0);
-    EXPECT_FALSE(scene["channels"][1].contains("mode")) << "the others stay \"as scene\"";
+    // The others stay "as scene": the scene lists only the channels it sets something for.
+    for (std::size_t c = 1; c < scene["channels"].size(); ++c) EXPECT_FALSE(scene["channels"][c].contains("mode")) << c;
     EXPECT_EQ(scene["render"]["mode"], "composite");
     EXPECT_GT(maxDifference(before[0], frame("view=channel-0")), 0.1);
     EXPECT_LE(maxDifference(before[1], frame("view=channel-1")), 2.0 / 255);
