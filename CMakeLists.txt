@@ -6,6 +6,7 @@ option(TINVIZ_WARNINGS_AS_ERRORS "Treat compiler warnings as errors (CI turns th
 option(TINVIZ_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(TINVIZ_SANITIZE "Build everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(TINVIZ_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; implies the sanitizers)" OFF)
+option(TINVIZ_PYTHON "Build the Python module tinviz (python/, pybind11) and its pytest suite" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -15,6 +16,17 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 include(GNUInstallDirs)
+# The Python module is a shared object that links the static tinviz libraries into itself, so
+# their code must be position-independent (Debian's default -fPIE is not enough for a .so).
+# Under the sanitizers it is left out: an instrumented extension cannot be loaded into an
+# uninstrumented python3 without preloading the runtime.
+if(TINVIZ_PYTHON AND (TINVIZ_SANITIZE OR TINVIZ_FUZZ))
+  message(STATUS "TINVIZ_PYTHON is off under TINVIZ_SANITIZE / TINVIZ_FUZZ")
+  set(TINVIZ_PYTHON OFF)
+endif()
+if(TINVIZ_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 # Sanitizers apply to every target, libraries included: a bug in tinviz_io found through a
 # test or a fuzz target must be caught where it happens, not where the corruption shows.
 # Recovery is off so that undefined behaviour fails the test (or the fuzz run) instead of
@@ -84,6 +96,9 @@ add_subdirectory(host)
 add_subdirectory(reference)
 add_subdirectory(bench)
 add_subdirectory(host/cli)
+if(TINVIZ_PYTHON)
+  add_subdirectory(python)
+endif()
 
 if(TINVIZ_BUILD_TESTS)
   enable_testing()

@@ -96,6 +96,7 @@ target_link_libraries(tinviz_opencl_renderer
 # tinviz::session — the per-frame pipeline (load, pre-process, resolve, render) behind one
 # object, over a backend interface; what every CLI command and the viewer drive.
 add_library(tinviz_session
+  session/animation.cpp
   session/backend.cpp
   session/session.cpp
   session/volume_info.cpp)

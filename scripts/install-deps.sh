@@ -16,6 +16,9 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libcpp-httplib-dev
   chromium chromium-driver python3-selenium
+  # the Python module (python/) and its tests: pybind11 and Debian's Python 3.11 with numpy,
+  # tifffile and Pillow (what the tests write and read stacks and images with)
+  pybind11-dev python3-dev python3-numpy python3-pytest python3-tifffile python3-pil
   ffmpeg
 )
 

@@ -71,3 +71,18 @@ set(TINVIZ_INSTALL_TEST_DIR ${CMAKE_BINARY_DIR}/test-tmp/install)
 add_test(NAME installed_tinviz_finds_its_module
   COMMAND sh -c "rm -rf \"$1\" && \"$2\" --install \"$3\" --prefix \"$1\" >/dev/null && env -u TINVIZ_OIIO_MODULE \"$1/bin/tinviz\" render --demo --width 16 --height 16 --backend reference --format exr -o \"$1/out\" && test -s \"$1/out/combined.exr\""
           sh ${TINVIZ_INSTALL_TEST_DIR} ${CMAKE_COMMAND} ${CMAKE_BINARY_DIR})
+
+# The Python module's pytest suite (tests/python/), one CTest test per file so that they run in
+# parallel, with the interpreter the module was built for and the package as built in
+# build/python/ (PYTHONPATH). They compare against the CLI, so it must be built first.
+if(TINVIZ_PYTHON)
+  file(GLOB TINVIZ_PYTHON_TEST_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+  foreach(test_file ${TINVIZ_PYTHON_TEST_FILES})
+    get_filename_component(test_name ${test_file} NAME_WE)
+    add_test(NAME python_${test_name}
+      COMMAND ${TINVIZ_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider
+              --basetemp=${CMAKE_BINARY_DIR}/test-tmp/python/${test_name} ${test_file})
+    set_tests_properties(python_${test_name} PROPERTIES TIMEOUT 300
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;TINVIZ_CLI=$<TARGET_FILE:tinviz>;TINVIZ_SHARED_DATA_DIR=${TINVIZ_SHARED_DATA_DIR}")
+  endforeach()
+endif()

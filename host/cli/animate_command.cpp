@@ -1,31 +1,24 @@
 // tinviz animate: a key-frame camera path rendered frame by frame, resumable and splittable.
-//
-// Frames are numbered from 0 and written as frame-NNNNN.png (the combined image, or the mosaic),
-// or with --views all into combined/, mosaic/ and channel-<i>/ subfolders. A frame counts as
-// done when all of its files exist; each file is written under a temporary name and renamed,
-// so a run killed at any moment leaves only whole frames, and rerunning the same command
-// renders just the missing ones. --frames A:B renders only frames A..B−1 (for a batch
-// scheduler); every frame depends only on its number, so split runs equal a straight run.
+// The frames' files, resuming and --frames A:B are the library's (host/session/animation.h);
+// this command builds the path from its options, reports progress and stops on SIGINT/SIGTERM
+// between frames.
 #include <atomic>
-#include <charconv>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
-#include <numbers>
 #include <sstream>
 #include <unistd.h>
 
 #include <fmt/format.h>
 
-#include "host/scene/camera_path.h"
-#include "host/scene/clip_settings.h"
 #include "host/cli/commands.h"
 #include "host/cli/run_program.h"
 #include "host/error.h"
 #include "host/io/png_io.h"
 #include "host/oiio/oiio_module.h"
+#include "host/session/animation.h"
 
 namespace tinviz::cli {
 
@@ -51,72 +44,9 @@ struct AnimateOptions {
     bool overview = false;
 };
 
-struct FrameRange {
-    int first = 0, end = 0;  // [first, end)
-};
-
-FrameRange parseRange(const std::string& text, int count) {
-    FrameRange r{0, count};
-    if (text.empty()) return r;
-    const auto colon = text.find(':');
-    try {
-        if (colon == std::string::npos) throw std::invalid_argument("no colon");
-        const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
-        if (!a.empty()) r.first = std::stoi(a);
-        if (!b.empty()) r.end = std::stoi(b);
-    } catch (const std::exception&) {
-        throw Error(fmt::format("--frames {}: expected A:B (frames A to B−1; either may be left out)", text));
-    }
-    if (r.first < 0 || r.end > count || r.first >= r.end)
-        throw Error(fmt::format("--frames {}: the path has frames 0:{}", text, count));
-    return r;
-}
-
 // The files of frame n, by view.
 std::vector<std::pair<std::string, std::string>> frameFiles(const AnimateOptions& o, int channels, int n) {
-    const std::string name = fmt::format("frame-{:05d}.png", n);
-    if (o.views != "all") return {{o.views, (fs::path(o.out_dir) / name).string()}};
-    std::vector<std::pair<std::string, std::string>> files{
-        {"combined", (fs::path(o.out_dir) / "combined" / name).string()},
-        {"mosaic", (fs::path(o.out_dir) / "mosaic" / name).string()}};
-    for (int c = 0; c < channels; ++c)
-        files.emplace_back(fmt::format("channel-{}", c),
-                           (fs::path(o.out_dir) / fmt::format("channel-{}", c) / name).string());
-    return files;
-}
-
-// The channel a key-frame setting "opacity.<l>" names: l all digits, 0 <= l < channels.
-// `source` (the path file) starts the error.
-int settingChannel(const std::string& key, int channels, const std::string& source) {
-    const std::string_view digits = std::string_view(key).substr(std::min<std::size_t>(key.size(), 8));
-    int l = -1;
-    const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), l);
-    if (key.rfind("opacity.", 0) != 0 || digits.empty() || error != std::errc() || end != digits.data() + digits.size() ||
-        l < 0 || l >= channels)
-        throw Error(fmt::format("{}: setting \"{}\": expected opacity.<channel>, the channel a number from 0 to {}",
-                                source, key, channels - 1));
-    return l;
-}
-
-// Key-frame settings "opacity.<l>" scale channel l's opacities for that frame (names checked
-// by settingChannel before anything is written); the clipping settings ("crop.*", "clip.*",
-// host/scene/clip_settings.h) replace the scene's crop box and planes for that frame.
-RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>& settings,
-                          const RenderSettings& scene_render, const std::array<double, 3>& extent_um,
-                          bool moves_clipping) {
-    if (moves_clipping) resolveClipping(withClippingSettings(scene_render, settings, extent_um), extent_um, setup.params);
-    for (const auto& [key, value] : settings) {
-        if (isClippingSetting(key)) continue;
-        const int l = settingChannel(key, setup.channel_count(), "path");
-        const TzChannelParams& ch = setup.params.channels[l];
-        const float scale = float(std::clamp(value, 0.0, 1.0));
-        const float step_over_unit = setup.params.step_um / setup.params.opacity_unit_um;
-        for (int i = ch.lut_offset; i < ch.lut_offset + ch.lut_size; ++i) {
-            setup.unit_tables[std::size_t(i)] *= scale;
-            setup.tables[std::size_t(i)] = tz_correct_opacity(setup.unit_tables[std::size_t(i)], step_over_unit);
-        }
-    }
-    return setup;
+    return animationFrameFiles({o.out_dir, o.views, o.overview}, channels, n);
 }
 
 void writeMovie(const AnimateOptions& o, int count) {
@@ -185,11 +115,6 @@ void run(const AnimateOptions& o) {
     applySamplingOptions(o.sampling, scene);
     applyModeOptions(o.modes, scene);
     LoadedStacks loaded = loadInput(input);
-    const auto e = loaded.volume.extentUm();
-    const Vec3 extent{e[0], e[1], e[2]};
-    // The turntable keeps the whole box in view: its bounding sphere fits the 30° field of view.
-    constexpr double kTurntableFov = 30;
-    const double turntable_radius = 0.5 * length(extent) / std::sin(kTurntableFov * std::numbers::pi / 360) * 1.05;
     const auto flyThroughPoints = [&] {
         std::vector<Vec3> points;
         std::string item;
@@ -201,36 +126,19 @@ void run(const AnimateOptions& o) {
         return points;
     };
     const auto axis = threeNumbers(o.axis, "--axis");
-    const CameraPath path = o.turntable ? CameraPath::turntable(0.5 * extent, turntable_radius, o.elevation,
-                                                                {axis[0], axis[1], axis[2]}, *o.turntable, kTurntableFov)
-                          : !o.fly_through.empty() ? CameraPath::flyThrough(flyThroughPoints(), o.fly_frames, 60)
-                                                   : CameraPath::load(o.path_file);
-    const FrameRange range = parseRange(o.frames, path.frameCount());
+    CameraPath path = o.turntable ? turntablePath(loaded.volume, *o.turntable, o.elevation, {axis[0], axis[1], axis[2]})
+                    : !o.fly_through.empty() ? CameraPath::flyThrough(flyThroughPoints(), o.fly_frames, 60)
+                                             : CameraPath::load(o.path_file);
+    const FrameRange range = parseFrameRange(o.frames, path.frameCount());
     SessionOptions options;
     options.backend = backendChoice(o.backend);
     Session session(std::move(loaded), std::move(scene), options);
-    const RenderSetup& base = session.setup();
-    const int channels = base.channel_count();
-
-    std::vector<int> todo;
-    for (int n = range.first; n < range.end; ++n) {
-        bool done = true;
-        for (const auto& [view, file] : frameFiles(o, channels, n)) done = done && fs::exists(file);
-        if (!done) todo.push_back(n);
-    }
-    const int skipped = (range.end - range.first) - int(todo.size());
+    Animation animation(session, std::move(path), {o.out_dir, o.views, o.overview}, range,
+                        o.path_file.empty() ? "path" : o.path_file);
+    const std::vector<int>& todo = animation.todo();
+    const int skipped = animation.skipped();
     if (skipped > 0) fmt::print(stderr, "tinviz: {} of {} frames already complete; rendering the other {}\n", skipped,
                                 range.end - range.first, todo.size());
-    // Every key frame carries every setting name (camera_path.cpp fills them in), so checking
-    // one frame's names checks the path's. The clipping settings are checked at every key
-    // frame (and between them), all before the first folder is created.
-    const std::string path_source = o.path_file.empty() ? "path" : o.path_file;
-    for (const auto& entry : path.settingsAt(range.first))
-        if (!isClippingSetting(entry.first)) settingChannel(entry.first, channels, path_source);
-    const RenderSettings& scene_render = session.scene().render;
-    checkClippingSettings(path, scene_render, e, path_source);
-    const bool moves_clipping = pathMovesClipping(path);
-    for (const auto& [view, file] : frameFiles(o, channels, 0)) fs::create_directories(fs::path(file).parent_path());
 
     std::signal(SIGINT, requestStop);
     std::signal(SIGTERM, requestStop);
@@ -239,21 +147,7 @@ void run(const AnimateOptions& o) {
     int done = 0;
     for (int n : todo) {
         if (g_stop) break;
-        RenderSetup setup = applySettings(base, path.settingsAt(n), scene_render, e, moves_clipping);
-        setup.view = path.cameraAt(n);
-        setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
-        const RenderResult result = session.render(setup);
-        const Image overview = o.overview && o.views != "combined" ? session.overview(setup) : Image();
-        const Image tiles =
-            o.views == "combined" ? Image() : mosaicOf(result, setup, o.overview ? &overview : nullptr);
-        std::vector<std::pair<std::string, const Image*>> files;
-        for (const auto& [view, file] : frameFiles(o, channels, n)) {
-            const Image* image = view == "combined" ? &result.combined
-                               : view == "mosaic"   ? &tiles
-                                                    : &result.channels[std::size_t(std::stoi(view.substr(8)))];
-            files.emplace_back(file, image);
-        }
-        writeImagesAtomically(files);
+        animation.renderFrame(n);
         ++done;
         const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         const double rate = done / seconds;
@@ -272,7 +166,7 @@ void run(const AnimateOptions& o) {
         fmt::print(stderr, "tinviz: stopped after {} frames; rerun the same command to render the rest\n", done);
         std::exit(130);
     }
-    if (!o.movie.empty()) writeMovie(o, path.frameCount());
+    if (!o.movie.empty()) writeMovie(o, animation.path().frameCount());
     fmt::print("{} frames rendered ({} skipped as complete) -> {}{}\n", done, skipped, o.out_dir,
                o.movie.empty() ? "" : ", movie " + o.movie);
 }

@@ -49,14 +49,14 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
     return out;
 }
 
-namespace {
-
 std::vector<unsigned char> toRgb8(const Image& image) {
     std::vector<unsigned char> pixels(image.rgb.size());
     for (std::size_t i = 0; i < pixels.size(); ++i)
         pixels[i] = static_cast<unsigned char>(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255.0f + 0.5f);
     return pixels;
 }
+
+namespace {
 
 std::vector<std::uint16_t> toRgb16(const Image& image) {
     std::vector<std::uint16_t> pixels(image.rgb.size());

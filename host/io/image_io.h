@@ -31,6 +31,10 @@ struct RenderResult {
 // labelled with its name when a font is available.
 Image mosaic(const std::vector<const Image*>& views, const std::vector<std::string>& labels);
 
+// The image as 8-bit RGB, exactly as PNG files hold it: each component clamped to [0, 1],
+// scaled to 255 and rounded half up.
+std::vector<unsigned char> toRgb8(const Image& image);
+
 // Writes several images so that either all of them appear or none does: each goes to a
 // temporary name in its folder, and only when all are written are they renamed. The format
 // follows the extension (png, tif/tiff, exr; PNG is 8-bit, TIFF 16-bit, EXR half float). PNG and
