@@ -56,7 +56,9 @@ PyVolume wrap(LoadedStacks loaded, bool demo = false) {
 
 // nlohmann JSON to Python objects through Python's json module: one parser for every type.
 py::object toPython(const nlohmann::ordered_json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
-py::object toPython(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+
+// numpy's name for a dtype: "int32", ">u2".
+std::string nameOf(const py::dtype& dtype) { return dtype.attr("__str__")().cast<std::string>(); }
 
 // The numpy dtype an array carries, as the file samples the loader maps the same way.
 readers::FileSamples samplesOf(const py::array& array) {
@@ -66,13 +68,13 @@ readers::FileSamples samplesOf(const py::array& array) {
     const std::string order = py::str(dtype.attr("byteorder"));
     if (order == ">")
         throw Error(fmt::format("array: dtype {} is big-endian; convert it with array.astype(array.dtype.newbyteorder('='))",
-                                std::string(py::str(dtype))));
+                                nameOf(dtype)));
     if (kind == 'u' && size == 1) return readers::FileSamples::UInt8;
     if (kind == 'u' && size == 2) return readers::FileSamples::UInt16;
     if (kind == 'f' && size == 4) return readers::FileSamples::Float32;
     throw Error(fmt::format("array: dtype {} is not one tinviz takes: give uint8, uint16 or float32 "
                             "(e.g. array.astype(numpy.float32))",
-                            std::string(py::str(dtype))));
+                            nameOf(dtype)));
 }
 
 // A (C, Z, Y, X) or (Z, Y, X) array as a volume. The samples are copied once, section by
@@ -159,11 +161,11 @@ py::array imageView(const Image& image, const py::object& owner) {
     return py::array(py::dtype::of<float>(), {h, w, py::ssize_t(3)}, {w * 3 * f, 3 * f, f}, image.rgb.data(), owner);
 }
 
-py::array rgb8(const Image& image) {
+py::array_t<std::uint8_t> rgb8(const Image& image) {
     const std::vector<unsigned char> pixels = toRgb8(image);
     py::array_t<std::uint8_t> out({py::ssize_t(image.height), py::ssize_t(image.width), py::ssize_t(3)});
     std::memcpy(out.mutable_data(), pixels.data(), pixels.size());
-    return std::move(out);
+    return out;
 }
 
 const Image& frameImage(const PyFrame& frame, const std::optional<int>& channel) {

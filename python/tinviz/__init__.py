@@ -43,6 +43,7 @@ __all__ = [
 #: Raised for bad input and failed I/O: one line naming the field or the file and the problem,
 #: the same line ``tinviz`` prints. A subclass of ``ValueError``.
 Error = _core.Error
+Error.__module__ = "tinviz"
 
 PathLike = Union[str, "os.PathLike[str]"]
 Spacing = Tuple[float, float, float]

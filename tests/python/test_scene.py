@@ -15,7 +15,8 @@ SCENE = {
     ],
     "camera": {"eye": [2.0, 2.5, -30.0], "look_at": [2.4, 2.0, 3.6], "up": [0, -1, 0], "fov_deg": 35},
     "lighting": {"shading": False},
-    "render": {"width": 64, "height": 48, "background": [0.1, 0.1, 0.1], "mode": "mip"},
+    "render": {"width": 64, "height": 48, "mode": "mip"},
+    "background": [0.1, 0.1, 0.1],
 }
 
 
