@@ -361,10 +361,12 @@ class Renderer:
 
     ``backend``: ``"opencl"`` (the kernels, the default; on PoCL without a GPU) or
     ``"reference"`` (the scalar reference caster). ``device``: as ``tinviz --device`` takes it
-    (``None`` = the first; ``"cpu"``, ``"gpu"``, an index or part of a name; ``tinviz devices``
-    lists them). The renderer keeps a copy of the last volume it rendered, uploaded and
-    pre-processed, so further frames of the same volume pay only for the scene; a Renderer may
-    be shared between threads (one frame at a time).
+    (``None``: the first GPU, else the first CPU; ``"cpu"``, ``"gpu"``, an index or part of a
+    name; ``tinviz devices`` lists them).
+
+    The renderer keeps a copy of the last volume it rendered, uploaded and pre-processed, so
+    further frames of the same volume pay only for the scene; rendering another volume
+    replaces it. A Renderer may be shared between threads (one frame at a time).
     """
 
     def __init__(self, backend: str = "opencl", device: Optional[str] = None, ray_kernel: str = "auto"):
