@@ -79,9 +79,11 @@ if(TINVIZ_PYTHON)
   file(GLOB TINVIZ_PYTHON_TEST_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
   foreach(test_file ${TINVIZ_PYTHON_TEST_FILES})
     get_filename_component(test_name ${test_file} NAME_WE)
+    # pytest's --basetemp needs its parent to exist.
+    set(test_tmp ${CMAKE_BINARY_DIR}/test-tmp/python/${test_name})
     add_test(NAME python_${test_name}
-      COMMAND ${TINVIZ_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider
-              --basetemp=${CMAKE_BINARY_DIR}/test-tmp/python/${test_name} ${test_file})
+      COMMAND sh -c "mkdir -p \"$1\" && shift && exec \"$@\"" sh ${test_tmp}/..
+              ${TINVIZ_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider --basetemp=${test_tmp} ${test_file})
     set_tests_properties(python_${test_name} PROPERTIES TIMEOUT 300
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;TINVIZ_CLI=$<TARGET_FILE:tinviz>;TINVIZ_SHARED_DATA_DIR=${TINVIZ_SHARED_DATA_DIR}")
   endforeach()
