@@ -22,7 +22,7 @@ target_include_directories(tinviz_python_core PRIVATE ${CMAKE_SOURCE_DIR})
 set_target_properties(tinviz_python_core PROPERTIES OUTPUT_NAME _core
   LIBRARY_OUTPUT_DIRECTORY ${TINVIZ_PYTHON_PACKAGE_DIR})
 
-set(TINVIZ_PYTHON_SOURCES __init__.py py.typed)
+set(TINVIZ_PYTHON_SOURCES __init__.py napari_widget.py napari.yaml py.typed)
 foreach(file ${TINVIZ_PYTHON_SOURCES})
   configure_file(tinviz/${file} ${TINVIZ_PYTHON_PACKAGE_DIR}/${file} COPYONLY)
 endforeach()

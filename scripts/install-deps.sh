@@ -18,7 +18,12 @@ packages=(
   chromium chromium-driver python3-selenium
   # the Python module (python/) and its tests: pybind11 and Debian's Python 3.11 with numpy,
   # tifffile and Pillow (what the tests write and read stacks and images with)
-  pybind11-dev python3-dev python3-numpy python3-pytest python3-tifffile python3-pil
+  pybind11-dev python3-dev python3-numpy python3-pytest python3-tifffile python3-pil python3-venv
+  # napari's tests (tests/napari/, napari itself from PyPI: scripts/napari-venv.sh): a virtual X
+  # server with Mesa's OpenGL, and what the Qt of PyQt5's wheel loads for its xcb platform
+  xvfb xauth libgl1-mesa-dri libegl1 libfontconfig1 libdbus-1-3 libxkbcommon-x11-0
+  libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0 libxcb-render-util0 libxcb-shape0
+  libxcb-xfixes0 libxcb-xinerama0 libxcb-xkb1 libxcb-util1
   ffmpeg
 )
 

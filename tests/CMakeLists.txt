@@ -88,3 +88,22 @@ if(TINVIZ_PYTHON)
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;TINVIZ_CLI=$<TARGET_FILE:tinviz>;TINVIZ_SHARED_DATA_DIR=${TINVIZ_SHARED_DATA_DIR}")
   endforeach()
 endif()
+
+# The napari plugin's tests (tests/napari/) in the venv scripts/napari-venv.sh makes (napari from
+# PyPI; scripts/test.sh makes it before configuring), on a virtual X server: Qt's offscreen
+# platform gives napari no working OpenGL here (its screenshots came back black), Xvfb with
+# Mesa does. Without the venv the tests are not registered, and configuring says so.
+set(TINVIZ_NAPARI_VENV ${CMAKE_BINARY_DIR}/napari-venv CACHE PATH "venv with napari for tests/napari (scripts/napari-venv.sh)")
+if(TINVIZ_PYTHON AND EXISTS ${TINVIZ_NAPARI_VENV}/bin/python)
+  find_program(TINVIZ_XVFB_RUN xvfb-run REQUIRED)
+  set(test_tmp ${CMAKE_BINARY_DIR}/test-tmp/napari)
+  add_test(NAME napari_widget_test
+    COMMAND sh -c "mkdir -p \"$1\" && shift && exec \"$@\"" sh ${test_tmp}/..
+            ${TINVIZ_XVFB_RUN} -a -s "-screen 0 1280x1024x24"
+            ${TINVIZ_NAPARI_VENV}/bin/python -m pytest -q -p no:cacheprovider -W ignore::DeprecationWarning
+            --basetemp=${test_tmp} ${CMAKE_CURRENT_SOURCE_DIR}/napari)
+  set_tests_properties(napari_widget_test PROPERTIES TIMEOUT 300
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;QT_QPA_PLATFORM=xcb;TINVIZ_CLI=$<TARGET_FILE:tinviz>")
+elseif(TINVIZ_PYTHON)
+  message(STATUS "napari tests left out: no ${TINVIZ_NAPARI_VENV} (bash scripts/napari-venv.sh makes it)")
+endif()

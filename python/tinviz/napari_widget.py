@@ -1,0 +1,199 @@
+"""napari dock widget: the selected image layers rendered by tinviz (docs/python.md, "napari").
+
+The layers are the channels (one 3-D layer per channel, which is what ``add_image(...,
+channel_axis=...)`` makes of a multichannel stack); their scale is the spacing, their contrast
+limits the windows, their colormaps the colours, and napari's 3-D camera becomes the tinviz
+camera. "Render" adds the combined image as a 2-D RGB layer; "Turntable" writes the frames of
+``tinviz animate --turntable`` headless. The pieces that do not need Qt
+(:func:`volume_from_layers`, :func:`scene_from_layers`, :func:`camera_from_napari`) are
+functions, so that scripts and tests can use them without the widget.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional, Sequence, Tuple
+
+import numpy as np
+
+import tinviz
+
+
+def _image_layers(layers: Sequence[Any]) -> list:
+    images = [layer for layer in layers if type(layer).__name__ == "Image"]
+    if not images:
+        raise tinviz.Error("layers: select one or more image layers (one per channel)")
+    return images
+
+
+def volume_from_layers(layers: Sequence[Any]) -> tinviz.Volume:
+    """The image layers as one volume: each a 3-D (Z, Y, X) channel, all of one shape, dtype
+    and scale. The scale (z, y, x) is the spacing in µm."""
+    images = _image_layers(layers)
+    shapes = {np.shape(layer.data) for layer in images}
+    scales = {tuple(float(s) for s in layer.scale) for layer in images}
+    dtypes = {np.asarray(layer.data[:1]).dtype for layer in images}
+    for layer in images:
+        if np.ndim(layer.data) != 3 or getattr(layer, "rgb", False):
+            raise tinviz.Error(f"layers: {layer.name} is not a 3-D (Z, Y, X) greyscale layer; add multichannel "
+                               "stacks with channel_axis so that each channel is a layer")
+    if len(shapes) != 1 or len(scales) != 1 or len(dtypes) != 1:
+        raise tinviz.Error("layers: the selected layers differ in shape, scale or dtype; a volume's channels share them")
+    z, y, x = scales.pop()
+    stack = np.stack([np.asarray(layer.data) for layer in images])
+    return tinviz.Volume.from_numpy(stack, spacing_um=(x, y, z), names=[layer.name for layer in images])
+
+
+def _stored(value: float, source: Optional[dict]) -> float:
+    """A data value of the layer as the volume stores it (float32 channels are mapped)."""
+    if source is None:
+        return float(value)
+    span = source["max"] - source["min"]
+    return 0.0 if span <= 0 else (float(value) - source["min"]) * 65535.0 / span
+
+
+# Where napari's 3-D view is orthographic (its default), a perspective camera this narrow and
+# correspondingly far away stands in for it: the near and far faces of a box a few hundred
+# pixels wide then differ by a few pixels.
+ORTHOGRAPHIC_STAND_IN_FOV_DEG = 5.0
+
+
+def camera_from_napari(camera: Any, volume: tinviz.Volume, width: int, height: int,
+                       translate: Sequence[float] = (0, 0, 0)) -> dict:
+    """napari's 3-D camera as a scene's ``camera``.
+
+    napari's world is (z, y, x) in scaled units, tinviz's (x, y, z) in µm from the first
+    voxel, so every vector is reversed (and the layer's ``translate`` taken off the centre).
+    napari's zoom is canvas pixels per world unit; the eye is put where a perspective camera of
+    napari's field of view (:data:`ORTHOGRAPHIC_STAND_IN_FOV_DEG` where napari is orthographic)
+    shows the plane through the centre at that scale over ``height`` pixels.
+
+    Reversing the axes is a reflection: a view that is right-handed in napari's (z, y, x) order
+    (napari's default orientation) is the mirror image of tinviz's, which is right-handed in
+    (x, y, z). :func:`mirrors_napari` says when; the widget then flips its image left to right.
+    """
+    centre = [c - t for c, t in zip(camera.center, translate)][::-1]
+    forward = np.asarray(camera.view_direction, float)[::-1]
+    up = np.asarray(camera.up_direction, float)[::-1]
+    fov = float(camera.perspective) if camera.perspective and camera.perspective > 0 else ORTHOGRAPHIC_STAND_IN_FOV_DEG
+    distance = height / (2 * float(camera.zoom) * math.tan(math.radians(fov) / 2))
+    eye = np.asarray(centre) - distance * forward / np.linalg.norm(forward)
+    return {"eye": eye.tolist(), "look_at": list(centre), "up": up.tolist(), "fov_deg": fov}
+
+
+def mirrors_napari(camera: Any) -> bool:
+    """Whether tinviz's image of :func:`camera_from_napari`'s camera is napari's mirrored: when
+    napari's orientation is right-handed in its (z, y, x) order, i.e. left-handed in (x, y, z)."""
+    return str(getattr(camera, "handedness", "right")).lower().endswith("right")
+
+
+def scene_from_layers(layers: Sequence[Any], volume: tinviz.Volume, width: int = 512, height: int = 512,
+                      camera: Optional[Any] = None) -> tinviz.Scene:
+    """A scene from the layers' contrast limits (windows), colormaps (the colour at the top
+    of each map) and visibility, and napari's camera when given."""
+    images = _image_layers(layers)
+    channels = []
+    for layer, source in zip(images, volume.source_ranges):
+        lo, hi = (float(v) for v in layer.contrast_limits)
+        colour = np.asarray(layer.colormap.colors, float)[-1][:3]
+        channels.append({
+            "name": layer.name,
+            "color": [float(min(max(c, 0.0), 1.0)) for c in colour],
+            "window": [_stored(lo, source), _stored(hi, source)],
+            "visible": bool(layer.visible),
+        })
+    settings: dict = {"channels": channels, "render": {"width": int(width), "height": int(height)}}
+    if camera is not None:
+        settings["camera"] = camera_from_napari(camera, volume, width, height, images[0].translate)
+    return tinviz.Scene(settings)
+
+
+# Marks the layers the widget adds (in their metadata), so they are never taken for channels.
+_OUTPUT_KEY = "tinviz_render"
+
+
+def _qt_widget_base():
+    from qtpy.QtWidgets import QWidget
+    return QWidget
+
+
+class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
+    """The dock widget: Render (a 2-D layer of the combined image) and Turntable (frames on disk)."""
+
+    def __init__(self, napari_viewer: Any, backend: str = "opencl"):
+        from qtpy.QtWidgets import QFormLayout, QLineEdit, QPushButton, QSpinBox, QLabel
+
+        super().__init__()
+        self.viewer = napari_viewer
+        self.renderer = tinviz.Renderer(backend)
+        self._volume_key: Optional[Tuple] = None
+        self._volume: Optional[tinviz.Volume] = None
+        layout = QFormLayout(self)
+        self.width_box, self.height_box = QSpinBox(), QSpinBox()
+        for box in (self.width_box, self.height_box):
+            box.setRange(16, 4096)
+            box.setValue(512)
+        self.frames_box = QSpinBox()
+        self.frames_box.setRange(2, 3600)
+        self.frames_box.setValue(36)
+        self.out_dir = QLineEdit(str(Path.home() / "tinviz-turntable"))
+        self.status = QLabel("")
+        render_button, turntable_button = QPushButton("Render"), QPushButton("Turntable")
+        render_button.clicked.connect(self.render)
+        turntable_button.clicked.connect(self.turntable)
+        layout.addRow("width", self.width_box)
+        layout.addRow("height", self.height_box)
+        layout.addRow(render_button)
+        layout.addRow("frames", self.frames_box)
+        layout.addRow("folder", self.out_dir)
+        layout.addRow(turntable_button)
+        layout.addRow(self.status)
+
+    def selected_layers(self) -> list:
+        """The channels, in the layer list's order: the selected image layers when two or more
+        are selected, else every image layer (napari selects just the last layer it added, so
+        one selected layer is no choice; hide a layer to leave it out). Never the widget's own
+        output."""
+        channels = [layer for layer in self.viewer.layers
+                    if type(layer).__name__ == "Image" and _OUTPUT_KEY not in layer.metadata]
+        selected = [layer for layer in channels if layer in self.viewer.layers.selection]
+        return selected if len(selected) >= 2 else channels
+
+    def volume(self, layers: Sequence[Any]) -> tinviz.Volume:
+        """The layers' volume, made again only when their data changed."""
+        key = tuple((id(layer.data), np.shape(layer.data), tuple(layer.scale)) for layer in layers)
+        if key != self._volume_key:
+            self._volume, self._volume_key = volume_from_layers(layers), key
+        return self._volume  # type: ignore[return-value]
+
+    def scene(self) -> Tuple[tinviz.Volume, tinviz.Scene]:
+        layers = self.selected_layers()
+        volume = self.volume(layers)
+        camera = self.viewer.camera if self.viewer.dims.ndisplay == 3 else None
+        return volume, scene_from_layers(layers, volume, self.width_box.value(), self.height_box.value(), camera)
+
+    def render(self) -> Any:
+        """Renders the layers with napari's camera; adds (or updates) the layer "tinviz"."""
+        try:
+            volume, scene = self.scene()
+            frame = self.renderer.render(volume, scene)
+        except tinviz.Error as problem:
+            self.status.setText(str(problem))
+            raise
+        image = np.clip(frame.combined, 0, 1)
+        if self.viewer.dims.ndisplay == 3 and mirrors_napari(self.viewer.camera):
+            image = image[:, ::-1]  # as napari shows the volume (see camera_from_napari)
+        self.status.setText(f"{frame.frame_ms:.0f} ms")
+        for layer in self.viewer.layers:
+            if layer.metadata.get(_OUTPUT_KEY) == id(self):
+                layer.data = image
+                return layer
+        return self.viewer.add_image(image, name="tinviz", rgb=True, metadata={_OUTPUT_KEY: id(self)})
+
+    def turntable(self) -> dict:
+        """Writes a turntable of the layers into the folder, resumable (tinviz animate)."""
+        volume, scene = self.scene()
+        path = tinviz.turntable(volume, self.frames_box.value())
+        answer = self.renderer.animate(volume, scene, path, self.out_dir.text())
+        self.status.setText(f"{len(answer['rendered'])} frames written, {answer['skipped']} there already")
+        return answer
