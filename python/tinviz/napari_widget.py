@@ -59,14 +59,16 @@ ORTHOGRAPHIC_STAND_IN_FOV_DEG = 5.0
 
 
 def camera_from_napari(camera: Any, volume: tinviz.Volume, width: int, height: int,
-                       translate: Sequence[float] = (0, 0, 0)) -> dict:
+                       translate: Sequence[float] = (0, 0, 0), canvas_height: Optional[int] = None) -> dict:
     """napari's 3-D camera as a scene's ``camera``.
 
     napari's world is (z, y, x) in scaled units, tinviz's (x, y, z) in µm from the first
     voxel, so every vector is reversed (and the layer's ``translate`` taken off the centre).
     napari's zoom is canvas pixels per world unit; the eye is put where a perspective camera of
     napari's field of view (:data:`ORTHOGRAPHIC_STAND_IN_FOV_DEG` where napari is orthographic)
-    shows the plane through the centre at that scale over ``height`` pixels.
+    shows the plane through the centre at that scale over ``height`` pixels; with
+    ``canvas_height`` (napari's canvas, in pixels) at the scale that shows what the canvas shows
+    over ``height`` pixels instead.
 
     Reversing the axes is a reflection: a view that is right-handed in napari's (z, y, x) order
     (napari's default orientation) is the mirror image of tinviz's, which is right-handed in
@@ -76,7 +78,8 @@ def camera_from_napari(camera: Any, volume: tinviz.Volume, width: int, height: i
     forward = np.asarray(camera.view_direction, float)[::-1]
     up = np.asarray(camera.up_direction, float)[::-1]
     fov = float(camera.perspective) if camera.perspective and camera.perspective > 0 else ORTHOGRAPHIC_STAND_IN_FOV_DEG
-    distance = height / (2 * float(camera.zoom) * math.tan(math.radians(fov) / 2))
+    zoom = float(camera.zoom) * (height / canvas_height if canvas_height else 1.0)
+    distance = height / (2 * zoom * math.tan(math.radians(fov) / 2))
     eye = np.asarray(centre) - distance * forward / np.linalg.norm(forward)
     return {"eye": eye.tolist(), "look_at": list(centre), "up": up.tolist(), "fov_deg": fov}
 
@@ -88,7 +91,7 @@ def mirrors_napari(camera: Any) -> bool:
 
 
 def scene_from_layers(layers: Sequence[Any], volume: tinviz.Volume, width: int = 512, height: int = 512,
-                      camera: Optional[Any] = None) -> tinviz.Scene:
+                      camera: Optional[Any] = None, canvas_height: Optional[int] = None) -> tinviz.Scene:
     """A scene from the layers' contrast limits (windows), colormaps (the colour at the top
     of each map) and visibility, and napari's camera when given."""
     images = _image_layers(layers)
@@ -104,7 +107,7 @@ def scene_from_layers(layers: Sequence[Any], volume: tinviz.Volume, width: int =
         })
     settings: dict = {"channels": channels, "render": {"width": int(width), "height": int(height)}}
     if camera is not None:
-        settings["camera"] = camera_from_napari(camera, volume, width, height, images[0].translate)
+        settings["camera"] = camera_from_napari(camera, volume, width, height, images[0].translate, canvas_height)
     return tinviz.Scene(settings)
 
 
@@ -170,7 +173,10 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         layers = self.selected_layers()
         volume = self.volume(layers)
         camera = self.viewer.camera if self.viewer.dims.ndisplay == 3 else None
-        return volume, scene_from_layers(layers, volume, self.width_box.value(), self.height_box.value(), camera)
+        # The render frames what the canvas shows, whatever its size.
+        canvas_height = self.viewer.window._qt_viewer.canvas.size[0] if camera is not None else None
+        return volume, scene_from_layers(layers, volume, self.width_box.value(), self.height_box.value(), camera,
+                                         canvas_height)
 
     def render(self) -> Any:
         """Renders the layers with napari's camera; adds (or updates) the layer "tinviz"."""
