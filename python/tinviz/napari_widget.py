@@ -115,6 +115,26 @@ def scene_from_layers(layers: Sequence[Any], volume: tinviz.Volume, width: int =
 _OUTPUT_KEY = "tinviz_render"
 
 
+def path_from_key_frames(key_frames: Sequence[Any], volume: tinviz.Volume, width: int, height: int,
+                         translate: Sequence[float] = (0, 0, 0),
+                         canvas_height: Optional[int] = None) -> tinviz.CameraPath:
+    """napari-animation's key frames as a tinviz camera path: each key frame's camera (its
+    ``viewer_state.camera``) through :func:`camera_from_napari`, at the frame its ``steps``
+    put it (the first at 0, each later one ``steps`` after the one before). tinviz interpolates
+    between them with its own spline (docs/animation.md), not napari-animation's."""
+    from napari.components import Camera
+
+    if len(key_frames) < 2:
+        raise tinviz.Error(f"key frames: a fly-through needs at least 2, got {len(key_frames)}")
+    frames, frame = [], 0
+    for index, key in enumerate(key_frames):
+        frame += int(key.steps) if index > 0 else 0
+        camera = camera_from_napari(Camera(**key.viewer_state.camera), volume, width, height, translate,
+                                    canvas_height)
+        frames.append({"frame": frame, **camera})
+    return tinviz.CameraPath({"keyframes": frames})
+
+
 def _qt_widget_base():
     from qtpy.QtWidgets import QWidget
     return QWidget
@@ -142,14 +162,17 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         self.out_dir = QLineEdit(str(Path.home() / "tinviz-turntable"))
         self.status = QLabel("")
         render_button, turntable_button = QPushButton("Render"), QPushButton("Turntable")
+        fly_button = QPushButton("Fly-through (napari-animation key frames)")
         render_button.clicked.connect(self.render)
         turntable_button.clicked.connect(self.turntable)
+        fly_button.clicked.connect(self.fly_through)
         layout.addRow("width", self.width_box)
         layout.addRow("height", self.height_box)
         layout.addRow(render_button)
         layout.addRow("frames", self.frames_box)
         layout.addRow("folder", self.out_dir)
         layout.addRow(turntable_button)
+        layout.addRow(fly_button)
         layout.addRow(self.status)
 
     def selected_layers(self) -> list:
@@ -200,6 +223,27 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         """Writes a turntable of the layers into the folder, resumable (tinviz animate)."""
         volume, scene = self.scene()
         path = tinviz.turntable(volume, self.frames_box.value())
+        answer = self.renderer.animate(volume, scene, path, self.out_dir.text())
+        self.status.setText(f"{len(answer['rendered'])} frames written, {answer['skipped']} there already")
+        return answer
+
+    def fly_through(self, animation: Optional[Any] = None) -> dict:
+        """Writes the fly-through through napari-animation's key frames into the folder
+        (resumable): those of ``animation``, else of the napari-animation widget docked in the
+        viewer. The frames are tinviz's own view of each camera (see camera_from_napari on
+        napari's mirrored default orientation)."""
+        if animation is None:
+            docked = [w for w in self.viewer.window._dock_widgets.values()
+                      if hasattr(w.widget(), "animation")]
+            if not docked:
+                raise tinviz.Error("fly-through: no napari-animation key frames (dock its Wizard widget, "
+                                   "capture two or more key frames)")
+            animation = docked[0].widget().animation
+        layers = self.selected_layers()
+        volume = self.volume(layers)
+        scene = scene_from_layers(layers, volume, self.width_box.value(), self.height_box.value())
+        path = path_from_key_frames(animation.key_frames, volume, self.width_box.value(), self.height_box.value(),
+                                    layers[0].translate, self.viewer.window._qt_viewer.canvas.size[0])
         answer = self.renderer.animate(volume, scene, path, self.out_dir.text())
         self.status.setText(f"{len(answer['rendered'])} frames written, {answer['skipped']} there already")
         return answer

@@ -171,3 +171,31 @@ def test_turntable_writes_frames_and_resumes(make_napari_viewer, tmp_path):
     assert read_png(tmp_path / "turn" / "frame-00001.png").shape == (24, 32, 3)
     assert widget.turntable()["skipped"] == 3
     assert widget.status.text() == "0 frames written, 3 there already"
+
+
+def test_napari_animation_key_frames_become_a_fly_through(make_napari_viewer, tmp_path):
+    animation_module = pytest.importorskip("napari_animation")
+    viewer = make_napari_viewer()
+    layers = add_cells(viewer, cells())
+    viewer.dims.ndisplay = 3
+    animation = animation_module.Animation(viewer)
+    cameras = []
+    for angles, steps in [((0, 0, 90), 0), ((0, 30, 80), 4), ((10, 60, 70), 3)]:
+        viewer.camera.angles = angles
+        animation.capture_keyframe(steps=steps)
+        cameras.append(camera_from_napari(viewer.camera, volume_from_layers(layers), 40, 32, layers[0].translate,
+                                          viewer.window._qt_viewer.canvas.size[0]))
+    widget = TinvizWidget(viewer)
+    widget.width_box.setValue(40)
+    widget.height_box.setValue(32)
+    widget.out_dir.setText(str(tmp_path / "fly"))
+    assert widget.fly_through(animation) == {"rendered": list(range(8)), "skipped": 0, "frame_count": 8}
+    # At each key frame (0, 4, 7) the frame is tinviz's render of that key frame's camera.
+    volume, scene = widget.volume(layers), scene_from_layers(layers, widget.volume(layers), 40, 32)
+    for frame, camera in zip([0, 4, 7], cameras):
+        expected = tinviz.render(volume, {**scene.to_dict(), "camera": camera}).to_uint8()
+        assert expected.max() > 50  # the cells are in view, not an empty frame agreeing with another
+        assert np.abs(read_png(tmp_path / "fly" / f"frame-0000{frame}.png").astype(int) - expected).max() <= 2
+    assert widget.fly_through(animation)["skipped"] == 8
+    with pytest.raises(tinviz.Error, match="^key frames: a fly-through needs at least 2, got 1"):
+        widget.fly_through(type("OneKey", (), {"key_frames": animation.key_frames[:1]})())
