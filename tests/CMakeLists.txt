@@ -71,3 +71,39 @@ set(TINVIZ_INSTALL_TEST_DIR ${CMAKE_BINARY_DIR}/test-tmp/install)
 add_test(NAME installed_tinviz_finds_its_module
   COMMAND sh -c "rm -rf \"$1\" && \"$2\" --install \"$3\" --prefix \"$1\" >/dev/null && env -u TINVIZ_OIIO_MODULE \"$1/bin/tinviz\" render --demo --width 16 --height 16 --backend reference --format exr -o \"$1/out\" && test -s \"$1/out/combined.exr\""
           sh ${TINVIZ_INSTALL_TEST_DIR} ${CMAKE_COMMAND} ${CMAKE_BINARY_DIR})
+
+# The Python module's pytest suite (tests/python/), one CTest test per file so that they run in
+# parallel, with the interpreter the module was built for and the package as built in
+# build/python/ (PYTHONPATH). They compare against the CLI, so it must be built first.
+if(TINVIZ_PYTHON)
+  file(GLOB TINVIZ_PYTHON_TEST_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+  foreach(test_file ${TINVIZ_PYTHON_TEST_FILES})
+    get_filename_component(test_name ${test_file} NAME_WE)
+    # pytest's --basetemp needs its parent to exist.
+    set(test_tmp ${CMAKE_BINARY_DIR}/test-tmp/python/${test_name})
+    add_test(NAME python_${test_name}
+      COMMAND sh -c "mkdir -p \"$1\" && shift && exec \"$@\"" sh ${test_tmp}/..
+              ${TINVIZ_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider --basetemp=${test_tmp} ${test_file})
+    set_tests_properties(python_${test_name} PROPERTIES TIMEOUT 300
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;TINVIZ_CLI=$<TARGET_FILE:tinviz>;TINVIZ_SHARED_DATA_DIR=${TINVIZ_SHARED_DATA_DIR}")
+  endforeach()
+endif()
+
+# The napari plugin's tests (tests/napari/) in the venv scripts/napari-venv.sh makes (napari from
+# PyPI; scripts/test.sh makes it before configuring), on a virtual X server: Qt's offscreen
+# platform gives napari no working OpenGL here (its screenshots came back black), Xvfb with
+# Mesa does. Without the venv the tests are not registered, and configuring says so.
+set(TINVIZ_NAPARI_VENV ${CMAKE_BINARY_DIR}/napari-venv CACHE PATH "venv with napari for tests/napari (scripts/napari-venv.sh)")
+if(TINVIZ_PYTHON AND EXISTS ${TINVIZ_NAPARI_VENV}/bin/python)
+  find_program(TINVIZ_XVFB_RUN xvfb-run REQUIRED)
+  set(test_tmp ${CMAKE_BINARY_DIR}/test-tmp/napari)
+  add_test(NAME napari_widget_test
+    COMMAND sh -c "mkdir -p \"$1\" && shift && exec \"$@\"" sh ${test_tmp}/..
+            ${TINVIZ_XVFB_RUN} -a -s "-screen 0 1280x1024x24"
+            ${TINVIZ_NAPARI_VENV}/bin/python -m pytest -q -p no:cacheprovider -W ignore::DeprecationWarning
+            --basetemp=${test_tmp} ${CMAKE_CURRENT_SOURCE_DIR}/napari)
+  set_tests_properties(napari_widget_test PROPERTIES TIMEOUT 300
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;QT_QPA_PLATFORM=xcb;TINVIZ_CLI=$<TARGET_FILE:tinviz>")
+elseif(TINVIZ_PYTHON)
+  message(STATUS "napari tests left out: no ${TINVIZ_NAPARI_VENV} (bash scripts/napari-venv.sh makes it)")
+endif()
