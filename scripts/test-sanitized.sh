@@ -20,4 +20,10 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # The browser test is left out: under ASan a full 512x512 frame took 4-7 s here, past its 20 s
 # budget for the page to settle after several edits. It found no sanitizer report before it
 # timed out, and viewer_server_test still drives the same server and Viewer under ASan.
-ctest --test-dir build-asan --output-on-failure -j2 -E '^viewer_browser_test$' "$@"
+# A failing test is run once more (--repeat until-pass:2), for one reason: LeakSanitizer's own
+# tracer sometimes crashes while it stops the threads at exit ("Tracer caught signal 11 ...
+# LeakSanitizer has encountered a fatal error", google/sanitizers#1353), more often on a loaded
+# machine; it did so once in 737 tests here, in a CLI run with PoCL's threads alive. What tinviz
+# itself gets wrong is found on the same fixed inputs every time, so it fails both tries; ctest
+# lists every test that needed the second.
+ctest --test-dir build-asan --output-on-failure -j2 --repeat until-pass:2 -E '^viewer_browser_test$' "$@"
