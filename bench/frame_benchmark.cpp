@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "host/accel/pyramid.h"
 #include "host/error.h"
 #include "host/opencl/opencl_renderer.h"
 #include "host/scene/phantom.h"
@@ -128,6 +129,7 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
         r.sampling = samplingOf(c, o);
         RenderSetup setup = atCamera(base, camera);
         setup.sampling = r.sampling;
+        if (c.lod) setup.params.lod_levels = *c.lod ? lodLevelCount(warm.volume.size) : 1;
         renderer.setAccelerations(c.accelerations);
         const RenderResult frame = renderer.render(setup);
         renderer.setAccelerations(kAllAccelerations);
@@ -224,10 +226,24 @@ std::optional<Specimen> loadSpecimen(const std::string& name, const std::string&
         s.scene = phantomScene();
         return s;
     }
+    // The large specimens: the phantom at 0.2 × 0.2 × 0.5 µm (the synthetic stacks), and
+    // large256 the box of large1024 at a quarter of its resolution, so that those two compare
+    // frame cost against resolution alone.
+    const auto large = [&](std::array<int, 3> size, std::array<double, 3> spacing) {
+        PhantomOptions po;
+        po.size = size;
+        po.spacing_um = spacing;
+        s.volume = makePhantom(po);
+        s.scene = phantomScene();
+        return s;
+    };
+    if (name == "large256") return large({256, 256, 25}, {0.8, 0.8, 2.0});
+    if (name == "large512") return large({512, 512, 128}, {0.2, 0.2, 0.5});
+    if (name == "large1024") return large({1024, 1024, 100}, {0.2, 0.2, 0.5});
     std::vector<std::string> files;
     if (name == "mesc") files = {data_dir + "/mesc-spindle-3ch.tif"};
     else if (name == "coloc") files = {data_dir + "/coloc-green.tif", data_dir + "/coloc-red.tif"};
-    else throw Error("bench: unknown specimen " + name + " (phantom, mesc, coloc)");
+    else throw Error("bench: unknown specimen " + name + " (phantom, mesc, coloc, large256, large512, large1024)");
     for (const auto& f : files)
         if (!std::filesystem::exists(f)) {
             result.skipped.emplace_back(name, f + " not found");
@@ -244,6 +260,8 @@ RenderSetup benchmarkSetup(Scene scene, const Volume& volume, const FrameBenchma
     scene.lighting.shading = true;
     scene.render.adaptive_tolerance = o.adaptive_tolerance;
     if (o.mode) scene.render.mode = *o.mode;
+    if (o.lod) scene.render.lod = *o.lod;
+    if (o.lod_bias) scene.render.lod_bias = *o.lod_bias;
     return resolveScene(scene, volume);
 }
 
@@ -339,6 +357,8 @@ BenchmarkResult runOrbitBenchmark(const std::string& name, const Volume& volume,
     if (o.height) scene.render.height = *o.height;
     scene.render.adaptive_tolerance = o.adaptive_tolerance;
     if (o.mode) scene.render.mode = *o.mode;
+    if (o.lod) scene.render.lod = *o.lod;
+    if (o.lod_bias) scene.render.lod_bias = *o.lod_bias;
     const RenderSetup base = resolveScene(scene, volume);
     result.width = base.camera.width;
     result.height = base.camera.height;
@@ -407,7 +427,8 @@ void printTableNotes(const BenchmarkResult& r) {
                "first ms = renderer set-up + first frame; build ms = program compile, or cache load if cached.\n"
                "adaptive ms: OpenCL with adaptive sampling at tolerance {}; rays/px its median rays cast per pixel, "
                "kernel ms the\n"
-               "kernel time of its passes (the rest: host decisions, footprint, transfers).\n",
+               "kernel time of its passes (the rest: host decisions, footprint, transfers).\n"
+               "lod ms: OpenCL with level of detail on (docs/level-of-detail.md).\n",
                r.adaptive_tolerance);
 }
 

@@ -35,6 +35,7 @@ struct Configuration {
     unsigned accelerations;
     std::optional<Sampling> sampling;  // nullopt: the bench's --sampling
     std::optional<RayKernel> kernel;   // nullopt: the bench's --kernel (default: the device's)
+    std::optional<bool> lod = std::nullopt;  // nullopt: the bench's --lod (default: the scene's)
 };
 
 inline constexpr Configuration kConfigurations[] = {
@@ -49,6 +50,7 @@ inline constexpr Configuration kConfigurations[] = {
     {"no_early_termination", "no early term.", Caster::OpenCl, kAllAccelerations & ~unsigned(TZ_EARLY_TERMINATION),
      std::nullopt, std::nullopt},
     {"adaptive", "adaptive ms", Caster::OpenCl, kAllAccelerations, Sampling::Adaptive, std::nullopt},
+    {"lod", "lod ms", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt, true},
 };
 
 // The configuration named `key`, or nullptr.
@@ -69,6 +71,8 @@ struct FrameBenchmarkOptions {
     std::string sampling = "exact";    // the mode of configurations without a sampling of their own
     double adaptive_tolerance = kDefaultAdaptiveTolerance;  // the adaptive column's
     std::optional<RenderMode> mode;    // --mode: every channel's render mode (default: the scene's)
+    std::optional<bool> lod;           // --lod: of the configurations without their own (default: the scene's)
+    std::optional<double> lod_bias;    // --lod-bias
     // --orbit: the number of cameras on the orbit of a given stack, and its elevation.
     int orbit_cameras = 12;
     double orbit_elevation_deg = 20;
@@ -136,7 +140,9 @@ struct BenchmarkResult {
 // Called after each specimen, so that the table can grow row by row.
 using SpecimenDone = std::function<void(const BenchmarkResult&, const SpecimenResult&)>;
 
-// The specimens benchmark (phantom, mesc, coloc).
+// The specimens benchmark (phantom, mesc, coloc; and the generated large specimens large256,
+// large512, large1024: the phantom's structures at 256²×25, 512²×128 and 1024²×100 voxels,
+// 3 channels of uint16, generated in memory).
 BenchmarkResult runFrameBenchmark(const FrameBenchmarkOptions& options, const SpecimenDone& done = {});
 
 // A given volume with its scene (already pre-processed as the scene says): the orbit's cameras

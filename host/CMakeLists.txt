@@ -39,6 +39,7 @@ add_library(tinviz_host
   scene/clip_settings.cpp
   scene/transfer_function.cpp
   accel/acceleration.cpp
+  accel/pyramid.cpp
   sampling/adaptive_sampling.cpp
   preprocess/preprocess.cpp
   views/overview.cpp

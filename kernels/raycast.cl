@@ -81,9 +81,6 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
     float t_low = 0.0f, t_high = 0.0f;
     const int kept = tz_clip_interval(origin, dir, crop_min, crop_max, planes, params->clip_plane_count, &t_low, &t_high);
 
-    global const uint* G = brick_tables + grid->table_offset[0];
-    global const uint* H = brick_tables + grid->table_offset[1];
-    global const uint* I = brick_tables + grid->table_offset[2];
     if (hit && kept) {
         const float step = params->step_um;
         const float t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
@@ -93,13 +90,18 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
             (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
-        const uint voxel_stride = (uint)grid->voxel_stride;
-        const uint channel_stride = (uint)grid->channel_stride;
-
-        float og[3], dg[3];
-        tz_grid_ray(origin, dir, spacing, og, dg);
-        const float inv_spacing[3] = {1.0f / spacing[0], 1.0f / spacing[1], 1.0f / spacing[2]};
-        const int last_cell[3] = {params->size[0] - 2, params->size[1] - 2, params->size[2] - 2};
+        /* Level of detail (tz_lod_starts): level l from sample index K[l], every 2^l-th k. */
+        const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
+        int K[TZ_MAX_LOD_LEVELS];
+        tz_lod_starts(levels, params->lod_scale_um, tz_pixel_angle(&camera), t_start, step, k_first, K);
+        /* What depends on the level: its grid, buffers' parts and step. */
+        int level = -1;
+        global const TZ_SAMPLE_T* level_voxels = voxels;
+        global const uint *G = brick_tables, *H = brick_tables, *I = brick_tables;
+        uint voxel_stride = 1u, channel_stride = 1u;
+        int cells_x = 1, cells_y = 1, cell_offset = 0;
+        float og[3], dg[3], inv_spacing[3], level_step = step, unit = 1.0f;
+        int last_cell[3];
 
         /* A ray takes a few samples per cell: what depends on the cell alone (its flags and
          * the vertex values of the channels active in it) is fetched once per cell. */
@@ -108,15 +110,38 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         int homogeneous = 0;
         float values[8 * TZ_CHANNELS];
 
-        for (int k = k_first;; ++k) {
+        for (int k = k_first;; k += 1 << level) {
             const float t = t_start + (float)k * step;
             if (t > t_end) break;
+            const int lev = tz_lod_level(K, levels, k);
+            if (lev != level) {
+                level = lev;
+                constant const TzGridParams* lg = grid + level;
+                level_voxels = voxels + lg->voxel_offset;
+                G = brick_tables + lg->table_offset[0];
+                H = brick_tables + lg->table_offset[1];
+                I = brick_tables + lg->table_offset[2];
+                voxel_stride = (uint)lg->voxel_stride;
+                channel_stride = (uint)lg->channel_stride;
+                cells_x = lg->cells[0];
+                cells_y = lg->cells[1];
+                cell_offset = lg->cell_offset;
+                unit = lg->distance_unit_um;
+                const float level_spacing[3] = {lg->spacing_um[0], lg->spacing_um[1], lg->spacing_um[2]};
+                tz_grid_ray(origin, dir, level_spacing, og, dg);
+                for (int a = 0; a < 3; ++a) {
+                    inv_spacing[a] = 1.0f / level_spacing[a];
+                    last_cell[a] = lg->cells[a] - 1;
+                }
+                level_step = step * (float)(1 << level);
+            }
 
             int cell[3];
             float frac[3]; /* local coordinates in the cell ("local" is an OpenCL keyword) */
             tz_locate(og, dg, t, last_cell, cell, frac);
-            const int cell_index =
-                (cell[2] * grid->cells[1] + cell[1]) * grid->cells[0] + cell[0];
+            /* Cells are numbered across the levels (cell_offset): the cache below, the
+             * distance field, the masks and the flags all index by it. */
+            const int cell_index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
 
             if (cell_index != cached_cell) {
                 active = (1u << TZ_CHANNELS) - 1u; /* all, when skipping is off */
@@ -126,9 +151,11 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         /* Every point closer than free_cells·unit to this sample lies in cells
                          * that classify to zero opacity in every channel, so the samples
                          * strictly inside that radius add nothing: jump over them. */
-                        const float free_um = (float)free_cells * grid->distance_unit_um;
-                        const int jump = (int)ceil(free_um / step) - 1;
-                        if (jump > 0) k += jump;
+                        const float free_um = (float)free_cells * unit;
+                        const int jump = (int)ceil(free_um / level_step) - 1;
+                        /* To the first sample of the ray's set past the jump (tz_lod_next);
+                         * the loop's increment follows. */
+                        if (jump > 0) k = tz_lod_next(K, levels, k + ((1 + jump) << level)) - (1 << level);
                         continue;
                     }
                     /* Channels transparent everywhere in the cell are left out. */
@@ -147,11 +174,11 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     if (((active >> l) & 1u) == 0u) continue;
                     if (homogeneous) {
                         /* All vertices equal in every channel: one fetch. */
-                        const float value = (float)voxels[address[0] * voxel_stride + l * channel_stride];
+                        const float value = (float)level_voxels[address[0] * voxel_stride + l * channel_stride];
                         for (int n = 0; n < 8; ++n) values[8 * l + n] = value;
                     } else {
                         for (int n = 0; n < 8; ++n)
-                            values[8 * l + n] = (float)voxels[address[n] * voxel_stride + l * channel_stride];
+                            values[8 * l + n] = (float)level_voxels[address[n] * voxel_stride + l * channel_stride];
                     }
                     /* MIP: a cell whose vertices all lie at or below the running maximum
                      * cannot raise it (trilinear values stay within their vertices'). */
@@ -181,8 +208,9 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     /* Interpolated even in homogeneous cells, as the reference: the test
                      * against the iso value must not depend on rounding. */
                     if (!(tz_interpolate(v, weights) >= ch->iso_value)) continue;
-                    iso_depth[l] = tz_iso_surface(voxels, G, H, I, (int)voxel_stride, (int)channel_stride, l, params,
-                                                  color_tables, og, dg, dir, t, k > k_first, last_cell, inv_spacing,
+                    iso_depth[l] = tz_iso_surface(level_voxels, G, H, I, (int)voxel_stride, (int)channel_stride, l,
+                                                  params, color_tables, og, dg, dir, t, k > k_first,
+                                                  tz_lod_step_before(K, levels, k, step), last_cell, inv_spacing,
                                                   composite + 3 * l);
                     tau[l] = 0.0f;
                     continue;
@@ -205,6 +233,7 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                     u = tz_window(tz_interpolate(v, weights), ch->window_low, ch->window_high);
                     step_alpha = tz_lookup(table, ch->lut_size, u);
                 }
+                step_alpha = tz_lod_alpha(step_alpha, level); /* a coarser level's sample spans 2^level steps */
                 if (modes[l] == TZ_MODE_MIP) {
                     if (step_alpha > 0.0f) mip_max[l] = fmax(mip_max[l], u);
                     continue;

@@ -140,6 +140,10 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
     int live_l[TZ_LANES], first_l[TZ_LANES];
+    /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
+    const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
+    const float theta = tz_pixel_angle(&camera);
+    int K_l[TZ_MAX_LOD_LEVELS][TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) {
         int x, y;
         if (pixel_count > 0) {
@@ -163,23 +167,22 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         start_l[j] = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
         exit_l[j] = fmin(t_exit, t_high);
         first_l[j] = live_l[j] ? tz_first_sample(start_l[j], t_low, step) : 0x7fffffff;
-        float o[3], g[3];
-        tz_grid_ray(origin, d, spacing, o, g);
-        for (int a = 0; a < 3; ++a) {
-            dir_l[a][j] = d[a];
-            og_l[a][j] = o[a];
-            dg_l[a][j] = g[a];
-        }
+        int K[TZ_MAX_LOD_LEVELS];
+        tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, live_l[j] ? first_l[j] : 0, K);
+        for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
+        for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
     }
     plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
 
     const float8 t_start = vload8(0, start_l), t_exit = vload8(0, exit_l);
     int8 live = vload8(0, live_l); /* -1: still sampling (inside the volume, not terminated) */
     const int8 k_first = vload8(0, first_l); /* each lane's first sample (clipping) */
+    int8 K8[TZ_MAX_LOD_LEVELS];
+    for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K8[l] = vload8(0, K_l[l]);
     float8 og[3], dg[3], dir[3];
     for (int a = 0; a < 3; ++a) {
-        og[a] = vload8(0, og_l[a]);
-        dg[a] = vload8(0, dg_l[a]);
+        og[a] = 0.0f; /* set per lane with its level */
+        dg[a] = 0.0f;
         dir[a] = vload8(0, dir_l[a]);
     }
     float8 tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
@@ -204,16 +207,21 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
     const float termination =
         (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
-    const int voxel_stride = grid->voxel_stride;
-    const int channel_stride = grid->channel_stride;
-    const int interleaved = channel_stride == 1;
-    const int cells_x = grid->cells[0], cells_y = grid->cells[1];
-    const int last_cell[3] = {params->size[0] - 2, params->size[1] - 2, params->size[2] - 2};
-    const float inv_spacing[3] = {1.0f / spacing[0], 1.0f / spacing[1], 1.0f / spacing[2]};
-    global const uint* G = brick_tables + grid->table_offset[0];
-    global const uint* H = brick_tables + grid->table_offset[1];
-    global const uint* I = brick_tables + grid->table_offset[2];
+    const int interleaved = grid->channel_stride == 1; /* every level is laid out alike */
     const int all_channels = (1 << TZ_CHANNELS) - 1;
+
+    /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
+     * level changes, a few times per ray. */
+    int8 level = -1;
+    int8 voxel_offset = 0, voxel_stride = 1, channel_stride = 1, cells_x = 1, cells_y = 1, cell_offset = 0;
+    int8 table_g = 0, table_h = 0, table_i = 0, last_cell[3];
+    float8 inv_spacing[3], level_step = step, unit = 1.0f;
+    for (int a = 0; a < 3; ++a) {
+        last_cell[a] = 0;
+        inv_spacing[a] = 1.0f;
+    }
+    int level_of_l[TZ_LANES];
+    for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = -1;
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
     int8 cached_cell = -1;
@@ -222,56 +230,138 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     for (int l = 0; l < TZ_CHANNELS; ++l)
         for (int n = 0; n < 8; ++n) values[l][n] = 0.0f;
 
-    int k = tz_min_lane(k_first);
+    /* Each lane's next sample index (an element of its set S, tz_lod_next); the packet
+     * visits the smallest over its live lanes, and the lanes whose next sample it is take it. */
+    int8 next = k_first;
     for (;;) {
-        const float8 t = t_start + (float)k * step;
-        live &= t <= t_exit;
         if (!any(live)) break;
-        const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
+        const int k = tz_min_lane(select((int8)0x7fffffff, next, live));
+        const float8 t = t_start + (float)k * step;
+        const int8 at = live & (next == (int8)k);
+        live &= ~(at & (t > t_exit));
+        const int8 here = at & live;
+        if (!any(here)) continue;
+
+        /* tz_lod_level, lane by lane: the count of levels whose first sample is at or before k
+         * (K is non-decreasing). */
+        int8 lev = 0;
+        for (int l = 1; l < levels; ++l) lev -= (int8)k >= K8[l];
+        const int8 changed = here & (lev != level);
+        if (any(changed)) {
+            int changed_l[TZ_LANES], lev_l[TZ_LANES];
+            vstore8(changed, 0, changed_l);
+            vstore8(lev, 0, lev_l);
+            int voff_l[TZ_LANES], vs_l[TZ_LANES], cs_l[TZ_LANES], cx_l[TZ_LANES], cy_l[TZ_LANES], coff_l[TZ_LANES];
+            int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], last_l[3][TZ_LANES];
+            float inv_l[3][TZ_LANES], step_l[TZ_LANES], unit_l[TZ_LANES];
+            vstore8(voxel_offset, 0, voff_l);
+            vstore8(voxel_stride, 0, vs_l);
+            vstore8(channel_stride, 0, cs_l);
+            vstore8(cells_x, 0, cx_l);
+            vstore8(cells_y, 0, cy_l);
+            vstore8(cell_offset, 0, coff_l);
+            vstore8(table_g, 0, tg_l);
+            vstore8(table_h, 0, th_l);
+            vstore8(table_i, 0, ti_l);
+            vstore8(level_step, 0, step_l);
+            vstore8(unit, 0, unit_l);
+            for (int a = 0; a < 3; ++a) {
+                vstore8(last_cell[a], 0, last_l[a]);
+                vstore8(inv_spacing[a], 0, inv_l[a]);
+            }
+            for (int j = 0; j < TZ_LANES; ++j) {
+                if (!changed_l[j]) continue;
+                constant const TzGridParams* lg = grid + lev_l[j];
+                level_of_l[j] = lev_l[j];
+                voff_l[j] = lg->voxel_offset;
+                vs_l[j] = lg->voxel_stride;
+                cs_l[j] = lg->channel_stride;
+                cx_l[j] = lg->cells[0];
+                cy_l[j] = lg->cells[1];
+                coff_l[j] = lg->cell_offset;
+                tg_l[j] = lg->table_offset[0];
+                th_l[j] = lg->table_offset[1];
+                ti_l[j] = lg->table_offset[2];
+                step_l[j] = step * (float)(1 << lev_l[j]);
+                unit_l[j] = lg->distance_unit_um;
+                const float level_spacing[3] = {lg->spacing_um[0], lg->spacing_um[1], lg->spacing_um[2]};
+                const float d[3] = {dir_l[0][j], dir_l[1][j], dir_l[2][j]};
+                float o[3], g[3];
+                tz_grid_ray(origin, d, level_spacing, o, g);
+                for (int a = 0; a < 3; ++a) {
+                    og_l[a][j] = o[a];
+                    dg_l[a][j] = g[a];
+                    inv_l[a][j] = 1.0f / level_spacing[a];
+                    last_l[a][j] = lg->cells[a] - 1;
+                }
+            }
+            level = select(level, lev, changed);
+            voxel_offset = vload8(0, voff_l);
+            voxel_stride = vload8(0, vs_l);
+            channel_stride = vload8(0, cs_l);
+            cells_x = vload8(0, cx_l);
+            cells_y = vload8(0, cy_l);
+            cell_offset = vload8(0, coff_l);
+            table_g = vload8(0, tg_l);
+            table_h = vload8(0, th_l);
+            table_i = vload8(0, ti_l);
+            level_step = vload8(0, step_l);
+            unit = vload8(0, unit_l);
+            for (int a = 0; a < 3; ++a) {
+                og[a] = vload8(0, og_l[a]);
+                dg[a] = vload8(0, dg_l[a]);
+                inv_spacing[a] = vload8(0, inv_l[a]);
+                last_cell[a] = vload8(0, last_l[a]);
+            }
+        }
+        const int8 stride = (int8)1 << max(level, (int8)0);
 
         /* tz_locate */
         int8 cell[3];
         float8 frac[3];
         for (int a = 0; a < 3; ++a) {
             const float8 g = og[a] + t * dg[a];
-            cell[a] = clamp(convert_int8(g), 0, last_cell[a]);
+            cell[a] = clamp(convert_int8(g), (int8)0, last_cell[a]);
             frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
         }
-        const int8 index = (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
-        const int8 safe_index = select((int8)0, index, live); /* valid for dead lanes too */
+        /* Cells are numbered across the levels (cell_offset), as raycast.cl. */
+        const int8 index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
+        const int8 safe_index = select((int8)0, index, here); /* valid for idle lanes too */
 
         int8 active; /* channels that may contribute at each lane's sample */
+        int8 after = (int8)k + stride; /* each lane's next sample after this one */
         if (skip_empty) {
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
-            /* raycast.cl's jump, per lane; the packet takes the smallest over its live lanes. */
-            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * grid->distance_unit_um / step)) - 1;
-            int8 leave_out = select((int8)0, 1 + max(jump, 0), free_cells > 0);
-            /* A lane before its clipped start takes no sample until then anyway. */
-            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
-            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
-            if (advance > 0) {
-                k += advance;
-                continue;
+            /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
+            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
+            const int8 jumping = here & (free_cells > 0) & (jump > 0);
+            if (any(jumping)) {
+                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max(level, (int8)0));
+                for (int i = 0; i < levels; ++i) {
+                    int8 l8 = 0;
+                    for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
+                    const int8 m = ((int8)1 << l8) - 1;
+                    landed = (landed + m) & ~m;
+                }
+                after = select(after, landed, jumping);
             }
-            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), live & started & (free_cells == 0));
+            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));
         } else {
-            active = select((int8)0, (int8)all_channels, live & started);
+            active = select((int8)0, (int8)all_channels, here);
         }
+        next = select(next, after, here);
         const int8 sampling = active != 0;
-        if (!any(sampling)) {
-            ++k;
-            continue;
-        }
+        if (!any(sampling)) continue;
 
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
         const int8 entering = sampling & (index != cached_cell);
         if (any(entering)) {
-            const int8 cx = select((int8)0, cell[0], entering);
-            const int8 cy = select((int8)0, cell[1], entering);
-            const int8 cz = select((int8)0, cell[2], entering);
-            const int8 g0 = tz_gather_uint(G, cx), g1 = tz_gather_uint(G, cx + 1);
-            const int8 h0 = tz_gather_uint(H, cy), h1 = tz_gather_uint(H, cy + 1);
-            const int8 i0 = tz_gather_uint(I, cz), i1 = tz_gather_uint(I, cz + 1);
+            const int8 cx = select(table_g, table_g + cell[0], entering);
+            const int8 cy = select(table_h, table_h + cell[1], entering);
+            const int8 cz = select(table_i, table_i + cell[2], entering);
+            const int8 g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
+            const int8 h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
+            const int8 i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
             int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
                                g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
             const int8 entered = select((int8)0, index, entering);
@@ -279,9 +369,10 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
                                  entering);
             cached_cell = select(cached_cell, index, entering);
+            const int8 lane_base = select((int8)0, voxel_offset, entering);
             if (interleaved) {
                 for (int n = 0; n < 8; ++n) {
-                    const int8 base = address[n] * voxel_stride;
+                    const int8 base = lane_base + address[n] * voxel_stride;
                     const TzVoxel f0 = TZ_VOXEL_LOAD(voxels + base.s0), f1 = TZ_VOXEL_LOAD(voxels + base.s1),
                                   f2 = TZ_VOXEL_LOAD(voxels + base.s2), f3 = TZ_VOXEL_LOAD(voxels + base.s3),
                                   f4 = TZ_VOXEL_LOAD(voxels + base.s4), f5 = TZ_VOXEL_LOAD(voxels + base.s5),
@@ -291,7 +382,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             } else {
                 for (int n = 0; n < 8; ++n)
                     for (int l = 0; l < TZ_CHANNELS; ++l) {
-                        const int8 i = address[n] * voxel_stride + l * channel_stride;
+                        const int8 i = lane_base + address[n] * voxel_stride + l * channel_stride;
                         const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
                                                         voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
                         values[l][n] = select(values[l][n], fetched, entering);
@@ -335,13 +426,22 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 vstore8(t, 0, t_l);
                 for (int j = 0; j < TZ_LANES; ++j) {
                     if (!crossing_l[j]) continue;
+                    /* The lane's level, as raycast.cl's iso surface reads it. */
+                    constant const TzGridParams* lg = grid + level_of_l[j];
                     const float lane_og[3] = {og_l[0][j], og_l[1][j], og_l[2][j]};
                     const float lane_dg[3] = {dg_l[0][j], dg_l[1][j], dg_l[2][j]};
                     const float lane_dir[3] = {dir_l[0][j], dir_l[1][j], dir_l[2][j]};
+                    const int lane_last[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
+                    const float lane_inv[3] = {1.0f / lg->spacing_um[0], 1.0f / lg->spacing_um[1],
+                                               1.0f / lg->spacing_um[2]};
+                    int K[TZ_MAX_LOD_LEVELS];
+                    for (int m = 0; m < TZ_MAX_LOD_LEVELS; ++m) K[m] = K_l[m][j];
                     float surface[3];
-                    iso_depth_l[l][j] = tz_iso_surface(voxels, G, H, I, voxel_stride, channel_stride, l, params,
-                                                       color_tables, lane_og, lane_dg, lane_dir, t_l[j],
-                                                       k > start_l_k[j], last_cell, inv_spacing, surface);
+                    iso_depth_l[l][j] = tz_iso_surface(
+                        voxels + lg->voxel_offset, brick_tables + lg->table_offset[0], brick_tables + lg->table_offset[1],
+                        brick_tables + lg->table_offset[2], lg->voxel_stride, lg->channel_stride, l, params,
+                        color_tables, lane_og, lane_dg, lane_dir, t_l[j], k > start_l_k[j],
+                        tz_lod_step_before(K, levels, k, step), lane_last, lane_inv, surface);
                     for (int c = 0; c < 3; ++c) iso_rgb_l[l][c][j] = surface[c];
                 }
                 tau[l] = select(tau[l], (float8)0.0f, crossing);
@@ -380,6 +480,12 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
             }
             step_alpha = select((float8)0.0f, step_alpha, on);
+            if (levels > 1) {
+                /* tz_lod_alpha, lane by lane: the same squarings. */
+                float8 transmit = 1.0f - step_alpha;
+                for (int i = 0; i < levels - 1; ++i) transmit = select(transmit, transmit * transmit, (int8)i < level);
+                step_alpha = select(step_alpha, 1.0f - transmit, level > 0);
+            }
             const int8 visible = step_alpha > 0.0f;
             if (modes[l] == TZ_MODE_MIP) {
                 /* The opacity table gates which samples count. */
@@ -447,7 +553,6 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             else done = 0;
         }
         live &= ~done;
-        ++k;
     }
 
     /* tz_composite_background and the stores, lane by lane. */

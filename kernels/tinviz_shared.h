@@ -74,6 +74,11 @@ typedef std::uint32_t tz_uint32;
 /* Clipping: an axis-aligned crop box and up to this many planes (TzRenderParams). */
 #define TZ_MAX_CLIP_PLANES 4
 
+/* Level of detail (docs/level-of-detail.md): pyramid levels, level 0 the volume itself; level
+ * l+1 halves x and y of level l (and z where z's spacing is not coarser). */
+#define TZ_MAX_LOD_LEVELS 6
+#define TZ_LOD_NEVER 0x40000000 /* a level's first sample index when the ray never reaches it */
+
 /* ---------------------------------------------------------------------------------------
  * Structs crossing the host/kernel boundary. All members are 4-byte scalars; arrays of 4
  * keep vectors 16-byte aligned in every compiler's layout.
@@ -127,7 +132,7 @@ typedef struct TzRenderParams {
     tz_int32 shading;           /* 0 = unshaded (colour · opacity), 1 = Phong */
     tz_int32 jitter;            /* 1: each ray's first sample offset by tz_jitter(pixel) · step */
     tz_int32 clip_plane_count;  /* planes in use in clip_planes, 0..TZ_MAX_CLIP_PLANES */
-    tz_int32 pad2;
+    tz_int32 lod_levels;        /* pyramid levels a ray may use: 1 = level of detail off */
     /* Clipping (tz_clip_interval): samples outside the crop box [crop_min, crop_max] (µm), or
      * where n·p + d < 0 for a plane (n, d) = clip_planes[i], are empty. No crop: a box
      * around the whole volume. */
@@ -135,6 +140,12 @@ typedef struct TzRenderParams {
     float crop_max[4];
     float clip_planes[TZ_MAX_CLIP_PLANES][4];
     TzChannelParams channels[TZ_MAX_CHANNELS];
+    /* Level of detail: level l starts where a pixel's footprint reaches 2^l · lod_scale_um,
+     * lod_scale_um being the finest voxel spacing · 2^−bias (tz_lod_starts). */
+    float lod_scale_um;
+    tz_int32 pad3;
+    tz_int32 pad4;
+    tz_int32 pad5;
 } TzRenderParams;
 
 /* Where the accelerated casters find their encodings (METHOD §6): the bricked layout's
@@ -150,6 +161,15 @@ typedef struct TzGridParams {
      * channel_stride]: interleaved (stride C, 1) or one plane per channel (1, padded count). */
     tz_int32 voxel_stride;
     tz_int32 channel_stride;
+    /* One pyramid level of the buffers (the kernels get an array, one per level): its voxel
+     * spacing, where its voxels start in the voxel buffer (samples) and where its cells start
+     * in the distance field and channel masks (a multiple of 32: the homogeneous flags' word
+     * is (cell_offset + cell) / 32). Level 0: the volume, offsets 0. */
+    float spacing_um[4];
+    tz_int32 voxel_offset;
+    tz_int32 cell_offset;
+    tz_int32 pad0;
+    tz_int32 pad1;
 } TzGridParams;
 
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */
@@ -381,6 +401,72 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
     return 1.0f - tz_pow(1.0f - a, step_over_unit);
 }
 
+/* Level of detail (docs/level-of-detail.md). A pixel's footprint at distance t along its ray is
+ * t·θ, θ the angular size of a pixel (at the image centre, from the camera's field of view).
+ * Level l (voxel spacing 2^l × level 0's along x, y) is used from where the footprint reaches
+ * 2^l · lod_scale_um, with 2^l × level 0's step. Samples keep level 0's positions
+ * t_start + k·step: level l takes the k that are multiples of 2^l, from K[l], the first such k
+ * at or beyond its distance and at or after K[l−1]. So each sample stands for exactly the
+ * distance to the next, and a ray's samples (the set S) depend on the ray alone, not on what
+ * a caster skips. */
+TZ_INLINE float tz_pixel_angle(const TzCamera* camera) {
+    const float up2 = camera->up[0] * camera->up[0] + camera->up[1] * camera->up[1] + camera->up[2] * camera->up[2];
+    return 2.0f * tz_sqrt(up2) / (float)camera->height;
+}
+
+TZ_INLINE void tz_lod_starts(tz_int32 levels, float lod_scale_um, float theta, float t_start, float step,
+                             tz_int32 k_first, tz_int32 K[TZ_MAX_LOD_LEVELS]) {
+    K[0] = k_first;
+    for (tz_int32 l = 1; l < TZ_MAX_LOD_LEVELS; ++l) {
+        if (l >= levels || K[l - 1] >= TZ_LOD_NEVER) {
+            K[l] = TZ_LOD_NEVER;
+            continue;
+        }
+        const float t_l = lod_scale_um * (float)(1 << l) / theta;
+        const float n = tz_ceil((t_l - t_start) / step);
+        tz_int32 k = K[l - 1];
+        if (!(n < 1e9f)) k = TZ_LOD_NEVER; /* also NaN */
+        else if (n > (float)k) k = (tz_int32)n;
+        if (k < TZ_LOD_NEVER) k = (k + (1 << l) - 1) & ~((1 << l) - 1);
+        K[l] = k;
+    }
+}
+
+/* The level of sample index k (an element of S). */
+TZ_INLINE tz_int32 tz_lod_level(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k) {
+    tz_int32 l = 0;
+    while (l + 1 < levels && k >= K[l + 1]) ++l;
+    return l;
+}
+
+/* The first element of S at or after index k (after a jump over empty space). */
+TZ_INLINE tz_int32 tz_lod_next(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k) {
+    tz_int32 l = tz_lod_level(K, levels, k);
+    for (;;) {
+        const tz_int32 m = (1 << l) - 1;
+        k = (k + m) & ~m;
+        if (l + 1 < levels && k >= K[l + 1]) ++l;
+        else return k;
+    }
+}
+
+/* The distance from the element k of S back to the one before it (iso surfaces bisect it):
+ * the step of k's level, or of a finer one where k is its level's first sample. */
+TZ_INLINE float tz_lod_step_before(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k, float step) {
+    tz_int32 l = tz_lod_level(K, levels, k);
+    while (l > 0 && K[l] >= k) --l;
+    return step * (float)(1 << l);
+}
+
+/* Opacity for a sample standing for 2^level steps, from the table's per-step opacity a:
+ * 1 − (1 − a)^(2^level), by repeated squaring. */
+TZ_INLINE float tz_lod_alpha(float a, tz_int32 level) {
+    if (level == 0) return a;
+    float transmit = 1.0f - a;
+    for (tz_int32 i = 0; i < level; ++i) transmit *= transmit;
+    return 1.0f - transmit;
+}
+
 /* Phong with one white point light at the eye (the "miner's lamp"): light, view and half
  * vectors all equal −dir, so the diffuse and specular terms both depend on |n·dir| only.
  * The test is two-sided because in fluorescence data a surface is seen from either side.
@@ -528,9 +614,9 @@ inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint*
                             global const uint* I, int voxel_stride, int channel_stride, int l,
                             constant TzRenderParams* params, global const float* color_tables,
                             const float og[3], const float dg[3], const float dir[3], float t, int bisect,
-                            const int last_cell[3], const float inv_spacing[3], float rgb[3]) {
+                            float step_before, const int last_cell[3], const float inv_spacing[3], float rgb[3]) {
     constant const TzChannelParams* ch = &params->channels[l];
-    float lo = t - params->step_um, hi = t, v[8], frac[3];
+    float lo = t - step_before, hi = t, v[8], frac[3];
     if (bisect)
         for (int i = 0; i < TZ_ISO_BISECTIONS; ++i) {
             const float mid = 0.5f * (lo + hi);
@@ -564,8 +650,10 @@ static_assert(offsetof(TzRenderParams, step_um) == 48, "TzRenderParams layout mu
 static_assert(offsetof(TzRenderParams, crop_min) == 96, "TzRenderParams layout must match");
 static_assert(offsetof(TzRenderParams, clip_planes) == 128, "TzRenderParams layout must match");
 static_assert(offsetof(TzRenderParams, channels) == 192, "TzRenderParams layout must match");
-static_assert(sizeof(TzRenderParams) == 192 + 48 * TZ_MAX_CHANNELS, "TzRenderParams layout");
-static_assert(sizeof(TzGridParams) == 64, "TzGridParams layout must match");
+static_assert(offsetof(TzRenderParams, lod_scale_um) == 192 + 48 * TZ_MAX_CHANNELS, "TzRenderParams layout");
+static_assert(sizeof(TzRenderParams) == 192 + 48 * TZ_MAX_CHANNELS + 16, "TzRenderParams layout");
+static_assert(sizeof(TzGridParams) == 96, "TzGridParams layout must match");
+static_assert(offsetof(TzGridParams, spacing_um) == 64, "TzGridParams layout must match");
 static_assert(offsetof(TzGridParams, distance_unit_um) == 48, "TzGridParams layout must match");
 #endif
 

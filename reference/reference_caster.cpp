@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "host/accel/acceleration.h"
+#include "host/error.h"
 #include "host/sampling/adaptive_sampling.h"
 
 namespace tinviz {
@@ -41,7 +43,7 @@ float valueAt(const Volume& volume, int l, const float og[3], const float dg[3],
 }  // namespace
 
 RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const float origin[3],
-                           const float dir[3], float first_offset) {
+                           const float dir[3], float first_offset, const LodPyramid* pyramid) {
     const TzRenderParams& p = setup.params;
     const int channels = p.size[3];
     RayResult ray;
@@ -72,18 +74,35 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         const float t_end = std::min(t_exit, t_high);
         const int k_first = tz_first_sample(t_start, t_low, p.step_um);
         ray.first_t = t_start;
-        float og[3], dg[3];
-        tz_grid_ray(origin, dir, p.spacing_um, og, dg);
-        const float inv_spacing[3] = {1.0f / p.spacing_um[0], 1.0f / p.spacing_um[1], 1.0f / p.spacing_um[2]};
-        const tz_int32 last_cell[3] = {p.size[0] - 2, p.size[1] - 2, p.size[2] - 2};
+        // Level of detail: the first sample index of each level along this ray (tz_lod_starts).
+        const tz_int32 levels = p.lod_levels > 1 ? p.lod_levels : 1;
+        if (levels > 1 && (pyramid == nullptr || pyramid->levels() < levels))
+            throw Error("internal: a level-of-detail render needs the volume's pyramid");
+        tz_int32 K[TZ_MAX_LOD_LEVELS];
+        tz_lod_starts(levels, p.lod_scale_um, tz_pixel_angle(&setup.camera), t_start, p.step_um, k_first, K);
+        int level = -1;
+        const Volume* data = &volume;
+        float spacing[3] = {}, og[3] = {}, dg[3] = {}, inv_spacing[3] = {};
+        tz_int32 last_cell[3] = {};
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
-        // step) keeps the positions exact on long rays.
-        for (int k = k_first;; ++k) {
+        // step) keeps the positions exact on long rays. Level l takes every 2^l-th k.
+        for (int k = k_first;; k += 1 << level) {
             const float t = t_start + float(k) * p.step_um;
             if (t > t_end) break;
             ++ray.samples;
+            if (const int lev = tz_lod_level(K, levels, k); lev != level) {
+                // The ray in this level's grid. Level 0 is the setup's own volume and spacing.
+                level = lev;
+                data = level == 0 ? &volume : &pyramid->level(level);
+                for (int a = 0; a < 3; ++a) {
+                    spacing[a] = level == 0 ? p.spacing_um[a] : float(data->spacing_um[a]);
+                    inv_spacing[a] = 1.0f / spacing[a];
+                    last_cell[a] = level == 0 ? p.size[a] - 2 : data->size[a] - 2;
+                }
+                tz_grid_ray(origin, dir, spacing, og, dg);
+            }
 
             // The cell holding the sample, its local coordinates and E3's weights: shared by
             // all channels.
@@ -102,20 +121,20 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     continue;
                 const float* table = setup.tables.data() + ch.lut_offset;
                 float v[8];
-                fetchCell(volume, l, cell[0], cell[1], cell[2], v);
+                fetchCell(*data, l, cell[0], cell[1], cell[2], v);
                 const float value = tz_interpolate(v, weights);
 
                 if (modes[l] == TZ_MODE_ISO) {
                     if (!(value >= ch.iso_value)) continue;
                     // The surface lies between the sample before (below the value) and this
                     // one: halve that step. The first sample has no sample before it.
-                    float lo = t - p.step_um, hi = t, hv[8], hfrac[3];
+                    float lo = t - tz_lod_step_before(K, levels, k, p.step_um), hi = t, hv[8], hfrac[3];
                     if (k > k_first)
                         for (int i = 0; i < TZ_ISO_BISECTIONS; ++i) {
                             const float mid = 0.5f * (lo + hi);
-                            (valueAt(volume, l, og, dg, mid, last_cell, hv, hfrac) >= ch.iso_value ? hi : lo) = mid;
+                            (valueAt(*data, l, og, dg, mid, last_cell, hv, hfrac) >= ch.iso_value ? hi : lo) = mid;
                         }
-                    valueAt(volume, l, og, dg, hi, last_cell, hv, hfrac);
+                    valueAt(*data, l, og, dg, hi, last_cell, hv, hfrac);
                     float factor = 1.0f, spec = 0.0f;
                     if (p.shading) {
                         float g[3];
@@ -144,6 +163,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 } else {
                     step_alpha = tz_lookup(table, ch.lut_size, u);
                 }
+                step_alpha = tz_lod_alpha(step_alpha, level);  // a coarser level's sample spans 2^level steps
                 if (modes[l] == TZ_MODE_MIP) {
                     // The opacity table gates which samples count: what it makes transparent
                     // (background, noise) never becomes the maximum.
@@ -186,14 +206,20 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
     return ray;
 }
 
-RayResult castReferencePixel(const Volume& volume, const RenderSetup& setup, int x, int y) {
+RayResult castReferencePixel(const Volume& volume, const RenderSetup& setup, int x, int y, const LodPyramid* pyramid) {
     float dir[3];
     tz_ray_direction(&setup.camera, float(x) + 0.5f, float(y) + 0.5f, dir);
     const float offset = setup.params.jitter ? tz_jitter(x, y) : 0.0f;
-    return castReferenceRay(volume, setup, setup.camera.eye, dir, offset);
+    return castReferenceRay(volume, setup, setup.camera.eye, dir, offset, pyramid);
 }
 
 RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
+    std::optional<LodPyramid> levels;
+    if (setup.params.lod_levels > 1) levels.emplace(volume, setup.params.lod_levels, lodReductions(setup));
+    return renderReference(volume, setup, levels ? &*levels : nullptr);
+}
+
+RenderResult renderReference(const Volume& volume, const RenderSetup& setup, const LodPyramid* pyramid) {
     const int w = setup.camera.width, h = setup.camera.height;
     const int channels = setup.channel_count();
     if (setup.sampling == Sampling::Adaptive) {
@@ -204,7 +230,7 @@ RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
             const std::size_t n = batch.size();
             for (std::size_t i = 0; i < n; ++i) {
                 const RayResult ray =
-                    castReferencePixel(volume, setup, PixelBatch::x(batch.pixels[i]), PixelBatch::y(batch.pixels[i]));
+                    castReferencePixel(volume, setup, PixelBatch::x(batch.pixels[i]), PixelBatch::y(batch.pixels[i]), pyramid);
                 for (int l = 0; l < channels; ++l)
                     std::copy_n(ray.composite + 3 * l, 3, &batch.channel_rgb[(std::size_t(l) * n + i) * 3]);
                 std::copy_n(ray.combined, 3, &batch.combined[i * 3]);
@@ -218,7 +244,7 @@ RenderResult renderReference(const Volume& volume, const RenderSetup& setup) {
     result.rays_cast = static_cast<long long>(w) * h;
     for (int y = 0; y < h; ++y) {
         for (int x = 0; x < w; ++x) {
-            const RayResult ray = castReferencePixel(volume, setup, x, y);
+            const RayResult ray = castReferencePixel(volume, setup, x, y, pyramid);
             for (int l = 0; l < channels; ++l)
                 std::copy_n(ray.composite + 3 * l, 3, result.channels[l].pixel(x, y));
             std::copy_n(ray.combined, 3, result.combined.pixel(x, y));

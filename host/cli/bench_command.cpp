@@ -22,6 +22,8 @@ struct BenchOptions {
     std::string kernel = "auto";
     bool json = false;
     bool no_cache = false;
+    bool large = false;
+    std::string lod;
     // Flags that only one of the two modes takes, to refuse them in the other.
     CLI::Option *frames_flag = nullptr, *specimens_flag = nullptr, *data_flag = nullptr, *elevation_flag = nullptr;
 };
@@ -49,6 +51,15 @@ void run(BenchOptions& o) {
     }
     if (o.bench.layout_sweep && o.json) throw Error("bench: --layouts has no JSON output");
     o.bench.kernel = parseRayKernel(o.kernel);
+    if (!o.lod.empty()) o.bench.lod = o.lod == "on";
+    if (o.large) {
+        if (given_stack) throw Error("bench: --large adds built-in specimens; with input files the benchmark orbits those");
+        // Without a choice: the large specimens alone, OpenCL with level of detail off and on
+        // (the reference takes minutes a frame at 1024²×100).
+        if (!o.specimens_flag->count()) o.bench.specimens.clear();
+        for (const char* name : {"large256", "large512", "large1024"}) o.bench.specimens.emplace_back(name);
+        if (o.bench.configurations.empty()) o.bench.configurations = {"opencl", "lod"};
+    }
     if (o.no_cache) {
         setenv("TINVIZ_KERNEL_CACHE", "off", 1);
         setenv("POCL_KERNEL_CACHE", "0", 1);  // PoCL keeps compiled kernels of its own
@@ -134,6 +145,13 @@ void addBenchCommand(CLI::App& app) {
            "--mode", [&b](const std::string& name) { b.mode = parseRenderMode(name, "--mode"); },
            "Render mode of every channel: composite, mip, additive or iso (default: the scene's, composite)")
         ->check(CLI::IsMember({"composite", "mip", "additive", "iso"}));
+    cmd->add_flag("--large", o->large,
+                  "Add the generated large specimens (the phantom at 256²×25, 512²×128 and 1024²×100, 3 channels "
+                  "uint16, made in memory); without --specimens and --configurations: those alone, opencl and lod");
+    cmd->add_option("--lod", o->lod, "Level of detail of the columns without their own (default: the scene's, off)")
+        ->check(CLI::IsMember({"on", "off"}));
+    cmd->add_option("--lod-bias", b.lod_bias, "Level-of-detail bias (see tinviz render --help)")
+        ->check(CLI::Range(-kMaxLodBias, kMaxLodBias));
     cmd->add_flag("--no-cache", o->no_cache, "Compile the kernels afresh, to time the first-frame compile");
     cmd->add_flag("--layouts", b.layout_sweep, "Instead: compare brick edges and channel layouts (OpenCL only)");
     cmd->callback([o] { run(*o); });

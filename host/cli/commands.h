@@ -31,11 +31,14 @@ struct BackendOptions {
 void addBackendOptions(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);
 
-// --sampling and --adaptive-tolerance (render, animate, bench): they override the scene's
-// render.sampling and render.adaptive_tolerance.
+// --sampling, --adaptive-tolerance, --lod and --lod-bias (render, animate, bench): they
+// override the scene's render.sampling, render.adaptive_tolerance, render.lod and
+// render.lod_bias.
 struct SamplingOptions {
     std::string sampling;  // "", exact or adaptive
     std::optional<double> tolerance;
+    std::string lod;       // "", on or off
+    std::optional<double> lod_bias;
 };
 void addSamplingOptions(CLI::App& command, SamplingOptions& options);
 void applySamplingOptions(const SamplingOptions& options, Scene& scene);

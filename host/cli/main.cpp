@@ -86,6 +86,13 @@ void addSamplingOptions(CLI::App& command, SamplingOptions& options) {
                                    "colour component (default {})",
                                    kDefaultAdaptiveTolerance))
         ->check(CLI::Range(0.0, 1.0));
+    command.add_option("--lod", options.lod,
+                       "Level of detail: on: far samples read coarser levels of a pyramid with longer steps, as a "
+                       "pixel's footprint grows (docs/level-of-detail.md); off: the volume itself everywhere")
+        ->check(CLI::IsMember({"on", "off"}));
+    command.add_option("--lod-bias", options.lod_bias,
+                       "Level of detail: levels start 2^B times nearer (B > 0: coarser sooner, faster; default 0)")
+        ->check(CLI::Range(-kMaxLodBias, kMaxLodBias));
 }
 
 void addModeOptions(CLI::App& command, ModeOptions& options) {
@@ -141,6 +148,8 @@ void applySamplingOptions(const SamplingOptions& options, Scene& scene) {
     if (!options.sampling.empty())
         scene.render.sampling = options.sampling == "adaptive" ? Sampling::Adaptive : Sampling::Exact;
     if (options.tolerance) scene.render.adaptive_tolerance = *options.tolerance;
+    if (!options.lod.empty()) scene.render.lod = options.lod == "on";
+    if (options.lod_bias) scene.render.lod_bias = *options.lod_bias;
 }
 
 }  // namespace tinviz::cli

@@ -8,6 +8,7 @@
 #include <spdlog/spdlog.h>
 
 #include "host/accel/acceleration.h"
+#include "host/accel/pyramid.h"
 #include "host/error.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
@@ -71,8 +72,15 @@ struct OpenClRenderer::State {
     RayKernel kernel_kind = RayKernel::PerRay;
     int lanes = 1;  // rays per work-item
     cl::Kernel kernel;
-    TzGridParams grid{};
-    CellGrid cells;
+    TzGridParams grid{};  // level 0's
+    CellGrid cells;       // level 0's
+    // Level of detail: the levels uploaded (1: the volume alone), their grids and how the
+    // pyramid was reduced; rebuilt when a frame asks for levels or reductions not there.
+    std::optional<LodPyramid> pyramid;
+    int levels_built = 0;
+    std::vector<LodReduction> reductions_built;
+    std::vector<TzGridParams> grids;
+    std::vector<CellGrid> level_cells;
     cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     std::size_t image_capacity = 0;  // pixels the image buffers hold
@@ -98,33 +106,113 @@ struct OpenClRenderer::State {
                           const_cast<T*>(data.data()));
     }
 
+    const Volume& levelVolume(int l) const { return l == 0 ? volume : pyramid->level(l); }
+
+    // All levels' bricked voxels in one buffer, level l from grids[l].voxel_offset.
     template <typename Sample>
-    cl::Buffer uploadVoxels(const BrickLayout& layout) {
+    cl::Buffer uploadVoxels(const std::vector<BrickLayout>& layouts) {
         const std::size_t channels = volume.channels.size();
-        const std::uint64_t bytes = layout.paddedVoxelCount() * channels * sizeof(Sample);
+        std::size_t total = 0;
+        for (const auto& layout : layouts) total += layout.paddedVoxelCount() * channels;
+        const std::uint64_t bytes = total * sizeof(Sample);
         if (bytes > device.global_memory)
             throw Error(fmt::format("the volume needs {} on the device, but {} has {} of memory "
                                     "(use --backend reference, or crop the volume)",
                                     mib(bytes), device.name, mib(device.global_memory)));
-        const std::size_t voxel_stride = std::size_t(grid.voxel_stride), channel_stride = std::size_t(grid.channel_stride);
         // The packet kernel reads a voxel's channels in one 4- or 8-sample load: the last
         // voxel's load runs past the volume, into this slack.
         constexpr std::size_t kLoadSlack = 8;
-        std::vector<Sample> samples(layout.paddedVoxelCount() * channels + kLoadSlack, Sample(0));
-        for (std::size_t l = 0; l < channels; ++l) {
-            const auto bricked = brickChannel(volume, int(l), layout);
-            for (std::size_t a = 0; a < bricked.size(); ++a)
-                samples[a * voxel_stride + l * channel_stride] = Sample(bricked[a]);
+        std::vector<Sample> samples(total + kLoadSlack, Sample(0));
+        for (std::size_t level = 0; level < layouts.size(); ++level) {
+            const TzGridParams& g = grids[level];
+            const std::size_t voxel_stride = std::size_t(g.voxel_stride), channel_stride = std::size_t(g.channel_stride);
+            Sample* base = samples.data() + std::size_t(g.voxel_offset);
+            for (std::size_t l = 0; l < channels; ++l) {
+                const auto bricked = brickChannel(levelVolume(int(level)), int(l), layouts[level]);
+                for (std::size_t a = 0; a < bricked.size(); ++a)
+                    base[a * voxel_stride + l * channel_stride] = Sample(bricked[a]);
+            }
         }
         return upload(samples, "the volume");
     }
 
+    // Uploads `levels` levels of the volume (built with `reductions`) and their encodings.
+    void setUpLevels(int levels, const std::vector<LodReduction>& reductions) {
+        const auto start = std::chrono::steady_clock::now();
+        const int channels = int(volume.channels.size());
+        pyramid.reset();
+        if (levels > 1) pyramid.emplace(volume, levels, reductions);
+        levels = pyramid ? pyramid->levels() : 1;
+        grids.assign(std::size_t(levels), TzGridParams{});
+        level_cells.assign(std::size_t(levels), CellGrid{});
+        std::vector<BrickLayout> layouts;
+        std::vector<std::uint32_t> brick_tables_host, flags;
+        std::size_t voxel_offset = 0, cell_offset = 0;
+        for (int level = 0; level < levels; ++level) {
+            const Volume& v = levelVolume(level);
+            layouts.push_back(BrickLayout::make(v.size, options.brick_edge));
+            const BrickLayout& layout = layouts.back();
+            TzGridParams& g = grids[std::size_t(level)];
+            g.voxel_stride = options.interleave_channels ? channels : 1;
+            g.channel_stride = options.interleave_channels ? 1 : int(layout.paddedVoxelCount());
+            for (int a = 0; a < 3; ++a) {
+                g.padded_size[a] = layout.padded_size[a];
+                g.cells[a] = v.size[a] - 1;
+                g.spacing_um[a] = float(v.spacing_um[a]);
+                level_cells[std::size_t(level)].cells[a] = v.size[a] - 1;
+            }
+            g.table_offset[0] = int(brick_tables_host.size());
+            g.table_offset[1] = int(brick_tables_host.size() + layout.g.size());
+            g.table_offset[2] = int(brick_tables_host.size() + layout.g.size() + layout.h.size());
+            brick_tables_host.insert(brick_tables_host.end(), layout.g.begin(), layout.g.end());
+            brick_tables_host.insert(brick_tables_host.end(), layout.h.begin(), layout.h.end());
+            brick_tables_host.insert(brick_tables_host.end(), layout.i.begin(), layout.i.end());
+            g.brick_edge = options.brick_edge;
+            g.distance_unit_um = float(std::min({v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]}));
+            g.voxel_offset = int(voxel_offset);
+            g.cell_offset = int(cell_offset);
+            voxel_offset += layout.paddedVoxelCount() * std::size_t(channels);
+            // Each level's cells start at a multiple of 32: its flags start a word.
+            const auto level_flags = homogeneousCellFlags(v);
+            flags.insert(flags.end(), level_flags.begin(), level_flags.end());
+            cell_offset += (level_cells[std::size_t(level)].count() + 31) / 32 * 32;
+            flags.resize(cell_offset / 32, 0u);
+        }
+        if (voxel_offset > std::size_t(0x7fffffff))
+            throw Error(fmt::format("the volume and its levels hold {} samples; the kernels address at most 2^31",
+                                    voxel_offset));
+        grid = grids[0];
+        cells = level_cells[0];
+        voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
+                                                         : uploadVoxels<std::uint16_t>(layouts);
+        brick_tables = upload(brick_tables_host, "the brick tables");
+        homogeneous = upload(flags, "the homogeneous-cell flags");
+        grid_buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, grids.size() * sizeof(TzGridParams),
+                                 grids.data());
+        levels_built = levels;
+        reductions_built = reductions;
+        classified.reset();
+        if (levels > 1)
+            spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
+    }
+
+    // The channel masks and the distance field of every level, at the levels' cell offsets.
     void classify(const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
-        masks = occupiedCells(volume, setup);
-        const auto field = distanceField(masks, cells, volume.spacing_um, grid.distance_unit_um);
-        distance = upload(field, "the distance field");
-        channel_masks = upload(masks, "the channel masks");
+        std::vector<std::uint8_t> all_masks, all_fields;
+        for (int level = 0; level < levels_built; ++level) {
+            const Volume& v = levelVolume(level);
+            const TzGridParams& g = grids[std::size_t(level)];
+            auto level_masks = occupiedCells(v, setup);
+            const auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
+            all_masks.resize(std::size_t(g.cell_offset), 0);
+            all_fields.resize(std::size_t(g.cell_offset), 0);
+            all_masks.insert(all_masks.end(), level_masks.begin(), level_masks.end());
+            all_fields.insert(all_fields.end(), field.begin(), field.end());
+            if (level == 0) masks = std::move(level_masks);
+        }
+        distance = upload(all_fields, "the distance field");
+        channel_masks = upload(all_masks, "the channel masks");
         classified = classificationKey(setup);
         times.classify_ms = msSince(start);
     }
@@ -161,28 +249,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
             s.kernel = cl::Kernel(s.program.program, "tz_raycast");
         }
 
-        const BrickLayout layout = BrickLayout::make(volume.size, options.brick_edge);
-        s.grid.voxel_stride = options.interleave_channels ? channels : 1;
-        s.grid.channel_stride = options.interleave_channels ? 1 : int(layout.paddedVoxelCount());
-        s.voxels = volume.sample_type == SampleType::UInt8 ? s.uploadVoxels<std::uint8_t>(layout)
-                                                           : s.uploadVoxels<std::uint16_t>(layout);
-        std::vector<std::uint32_t> brick_tables = layout.g;
-        brick_tables.insert(brick_tables.end(), layout.h.begin(), layout.h.end());
-        brick_tables.insert(brick_tables.end(), layout.i.begin(), layout.i.end());
-        s.brick_tables = s.upload(brick_tables, "the brick tables");
-        s.homogeneous = s.upload(homogeneousCellFlags(volume), "the homogeneous-cell flags");
-
-        for (int a = 0; a < 3; ++a) {
-            s.grid.padded_size[a] = layout.padded_size[a];
-            s.grid.cells[a] = volume.size[a] - 1;
-            s.cells.cells[a] = volume.size[a] - 1;
-        }
-        s.grid.table_offset[0] = 0;
-        s.grid.table_offset[1] = int(layout.g.size());
-        s.grid.table_offset[2] = int(layout.g.size() + layout.h.size());
-        s.grid.brick_edge = options.brick_edge;
-        s.grid.distance_unit_um = float(std::min({volume.spacing_um[0], volume.spacing_um[1], volume.spacing_um[2]}));
-        s.grid_buffer = cl::Buffer(s.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof s.grid, &s.grid);
+        s.setUpLevels(1, {});
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "setting up the OpenCL renderer on " + s.device.name));
@@ -199,6 +266,15 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         throw Error("internal: the render setup's channel count differs from the uploaded volume's");
     try {
         s.times.classify_ms = 0;
+        // Level of detail: the levels the frame may use, reduced as its channels' modes need.
+        const int levels = std::max(1, setup.params.lod_levels);
+        if (levels > 1) {
+            const auto reductions = lodReductions(setup);
+            if (levels > s.levels_built || reductions != s.reductions_built) s.setUpLevels(levels, reductions);
+        }
+        if (levels > s.levels_built)
+            throw Error(fmt::format("internal: the frame asks for {} levels of detail, the volume has {}", levels,
+                                    s.levels_built));
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
         // The image buffers only grow: the viewer alternates previews and full frames, and
         // reallocating them each time cost a few ms a frame. The kernel packs each image at

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "host/accel/pyramid.h"
 #include "host/error.h"
 #include "host/scene/json_input.h"
 
@@ -260,6 +261,12 @@ Scene parseScene(const std::string& text, const std::string& origin) {
             else g.fail(g.field("sampling"), "expected \"exact\" or \"adaptive\", got \"" + *v + "\"");
         }
         if (auto v = g.number("adaptive_tolerance", 0, 1)) s.adaptive_tolerance = *v;
+        if (auto v = g.string("lod")) {
+            if (*v == "on") s.lod = true;
+            else if (*v == "off") s.lod = false;
+            else g.fail(g.field("lod"), "expected \"on\" or \"off\", got \"" + *v + "\"");
+        }
+        if (auto v = g.number("lod_bias", -kMaxLodBias, kMaxLodBias)) s.lod_bias = *v;
         if (auto v = g.string("mode")) s.mode = parseRenderMode(*v, fmt::format("{}: {}", origin, g.field("mode")));
         s.crop = g.numbers<6>("crop", -kHuge, kHuge);
         if (const json* planes = g.find("clip_planes")) s.clip_planes = parseClipPlanes(*planes, g.field("clip_planes"), origin);
@@ -412,6 +419,8 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
     p.opacity_unit_um = float(r.opacity_unit_um.value_or(min_spacing));
     p.termination_tau = float(r.termination_tau);
     p.jitter = r.jitter ? 1 : 0;
+    p.lod_levels = r.lod ? lodLevelCount(volume.size) : 1;
+    p.lod_scale_um = float(min_spacing * std::exp2(-r.lod_bias));
     setup.sampling = r.sampling;
     setup.adaptive_tolerance = float(r.adaptive_tolerance);
     p.classification = r.classification == Classification::Pre ? TZ_PRE_CLASSIFICATION

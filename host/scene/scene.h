@@ -93,6 +93,7 @@ enum class Sampling { Exact, Adaptive };
 
 // The default render.adaptive_tolerance, per colour component (measured: docs/decisions.md).
 inline constexpr double kDefaultAdaptiveTolerance = 0.02;
+inline constexpr double kMaxLodBias = 4;  // render.lod_bias lies in [−4, 4]
 
 struct RenderSettings {
     int width = 512;
@@ -106,6 +107,10 @@ struct RenderSettings {
     bool jitter = false;
     Sampling sampling = Sampling::Exact;
     double adaptive_tolerance = kDefaultAdaptiveTolerance;  // in [0, 1], per colour component
+    // Level of detail (docs/level-of-detail.md): far samples read coarser pyramid levels with
+    // longer steps, as the pixel footprint grows. Off: every sample reads the volume itself.
+    bool lod = false;
+    double lod_bias = 0;  // in [−4, 4]: levels start 2^bias times nearer (> 0: coarser sooner)
     Rgb background{0, 0, 0};
     RenderMode mode = RenderMode::Composite;  // every channel's, unless it sets its own
     // Clipping: samples outside the crop box (X0, Y0, Z0, X1, Y1, Z1 in µm) or on the removed

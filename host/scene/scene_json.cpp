@@ -193,7 +193,9 @@ json sceneToJson(const Scene& scene) {
                    {"early_termination", r.termination_tau},
                    {"jitter", r.jitter},
                    {"sampling", r.sampling == Sampling::Adaptive ? "adaptive" : "exact"},
-                   {"adaptive_tolerance", r.adaptive_tolerance}};
+                   {"adaptive_tolerance", r.adaptive_tolerance},
+                   {"lod", r.lod ? "on" : "off"},
+                   {"lod_bias", r.lod_bias}};
     if (r.step_um) render["step_um"] = *r.step_um;
     if (r.opacity_unit_um) render["opacity_unit_um"] = *r.opacity_unit_um;
     render["mode"] = renderModeName(r.mode);

@@ -1,6 +1,7 @@
 #include "host/session/backend.h"
 
 #include <chrono>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -27,19 +28,28 @@ public:
 
     RenderResult render(const RenderSetup& setup) override {
         const auto start = std::chrono::steady_clock::now();
-        RenderResult result = renderReference(volume_, setup);
+        // Level of detail: the pyramid is kept while the voxels and the channels' reductions stay.
+        const LodPyramid* pyramid = nullptr;
+        if (setup.params.lod_levels > 1) {
+            const auto reductions = lodReductions(setup);
+            if (!pyramid_ || pyramid_->levels() < setup.params.lod_levels || pyramid_->reductions() != reductions)
+                pyramid_.emplace(volume_, setup.params.lod_levels, reductions);
+            pyramid = &*pyramid_;
+        }
+        RenderResult result = renderReference(volume_, setup, pyramid);
         last_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
         return result;
     }
     void preprocess(Volume& volume, int channel, const Pipeline& pipeline) override {
         preprocessReference(volume, channel, pipeline);
     }
-    void volumeChanged() override {}  // the reference reads the voxels directly
+    void volumeChanged() override { pyramid_.reset(); }  // the reference reads the voxels directly
     double lastFrameMs() const override { return last_ms_; }
     std::string describe() const override { return "the reference backend"; }
 
 private:
     const Volume& volume_;
+    std::optional<LodPyramid> pyramid_;
     double last_ms_ = 0;
 };
 

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "host/accel/pyramid.h"
 #include "host/scene/camera_path.h"
 #include "host/scene/json_input.h"
 #include "host/scene/scene_json.h"
@@ -53,6 +54,9 @@ RenderSetup previewSetup(const RenderSetup& full, int divisor) {
     const float step_over_unit = preview.params.step_um / preview.params.opacity_unit_um;
     for (std::size_t i = 0; i < preview.tables.size(); ++i)
         preview.tables[i] = tz_correct_opacity(preview.unit_tables[i], step_over_unit);
+    // Level of detail always: the preview's larger pixels reach the coarser levels nearer the
+    // eye, so a preview of a large stack costs what its image needs (docs/level-of-detail.md).
+    preview.params.lod_levels = lodLevelCount({full.params.size[0], full.params.size[1], full.params.size[2]});
     return preview;
 }
 

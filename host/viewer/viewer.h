@@ -47,7 +47,7 @@ struct ViewName {
 ViewName parseViewName(const std::string& text, int channel_count);  // RequestError 400
 
 // The preview of a frame: 1/divisor of the width and height, twice the step (the tables
-// corrected for it, so opacity per µm is unchanged). The divisor is 2, or more when previews
+// corrected for it, so opacity per µm is unchanged), level of detail on whatever the scene says. The divisor is 2, or more when previews
 // are slow: previewDivisor picks the smallest whose preview, at the measured cost of a preview
 // pixel, renders within kPreviewBudgetMs, so that previews keep arriving at interactive rates
 // on a slow or busy machine and on large stacks.

@@ -267,6 +267,33 @@ TEST(Cli, BothBackendsRenderTheSameImages) {
     }
 }
 
+TEST(Cli, LevelOfDetailFlagsOnRenderAnimateAndBench) {
+    const fs::path dir = scratch("lod");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    // Far from the phantom, so that the footprint reaches the coarser levels.
+    const std::string common = "render --demo --width 64 --height 48 --format exr --fov 10 ";
+    ASSERT_EQ(runCli(common + "--lod off -o " + (dir / "off").string(), dir).exit_code, 0);
+    auto r = runCli(common + "--lod on --lod-bias 1 -o " + (dir / "on").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Image off = readImage((dir / "off" / "combined.exr").string());
+    const Image on = readImage((dir / "on" / "combined.exr").string());
+    ASSERT_EQ(off.rgb.size(), on.rgb.size());
+    double difference = 0, energy = 0;
+    for (std::size_t i = 0; i < off.rgb.size(); ++i) {
+        difference = std::max(difference, double(std::abs(off.rgb[i] - on.rgb[i])));
+        energy += off.rgb[i];
+    }
+    EXPECT_GT(energy, 1.0) << "the demo rendered nothing";
+    EXPECT_GT(difference, 1e-3) << "--lod on changed nothing";
+    for (const char* command : {"animate", "bench"}) {
+        r = runCli(std::string(command) + " --help", dir);
+        EXPECT_NE(r.out.find("--lod "), std::string::npos) << command;
+        EXPECT_NE(r.out.find("--lod-bias"), std::string::npos) << command;
+    }
+    r = runCli("bench --help", dir);
+    EXPECT_NE(r.out.find("--large"), std::string::npos);
+}
+
 TEST(Cli, AdaptiveSamplingFlagsOnRenderAnimateAndBench) {
     const fs::path dir = scratch("adaptive");
     if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
@@ -411,6 +438,9 @@ TEST(Cli, BadInputFailsCleanly) {
     expectCleanFailure(runCli("render" + ok + " --mode iso --classification pre" + out, dir),
                        "mode iso has no meaning with pre-classification", dir / "out");
     expectCleanFailure(runCli("render" + ok + " --mode maximum" + out, dir), "--mode", dir / "out");
+    // Issue 12: level of detail.
+    expectCleanFailure(runCli("render" + ok + " --lod maybe" + out, dir), "--lod", dir / "out");
+    expectCleanFailure(runCli("render" + ok + " --lod-bias 9" + out, dir), "--lod-bias", dir / "out");
 }
 
 // The OpenImageIO module (host/oiio/) is loaded only by what needs it. The test executables are

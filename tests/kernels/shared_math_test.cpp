@@ -171,3 +171,83 @@ TEST(Compositing, CombinedWeighsChannelsByTheirShareOfMaterial) {
 }
 
 }  // namespace
+
+// ---- Level of detail (tz_lod_*) ----
+
+namespace lod {
+
+// A camera whose pixel spans 0.01 rad: height 100, tan(fov/2) = 0.5.
+TzCamera cameraWithPixelAngle() {
+    TzCamera c{};
+    c.up[1] = 0.5f;
+    c.height = 100;
+    return c;
+}
+
+TEST(LevelOfDetail, PixelAngleIsTheFieldOfViewOverTheRows) {
+    const TzCamera c = cameraWithPixelAngle();
+    EXPECT_FLOAT_EQ(tz_pixel_angle(&c), 0.01f);
+}
+
+TEST(LevelOfDetail, LevelsStartWhereTheFootprintDoublesOnTheirGrid) {
+    // Footprint t · 0.01 reaches 2^l · 0.2 µm at t = 40, 80, 160 µm; the step is 0.1 µm and the
+    // ray starts at 5 µm: level 1 from k = 350 (t = 40), level 2 from k = 752 (k = 750 rounded up to a multiple of 4),
+    // level 3 from k = 1552 (t = 160.2: the first multiple of 8 at or beyond k = 1550).
+    tz_int32 K[TZ_MAX_LOD_LEVELS];
+    tz_lod_starts(4, 0.2f, 0.01f, 5.0f, 0.1f, 0, K);
+    EXPECT_EQ(K[0], 0);
+    EXPECT_EQ(K[1], 350);
+    EXPECT_EQ(K[2], 752);  // k = 750 is t = 80, but level 2 takes multiples of 4
+    EXPECT_EQ(K[3], 1552);
+    EXPECT_EQ(K[4], TZ_LOD_NEVER);  // only 4 levels
+    for (int l = 1; l < 4; ++l) EXPECT_EQ(K[l] % (1 << l), 0) << "level " << l;
+    EXPECT_EQ(tz_lod_level(K, 4, 349), 0);
+    EXPECT_EQ(tz_lod_level(K, 4, 350), 1);
+    EXPECT_EQ(tz_lod_level(K, 4, 5000), 3);
+    // One level: level of detail off, every k at level 0.
+    tz_int32 off[TZ_MAX_LOD_LEVELS];
+    tz_lod_starts(1, 0.2f, 0.01f, 5.0f, 0.1f, 7, off);
+    EXPECT_EQ(off[0], 7);
+    EXPECT_EQ(off[1], TZ_LOD_NEVER);
+    EXPECT_EQ(tz_lod_level(off, 1, 100000), 0);
+    EXPECT_EQ(tz_lod_next(off, 1, 12345), 12345);
+}
+
+TEST(LevelOfDetail, AnEyeInsideStartsAtTheFinestLevelAndAClippedStartSkipsLevels) {
+    tz_int32 K[TZ_MAX_LOD_LEVELS];
+    tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 0, K);
+    EXPECT_EQ(K[1], 400);
+    EXPECT_EQ(K[2], 800);
+    // The first sample (clipping) beyond level 2's start: the levels before begin there too.
+    tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 1001, K);
+    EXPECT_EQ(K[1], 1002);
+    EXPECT_EQ(K[2], 1004);
+}
+
+TEST(LevelOfDetail, NextAndStepBeforeFollowTheSampleSet) {
+    tz_int32 K[TZ_MAX_LOD_LEVELS] = {3, 10, 20, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
+    // The set: 3..9 by 1, 10..18 by 2, 20, 24, ... by 4.
+    EXPECT_EQ(tz_lod_next(K, 3, 5), 5);
+    EXPECT_EQ(tz_lod_next(K, 3, 11), 12);
+    EXPECT_EQ(tz_lod_next(K, 3, 19), 20);
+    EXPECT_EQ(tz_lod_next(K, 3, 21), 24);
+    // Walking the set by each element's step visits exactly what tz_lod_next finds.
+    int k = K[0];
+    for (int i = 0; i < 20; ++i) {
+        const int next = k + (1 << tz_lod_level(K, 3, k));
+        EXPECT_EQ(tz_lod_next(K, 3, k + 1), next) << "after " << k;
+        EXPECT_FLOAT_EQ(tz_lod_step_before(K, 3, next, 0.5f), 0.5f * float(next - k)) << "before " << next;
+        k = next;
+    }
+}
+
+TEST(LevelOfDetail, OpacityOfALongerStepIsTheStepCorrection) {
+    for (float a : {0.0f, 0.01f, 0.3f, 0.9f, 1.0f})
+        for (int level = 0; level < 4; ++level) {
+            const float expected = 1.0f - std::pow(1.0f - a, float(1 << level));
+            EXPECT_NEAR(tz_lod_alpha(a, level), expected, 1e-6f) << "a " << a << " level " << level;
+        }
+    EXPECT_EQ(tz_lod_alpha(0.37f, 0), 0.37f);  // level 0 leaves the table's value alone
+}
+
+}  // namespace lod

@@ -125,6 +125,8 @@ struct Case {
     RayKernel kernel = RayKernel::PerRay;  // both kernels are held to the reference
     RenderMode mode = RenderMode::Composite;
     bool clipped = false;  // a crop box and two planes cut the volume
+    bool lod = false;      // level of detail on (docs/level-of-detail.md)
+    double lod_bias = 0;
 };
 
 std::string caseName(const Case& c);
@@ -134,10 +136,11 @@ void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
     const char* views[] = {"outside", "grazing", "inside"};
-    return fmt::format("{}_{}_{}_{}{}{}{}{}", c.specimen, views[int(c.view)],
+    return fmt::format("{}_{}_{}_{}{}{}{}{}{}", c.specimen, views[int(c.view)],
                        c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat",
                        c.mode == RenderMode::Composite ? "" : std::string("_") + renderModeName(c.mode),
                        c.clipped ? "_clipped" : "", c.sampling == Sampling::Adaptive ? "_adaptive" : "",
+                       c.lod ? (c.lod_bias != 0 ? fmt::format("_lod{:g}", c.lod_bias) : std::string("_lod")) : "",
                        c.kernel == RayKernel::Packet ? "_packet" : "");
 }
 
@@ -149,6 +152,8 @@ RenderSetup setupFor(const Specimen& s, const Case& c) {
     scene.lighting.shading = c.shading;
     scene.render.sampling = c.sampling;
     scene.render.mode = c.mode;
+    scene.render.lod = c.lod;
+    scene.render.lod_bias = c.lod_bias;
     const auto e = s.volume.extentUm();
     if (c.clipped) {
         // A crop box inside the volume, a plane through its middle at a slant, and one that
@@ -193,6 +198,17 @@ TEST_P(Conformance, OpenClMatchesTheReference) {
     double energy = 0;
     for (float v : reference.combined.rgb) energy += v;
     ASSERT_GT(energy, 1.0) << "the reference rendered nothing: the scene tests nothing";
+    if (c.lod) {
+        // The case must reach coarser levels, or it tests level 0 only.
+        ASSERT_GT(setup.params.lod_levels, 1);
+        RenderSetup off = setup;
+        off.params.lod_levels = 1;
+        const RenderResult finest = renderReference(s->volume, off);
+        double difference = 0;
+        for (std::size_t i = 0; i < finest.combined.rgb.size(); ++i)
+            difference = std::max(difference, double(std::abs(finest.combined.rgb[i] - reference.combined.rgb[i])));
+        ASSERT_GT(difference, 1e-3) << "level of detail changed nothing: no ray reached a coarser level";
+    }
 
     OpenClRenderer& renderer = rendererFor(c.specimen, s->volume, c.kernel);
     ASSERT_EQ(renderer.kernel(), c.kernel);
@@ -237,6 +253,25 @@ std::vector<Case> matrix() {
             for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
                 for (View v : {View::Outside, View::Inside})
                     cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode, true});
+        }
+    // Level of detail on: every view, both classifications, every mode (MIP over the maximum
+    // pyramid), clipped, adaptive, and a bias that reaches the coarser levels sooner.
+    for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
+        for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+            for (View v : {View::Outside, View::Grazing, View::Inside})
+                cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, RenderMode::Composite, false,
+                                 true});
+            cases.push_back({s, View::Outside, Classification::Pre, false, Sampling::Exact, kernel,
+                             RenderMode::Composite, false, true});
+            for (RenderMode mode : {RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
+                for (View v : {View::Outside, View::Inside})
+                    cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode, false, true});
+            cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Exact, kernel,
+                             RenderMode::Composite, true, true});
+            cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Adaptive, kernel,
+                             RenderMode::Composite, false, true});
+            cases.push_back({s, View::Inside, Classification::Post, true, Sampling::Exact, kernel,
+                             RenderMode::Composite, false, true, 1.5});
         }
     return cases;
 }
@@ -418,6 +453,30 @@ TEST(AdaptiveSampling, AnEmptySceneCastsOnlyTheCoarseGrid) {
     const RenderResult kernel = rendererFor("phantom", s->volume).render(setup);
     EXPECT_EQ(kernel.rays_cast, 16 * 13);
     expectBackground(kernel);
+}
+
+// Level of detail off is the volume alone, bit for bit, also once the pyramid is on the device.
+TEST(OpenClRenderer, LevelOfDetailOffIgnoresTheUploadedPyramid) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    Case c{"phantom", View::Outside, Classification::Post, true};
+    const RenderSetup off = setupFor(*s, c);
+    c.lod = true;
+    const RenderSetup on = setupFor(*s, c);
+    ASSERT_GT(on.params.lod_levels, 1);
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = kernel;
+        OpenClRenderer renderer(s->volume, o);
+        const RenderResult before = renderer.render(off);
+        const RenderResult coarse = renderer.render(on);
+        const RenderResult after = renderer.render(off);
+        EXPECT_NE(before.combined.rgb, coarse.combined.rgb) << rayKernelName(kernel);
+        EXPECT_EQ(before.combined.rgb, after.combined.rgb) << rayKernelName(kernel);
+        for (std::size_t l = 0; l < before.channels.size(); ++l)
+            EXPECT_EQ(before.channels[l].rgb, after.channels[l].rgb) << rayKernelName(kernel) << " channel " << l;
+    }
 }
 
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {

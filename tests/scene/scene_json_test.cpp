@@ -58,6 +58,8 @@ Scene fullScene() {
     s.render.jitter = true;
     s.render.sampling = Sampling::Adaptive;
     s.render.adaptive_tolerance = 0.04;
+    s.render.lod = true;
+    s.render.lod_bias = -0.5;
     s.render.background = Rgb{0.1f, 0.2f, 0.3f};
     return s;
 }
@@ -94,7 +96,8 @@ TEST(SceneJson, FullSceneRoundTrips) {
                                                 "visible": true})"));
     EXPECT_EQ(j["render"], json::parse(R"({"width": 640, "height": 360, "step_um": 0.125, "opacity_unit_um": 0.3,
                                            "classification": "pre", "early_termination": 0.01, "jitter": true,
-                                           "sampling": "adaptive", "adaptive_tolerance": 0.04, "mode": "composite"})"));
+                                           "sampling": "adaptive", "adaptive_tolerance": 0.04, "lod": "on",
+                                           "lod_bias": -0.5, "mode": "composite"})"));
     EXPECT_EQ(j["lighting"], json::parse(R"({"shading": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.45,
                                              "shininess": 64})"));
 }
@@ -116,7 +119,8 @@ TEST(SceneJson, DefaultSceneRoundTripsAndWritesTheDefaultsExplicitly) {
         "camera": {},
         "lighting": {"shading": true, "ambient": 0.3, "diffuse": 0.7, "specular": 0.25, "shininess": 20},
         "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125,
-                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02, "mode": "composite"},
+                   "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02, "lod": "off", "lod_bias": 0,
+                   "mode": "composite"},
         "background": [0, 0, 0]})"));
     Scene one_channel;
     one_channel.channels.emplace_back();
@@ -361,4 +365,17 @@ TEST(SceneJson, ModesAndClippingRoundTripAndBadValuesNameTheField) {
 }
 
 }  // namespace
+TEST(SceneJson, LevelOfDetailIsOnOrOffWithABoundedBias) {
+    const Scene parsed = parseScene(R"({"render": {"lod": "on", "lod_bias": 1.5}})", "s.json");
+    EXPECT_TRUE(parsed.render.lod);
+    EXPECT_EQ(parsed.render.lod_bias, 1.5);
+    EXPECT_FALSE(parseScene(R"({"render": {"lod": "off"}})", "s.json").render.lod);
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"lod": "yes"}})", "s.json"); }),
+              "s.json: render.lod: expected \"on\" or \"off\", got \"yes\"");
+    EXPECT_NE(errorOf([] { parseScene(R"({"render": {"lod": true}})", "s.json"); }).find("s.json: render.lod"),
+              std::string::npos);
+    EXPECT_NE(errorOf([] { parseScene(R"({"render": {"lod_bias": 5}})", "s.json"); }).find("s.json: render.lod_bias"),
+              std::string::npos);
+}
+
 }  // namespace tinviz

@@ -1,0 +1,51 @@
+#pragma once
+// The level-of-detail pyramid (docs/level-of-detail.md): level 0 is the volume; level l+1
+// halves x and y of level l, and z where z's spacing is not coarser than x's. Voxel i of a
+// level sits at i · its spacing, as in every level, so all levels span the same box (the last
+// voxel of a coarse level may lie past it; the casters clamp to the box).
+//
+// Reduction per channel: a [1/4, 1/2, 1/4] tent along each halved axis (centred on the fine
+// voxel 2i, the coarse voxel's position), or the maximum over the same taps for channels that
+// render as maximum-intensity projections, so that a MIP of a coarse level never loses a bright
+// point (it widens it instead).
+#include <array>
+#include <vector>
+
+#include "host/io/volume.h"
+#include "host/scene/scene.h"
+#include "tinviz_shared.h"
+
+namespace tinviz {
+
+enum class LodReduction { Average, Max };
+
+// How many levels a volume gets (1 .. TZ_MAX_LOD_LEVELS): coarsening stops before a level
+// would have fewer than 4 voxels along x or y.
+int lodLevelCount(const std::array<int, 3>& size);
+
+// Level l+1's size and spacing from level l's.
+std::array<int, 3> coarserSize(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
+std::array<double, 3> coarserSpacing(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
+
+class LodPyramid {
+public:
+    // levels counts level 0; reductions has one entry per channel.
+    LodPyramid(const Volume& volume, int levels, const std::vector<LodReduction>& reductions);
+    int levels() const { return 1 + int(coarse_.size()); }
+    const Volume& level(int l) const { return l == 0 ? base_ : coarse_[std::size_t(l - 1)]; }
+    const std::vector<LodReduction>& reductions() const { return reductions_; }
+
+private:
+    const Volume& base_;
+    std::vector<LodReduction> reductions_;
+    std::vector<Volume> coarse_;
+};
+
+// The reduction each channel of the setup needs: the maximum for MIP channels, the average for
+// the others (docs/level-of-detail.md).
+std::vector<LodReduction> lodReductions(const RenderSetup& setup);
+
+// The next level of a volume (exposed for tests).
+Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions);
+
+}  // namespace tinviz

@@ -1,0 +1,87 @@
+// The level-of-detail pyramid (host/accel/pyramid.h): level geometry and the two reductions.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "host/accel/pyramid.h"
+
+namespace tinviz {
+namespace {
+
+Volume pointVolume(std::array<int, 3> size, std::array<double, 3> spacing, std::uint16_t background,
+                   std::array<int, 3> point, std::uint16_t peak) {
+    Volume v;
+    v.size = size;
+    v.spacing_um = spacing;
+    v.sample_type = SampleType::UInt16;
+    Channel c;
+    c.name = "c0";
+    c.voxels.assign(v.voxelCount(), background);
+    c.voxels[v.index(point[0], point[1], point[2])] = peak;
+    v.channels.push_back(c);
+    return v;
+}
+
+TEST(LodPyramid, LevelsHalveXAndYAndZOnlyWhereItIsNotCoarser) {
+    // The 1024²×100 stack at 0.2 × 0.2 × 0.5 µm: z is coarser until x passes it.
+    std::array<int, 3> size{1024, 1024, 100};
+    std::array<double, 3> spacing{0.2, 0.2, 0.5};
+    const std::array<int, 3> sizes[] = {{513, 513, 100}, {257, 257, 100}, {129, 129, 51}, {65, 65, 26}};
+    const std::array<double, 3> spacings[] = {{0.4, 0.4, 0.5}, {0.8, 0.8, 0.5}, {1.6, 1.6, 1.0}, {3.2, 3.2, 2.0}};
+    for (int l = 0; l < 4; ++l) {
+        const auto next_spacing = coarserSpacing(size, spacing);
+        size = coarserSize(size, spacing);
+        spacing = next_spacing;
+        EXPECT_EQ(size, sizes[l]) << "level " << l + 1;
+        for (int a = 0; a < 3; ++a) EXPECT_DOUBLE_EQ(spacing[a], spacings[l][a]) << "level " << l + 1 << " axis " << a;
+    }
+    EXPECT_EQ(lodLevelCount({1024, 1024, 100}), TZ_MAX_LOD_LEVELS);
+    EXPECT_EQ(lodLevelCount({37, 29, 17}), 4);  // 19×15, 10×8, 6×5; then 4×3 would be too small
+    EXPECT_EQ(lodLevelCount({5, 5, 5}), 1);
+}
+
+TEST(LodPyramid, EveryLevelCoversTheVolumesBox) {
+    for (const std::array<int, 3>& size : {std::array<int, 3>{100, 101, 40}, {37, 29, 17}}) {
+        const Volume v = pointVolume(size, {0.3, 0.3, 0.9}, 7, {0, 0, 0}, 7);
+        const LodPyramid pyramid(v, 4, {LodReduction::Average});
+        ASSERT_EQ(pyramid.levels(), 4);
+        for (int l = 1; l < pyramid.levels(); ++l)
+            for (int a = 0; a < 3; ++a)
+                EXPECT_GE(pyramid.level(l).extentUm()[a], v.extentUm()[a] - 1e-9) << "level " << l << " axis " << a;
+    }
+}
+
+TEST(LodPyramid, AveragingIsTheTentAndKeepsAConstant) {
+    // A point of 1600 over 100 in the middle: the tent weighs its centre 1/2 per axis, so the
+    // coarse voxel on it gets 100 + 1500 / 8 = 287.5, rounded to 288 (x, y and z halved: the
+    // spacing is 0.3 µm along all three).
+    const Volume v = pointVolume({21, 21, 21}, {0.3, 0.3, 0.3}, 100, {10, 10, 10}, 1600);
+    const Volume c = coarsenVolume(v, {LodReduction::Average});
+    EXPECT_EQ(c.size, (std::array<int, 3>{11, 11, 11}));
+    EXPECT_EQ(c.at(0, 5, 5, 5), 288);
+    // Coarse x = 6 reads fine x = 11, 12, 13: the point is not among its taps.
+    EXPECT_EQ(c.at(0, 6, 5, 5), 100);
+    // A constant stays that constant (the weights sum to 1).
+    const Volume flat = pointVolume({21, 21, 21}, {0.3, 0.3, 0.3}, 100, {3, 3, 3}, 100);
+    const Volume cf = coarsenVolume(flat, {LodReduction::Average});
+    EXPECT_TRUE(std::all_of(cf.channels[0].voxels.begin(), cf.channels[0].voxels.end(),
+                            [](std::uint16_t x) { return x == 100; }));
+}
+
+TEST(LodPyramid, MaxReductionKeepsEveryPeak) {
+    // The point sits between coarse voxels along x (fine 11 = taps of coarse 5 and 6): the
+    // maximum keeps it in both, the average halves it in each.
+    const Volume v = pointVolume({21, 21, 5}, {0.3, 0.3, 0.9}, 100, {11, 10, 2}, 4000);
+    const Volume m = coarsenVolume(v, {LodReduction::Max});
+    const Volume a = coarsenVolume(v, {LodReduction::Average});
+    EXPECT_EQ(m.size, (std::array<int, 3>{11, 11, 5}));  // z at 0.9 µm is coarser: kept
+    EXPECT_EQ(m.at(0, 5, 5, 2), 4000);
+    EXPECT_EQ(m.at(0, 6, 5, 2), 4000);
+    EXPECT_EQ(m.at(0, 8, 5, 2), 100);
+    EXPECT_EQ(a.at(0, 5, 5, 2), 588);  // 100 + 3900 · 1/4 (x) · 1/2 (y) = 587.5, rounded
+    const std::uint16_t top = *std::max_element(m.channels[0].voxels.begin(), m.channels[0].voxels.end());
+    EXPECT_EQ(top, 4000);
+}
+
+}  // namespace
+}  // namespace tinviz
