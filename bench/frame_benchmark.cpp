@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <memory>
 #include <numbers>
+#include <tuple>
 
 #include <fmt/chrono.h>
 #include <fmt/format.h>
@@ -121,7 +122,7 @@ ConfigurationResult measureReference(const Configuration& c, const Volume& volum
 void measureOpenCl(const std::vector<const Configuration*>& configurations, WarmRenderer& warm,
                    const RenderSetup& base, const std::vector<CameraRecord>& cameras,
                    const std::vector<CameraRecord>& warmup, const FrameBenchmarkOptions& o,
-                   std::vector<ConfigurationResult>& results) {
+                   std::vector<ConfigurationResult>& results, SpecimenResult& specimen) {
     const double pixels = double(base.camera.width) * base.camera.height;
     const auto render = [&](const Configuration& c, ConfigurationResult& r, const CameraRecord& camera) {
         OpenClRenderer& renderer = warm.forKernel(c.kernel);
@@ -131,10 +132,12 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
         setup.sampling = r.sampling;
         if (c.lod) setup.params.lod_levels = *c.lod ? lodLevelCount(warm.volume.size) : 1;
         renderer.setAccelerations(c.accelerations);
-        const RenderResult frame = renderer.render(setup);
+        RenderResult frame = renderer.render(setup);
         renderer.setAccelerations(kAllAccelerations);
-        return std::pair{frame.rays_cast, renderer.lastFrame()};
+        return std::tuple{frame.rays_cast, renderer.lastFrame(), std::move(frame.combined), setup.params.lod_levels};
     };
+    std::optional<Image> first_opencl, first_lod;
+    int opencl_levels = 0, lod_levels = 0;
     std::vector<ConfigurationResult*> opencl;
     for (std::size_t i = 0; i < configurations.size(); ++i)
         if (configurations[i]->caster == Caster::OpenCl) opencl.push_back(&results[i]);
@@ -142,11 +145,31 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
         for (const CameraRecord& w : warmup) render(*r->configuration, *r, w);
     for (const CameraRecord& camera : cameras)
         for (ConfigurationResult* r : opencl) {
-            const auto [rays, times] = render(*r->configuration, *r, camera);
+            auto [rays, times, combined, levels] = render(*r->configuration, *r, camera);
             r->frame_ms.push_back(times.frame_ms);
             r->kernel_ms.push_back(times.kernel_ms);
             r->rays_per_pixel.push_back(double(rays) / pixels);
+            const std::string_view key = r->configuration->key;
+            if (&camera == &cameras.front() && key == "opencl") first_opencl = std::move(combined), opencl_levels = levels;
+            if (&camera == &cameras.front() && key == "lod") first_lod = std::move(combined), lod_levels = levels;
         }
+    if (first_opencl && first_lod && opencl_levels != lod_levels) {
+        SpecimenResult::ImageDifference d;
+        const std::size_t n = first_opencl->rgb.size() / 3;
+        const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
+        for (std::size_t i = 0; i < n; ++i) {
+            double e = 0;
+            for (int c = 0; c < 3; ++c)
+                e = std::max(e, std::abs(clamp(first_opencl->rgb[3 * i + c]) - clamp(first_lod->rgb[3 * i + c])) * 255);
+            d.within1 += e <= 1;
+            d.within2 += e <= 2;
+            d.within4 += e <= 4;
+            d.within8 += e <= 8;
+            d.worst = std::max(d.worst, e);
+        }
+        d.within1 /= double(n), d.within2 /= double(n), d.within4 /= double(n), d.within8 /= double(n);
+        specimen.lod_difference = d;
+    }
 }
 
 std::vector<const Configuration*> chosenConfigurations(const FrameBenchmarkOptions& o, bool orbit) {
@@ -206,7 +229,7 @@ void measureSpecimen(const Volume& volume, const RenderSetup& base, const Camera
                                                            : ConfigurationResult{});
         s.results.back().configuration = c;
     }
-    measureOpenCl(result.configurations, warm, base, s.cameras, warmup, o, s.results);
+    measureOpenCl(result.configurations, warm, base, s.cameras, warmup, o, s.results, s);
     for (ConfigurationResult& r : s.results) {
         r.median_ms = median(r.frame_ms);
         r.median_kernel_ms = median(r.kernel_ms);
@@ -407,6 +430,10 @@ void printTableRow(const BenchmarkResult& r, const SpecimenResult& s) {
     if (!shown) shown = s.find("opencl");
     if (shown) fmt::print(" {:>8.3f} {:>10.1f}\n", shown->median_rays_per_pixel, shown->median_kernel_ms);
     else fmt::print(" {:>8} {:>10}\n", "-", "-");
+    if (const auto& d = s.lod_difference)
+        fmt::print("  lod vs opencl, first frame: pixels within 1/255 {:.4f}, 2/255 {:.4f}, 4/255 {:.4f}, 8/255 {:.4f}; "
+                   "worst {:.0f}/255\n",
+                   d->within1, d->within2, d->within4, d->within8, d->worst);
     if (r.mode == "orbit") {
         for (std::size_t k = 0; k < s.cameras.size(); ++k) {
             const CameraRecord& c = s.cameras[k];
@@ -505,6 +532,9 @@ std::string benchmarkJson(const BenchmarkResult& r) {
             results[c.configuration->key] = e;
         }
         j["results"] = results;
+        if (const auto& d = s.lod_difference)
+            j["lod_difference"] = {{"within_1", d->within1}, {"within_2", d->within2}, {"within_4", d->within4},
+                                   {"within_8", d->within8}, {"worst", d->worst}};
         const auto ratio = s.ratio();
         j["ratio"] = ratio ? json(*ratio) : json(nullptr);  // reference / opencl
         const ConfigurationResult* adaptive = s.find("adaptive");

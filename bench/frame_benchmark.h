@@ -119,6 +119,13 @@ struct SpecimenResult {
     double orbit_radius_um = 0, orbit_elevation_deg = 0;
     std::vector<CameraRecord> cameras;  // the timed frames' cameras; frame_ms[i] is cameras[i]'s
     std::vector<ConfigurationResult> results;  // in kConfigurations order
+    // The lod column's first timed frame against the opencl column's (combined images, values
+    // clamped to [0, 1], per pixel the largest RGB difference in 1/255): the shares of pixels
+    // within 1, 2, 4 and 8, and the worst; when both columns ran with different levels of detail.
+    struct ImageDifference {
+        double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;
+    };
+    std::optional<ImageDifference> lod_difference;
     const ConfigurationResult* find(const char* key) const;
     std::optional<double> ratio() const;  // reference / opencl medians, when both ran
     std::optional<double> vsOpenCl(const ConfigurationResult& r) const;  // r / opencl medians

@@ -271,7 +271,7 @@ std::vector<Case> matrix() {
             cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Adaptive, kernel,
                              RenderMode::Composite, false, true});
             cases.push_back({s, View::Inside, Classification::Post, true, Sampling::Exact, kernel,
-                             RenderMode::Composite, false, true, 1.5});
+                             RenderMode::Composite, false, true, 1.0});
         }
     return cases;
 }
