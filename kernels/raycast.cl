@@ -155,7 +155,7 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         const int jump = (int)ceil(free_um / level_step) - 1;
                         /* To the first sample of the ray's set past the jump (tz_lod_next);
                          * the loop's increment follows. */
-                        if (jump > 0) k = tz_lod_next(K, levels, k + ((1 + jump) << level)) - (1 << level);
+                        if (jump > 0) k = tz_lod_jump(K, levels, level, k, jump) - (1 << level);
                         continue;
                     }
                     /* Channels transparent everywhere in the cell are left out. */

@@ -72,6 +72,12 @@ inline int tz_min_lane(int8 v) {
     return min(b.x, b.y);
 }
 
+inline int tz_max_lane(int8 v) {
+    const int4 a = max(v.lo, v.hi);
+    const int2 b = max(a.lo, a.hi);
+    return max(b.x, b.y);
+}
+
 /* E3 and E4 for eight lanes (tz_interpolate, tz_trilinear_gradient). */
 inline float8 tz_interpolate8(const float8 v[8], const float8 w[8]) {
     return v[0] * w[0] + v[1] * w[1] + v[2] * w[2] + v[3] * w[3] + v[4] * w[4] + v[5] * w[5] +
@@ -213,6 +219,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
      * level changes, a few times per ray. */
     int8 level = -1;
+    int top_level = 0; /* the coarsest level among the lanes: opacity needs that many squarings */
     int8 voxel_offset = 0, voxel_stride = 1, channel_stride = 1, cells_x = 1, cells_y = 1, cell_offset = 0;
     int8 table_g = 0, table_h = 0, table_i = 0, last_cell[3];
     float8 inv_spacing[3], level_step = step, unit = 1.0f;
@@ -296,6 +303,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 }
             }
             level = select(level, lev, changed);
+            top_level = tz_max_lane(level);
             voxel_offset = vload8(0, voff_l);
             voxel_stride = vload8(0, vs_l);
             channel_stride = vload8(0, cs_l);
@@ -336,7 +344,9 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
             if (any(jumping)) {
+                /* tz_lod_jump: not past the start of the lane's next level. */
                 int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max(level, (int8)0));
+                for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), level + 1 == (int8)l);
                 for (int i = 0; i < levels; ++i) {
                     int8 l8 = 0;
                     for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
@@ -480,10 +490,10 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
             }
             step_alpha = select((float8)0.0f, step_alpha, on);
-            if (levels > 1) {
+            if (top_level > 0) {
                 /* tz_lod_alpha, lane by lane: the same squarings. */
                 float8 transmit = 1.0f - step_alpha;
-                for (int i = 0; i < levels - 1; ++i) transmit = select(transmit, transmit * transmit, (int8)i < level);
+                for (int i = 0; i < top_level; ++i) transmit = select(transmit, transmit * transmit, (int8)i < level);
                 step_alpha = select(step_alpha, 1.0f - transmit, level > 0);
             }
             const int8 visible = step_alpha > 0.0f;

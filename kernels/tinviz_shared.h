@@ -450,6 +450,17 @@ TZ_INLINE tz_int32 tz_lod_next(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 lev
     }
 }
 
+/* Where a jump over empty space from sample k (level `level`) over `jump` of its samples lands:
+ * the first element of S past them, but not past the next level's start — a coarser level's
+ * cells reach further (its reductions spread material), so the level's own distance field
+ * vouches for its own samples only. */
+TZ_INLINE tz_int32 tz_lod_jump(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 level, tz_int32 k,
+                               tz_int32 jump) {
+    tz_int32 landing = k + ((1 + jump) << level);
+    if (level + 1 < levels && landing > K[level + 1]) landing = K[level + 1];
+    return tz_lod_next(K, levels, landing);
+}
+
 /* The distance from the element k of S back to the one before it (iso surfaces bisect it):
  * the step of k's level, or of a finer one where k is its level's first sample. */
 TZ_INLINE float tz_lod_step_before(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k, float step) {

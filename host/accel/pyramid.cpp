@@ -123,7 +123,9 @@ Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& redu
 std::vector<LodReduction> lodReductions(const RenderSetup& setup) {
     std::vector<LodReduction> reductions;
     for (int l = 0; l < setup.channel_count(); ++l)
-        reductions.push_back(setup.params.channels[l].mode == TZ_MODE_MIP ? LodReduction::Max : LodReduction::Average);
+        reductions.push_back(setup.params.channels[l].mode == TZ_MODE_MIP || setup.params.channels[l].mode == TZ_MODE_ISO
+                                 ? LodReduction::Max
+                                 : LodReduction::Average);
     return reductions;
 }
 

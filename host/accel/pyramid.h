@@ -6,8 +6,8 @@
 //
 // Reduction per channel: a [1/4, 1/2, 1/4] tent along each halved axis (centred on the fine
 // voxel 2i, the coarse voxel's position), or the maximum over the same taps for channels that
-// render as maximum-intensity projections, so that a MIP of a coarse level never loses a bright
-// point (it widens it instead).
+// render as maximum-intensity projections or iso surfaces, so that a coarse level never loses
+// a bright point or a thin surface (it widens it instead).
 #include <array>
 #include <vector>
 
@@ -41,8 +41,9 @@ private:
     std::vector<Volume> coarse_;
 };
 
-// The reduction each channel of the setup needs: the maximum for MIP channels, the average for
-// the others (docs/level-of-detail.md).
+// The reduction each channel of the setup needs: the maximum for MIP and iso channels (a peak or
+// a surface thinner than a coarse voxel is kept, widened by at most that voxel), the average
+// for composite and additive channels (docs/level-of-detail.md).
 std::vector<LodReduction> lodReductions(const RenderSetup& setup);
 
 // The next level of a volume (exposed for tests).

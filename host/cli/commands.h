@@ -18,6 +18,7 @@ struct InputOptions {
     std::vector<std::string> paths;
     std::string spacing;  // --spacing X,Y,Z
     bool demo = false;
+    std::string demo_size;  // --demo-size X,Y,Z
 };
 void addInputOptions(CLI::App& command, InputOptions& options);
 InputSpec inputSpec(const InputOptions& options);  // parses --spacing

@@ -26,6 +26,9 @@ void addInputOptions(CLI::App& command, InputOptions& options) {
     command.add_option("--spacing", options.spacing, "Voxel spacing X,Y,Z in µm (overrides the files)");
     command.add_flag("--demo", options.demo,
                      "Use the built-in synthetic three-channel phantom instead of files");
+    command.add_option("--demo-size", options.demo_size,
+                       "With --demo: the phantom's size X,Y,Z in voxels (default 256,256,64), e.g. 1024,1024,100 "
+                       "with --spacing 0.2,0.2,0.5 for a large stack made in memory");
 }
 
 std::array<double, 3> threeNumbers(const std::string& text, const char* flag) {
@@ -54,6 +57,20 @@ InputSpec inputSpec(const InputOptions& options) {
     spec.paths = options.paths;
     spec.demo = options.demo;
     if (!options.spacing.empty()) spec.spacing_um = threeNumbers(options.spacing, "--spacing");
+    if (!options.demo_size.empty()) {
+        if (!options.demo) throw Error("--demo-size: only with --demo");
+        const auto n = threeNumbers(options.demo_size, "--demo-size");
+        std::array<int, 3> size{};
+        for (int a = 0; a < 3; ++a) {
+            if (!(n[a] >= 2 && n[a] <= 4096 && n[a] == std::floor(n[a])))
+                throw Error(fmt::format("--demo-size {}: each of X, Y, Z must be a whole number from 2 to 4096",
+                                        options.demo_size));
+            size[a] = int(n[a]);
+        }
+        if (double(size[0]) * size[1] * size[2] > 2e9)
+            throw Error(fmt::format("--demo-size {}: at most 2·10^9 voxels", options.demo_size));
+        spec.demo_size = size;
+    }
     return spec;
 }
 

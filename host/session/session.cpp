@@ -23,6 +23,7 @@ LoadedStacks loadInput(const InputSpec& input) {
         LoadedStacks loaded;
         PhantomOptions phantom;
         if (input.spacing_um) phantom.spacing_um = *input.spacing_um;
+        if (input.demo_size) phantom.size = *input.demo_size;
         loaded.volume = makePhantom(phantom);
         loaded.inputs.push_back({"demo", "phantom", 3, true});
         return loaded;

@@ -25,6 +25,7 @@ struct InputSpec {
     std::vector<std::string> paths;
     std::optional<std::array<double, 3>> spacing_um;  // overrides the files'
     bool demo = false;
+    std::optional<std::array<int, 3>> demo_size;  // the phantom's voxels (default PhantomOptions')
 };
 
 // Loads the input; errors (tinviz::Error) are one line naming the file or the problem.

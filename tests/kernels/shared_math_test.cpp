@@ -241,6 +241,16 @@ TEST(LevelOfDetail, NextAndStepBeforeFollowTheSampleSet) {
     }
 }
 
+TEST(LevelOfDetail, AJumpStopsAtTheNextLevelsStart) {
+    tz_int32 K[TZ_MAX_LOD_LEVELS] = {0, 10, 20, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
+    EXPECT_EQ(tz_lod_jump(K, 3, 0, 2, 3), 6);    // within level 0: 3 samples left out
+    EXPECT_EQ(tz_lod_jump(K, 3, 0, 2, 30), 10);  // not past level 1's start
+    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 2), 18);
+    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 9), 20);
+    EXPECT_EQ(tz_lod_jump(K, 3, 2, 20, 9), 60);  // the last level goes on
+    EXPECT_EQ(tz_lod_jump(K, 1, 0, 2, 30), 33);  // one level: as before level of detail
+}
+
 TEST(LevelOfDetail, OpacityOfALongerStepIsTheStepCorrection) {
     for (float a : {0.0f, 0.01f, 0.3f, 0.9f, 1.0f})
         for (int level = 0; level < 4; ++level) {

@@ -255,23 +255,32 @@ std::vector<Case> matrix() {
                     cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode, true});
         }
     // Level of detail on: every view, both classifications, every mode (MIP over the maximum
-    // pyramid), clipped, adaptive, and a bias that reaches the coarser levels sooner.
+    // pyramid), clipped, adaptive. At 61×47 pixels the footprint reaches two voxels only far
+    // from these small volumes: a bias of 2 starts the levels 4× nearer, so every case reaches
+    // the coarser levels (the test asserts that it does); bias 0 once where it already does.
     for (const char* s : {"phantom", "mesc", "coloc", "blobs1", "blobs5"})
         for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+            const auto lod = [&](View v, Classification k, bool shading, Sampling m, RenderMode mode, bool clipped,
+                                 double bias = 2) {
+                cases.push_back({s, v, k, shading, m, kernel, mode, clipped, true, bias});
+            };
+            const Classification post = Classification::Post;
             for (View v : {View::Outside, View::Grazing, View::Inside})
-                cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, RenderMode::Composite, false,
-                                 true});
-            cases.push_back({s, View::Outside, Classification::Pre, false, Sampling::Exact, kernel,
-                             RenderMode::Composite, false, true});
+                lod(v, post, true, Sampling::Exact, RenderMode::Composite, false);
+            lod(View::Outside, Classification::Pre, false, Sampling::Exact, RenderMode::Composite, false);
+            // MIP inside: the maximum is met near the eye; the largest bias moves the coarser
+            // levels in front of it. Iso inside meets its surface at level 0 even then: grazing.
             for (RenderMode mode : {RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
-                for (View v : {View::Outside, View::Inside})
-                    cases.push_back({s, v, Classification::Post, true, Sampling::Exact, kernel, mode, false, true});
-            cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Exact, kernel,
-                             RenderMode::Composite, true, true});
-            cases.push_back({s, View::Outside, Classification::Post, true, Sampling::Adaptive, kernel,
-                             RenderMode::Composite, false, true});
-            cases.push_back({s, View::Inside, Classification::Post, true, Sampling::Exact, kernel,
-                             RenderMode::Composite, false, true, 1.0});
+                for (View v : {View::Outside, mode == RenderMode::Iso ? View::Grazing : View::Inside})
+                    lod(v, post, true, Sampling::Exact, mode, false,
+                        v == View::Inside && mode == RenderMode::Mip ? kMaxLodBias : 2);
+            lod(View::Outside, post, true, Sampling::Exact, RenderMode::Composite, true);
+            lod(View::Outside, post, true, Sampling::Adaptive, RenderMode::Composite, false);
+            // The bias the others use: 0 where it reaches the coarser levels here, else 3 (coloc's
+            // sparse puncta, averaged at bias 3, fall below its transfer function: 1).
+            const std::string name = s;
+            lod(View::Outside, post, true, Sampling::Exact, RenderMode::Composite, false,
+                name.starts_with("blobs") ? 3 : name == "coloc" ? 1 : 0);
         }
     return cases;
 }
