@@ -485,6 +485,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
             j["homogeneous_cells"] = (c->accelerations & TZ_HOMOGENEOUS_CELLS) != 0;
             j["early_termination"] = (c->accelerations & TZ_EARLY_TERMINATION) != 0;
             j["kernel"] = rayKernelName(c->kernel.value_or(RayKernel::Auto));  // auto: --kernel, else the device's
+            j["lod"] = c->lod ? json(*c->lod) : json(nullptr);  // null: --lod, else the scene's
         }
         j["sampling"] = c->sampling ? json(samplingName(*c->sampling)) : json(r.sampling);
         configs.push_back(j);

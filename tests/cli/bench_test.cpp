@@ -87,7 +87,8 @@ TEST(Bench, JsonHasEveryMeasurementOfTheTable) {
     EXPECT_EQ(doc.at("warmup_frames"), 1);
     EXPECT_EQ(doc.at("sampling"), "exact");
     const std::vector<std::string> keys{"reference",      "opencl",         "ray_kernel",           "packet_kernel",
-                                        "no_skipping",    "no_homogeneous", "no_early_termination", "adaptive"};
+                                        "no_skipping",    "no_homogeneous", "no_early_termination", "adaptive",
+                                        "lod"};
     ASSERT_EQ(doc.at("configurations").size(), keys.size());
     for (std::size_t i = 0; i < keys.size(); ++i) EXPECT_EQ(doc["configurations"][i].at("key"), keys[i]);
     EXPECT_EQ(doc["configurations"][4].at("skip_empty_space"), false);
@@ -95,6 +96,8 @@ TEST(Bench, JsonHasEveryMeasurementOfTheTable) {
     EXPECT_EQ(doc["configurations"][1].at("kernel"), "auto");
     EXPECT_EQ(doc["configurations"][2].at("kernel"), "ray");
     EXPECT_EQ(doc["configurations"][3].at("kernel"), "packet");
+    EXPECT_EQ(doc["configurations"][8].at("lod"), true);
+    EXPECT_TRUE(doc["configurations"][1].at("lod").is_null());
 
     ASSERT_EQ(doc.at("specimens").size(), 1u);
     const json& s = doc["specimens"][0];
@@ -125,6 +128,14 @@ TEST(Bench, JsonHasEveryMeasurementOfTheTable) {
     EXPECT_DOUBLE_EQ(s.at("adaptive_rays_per_pixel").get<double>(),
                      results.at("adaptive").at("median_rays_per_pixel").get<double>());
     EXPECT_TRUE(doc.at("skipped").empty());
+    // At 32×24 pixels the phantom's footprint reaches the coarser levels: the lod column's
+    // first frame differs from the opencl column's, and the shares are ordered.
+    const json& d = s.at("lod_difference");
+    EXPECT_LT(d.at("within_1").get<double>(), 1.0);
+    EXPECT_GT(d.at("worst").get<double>(), 1.0);
+    EXPECT_LE(d.at("within_1").get<double>(), d.at("within_2").get<double>());
+    EXPECT_LE(d.at("within_4").get<double>(), d.at("within_8").get<double>());
+    EXPECT_GE(d.at("within_1").get<double>(), 0.0);
 
     // The table is still the default, with the same columns.
     const auto table = runCli("bench --specimens phantom --width 16 --height 16 --frames 1 --warmup 0 "
