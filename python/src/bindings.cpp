@@ -375,7 +375,12 @@ PYBIND11_MODULE(_core, m) {
         .def_static("parse", &parseScene, py::arg("json_text"), py::arg("origin"))
         .def_static("load", &loadScene, py::arg("path"))
         .def_static(
-            "starting", [](const PyVolume& v) { return startingScene(InputSpec{{}, std::nullopt, v.demo}); },
+            "starting",
+            [](const PyVolume& v) {
+                InputSpec input;
+                input.demo = v.demo;
+                return startingScene(input);
+            },
             py::arg("volume"))
         .def("to_json", [](const Scene& s, int indent) { return sceneToJson(s).dump(indent); }, py::arg("indent") = 2)
         .def("__eq__", [](const Scene& a, const Scene& b) { return a == b; })
