@@ -290,7 +290,9 @@ PYBIND11_MODULE(_core, m) {
         .def_static(
             "load",
             [](const std::vector<std::string>& paths, std::optional<std::array<double, 3>> spacing) {
-                InputSpec input{paths, spacing, false};
+                InputSpec input;
+                input.paths = paths;
+                input.spacing_um = spacing;
                 py::gil_scoped_release unlocked;
                 return wrap(loadInput(input));
             },
@@ -298,7 +300,9 @@ PYBIND11_MODULE(_core, m) {
         .def_static(
             "demo",
             [](std::optional<std::array<double, 3>> spacing) {
-                InputSpec input{{}, spacing, true};
+                InputSpec input;
+                input.spacing_um = spacing;
+                input.demo = true;
                 py::gil_scoped_release unlocked;
                 return wrap(loadInput(input), true);
             },
