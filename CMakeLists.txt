@@ -53,6 +53,11 @@ pkg_check_modules(OpenImageIO REQUIRED IMPORTED_TARGET OpenImageIO)
 # (TLS, zlib, brotli support) that the header must be compiled with to match it.
 pkg_check_modules(httplib REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(TIFF REQUIRED)
+# OME-Zarr chunks (host/io/readers/zarr_store.cpp): zlib/gzip, zstd and blosc (Debian's
+# libblosc-dev 1.21, which carries lz4, zstd and zlib inside for its inner codecs).
+find_package(ZLIB REQUIRED)
+pkg_check_modules(blosc REQUIRED IMPORTED_TARGET blosc)
+pkg_check_modules(zstd REQUIRED IMPORTED_TARGET libzstd)
 # libpng and FreeType directly, so that PNG output and the mosaic's labels need no OpenImageIO.
 find_package(PNG REQUIRED)
 find_package(Freetype REQUIRED)

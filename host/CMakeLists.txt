@@ -15,6 +15,7 @@ add_library(tinviz_io
   io/readers/tifffile_layout.cpp
   io/readers/plain_tiff_layout.cpp
   io/readers/section_series.cpp
+  io/readers/zarr_store.cpp
   io/tiff_writer.cpp
   io/tiff_messages.cpp
 )
@@ -22,7 +23,8 @@ add_library(tinviz::io ALIAS tinviz_io)
 target_include_directories(tinviz_io PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(tinviz_io
   PUBLIC fmt::fmt
-  PRIVATE tinviz::warnings PNG::PNG TIFF::TIFF pugixml::pugixml spdlog::spdlog nlohmann_json::nlohmann_json)
+  PRIVATE tinviz::warnings PNG::PNG TIFF::TIFF pugixml::pugixml spdlog::spdlog nlohmann_json::nlohmann_json
+    ZLIB::ZLIB PkgConfig::blosc PkgConfig::zstd)
 
 # tinviz::host — everything a renderer needs, by layer: scene/ (scenes, cameras, paths,
 # transfer functions, the demo phantom), accel/ (bricks, flags, distance field), preprocess/

@@ -12,6 +12,8 @@ packages=(
   pocl-opencl-icd ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers clinfo
   libopenimageio-dev openimageio-tools
   libtiff-dev libpugixml-dev libpng-dev libfreetype-dev fonts-dejavu-core
+  # OME-Zarr chunks: blosc (with its lz4/zstd/zlib inner codecs), zstd, zlib
+  libblosc-dev libzstd-dev zlib1g-dev
   libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcpp-httplib-dev
@@ -19,6 +21,8 @@ packages=(
   # the Python module (python/) and its tests: pybind11 and Debian's Python 3.11 with numpy,
   # tifffile and Pillow (what the tests write and read stacks and images with)
   pybind11-dev python3-dev python3-numpy python3-pytest python3-tifffile python3-pil python3-venv
+  # the OME-Zarr tests (tests/io/zarr_python_test.py) write their stores with zarr 2.13
+  python3-zarr python3-numcodecs
   # napari's tests (tests/napari/, napari itself from PyPI: scripts/napari-venv.sh): a virtual X
   # server with Mesa's OpenGL, and what the Qt of PyQt5's wheel loads for its xcb platform
   xvfb xauth libgl1-mesa-dri libegl1 libfontconfig1 libdbus-1-3 libxkbcommon-x11-0

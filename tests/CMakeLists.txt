@@ -26,6 +26,8 @@ endfunction()
 
 tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIFF PNG::PNG PkgConfig::OpenImageIO)
 # The PNG code against OpenImageIO's reader (linked directly here, as a second opinion).
+tinviz_add_test(zarr_test SOURCES io/zarr_test.cpp LIBS tinviz::io TIFF::TIFF ZLIB::ZLIB PkgConfig::blosc PkgConfig::zstd
+  nlohmann_json::nlohmann_json)
 tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
 tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)

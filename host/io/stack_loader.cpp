@@ -1,4 +1,5 @@
-// The loader is a dispatch: each input is a folder or pattern of sections, or one TIFF file
+// The loader is a dispatch: each input is an OME-Zarr store (a folder with zarr metadata), a
+// folder or pattern of sections, or one TIFF file
 // of whichever layout; the readers in host/io/readers/ check and read their format, all into
 // one StackBuilder, which holds the checks that span inputs (sizes, sample types, memory) and
 // decides the spacing.
@@ -12,6 +13,7 @@
 #include "host/io/readers/section_series.h"
 #include "host/io/readers/stack_builder.h"
 #include "host/io/readers/tiff_stack.h"
+#include "host/io/readers/zarr_store.h"
 
 namespace tinviz {
 
@@ -21,7 +23,9 @@ LoadedStacks loadStacks(const std::vector<std::string>& inputs, const LoadOption
     for (const std::string& input : inputs) {
         std::error_code error;
         const auto status = fs::status(input, error);
-        if (fs::is_directory(status))
+        if (fs::is_directory(status) && readers::isZarrStore(input))
+            readers::readZarrStore(input, builder);
+        else if (fs::is_directory(status))
             readers::readSectionSeries(input, /*is_folder=*/true, builder);
         else if (fs::exists(status))
             readers::readTiffStack(input, builder);

@@ -6,6 +6,8 @@
 //   - an ImageJ hyperstack (ImageDescription "ImageJ=... channels=C slices=Z frames=T ..."):
 //     C channels, pages in ImageJ's order (channel fastest unless "order=" says otherwise);
 //   - an OME-TIFF (OME-XML ImageDescription): SizeC channels, pages in DimensionOrder;
+//   - an OME-Zarr store (NGFF 0.4, zarr v2): a folder with `.zattrs`/`.zgroup`; level 0 of
+//     its multiscales, one channel per index of its c axis (docs/ome-zarr.md);
 //   - a folder, or a glob pattern such as "sec_*.tif", of numbered single-section TIFF or PNG
 //     images: one channel, sections in natural numeric order of their names.
 // Several inputs give their channels in order. Palette (indexed-colour) TIFFs are read as
@@ -19,6 +21,7 @@
 // any large allocation.
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -50,12 +53,22 @@ struct LoadOptions {
     LoadProgress progress;  // may be empty
 };
 
+// One resolution level an input stores besides the one loaded (OME-Zarr's multiscales):
+// recorded for the level-of-detail pyramid, which may take it instead of building its own.
+struct StoredLevel {
+    std::string path;                 // inside the input (the zarr array's folder)
+    std::array<std::uint64_t, 3> size{};  // voxels, x, y, z
+    std::array<double, 3> spacing_um{};   // x, y, z; 0 where the file does not say
+};
+
 // What one input contributed: kept for `tinviz info` and for messages.
 struct InputDescription {
     std::string path;
-    std::string format;  // "tiff", "imagej-hyperstack", "ome-tiff", "tifffile-shaped", "section-series"
+    std::string format;  // "tiff", "imagej-hyperstack", "ome-tiff", "tifffile-shaped", "section-series",
+                         // "ome-zarr"
     int channel_count = 0;
     bool spacing_from_file = false;
+    std::vector<StoredLevel> levels;  // every level the input stores, the loaded one first; empty for TIFF
 };
 
 struct LoadedStacks {

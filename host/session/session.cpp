@@ -24,7 +24,7 @@ LoadedStacks loadInput(const InputSpec& input) {
         PhantomOptions phantom;
         if (input.spacing_um) phantom.spacing_um = *input.spacing_um;
         loaded.volume = makePhantom(phantom);
-        loaded.inputs.push_back({"demo", "phantom", 3, true});
+        loaded.inputs.push_back({"demo", "phantom", 3, true, {}});
         return loaded;
     }
     LoadOptions load;

@@ -16,9 +16,16 @@ nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDe
     j["size"] = {v.size[0], v.size[1], v.size[2]};
     j["dtype"] = sampleTypeName(v.sample_type);
     j["spacing_um"] = {v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]};
-    for (const auto& in : inputs)
-        j["inputs"].push_back({{"path", in.path}, {"format", in.format}, {"channels", in.channel_count},
-                               {"spacing_from_file", in.spacing_from_file}});
+    for (const auto& in : inputs) {
+        nlohmann::ordered_json input{{"path", in.path}, {"format", in.format}, {"channels", in.channel_count},
+                                     {"spacing_from_file", in.spacing_from_file}};
+        // The resolution levels a multiscale input stores (OME-Zarr), the loaded one first.
+        for (const StoredLevel& level : in.levels)
+            input["levels"].push_back({{"path", level.path},
+                                       {"size", {level.size[0], level.size[1], level.size[2]}},
+                                       {"spacing_um", {level.spacing_um[0], level.spacing_um[1], level.spacing_um[2]}}});
+        j["inputs"].push_back(std::move(input));
+    }
     for (int c = 0; c < int(v.channels.size()); ++c) {
         const ChannelStats stats = histograms ? statsFromHistogram((*histograms)[std::size_t(c)], infoPercentiles())
                                               : channelStats(v, c, infoPercentiles());

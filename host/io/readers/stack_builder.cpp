@@ -112,9 +112,13 @@ void StackBuilder::setSource(std::size_t channel, SourceRange source) {
     result_.volume.channels[channel].source = std::move(source);
 }
 
+void StackBuilder::setName(std::size_t channel, std::string name) {
+    result_.volume.channels[channel].name = std::move(name);
+}
+
 void StackBuilder::record(const std::string& path, std::string format, std::size_t channels,
-                          const FileSpacing& spacing) {
-    result_.inputs.push_back({path, std::move(format), int(channels), spacing.complete()});
+                          const FileSpacing& spacing, std::vector<StoredLevel> levels) {
+    result_.inputs.push_back({path, std::move(format), int(channels), spacing.complete(), std::move(levels)});
     spacings_.push_back(spacing);
 }
 

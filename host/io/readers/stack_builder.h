@@ -1,7 +1,7 @@
 #pragma once
 // What every reader writes into: the volume being assembled from the inputs, in order.
 //
-// A reader (tiff_stack.h, section_series.h) checks its file's headers, then calls, in order:
+// A reader (tiff_stack.h, section_series.h, zarr_store.h) checks its file's headers, then calls, in order:
 //   admit()       with the sizes the headers declare: every check that needs no voxel, the
 //                 memory cap included, before anything is allocated;
 //   addChannels() to get zeroed channels, and section() to find where each section goes
@@ -49,8 +49,11 @@ public:
     // Records what a mapped channel's values stand for.
     void setSource(std::size_t channel, SourceRange source);
 
+    // Names a channel from the file's own labels (OME-Zarr's omero.channels).
+    void setName(std::size_t channel, std::string name);
+
     void record(const std::string& path, std::string format, std::size_t channels,
-                const FileSpacing& spacing);
+                const FileSpacing& spacing, std::vector<StoredLevel> levels = {});
 
     // What to tell as planes are decoded (may be empty).
     const LoadProgress& progress() const { return options_.progress; }
