@@ -728,6 +728,41 @@ TEST(BadInputCorpus, CorruptPngInASectionFolder) {
     }
 }
 
+// An OME-Zarr store (docs/ome-zarr.md) whose metadata or chunks lie: a volume declared far
+// past memory in a few bytes, a corrupt zlib chunk, an unknown compressor, broken JSON.
+TEST(BadInputCorpus, OmeZarrStoresThatLie) {
+    const CaseDir c = caseDir("zarr");
+    const auto store = [&](const std::string& name, const std::string& zarray, const std::string& chunk,
+                           const std::string& zattrs = "") {
+        fs::create_directories(c.dir / name / "0");
+        writeBytes(c.dir / name / ".zgroup", R"({"zarr_format": 2})");
+        writeBytes(c.dir / name / ".zattrs",
+                   zattrs.empty() ? R"({"multiscales": [{"version": "0.4", "axes": [{"name": "z", "type": "space"},
+                       {"name": "y", "type": "space"}, {"name": "x", "type": "space"}],
+                       "datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1, 1, 1]}]}]}]})"
+                                  : zattrs);
+        writeBytes(c.dir / name / "0" / ".zarray", zarray);
+        writeBytes(c.dir / name / "0" / "0.0.0", chunk);
+    };
+    const auto zarray = [](const std::string& shape, const std::string& compressor) {
+        return R"({"zarr_format": 2, "shape": )" + shape + R"(, "chunks": [4, 4, 4], "dtype": "|u1", "compressor": )" +
+               compressor + R"(, "fill_value": 0, "order": "C", "filters": null})";
+    };
+    store("good.zarr", zarray("[4, 4, 4]", "null"), std::string(64, '\x05'));
+    store("huge.zarr", zarray("[65536, 65536, 65536]", "null"), std::string(64, '\x05'));
+    store("corrupt.zarr", zarray("[4, 4, 4]", R"({"id": "zlib", "level": 1})"), "this is not zlib");
+    store("lzma.zarr", zarray("[4, 4, 4]", R"({"id": "lzma"})"), std::string(64, '\x05'));
+    store("json.zarr", zarray("[4, 4, 4]", "null"), std::string(64, '\x05'), R"({"multiscales": [)");
+    // The same store with sane numbers loads.
+    const ChildRun ok = runTinviz({"info", "good.zarr"}, c.dir, c.tmp, c.logs);
+    ASSERT_EQ(ok.exit_code, 0) << ok.err;
+    EXPECT_NE(ok.out.find("ome-zarr"), std::string::npos) << ok.out;
+    expectEveryCommandRefuses(c, {"huge.zarr"}, "huge.zarr", "too large");
+    expectEveryCommandRefuses(c, {"corrupt.zarr"}, "corrupt.zarr: level \"0\": chunk 0.0.0", "truncated or corrupt zlib data");
+    expectEveryCommandRefuses(c, {"lzma.zarr"}, "lzma.zarr: level \"0\": .zarray", "unsupported compressor \"lzma\"");
+    expectEveryCommandRefuses(c, {"json.zarr"}, "json.zarr", ".zattrs is not valid JSON");
+}
+
 // ---- 6. No shell: a movie path with a quote -------------------------------------------------
 
 TEST(BadInputCorpus, MoviePathsWithQuotesRunNoShell) {
