@@ -18,7 +18,7 @@ LoadedStacks stacks() {
     loaded.volume = test::makeVolume({24, 20, 12}, {0.2, 0.2, 0.6}, 2, [](int c, int x, int y, int z) {
         return (x * 11 + y * 7 + z * 5 + c * 3) % 200 + (x > 8 && x < 16 && y > 6 && y < 14 ? 50 : 0);
     });
-    loaded.inputs.push_back({"synthetic", "tiff", 2, true});
+    loaded.inputs.push_back({"synthetic", "tiff", 2, true, {}});
     return loaded;
 }
 
