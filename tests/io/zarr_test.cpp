@@ -471,6 +471,8 @@ TEST(ZarrBadInput, BrokenJsonAndMissingPiecesAreRefused) {
     store = goodStore(dir, "group-only.zarr");
     fs::remove(store / ".zattrs");
     expectLoadError(store, "a zarr group without .zattrs");
+    store = goodStore(dir, "level-given.zarr");
+    expectLoadError(store / "0", "a zarr array without .zattrs; give the OME-Zarr image's folder");
     store = goodStore(dir, "no-level.zarr");
     fs::remove_all(store / "0");
     expectLoadError(store, "level \"0\": no .zarray");

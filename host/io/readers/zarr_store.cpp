@@ -468,14 +468,20 @@ std::vector<std::string> channelLabels(const json& attributes) {
 bool isZarrStore(const std::string& folder) {
     std::error_code error;
     return fs::is_regular_file(fs::path(folder) / ".zattrs", error) ||
-           fs::is_regular_file(fs::path(folder) / ".zgroup", error);
+           fs::is_regular_file(fs::path(folder) / ".zgroup", error) ||
+           fs::is_regular_file(fs::path(folder) / ".zarray", error);
 }
 
 void readZarrStore(const std::string& store_name, StackBuilder& builder) {
     const fs::path store(store_name);
     std::error_code error;
-    if (!fs::is_regular_file(store / ".zattrs", error))
+    if (!fs::is_regular_file(store / ".zattrs", error)) {
+        // One level's array given instead of its image: say which folder to give.
+        if (fs::is_regular_file(store / ".zarray", error))
+            bad(store_name, "a zarr array without .zattrs; give the OME-Zarr image's folder (the one whose "
+                            ".zattrs holds \"multiscales\"), not one of its levels");
         bad(store_name, "a zarr group without .zattrs: not an OME-Zarr image (tinviz reads NGFF 0.4 multiscale images)");
+    }
     const json attributes = readJson(store / ".zattrs", store_name);
     const Multiscales multiscales = parseMultiscales(attributes, store_name);
     const ZarrArray array = readArray(store, multiscales, multiscales.levels[0].path);

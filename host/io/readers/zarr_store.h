@@ -10,8 +10,8 @@
 
 namespace tinviz::readers {
 
-// Whether a folder is a zarr store (it holds `.zattrs` or `.zgroup`) rather than a series
-// of section images.
+// Whether a folder is a zarr store (it holds `.zattrs`, `.zgroup` or `.zarray`) rather than a
+// series of section images.
 bool isZarrStore(const std::string& folder);
 
 void readZarrStore(const std::string& store, StackBuilder& builder);
