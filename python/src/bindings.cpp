@@ -290,7 +290,7 @@ PYBIND11_MODULE(_core, m) {
         .def_static(
             "load",
             [](const std::vector<std::string>& paths, std::optional<std::array<double, 3>> spacing) {
-                InputSpec input{paths, spacing, false};
+                InputSpec input{paths, spacing, false, {}};
                 py::gil_scoped_release unlocked;
                 return wrap(loadInput(input));
             },
@@ -298,7 +298,7 @@ PYBIND11_MODULE(_core, m) {
         .def_static(
             "demo",
             [](std::optional<std::array<double, 3>> spacing) {
-                InputSpec input{{}, spacing, true};
+                InputSpec input{{}, spacing, true, {}};
                 py::gil_scoped_release unlocked;
                 return wrap(loadInput(input), true);
             },
@@ -375,7 +375,7 @@ PYBIND11_MODULE(_core, m) {
         .def_static("parse", &parseScene, py::arg("json_text"), py::arg("origin"))
         .def_static("load", &loadScene, py::arg("path"))
         .def_static(
-            "starting", [](const PyVolume& v) { return startingScene(InputSpec{{}, std::nullopt, v.demo}); },
+            "starting", [](const PyVolume& v) { return startingScene(InputSpec{{}, std::nullopt, v.demo, {}}); },
             py::arg("volume"))
         .def("to_json", [](const Scene& s, int indent) { return sceneToJson(s).dump(indent); }, py::arg("indent") = 2)
         .def("__eq__", [](const Scene& a, const Scene& b) { return a == b; })
