@@ -56,7 +56,9 @@ def test_blosc_zstd_and_zlib_levels_load_as_the_numpy_array(tmp_path, cli):
     assert info["inputs"][0]["spacing_from_file"] is True
     assert [level["size"] for level in info["inputs"][0]["levels"]] == [[24, 20, 12], [12, 10, 12]]
     assert info["inputs"][0]["levels"][1]["spacing_um"] == pytest.approx([1.0, 1.0, 1.5])
-    assert [channel["max"] for channel in info["channels"]] == [int(stack[c].max()) for c in range(2)]
+    assert info["channels"] == 2
+    assert [s["name"] for s in info["stats"]] == ["DAPI", "GFP"]
+    assert [s["max"] for s in info["stats"]] == [int(stack[c].max()) for c in range(2)]
     text = cli("info", store)
     assert "ome-zarr" in text.stdout, text.stdout
 
