@@ -511,7 +511,7 @@ TEST(ZarrBadInput, NanInAFloatChunkIsRefused) {
     spec.chunks = {2, 2, 3};
     spec.dtype = "<f4";
     spec.value = [](int, int, int z, int y, int x) { return z == 1 && y == 1 && x == 2 ? std::nan("") : 1.0; };
-    expectLoadError(writeStore(testDir() / "nan.zarr", spec, "micrometer", {1, 1, 1}), "a NaN sample in chunk 0.0.0");
+    expectLoadError(writeStore(testDir() / "nan.zarr", spec, "micrometer", {1, 1, 1}), "a NaN sample in chunk 0.0.0 at x=2, y=1, z=1 of channel 0");
 }
 
 }  // namespace

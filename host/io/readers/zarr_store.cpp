@@ -562,10 +562,22 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
         readChunks(0, [&](const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw) {
             const std::size_t i = std::size_t(&chunk - chunks.data());
             rowsOf(chunk, [&](const Row& row) {
-                widenRange(chunk_ranges[i][row.channel], raw.data() + row.offset * width, row.length, row.length,
-                           samples, array.name,
-                           fmt::format(" in chunk {} (channel {}, z={}, y={}, x from {})", key, row.channel, row.z,
-                                       row.y, row.x0));
+                const unsigned char* start = raw.data() + row.offset * width;
+                // widenRange names a bad sample by its place in the row it is given; a chunk's row
+                // is part of the volume's, so the place in the volume is found here first.
+                if (samples == FileSamples::Float32)
+                    for (std::size_t x = 0; x < row.length; ++x) {
+                        float value = 0;
+                        std::memcpy(&value, start + x * sizeof value, sizeof value);
+                        if (!std::isfinite(value))
+                            bad(array.name,
+                                fmt::format("{} sample in chunk {} at x={}, y={}, z={} of channel {}; tinviz maps "
+                                            "float32 samples linearly from their range onto 16 bits, where NaN and "
+                                            "infinity have no place (replace them with numbers first)",
+                                            std::isnan(value) ? "a NaN" : "an infinite", key, row.x0 + x, row.y,
+                                            row.z, row.channel));
+                    }
+                widenRange(chunk_ranges[i][row.channel], start, row.length, row.length, samples, array.name, "");
             });
         });
         for (const auto& chunk : chunk_ranges)
