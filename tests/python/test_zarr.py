@@ -124,3 +124,16 @@ def test_a_bad_store_is_one_line_naming_it(tmp_path, cli):
     assert printed.returncode != 0
     assert printed.stderr.strip().count("\n") == 0, printed.stderr
     assert f"{store}: level \"0\": chunk 0.0.0: truncated or corrupt zlib data" in printed.stderr, printed.stderr
+
+
+def test_chunks_under_other_names_than_the_separator_gives_are_warned_about(tmp_path, cli):
+    stack = cell_stack(channels=1)[0]
+    store = write_ome_zarr(tmp_path / "nested.zarr", [stack], "zyx", {}, [[1, 1, 1]], [None], separator="/")
+    zarray = store / "0" / ".zarray"
+    metadata = json.loads(zarray.read_text())
+    metadata["dimension_separator"] = "."  # the chunks stay in 0/0/0, the metadata now says 0.0.0
+    zarray.write_text(json.dumps(metadata))
+    printed = cli("info", "--json", store)
+    assert printed.returncode == 0, printed.stderr
+    assert "none of the 18 chunk files of level \"0\" exists (keys like 0.0.0)" in printed.stderr, printed.stderr
+    assert json.loads(printed.stdout)["stats"][0]["max"] == 0

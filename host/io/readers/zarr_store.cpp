@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -361,8 +362,9 @@ std::string chunkKey(const ZarrArray& array, const ChunkIndex& chunk) {
 }
 
 // Reads and decompresses one chunk into `raw` (the chunk's full, padded size), or fills it with
-// fill_value when the chunk's file is absent. Each thread passes its own zstd context.
-void readChunk(const ZarrArray& array, const std::string& key, ZSTD_DCtx* zstd, std::vector<unsigned char>& file_bytes,
+// fill_value when the chunk's file is absent (returning false). Each thread passes its own zstd
+// context.
+bool readChunk(const ZarrArray& array, const std::string& key, ZSTD_DCtx* zstd, std::vector<unsigned char>& file_bytes,
                std::vector<unsigned char>& raw) {
     const fs::path file = array.folder / key;
     const std::string where = fmt::format("{}: chunk {}", array.name, key);
@@ -370,7 +372,7 @@ void readChunk(const ZarrArray& array, const std::string& key, ZSTD_DCtx* zstd, 
     if (!fs::exists(file, error)) {
         const std::size_t width = array.fill.size();
         for (std::size_t i = 0; i < raw.size(); i += width) std::memcpy(raw.data() + i, array.fill.data(), width);
-        return;
+        return false;
     }
     const std::uintmax_t bytes = fs::file_size(file, error);
     if (error) bad(where, fmt::format("cannot read: {}", error.message()));
@@ -428,6 +430,7 @@ void readChunk(const ZarrArray& array, const std::string& key, ZSTD_DCtx* zstd, 
     const std::size_t width = bytesPerSample(array.samples);
     if (array.big_endian && width > 1)
         for (std::size_t i = 0; i < raw.size(); i += width) std::reverse(raw.begin() + std::ptrdiff_t(i), raw.begin() + std::ptrdiff_t(i + width));
+    return true;
 }
 
 std::string storeStem(const fs::path& store) {
@@ -539,7 +542,9 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
     };
     using ChunkSink = std::function<void(const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw)>;
     const std::size_t passes = isMapped(samples) ? 2 : 1;
+    std::atomic<std::size_t> missing{0};  // chunks of the last pass without a file
     const auto readChunks = [&](std::size_t pass, const ChunkSink& sink) {
+        missing = 0;
         decodePlanes(
             order,
             [&]() -> PlaneDecoder {
@@ -548,7 +553,7 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
                 auto raw = std::make_shared<std::vector<unsigned char>>(chunk_bytes);
                 return [&, zstd, file_bytes, raw](std::size_t i) {
                     const std::string key = chunkKey(array, chunks[i]);
-                    readChunk(array, key, zstd.get(), *file_bytes, *raw);
+                    if (!readChunk(array, key, zstd.get(), *file_bytes, *raw)) missing.fetch_add(1, std::memory_order_relaxed);
                     sink(chunks[i], key, *raw);
                 };
             },
@@ -594,6 +599,12 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
                          builder.section(channel0 + row.channel, row.z) + row.y * nx + row.x0);
         });
     });
+    // Legal (an empty image), but more often chunk files under other names than the metadata's
+    // dimension_separator gives them: say so rather than show a blank volume in silence.
+    if (missing == chunks.size())
+        spdlog::warn("{}: none of the {} chunk files of level \"{}\" exists (keys like {}); the volume is all "
+                     "fill_value",
+                     store_name, chunks.size(), multiscales.levels[0].path, chunkKey(array, chunks.front()));
     builder.record(store_name, "ome-zarr", channels, spacingOf(multiscales, multiscales.levels[0]), std::move(levels));
 }
 
