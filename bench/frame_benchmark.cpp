@@ -153,23 +153,8 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
             if (&camera == &cameras.front() && key == "opencl") first_opencl = std::move(combined), opencl_levels = levels;
             if (&camera == &cameras.front() && key == "lod") first_lod = std::move(combined), lod_levels = levels;
         }
-    if (first_opencl && first_lod && opencl_levels != lod_levels) {
-        SpecimenResult::ImageDifference d;
-        const std::size_t n = first_opencl->rgb.size() / 3;
-        const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
-        for (std::size_t i = 0; i < n; ++i) {
-            double e = 0;
-            for (int c = 0; c < 3; ++c)
-                e = std::max(e, std::abs(clamp(first_opencl->rgb[3 * i + c]) - clamp(first_lod->rgb[3 * i + c])) * 255);
-            d.within1 += e <= 1;
-            d.within2 += e <= 2;
-            d.within4 += e <= 4;
-            d.within8 += e <= 8;
-            d.worst = std::max(d.worst, e);
-        }
-        d.within1 /= double(n), d.within2 /= double(n), d.within4 /= double(n), d.within8 /= double(n);
-        specimen.lod_difference = d;
-    }
+    if (first_opencl && first_lod && opencl_levels != lod_levels)
+        specimen.lod_difference = pixelDifference(*first_opencl, *first_lod);
 }
 
 std::vector<const Configuration*> chosenConfigurations(const FrameBenchmarkOptions& o, bool orbit) {

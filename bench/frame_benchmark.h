@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "host/io/image_io.h"
 #include "host/opencl/opencl_renderer.h"
 #include "host/scene/camera.h"
 #include "host/scene/scene.h"
@@ -122,10 +123,7 @@ struct SpecimenResult {
     // The lod column's first timed frame against the opencl column's (combined images, values
     // clamped to [0, 1], per pixel the largest RGB difference in 1/255): the shares of pixels
     // within 1, 2, 4 and 8, and the worst; when both columns ran with different levels of detail.
-    struct ImageDifference {
-        double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;
-    };
-    std::optional<ImageDifference> lod_difference;
+    std::optional<PixelDifference> lod_difference;
     const ConfigurationResult* find(const char* key) const;
     std::optional<double> ratio() const;  // reference / opencl medians, when both ran
     std::optional<double> vsOpenCl(const ConfigurationResult& r) const;  // r / opencl medians

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
 #include <csignal>
 #include <cstdint>
 #include <exception>
@@ -47,6 +48,25 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
         drawLabel(out, ox + font_px / 2, oy + font_px + font_px / 4, labels[std::size_t(v)], font_px, {1, 1, 1});
     }
     return out;
+}
+
+PixelDifference pixelDifference(const Image& a, const Image& b) {
+    if (a.width != b.width || a.height != b.height)
+        throw Error(fmt::format("pixelDifference: images of {}x{} and {}x{}", a.width, a.height, b.width, b.height));
+    PixelDifference d;
+    const std::size_t n = a.rgb.size() / 3;
+    const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
+    for (std::size_t i = 0; i < n; ++i) {
+        double e = 0;
+        for (std::size_t c = 0; c < 3; ++c) e = std::max(e, std::abs(clamp(a.rgb[3 * i + c]) - clamp(b.rgb[3 * i + c])) * 255);
+        d.within1 += e <= 1;
+        d.within2 += e <= 2;
+        d.within4 += e <= 4;
+        d.within8 += e <= 8;
+        d.worst = std::max(d.worst, e);
+    }
+    if (n > 0) d.within1 /= double(n), d.within2 /= double(n), d.within4 /= double(n), d.within8 /= double(n);
+    return d;
 }
 
 std::vector<unsigned char> toRgb8(const Image& image) {

@@ -35,6 +35,14 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
 // scaled to 255 and rounded half up.
 std::vector<unsigned char> toRgb8(const Image& image);
 
+// How far two images of one size differ as a display shows them: per pixel the largest RGB
+// difference, components clamped to [0, 1], in 1/255. Shares of the pixels within 1, 2, 4 and
+// 8, and the worst. Adaptive sampling and level of detail are measured against exact frames so.
+struct PixelDifference {
+    double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;
+};
+PixelDifference pixelDifference(const Image& a, const Image& b);
+
 // Writes several images so that either all of them appear or none does: each goes to a
 // temporary name in its folder, and only when all are written are they renamed. The format
 // follows the extension (png, tif/tiff, exr; PNG is 8-bit, TIFF 16-bit, EXR half float). PNG and

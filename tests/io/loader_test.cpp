@@ -646,6 +646,13 @@ TEST(Tiff, BigEndianLzwStripsWithPredictor) {
                 ASSERT_EQ(volume.at(0, x, y, z), z * 4000 + 250 + y * 11 + x);
 }
 
+// Loads `path`, keeping every progress status it tells in `told`.
+Volume loadTellingProgress(const fs::path& path, std::vector<LoadStatus>& told) {
+    LoadOptions options;
+    options.progress = [&](const LoadStatus& status) { told.push_back(status); };
+    return loadStacks({path.string()}, options).volume;
+}
+
 // Pages are decoded on several threads (host/io/readers/parallel_planes.h); the voxels are the
 // ones a page-by-page read gives, and the progress told counts every page once, in order.
 TEST(Tiff, PagesDecodedInParallelLandInTheirSectionsWithProgress) {
@@ -659,9 +666,7 @@ TEST(Tiff, PagesDecodedInParallelLandInTheirSectionsWithProgress) {
     }
     writeRawTiff(path, pages);
     std::vector<LoadStatus> told;
-    LoadOptions options;
-    options.progress = [&](const LoadStatus& status) { told.push_back(status); };
-    const Volume volume = loadStacks({path.string()}, options).volume;
+    const Volume volume = loadTellingProgress(path, told);
     for (int z = 0; z < 24; ++z)
         for (int y = 0; y < 29; ++y)
             for (int x = 0; x < 37; ++x) ASSERT_EQ(volume.at(0, x, y, z), z * 2000 + 9 + y * 37 + x) << z;
@@ -693,9 +698,7 @@ TEST(Tiff, MappedSamplesTellProgressOverBothPasses) {
     }
     writeRawTiff(path, pages);
     std::vector<LoadStatus> told;
-    LoadOptions options;
-    options.progress = [&](const LoadStatus& status) { told.push_back(status); };
-    const Volume volume = loadStacks({path.string()}, options).volume;
+    const Volume volume = loadTellingProgress(path, told);
     EXPECT_EQ(volume.at(0, 3, 2, 0), 0);
     EXPECT_EQ(volume.at(0, 3, 2, 5), 65535);
     ASSERT_FALSE(told.empty());

@@ -290,31 +290,6 @@ INSTANTIATE_TEST_SUITE_P(Matrix, Conformance, testing::ValuesIn(matrix()),
 
 // ---- Adaptive sampling against exact sampling (host/sampling/adaptive_sampling.h) ----
 
-// The error distribution of one image: per pixel the largest |difference| over RGB, values
-// clamped to [0, 1] (what a display shows).
-struct ErrorStats {
-    double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;  // shares of pixels, worst in 1/255
-};
-
-ErrorStats errorStats(const Image& exact, const Image& adaptive) {
-    ErrorStats e;
-    const std::size_t n = exact.rgb.size() / 3;
-    for (std::size_t i = 0; i < n; ++i) {
-        double d = 0;
-        for (int c = 0; c < 3; ++c) {
-            const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
-            d = std::max(d, std::abs(clamp(exact.rgb[3 * i + c]) - clamp(adaptive.rgb[3 * i + c])) * 255);
-        }
-        e.within1 += d <= 1;
-        e.within2 += d <= 2;
-        e.within4 += d <= 4;
-        e.within8 += d <= 8;
-        e.worst = std::max(e.worst, d);
-    }
-    e.within1 /= double(n), e.within2 /= double(n), e.within4 /= double(n), e.within8 /= double(n);
-    return e;
-}
-
 // Issue 9's bound: >= 99 % of the pixels within 2/255 of exact, none beyond 16/255, in every
 // channel image and in the combined image. TINVIZ_ADAPTIVE_TOLERANCE overrides the default
 // (the measurement behind it in docs/decisions.md).
@@ -330,8 +305,8 @@ void expectWithinTheAdaptiveBound(const Volume& volume, RenderSetup setup, const
     std::string line = fmt::format("{:<34} rays/px {:.3f}", name, double(adaptive.rays_cast) / pixels);
     for (std::size_t l = 0; l <= exact.channels.size(); ++l) {
         const bool combined = l == exact.channels.size();
-        const ErrorStats e = combined ? errorStats(exact.combined, adaptive.combined)
-                                      : errorStats(exact.channels[l], adaptive.channels[l]);
+        const PixelDifference e = combined ? pixelDifference(exact.combined, adaptive.combined)
+                                           : pixelDifference(exact.channels[l], adaptive.channels[l]);
         line += fmt::format(" | {}: {:.4f} {:.4f} {:.4f} max {:.1f}", combined ? "comb" : fmt::format("c{}", l),
                             e.within1, e.within2, e.within8, e.worst);
         EXPECT_GE(e.within2, 0.99) << name << (combined ? " combined" : fmt::format(" channel {}", l));
