@@ -23,13 +23,20 @@
  *
  * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
  *
- * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl.
+ * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl; TZ_LOD 0 when the frame
+ * uses level 0 alone (level of detail off), 1 (the default) when rays may use coarser levels.
+ * With TZ_LOD 0, what depends on a lane's level is the same for every lane and stays scalar:
+ * the per-lane level state costs some twenty vector registers in the sample loop, where the
+ * 24 registers of trilinear vertex values already live (measured: docs/performance.md).
  */
 #ifndef TZ_CHANNELS
 #define TZ_CHANNELS 3
 #endif
 #ifndef TZ_SAMPLE_T
 #define TZ_SAMPLE_T ushort
+#endif
+#ifndef TZ_LOD
+#define TZ_LOD 1
 #endif
 
 #include "tinviz_shared.h"
@@ -147,7 +154,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
     int live_l[TZ_LANES], first_l[TZ_LANES];
     /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
-    const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
+    const int levels = TZ_LOD && params->lod_levels > 1 ? params->lod_levels : 1;
     const float theta = tz_pixel_angle(&camera);
     int K_l[TZ_MAX_LOD_LEVELS][TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) {
@@ -177,6 +184,14 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, live_l[j] ? first_l[j] : 0, K);
         for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
         for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
+#if !TZ_LOD
+        float o[3], g[3];
+        tz_grid_ray(origin, d, spacing, o, g);
+        for (int a = 0; a < 3; ++a) {
+            og_l[a][j] = o[a];
+            dg_l[a][j] = g[a];
+        }
+#endif
     }
     plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
 
@@ -187,8 +202,13 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K8[l] = vload8(0, K_l[l]);
     float8 og[3], dg[3], dir[3];
     for (int a = 0; a < 3; ++a) {
+#if TZ_LOD
         og[a] = 0.0f; /* set per lane with its level */
         dg[a] = 0.0f;
+#else
+        og[a] = vload8(0, og_l[a]);
+        dg[a] = vload8(0, dg_l[a]);
+#endif
         dir[a] = vload8(0, dir_l[a]);
     }
     float8 tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
@@ -216,6 +236,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const int interleaved = grid->channel_stride == 1; /* every level is laid out alike */
     const int all_channels = (1 << TZ_CHANNELS) - 1;
 
+#if TZ_LOD
     /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
      * level changes, a few times per ray. */
     int8 level = -1;
@@ -229,6 +250,19 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     }
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = -1;
+#else
+    /* Level 0 alone: the same for every lane. */
+    const int level = 0, top_level = 0;
+    const int voxel_offset = grid->voxel_offset, voxel_stride = grid->voxel_stride;
+    const int channel_stride = grid->channel_stride;
+    const int cells_x = grid->cells[0], cells_y = grid->cells[1], cell_offset = grid->cell_offset;
+    const int table_g = grid->table_offset[0], table_h = grid->table_offset[1], table_i = grid->table_offset[2];
+    const int last_cell[3] = {grid->cells[0] - 1, grid->cells[1] - 1, grid->cells[2] - 1};
+    const float inv_spacing[3] = {1.0f / grid->spacing_um[0], 1.0f / grid->spacing_um[1], 1.0f / grid->spacing_um[2]};
+    const float level_step = step, unit = grid->distance_unit_um;
+    int level_of_l[TZ_LANES];
+    for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = 0;
+#endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
     int8 cached_cell = -1;
@@ -239,8 +273,14 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 
     /* Each lane's next sample index (an element of its set S, tz_lod_next); the packet
      * visits the smallest over its live lanes, and the lanes whose next sample it is take it. */
+#if TZ_LOD
     int8 next = k_first;
+#else
+    /* Level 0 alone: S is every sample index, and the lanes step together (one k). */
+    int k = tz_min_lane(k_first);
+#endif
     for (;;) {
+#if TZ_LOD
         if (!any(live)) break;
         const int k = tz_min_lane(select((int8)0x7fffffff, next, live));
         const float8 t = t_start + (float)k * step;
@@ -248,7 +288,17 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         live &= ~(at & (t > t_exit));
         const int8 here = at & live;
         if (!any(here)) continue;
+        const int8 located = here;
+#else
+        const float8 t = t_start + (float)k * step;
+        live &= t <= t_exit;
+        if (!any(live)) break;
+        const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
+        const int8 here = live & started;
+        const int8 located = live; /* a lane before its start still reads its cell's free radius */
+#endif
 
+#if TZ_LOD
         /* tz_lod_level, lane by lane: the count of levels whose first sample is at or before k
          * (K is non-decreasing). */
         int8 lev = 0;
@@ -322,19 +372,21 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 last_cell[a] = vload8(0, last_l[a]);
             }
         }
-        const int8 stride = (int8)1 << max(level, (int8)0);
+#endif
+        /* (Casts to int8 below: a no-op for TZ_LOD's per-lane values, a splat of the scalars.) */
+        const int8 stride = (int8)1 << max((int8)level, (int8)0);
 
         /* tz_locate */
         int8 cell[3];
         float8 frac[3];
         for (int a = 0; a < 3; ++a) {
             const float8 g = og[a] + t * dg[a];
-            cell[a] = clamp(convert_int8(g), (int8)0, last_cell[a]);
+            cell[a] = clamp(convert_int8(g), (int8)0, (int8)last_cell[a]);
             frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
         }
         /* Cells are numbered across the levels (cell_offset), as raycast.cl. */
         const int8 index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
-        const int8 safe_index = select((int8)0, index, here); /* valid for idle lanes too */
+        const int8 safe_index = select((int8)0, index, located); /* valid for idle lanes too */
 
         int8 active; /* channels that may contribute at each lane's sample */
         int8 after = (int8)k + stride; /* each lane's next sample after this one */
@@ -342,11 +394,22 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
             /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
             const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
+#if !TZ_LOD
+            /* The packet jumps by the smallest of its live lanes' jumps; a lane before its
+             * clipped start takes no sample until then anyway. */
+            int8 leave_out = select((int8)0, 1 + max(jump, (int8)0), free_cells > 0);
+            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
+            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+            if (advance > 0) {
+                k += advance;
+                continue;
+            }
+#else
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
             if (any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
-                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max(level, (int8)0));
-                for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), level + 1 == (int8)l);
+                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max((int8)level, (int8)0));
+                for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), (int8)level + 1 == (int8)l);
                 for (int i = 0; i < levels; ++i) {
                     int8 l8 = 0;
                     for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
@@ -355,20 +418,28 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 }
                 after = select(after, landed, jumping);
             }
+#endif
             active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));
         } else {
             active = select((int8)0, (int8)all_channels, here);
         }
+#if TZ_LOD
         next = select(next, after, here);
+#endif
         const int8 sampling = active != 0;
-        if (!any(sampling)) continue;
+        if (!any(sampling)) {
+#if !TZ_LOD
+            ++k;
+#endif
+            continue;
+        }
 
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
         const int8 entering = sampling & (index != cached_cell);
         if (any(entering)) {
-            const int8 cx = select(table_g, table_g + cell[0], entering);
-            const int8 cy = select(table_h, table_h + cell[1], entering);
-            const int8 cz = select(table_i, table_i + cell[2], entering);
+            const int8 cx = select((int8)table_g, table_g + cell[0], entering);
+            const int8 cy = select((int8)table_h, table_h + cell[1], entering);
+            const int8 cz = select((int8)table_i, table_i + cell[2], entering);
             const int8 g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
             const int8 h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
             const int8 i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
@@ -379,7 +450,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
                                  entering);
             cached_cell = select(cached_cell, index, entering);
-            const int8 lane_base = select((int8)0, voxel_offset, entering);
+            const int8 lane_base = select((int8)0, (int8)voxel_offset, entering);
             if (interleaved) {
                 for (int n = 0; n < 8; ++n) {
                     const int8 base = lane_base + address[n] * voxel_stride;
@@ -493,8 +564,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             if (top_level > 0) {
                 /* tz_lod_alpha, lane by lane: the same squarings. */
                 float8 transmit = 1.0f - step_alpha;
-                for (int i = 0; i < top_level; ++i) transmit = select(transmit, transmit * transmit, (int8)i < level);
-                step_alpha = select(step_alpha, 1.0f - transmit, level > 0);
+                for (int i = 0; i < top_level; ++i) transmit = select(transmit, transmit * transmit, (int8)i < (int8)level);
+                step_alpha = select(step_alpha, 1.0f - transmit, (int8)level > 0);
             }
             const int8 visible = step_alpha > 0.0f;
             if (modes[l] == TZ_MODE_MIP) {
@@ -563,6 +634,9 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             else done = 0;
         }
         live &= ~done;
+#if !TZ_LOD
+        ++k;
+#endif
     }
 
     /* tz_composite_background and the stores, lane by lane. */

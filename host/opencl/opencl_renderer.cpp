@@ -68,10 +68,36 @@ struct OpenClRenderer::State {
     DeviceInfo device;
     cl::Context context;
     cl::CommandQueue queue;
-    BuiltProgram program;
     RayKernel kernel_kind = RayKernel::PerRay;
     int lanes = 1;  // rays per work-item
-    cl::Kernel kernel;
+    // The packet kernel is compiled twice: for frames on level 0 alone (TZ_LOD=0: its lanes step
+    // together, 1.15-1.3x faster, docs/performance.md) and for frames that use the pyramid
+    // (TZ_LOD=1); the second on the first frame that asks for it. raycast.cl has one variant.
+    std::string build_options;
+    struct RayProgram {
+        BuiltProgram program;
+        cl::Kernel kernel;
+    };
+    std::optional<RayProgram> single_level, multi_level;
+    double build_ms = 0;     // all builds so far
+    bool from_cache = true;  // all of them loaded from the cache
+
+    cl::Kernel& kernelFor(int levels) {
+        const bool lod = levels > 1 && kernel_kind == RayKernel::Packet;
+        std::optional<RayProgram>& slot = lod ? multi_level : single_level;
+        if (!slot) {
+            const bool packet = kernel_kind == RayKernel::Packet;
+            const std::string program_options =
+                packet ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}", build_options, lanes, lod ? 1 : 0) : build_options;
+            RayProgram built;
+            built.program = buildProgram(context, device, packet ? "raycast_packet.cl" : "raycast.cl", program_options);
+            built.kernel = cl::Kernel(built.program.program, packet ? "tz_raycast_packet" : "tz_raycast");
+            build_ms += built.program.build_ms;
+            from_cache = from_cache && built.program.from_cache;
+            slot = std::move(built);
+        }
+        return slot->kernel;
+    }
     TzGridParams grid{};  // level 0's
     CellGrid cells;       // level 0's
     // Level of detail: the levels uploaded (1: the volume alone), their grids and how the
@@ -228,11 +254,11 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
     try {
         s.context = cl::Context(s.device.device);
         s.queue = cl::CommandQueue(s.context, s.device.device, CL_QUEUE_PROFILING_ENABLE);
-        std::string build_options = fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
-                                                volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
+        s.build_options = fmt::format("-cl-std=CL1.2 -DTZ_CHANNELS={} -DTZ_SAMPLE_T={}", channels,
+                                      volume.sample_type == SampleType::UInt8 ? "uchar" : "ushort");
         // Developers' switch: extra build options (e.g. -D flags for experiments).
         if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra)
-            build_options = fmt::format("{} {}", build_options, extra);
+            s.build_options = fmt::format("{} {}", s.build_options, extra);
         s.kernel_kind = options.kernel;
         if (s.kernel_kind == RayKernel::Auto)
             s.kernel_kind = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) ? RayKernel::Packet
@@ -241,13 +267,8 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
             if (options.packet_lanes < 1 || options.packet_lanes > 64)
                 throw Error(fmt::format("packet lanes must be 1 to 64, not {}", options.packet_lanes));
             s.lanes = options.packet_lanes;
-            build_options += fmt::format(" -DTZ_LANES={}", s.lanes);
-            s.program = buildProgram(s.context, s.device, "raycast_packet.cl", build_options);
-            s.kernel = cl::Kernel(s.program.program, "tz_raycast_packet");
-        } else {
-            s.program = buildProgram(s.context, s.device, "raycast.cl", build_options);
-            s.kernel = cl::Kernel(s.program.program, "tz_raycast");
         }
+        s.kernelFor(1);
 
         s.setUpLevels(1, {});
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
@@ -303,20 +324,21 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.queue.enqueueWriteBuffer(s.color_tables, CL_FALSE, 0, setup.color_tables.size() * sizeof(float),
                                        setup.color_tables.data());
 
+        cl::Kernel& kernel = s.kernelFor(levels);
         int arg = 0;
-        s.kernel.setArg(arg++, s.voxels);
-        s.kernel.setArg(arg++, s.brick_tables);
-        s.kernel.setArg(arg++, s.tables);
-        s.kernel.setArg(arg++, s.color_tables);
-        s.kernel.setArg(arg++, s.distance);
-        s.kernel.setArg(arg++, s.channel_masks);
-        s.kernel.setArg(arg++, s.homogeneous);
-        s.kernel.setArg(arg++, s.params);
-        s.kernel.setArg(arg++, s.grid_buffer);
-        s.kernel.setArg(arg++, setup.camera);
-        s.kernel.setArg(arg++, cl_uint(s.options.accelerations));
-        s.kernel.setArg(arg++, s.channel_images);
-        s.kernel.setArg(arg++, s.combined_image);
+        kernel.setArg(arg++, s.voxels);
+        kernel.setArg(arg++, s.brick_tables);
+        kernel.setArg(arg++, s.tables);
+        kernel.setArg(arg++, s.color_tables);
+        kernel.setArg(arg++, s.distance);
+        kernel.setArg(arg++, s.channel_masks);
+        kernel.setArg(arg++, s.homogeneous);
+        kernel.setArg(arg++, s.params);
+        kernel.setArg(arg++, s.grid_buffer);
+        kernel.setArg(arg++, setup.camera);
+        kernel.setArg(arg++, cl_uint(s.options.accelerations));
+        kernel.setArg(arg++, s.channel_images);
+        kernel.setArg(arg++, s.combined_image);
         const auto kernelMs = [](const cl::Event& event) {
             return double(event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
                           event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
@@ -337,14 +359,14 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 const std::size_t n = batch.size();
                 ensureList(n);
                 s.queue.enqueueWriteBuffer(s.pixel_list, CL_FALSE, 0, n * sizeof(std::uint32_t), batch.pixels.data());
-                s.kernel.setArg(arg, s.pixel_list);
-                s.kernel.setArg(arg + 1, cl_int(n));
-                s.kernel.setArg(arg + 2, s.opacity_image);
+                kernel.setArg(arg, s.pixel_list);
+                kernel.setArg(arg + 1, cl_int(n));
+                kernel.setArg(arg + 2, s.opacity_image);
                 // 64 pixels per work-group: 64 work-items, or 64 / lanes packets.
                 const std::size_t group = std::max<std::size_t>(1, 64 / std::size_t(s.lanes));
                 const std::size_t items = (n + std::size_t(s.lanes) - 1) / std::size_t(s.lanes);
                 cl::Event event;
-                s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, cl::NDRange((items + group - 1) / group * group),
+                s.queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange((items + group - 1) / group * group),
                                              cl::NDRange(group), nullptr, &event);
                 s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, 0, batch.channel_rgb.size() * sizeof(float),
                                           batch.channel_rgb.data());
@@ -359,16 +381,16 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         }
 
         ensureList(1);
-        s.kernel.setArg(arg++, s.pixel_list);
-        s.kernel.setArg(arg++, cl_int(0));
-        s.kernel.setArg(arg++, s.opacity_image);
+        kernel.setArg(arg++, s.pixel_list);
+        kernel.setArg(arg++, cl_int(0));
+        kernel.setArg(arg++, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
         // A packet work-item covers `lanes` pixels of a row: the same pixels per group.
         const int lx = std::max(1, s.options.local_size[0] / s.lanes), ly = s.options.local_size[1];
         const int items_x = (w + s.lanes - 1) / s.lanes;
         const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
         cl::Event event;
-        s.queue.enqueueNDRangeKernel(s.kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
+        s.queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
                                      nullptr, &event);
 
         RenderResult result;
@@ -393,8 +415,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
 RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
-double OpenClRenderer::programBuildMs() const { return state_->program.build_ms; }
-bool OpenClRenderer::programFromCache() const { return state_->program.from_cache; }
+double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
+bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
 
 }  // namespace tinviz

@@ -54,8 +54,9 @@ public:
     void setAccelerations(unsigned accelerations);
     const DeviceInfo& device() const;
     RayKernel kernel() const;          // the kernel in use (never Auto)
-    double programBuildMs() const;     // first-frame cost: compile or cache load
-    bool programFromCache() const;
+    double programBuildMs() const;     // the programs built so far: compile or cache load
+                                       // (the level-of-detail variant on its first frame)
+    bool programFromCache() const;     // all of them loaded from the cache
     const FrameTimes& lastFrame() const;
 
 private:
