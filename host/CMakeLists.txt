@@ -101,6 +101,8 @@ target_link_libraries(tinviz_opencl_renderer
 # object, over a backend interface; what every CLI command and the viewer drive.
 add_library(tinviz_session
   session/animation.cpp
+  session/movie.cpp
+  session/run_program.cpp
   session/backend.cpp
   session/session.cpp
   session/load_progress.cpp

@@ -1,4 +1,4 @@
-add_executable(tinviz main.cpp run_program.cpp view_command.cpp render_command.cpp animate_command.cpp info_command.cpp histogram_command.cpp preprocess_command.cpp devices_command.cpp bench_command.cpp)
+add_executable(tinviz main.cpp view_command.cpp render_command.cpp animate_command.cpp info_command.cpp histogram_command.cpp preprocess_command.cpp devices_command.cpp bench_command.cpp)
 target_link_libraries(tinviz PRIVATE tinviz::session tinviz::viewer tinviz::bench
   CLI11::CLI11 spdlog::spdlog
   tinviz::warnings)

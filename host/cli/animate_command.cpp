@@ -1,12 +1,11 @@
 // tinviz animate: a key-frame camera path rendered frame by frame, resumable and splittable.
-// The frames' files, resuming and --frames A:B are the library's (host/session/animation.h);
-// this command builds the path from its options, reports progress and stops on SIGINT/SIGTERM
-// between frames.
+// The frames' files, resuming, --frames A:B and the movie are the library's
+// (host/session/animation.h, host/session/movie.h); this command builds the path from its
+// options, reports progress and stops on SIGINT/SIGTERM between frames.
 #include <atomic>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
-#include <filesystem>
 #include <memory>
 #include <sstream>
 #include <unistd.h>
@@ -14,17 +13,13 @@
 #include <fmt/format.h>
 
 #include "host/cli/commands.h"
-#include "host/cli/run_program.h"
 #include "host/error.h"
-#include "host/io/png_io.h"
-#include "host/oiio/oiio_module.h"
 #include "host/session/animation.h"
+#include "host/session/movie.h"
 
 namespace tinviz::cli {
 
 namespace {
-
-namespace fs = std::filesystem;
 
 std::atomic<bool> g_stop{false};
 extern "C" void requestStop(int) { g_stop = true; }
@@ -44,69 +39,10 @@ struct AnimateOptions {
     bool overview = false;
 };
 
-// The files of frame n, by view.
-std::vector<std::pair<std::string, std::string>> frameFiles(const AnimateOptions& o, int channels, int n) {
-    return animationFrameFiles({o.out_dir, o.views, o.overview}, channels, n);
-}
-
-void writeMovie(const AnimateOptions& o, int count) {
-    const fs::path movie(o.movie);
-    const std::string first = frameFiles(o, 0, 0).front().second;
-    const std::string pattern = (fs::path(first).parent_path() / "frame-%05d.png").string();
-    for (int n = 0; n < count; ++n)
-        if (!fs::exists(fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)))
-            throw Error(fmt::format("{}: frame {} is missing; a movie needs every frame (render them all first)",
-                                    o.movie, n));
-    removeStaleTemporaries(movie.parent_path().string());
-    const fs::path tmp = temporaryPathFor(o.movie) + movie.extension().string();
-    if (movie.extension() == ".gif") {
-        // An animated GIF: the frames read back by libpng, written by the OpenImageIO module.
-        std::vector<Rgb8Frame> frames;
-        for (int n = 0; n < count; ++n) {
-            const PngPixels png = readPng((fs::path(first).parent_path() / fmt::format("frame-{:05d}.png", n)).string());
-            if (png.channels != 3 || png.bit_depth != 8)
-                throw Error(fmt::format("{}: frame {} is not an 8-bit RGB PNG", o.movie, n));
-            frames.push_back({png.width, png.height, std::vector<unsigned char>(png.samples.begin(), png.samples.end())});
-        }
-        try {
-            oiioModule().writeGif(tmp.string(), frames, int(o.fps));
-        } catch (...) {
-            std::error_code ignored;
-            fs::remove(tmp, ignored);
-            throw;
-        }
-    } else {
-        if (!programOnPath("ffmpeg"))
-            throw Error(o.movie + ": ffmpeg is not installed (apt-get install ffmpeg), so only --movie NAME.gif "
-                                  "(an animated GIF) can be written");
-        // An argument vector, never a shell command line: the paths are the user's.
-        const int status = runProgram({"ffmpeg", "-loglevel", "error", "-y", "-framerate", fmt::format("{}", o.fps),
-                                       "-i", pattern, "-c:v", "libx264", "-pix_fmt", "yuv420p", "-vf",
-                                       "pad=ceil(iw/2)*2:ceil(ih/2)*2", tmp.string()});
-        if (status != 0) {
-            fs::remove(tmp);
-            throw Error(o.movie + ": ffmpeg failed to encode the frames");
-        }
-    }
-    fs::rename(tmp, movie);
-}
-
-// What --movie needs, checked before anything is rendered or created (issue 10 §4: these
-// were found only after every frame had been written): a folder that exists, and ffmpeg for
-// anything but a GIF.
-void checkMovie(const std::string& movie) {
-    const fs::path folder = fs::path(movie).parent_path();
-    if (!folder.empty() && !fs::is_directory(folder))
-        throw Error(fmt::format("{}: the movie's folder {} does not exist", movie, folder.string()));
-    if (fs::path(movie).extension() != ".gif" && !programOnPath("ffmpeg"))
-        throw Error(movie + ": ffmpeg is not installed (apt-get install ffmpeg), so only --movie NAME.gif "
-                            "(an animated GIF) can be written");
-}
-
 void run(const AnimateOptions& o) {
     if (int(!o.path_file.empty()) + int(o.turntable.has_value()) + int(!o.fly_through.empty()) != 1)
         throw Error("give exactly one camera path: --path PATH.json, --turntable N or --fly-through POINTS");
-    if (!o.movie.empty()) checkMovie(o.movie);
+    if (!o.movie.empty()) checkMovie(o.movie, o.fps);  // before anything is rendered or created
     const InputSpec input = inputSpec(o.input);
     Scene scene = !o.scene_file.empty() ? loadScene(o.scene_file) : startingScene(input);
     if (o.width) scene.render.width = *o.width;
@@ -133,7 +69,8 @@ void run(const AnimateOptions& o) {
     SessionOptions options;
     options.backend = backendChoice(o.backend);
     Session session(std::move(loaded), std::move(scene), options);
-    Animation animation(session, std::move(path), {o.out_dir, o.views, o.overview}, range,
+    const AnimationOutput output{o.out_dir, o.views, o.overview, false};
+    Animation animation(session, std::move(path), output, range,
                         o.path_file.empty() ? "path" : o.path_file);
     const std::vector<int>& todo = animation.todo();
     const int skipped = animation.skipped();
@@ -166,7 +103,7 @@ void run(const AnimateOptions& o) {
         fmt::print(stderr, "tinviz: stopped after {} frames; rerun the same command to render the rest\n", done);
         std::exit(130);
     }
-    if (!o.movie.empty()) writeMovie(o, animation.path().frameCount());
+    if (!o.movie.empty()) writeMovie(o.movie, output, animation.path().frameCount(), o.fps);
     fmt::print("{} frames rendered ({} skipped as complete) -> {}{}\n", done, skipped, o.out_dir,
                o.movie.empty() ? "" : ", movie " + o.movie);
 }

@@ -53,6 +53,12 @@ RenderSetup applySettings(RenderSetup setup, const std::map<std::string, double>
     return setup;
 }
 
+void flipLeftToRight(Image& image) {
+    for (int y = 0; y < image.height; ++y)
+        for (int x = 0, mirror = image.width - 1; x < mirror; ++x, --mirror)
+            std::swap_ranges(image.pixel(x, y), image.pixel(x, y) + 3, image.pixel(mirror, y));
+}
+
 }  // namespace
 
 FrameRange parseFrameRange(const std::string& text, int count, const std::string& field) {
@@ -127,7 +133,11 @@ void Animation::renderFrame(int n) {
                                       session_.volume().extentUm(), moves_clipping_);
     setup.view = path_.cameraAt(n);
     setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
-    const RenderResult result = session_.render(setup);
+    RenderResult result = session_.render(setup);
+    if (output_.mirrored) {
+        flipLeftToRight(result.combined);
+        for (Image& channel : result.channels) flipLeftToRight(channel);
+    }
     const bool mosaics = output_.views != "combined";
     const Image overview = output_.overview && mosaics ? session_.overview(setup) : Image();
     const Image tiles = mosaics ? mosaicOf(result, setup, output_.overview ? &overview : nullptr) : Image();

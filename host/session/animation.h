@@ -23,6 +23,10 @@ struct AnimationOutput {
     std::string out_dir;
     std::string views = "combined";  // "combined", "mosaic" or "all" (subfolders per view)
     bool overview = false;           // add the overview view to the mosaic views
+    // Each frame's images flipped left to right before they are written (the mosaic's tiles
+    // too, not its labels or the overview): napari's default orientation shows tinviz's view
+    // of a camera mirrored, and the napari widget writes frames as napari shows them.
+    bool mirrored = false;
 };
 
 struct FrameRange {

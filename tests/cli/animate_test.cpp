@@ -8,6 +8,8 @@
 #include <sys/wait.h>
 #include <thread>
 #include <unistd.h>
+#include <utility>
+#include <vector>
 
 #include <OpenImageIO/imageio.h>
 
@@ -162,6 +164,23 @@ TEST(Animate, ViewsMoviesAndErrors) {
     EXPECT_NE(r.exit_code, 0);
     EXPECT_NE(r.err.find("key frame 1"), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(dir / "bad") && !frames(dir / "bad").empty());
+}
+
+TEST(Animate, MoviesOtherThanMp4OrGifAreRefusedBeforeAnythingIsWritten) {
+    // ffmpeg was handed any name but .gif, so NAME.webm or a bare NAME failed only after every
+    // frame had been rendered.
+    const fs::path dir = scratch("movie-names");
+    fs::create_directories(dir / "taken.mp4");
+    for (const auto& [movie, message] : std::vector<std::pair<std::string, std::string>>{
+             {"turn.webm", ": a movie is NAME.mp4 (encoded by ffmpeg) or NAME.gif, not .webm"},
+             {"turn", ": a movie is NAME.mp4 (encoded by ffmpeg) or NAME.gif, not a name without an extension"},
+             {"taken.mp4", ": is a folder, not a movie file"}}) {
+        const CliRun r = runCli(kDemo + "--movie " + (dir / movie).string() + " -o " + (dir / "out").string(), dir);
+        EXPECT_NE(r.exit_code, 0) << movie;
+        EXPECT_NE(r.err.find((dir / movie).string() + message), std::string::npos) << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_FALSE(fs::exists(dir / "out")) << movie << ": an output folder was made before the error";
+    }
 }
 
 TEST(Animate, BadSettingNamesAreRefusedBeforeAnythingIsWritten) {

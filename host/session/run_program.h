@@ -4,7 +4,7 @@
 #include <string>
 #include <vector>
 
-namespace tinviz::cli {
+namespace tinviz {
 
 // Whether `name` is an executable file in one of PATH's folders.
 bool programOnPath(const std::string& name);
@@ -13,4 +13,4 @@ bool programOnPath(const std::string& name);
 // exit status, or -1 if it could not be started or did not exit normally.
 int runProgram(const std::vector<std::string>& argv);
 
-}  // namespace tinviz::cli
+}  // namespace tinviz

@@ -1,4 +1,4 @@
-#include "host/cli/run_program.h"
+#include "host/session/run_program.h"
 
 #include <cstdlib>
 #include <fcntl.h>
@@ -10,7 +10,7 @@
 
 extern char** environ;
 
-namespace tinviz::cli {
+namespace tinviz {
 
 bool programOnPath(const std::string& name) {
     const char* path = std::getenv("PATH");
@@ -42,4 +42,4 @@ int runProgram(const std::vector<std::string>& argv) {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-}  // namespace tinviz::cli
+}  // namespace tinviz
