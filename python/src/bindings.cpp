@@ -28,6 +28,7 @@
 #include "host/scene/scene_json.h"
 #include "host/session/animation.h"
 #include "host/session/backend.h"
+#include "host/session/movie.h"
 #include "host/session/session.h"
 #include "host/session/volume_info.h"
 
@@ -237,7 +238,10 @@ public:
     }
 
     py::dict animate(const PyVolume& volume, Scene scene, const CameraPath& path, const std::string& path_source,
-                     const AnimationOutput& output, const std::string& frames, const py::object& progress) {
+                     const AnimationOutput& output, const std::string& frames, const py::object& progress,
+                     const std::string& movie, double fps) {
+        // The movie's name, folder and encoder are checked before any frame is rendered, as the CLI does.
+        if (!movie.empty()) checkMovie(movie, fps);
         std::unique_lock lock(mutex_, std::defer_lock);
         std::unique_ptr<Animation> animation;
         {
@@ -260,10 +264,15 @@ public:
             if (PyErr_CheckSignals() != 0) throw py::error_already_set();
             if (!progress.is_none()) progress(py::len(rendered), total, n);
         }
+        if (!movie.empty()) {
+            py::gil_scoped_release unlocked;
+            writeMovie(movie, output, animation->path().frameCount(), fps);
+        }
         py::dict answer;
         answer["rendered"] = rendered;
         answer["skipped"] = animation->skipped();
         answer["frame_count"] = animation->path().frameCount();
+        answer["movie"] = movie.empty() ? py::object(py::none()) : py::object(py::str(movie));
         return answer;
     }
 
@@ -285,6 +294,8 @@ PYBIND11_MODULE(_core, m) {
     // Every tinviz::Error (bad input, failed I/O) arrives as tinviz.Error, a ValueError, with
     // the library's one-line message.
     py::register_exception<Error>(m, "Error", PyExc_ValueError);
+    // The most channels a volume may have: a scene, a render and the kernels take no more.
+    m.attr("MAX_CHANNELS") = TZ_MAX_CHANNELS;
 
     py::class_<PyVolume>(m, "Volume")
         .def_static(
@@ -469,10 +480,11 @@ PYBIND11_MODULE(_core, m) {
             "animate",
             [](Renderer& r, const PyVolume& v, const Scene& scene, const CameraPath& path, const std::string& path_source,
                const std::string& out_dir, const std::string& frames, const std::string& views, bool overview,
-               const py::object& progress) {
-                return r.animate(v, scene, path, path_source, AnimationOutput{out_dir, views, overview}, frames,
-                                 progress);
+               bool mirrored, const py::object& progress, const std::string& movie, double fps) {
+                return r.animate(v, scene, path, path_source, AnimationOutput{out_dir, views, overview, mirrored},
+                                 frames, progress, movie, fps);
             },
             py::arg("volume"), py::arg("scene"), py::arg("path"), py::arg("path_source"), py::arg("out_dir"),
-            py::arg("frames"), py::arg("views"), py::arg("overview"), py::arg("progress"));
+            py::arg("frames"), py::arg("views"), py::arg("overview"), py::arg("mirrored"), py::arg("progress"),
+            py::arg("movie"), py::arg("fps"));
 }

@@ -36,7 +36,7 @@ if _OIIO_MODULE.exists():
 from . import _core  # noqa: E402  (after the environment is set)
 
 __all__ = [
-    "Error", "Volume", "Scene", "Frame", "Renderer", "CameraPath",
+    "Error", "MAX_CHANNELS", "Volume", "Scene", "Frame", "Renderer", "CameraPath",
     "load", "demo", "render", "preprocess", "histogram", "animate", "turntable", "fly_through",
 ]
 
@@ -44,6 +44,9 @@ __all__ = [
 #: the same line ``tinviz`` prints. A subclass of ``ValueError``.
 Error = _core.Error
 Error.__module__ = "tinviz"
+
+#: The most channels a volume may have (the kernels' limit, ``TZ_MAX_CHANNELS``).
+MAX_CHANNELS: int = _core.MAX_CHANNELS
 
 PathLike = Union[str, "os.PathLike[str]"]
 Spacing = Tuple[float, float, float]
@@ -394,7 +397,8 @@ class Renderer:
 
     def animate(self, volume: Volume, scene: SceneLike, path: PathSpec, out_dir: PathLike,
                 frames: Union[None, range, Tuple[int, int], str] = None, views: str = "combined",
-                overview: bool = False, progress: Optional[Callable[[int, int, int], Any]] = None) -> dict:
+                overview: bool = False, progress: Optional[Callable[[int, int, int], Any]] = None,
+                movie: Optional[PathLike] = None, fps: float = 12, mirrored: bool = False) -> dict:
         """Renders a camera path into ``out_dir`` as ``tinviz animate`` does: frame-NNNNN.png
         (``views="combined"`` or ``"mosaic"``), or combined/, mosaic/, channel-<i>/ with
         ``views="all"``.
@@ -404,7 +408,16 @@ class Renderer:
         exception from ``progress``) renders only what is missing. ``frames``: only frames
         A..B-1 (``range(A, B)``, ``(A, B)`` or ``"A:B"``) for splitting the work.
         ``progress(done, total, frame)`` is called after each frame written (it must not use
-        this renderer). Returns ``{"rendered": [frame numbers], "skipped": n, "frame_count": n}``.
+        this renderer).
+
+        ``movie``: also encode the frames (the combined ones, or the mosaics) at ``fps``, as
+        ``tinviz animate --movie``: a path ending ``.mp4`` (ffmpeg) or ``.gif`` (an animated GIF,
+        needs nothing else). Its name, folder and encoder are checked before any frame is
+        rendered; it is written once every frame of the path exists (after the last part of a
+        split run). ``mirrored``: each frame flipped left to right, as napari's default
+        orientation shows tinviz's view (the napari widget's frames).
+
+        Returns ``{"rendered": [frame numbers], "skipped": n, "frame_count": n, "movie": path or None}``.
         """
         camera_path = _path_for(path)
         if frames is None:
@@ -419,7 +432,8 @@ class Renderer:
             first, end = frames
             span = f"{int(first)}:{int(end)}"
         return self._impl.animate(volume._impl, _scene_for(volume, scene), camera_path._impl, camera_path._source,
-                                  os.fspath(out_dir), span, str(views), bool(overview), progress)
+                                  os.fspath(out_dir), span, str(views), bool(overview), bool(mirrored), progress,
+                                  "" if movie is None else os.fspath(movie), float(fps))
 
     def __repr__(self) -> str:
         return f"<tinviz.Renderer {self._impl.describe()}>"
@@ -464,8 +478,11 @@ def histogram(volume: Volume, channel: int) -> np.ndarray:
 def animate(volume: Volume, scene: SceneLike, path: PathSpec, out_dir: PathLike,
             frames: Union[None, range, Tuple[int, int], str] = None, views: str = "combined",
             overview: bool = False, progress: Optional[Callable[[int, int, int], Any]] = None,
+            movie: Optional[PathLike] = None, fps: float = 12, mirrored: bool = False,
             backend: str = "opencl", device: Optional[str] = None) -> dict:
     """:meth:`Renderer.animate` on a fresh renderer of ``backend`` and ``device``: a camera path
     (a :class:`CameraPath`, a path file, a dict, or :func:`turntable` / :func:`fly_through`)
-    rendered into ``out_dir``, resumable as ``tinviz animate``."""
-    return Renderer(backend, device).animate(volume, scene, path, out_dir, frames, views, overview, progress)
+    rendered into ``out_dir``, resumable as ``tinviz animate``, and with ``movie`` (NAME.mp4
+    or NAME.gif) encoded as ``tinviz animate --movie``."""
+    return Renderer(backend, device).animate(volume, scene, path, out_dir, frames, views, overview, progress,
+                                             movie, fps, mirrored)

@@ -23,13 +23,14 @@ def test_a_second_call_renders_nothing_and_a_deleted_frame_alone_is_rendered_aga
     path = tinviz.turntable(volume, 5)
     assert path.frame_count == 5
     first = tinviz.animate(volume, SCENE, path, tmp_path)
-    assert first == {"rendered": [0, 1, 2, 3, 4], "skipped": 0, "frame_count": 5}
+    assert first == {"rendered": [0, 1, 2, 3, 4], "skipped": 0, "frame_count": 5, "movie": None}
     assert frames_in(tmp_path) == [f"frame-0000{n}.png" for n in range(5)]
     times = {name: os.stat(tmp_path / name).st_mtime_ns for name in frames_in(tmp_path)}
     pixels = read_png(tmp_path / "frame-00002.png")
     assert pixels.shape == (32, 40, 3) and pixels.max() > 50
 
-    assert tinviz.animate(volume, SCENE, path, tmp_path) == {"rendered": [], "skipped": 5, "frame_count": 5}
+    assert tinviz.animate(volume, SCENE, path, tmp_path) == {"rendered": [], "skipped": 5, "frame_count": 5,
+                                                             "movie": None}
     (tmp_path / "frame-00002.png").unlink()
     assert tinviz.animate(volume, SCENE, path, tmp_path)["rendered"] == [2]
     np.testing.assert_array_equal(read_png(tmp_path / "frame-00002.png"), pixels)
