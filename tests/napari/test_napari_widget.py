@@ -1,6 +1,7 @@
 """The napari dock widget, headless (QT_QPA_PLATFORM=offscreen): the scene it builds from
 layers, its render against the CLI's, and its camera against napari's own 3-D view."""
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -158,19 +159,81 @@ def test_the_npe2_manifest_names_the_widget():
     assert getattr(__import__(module, fromlist=[name]), name) is TinvizWidget
 
 
-def test_turntable_writes_frames_and_resumes(make_napari_viewer, tmp_path):
+def gif_frames(path):
+    """Every frame of an animated GIF, decoded by Pillow, as (H, W, 3) uint8 arrays."""
+    from PIL import Image, ImageSequence
+    with Image.open(path) as gif:
+        return [np.asarray(frame.convert("RGB")) for frame in ImageSequence.Iterator(gif)]
+
+
+def mp4_frame_count(movie):
+    """ffprobe's width, height and decoded frame count, spawned with an argument list."""
+    printed = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
+                              "stream=width,height,nb_read_frames", "-of", "csv=p=0", str(movie)],
+                             capture_output=True, text=True, check=True)
+    return printed.stdout.strip()
+
+
+def frames_in(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_the_turntable_button_writes_frames_and_a_gif_and_resumes(make_napari_viewer, tmp_path):
     viewer = make_napari_viewer()
     add_cells(viewer, cells())
     widget = TinvizWidget(viewer)
     widget.width_box.setValue(32)
     widget.height_box.setValue(24)
     widget.frames_box.setValue(3)
-    widget.out_dir.setText(str(tmp_path / "turn"))
-    assert widget.turntable() == {"rendered": [0, 1, 2], "skipped": 0, "frame_count": 3}
-    assert sorted(p.name for p in (tmp_path / "turn").iterdir()) == [f"frame-0000{n}.png" for n in range(3)]
-    assert read_png(tmp_path / "turn" / "frame-00001.png").shape == (24, 32, 3)
-    assert widget.turntable()["skipped"] == 3
-    assert widget.status.text() == "0 frames written, 3 there already"
+    widget.out_dir.setText(str(tmp_path / "turn"))  # not there yet: the widget makes it
+    widget.movie_box.setCurrentText("gif")
+    widget.turntable_button.click()
+    assert frames_in(tmp_path / "turn") == ["turntable", "turntable.gif"]
+    assert frames_in(tmp_path / "turn" / "turntable") == [f"frame-0000{n}.png" for n in range(3)]
+    assert read_png(tmp_path / "turn" / "turntable" / "frame-00001.png").shape == (24, 32, 3)
+    movie = gif_frames(tmp_path / "turn" / "turntable.gif")
+    assert len(movie) == 3 and movie[0].shape == (24, 32, 3)
+    assert widget.status.text() == "3 frames written, 0 there already; movie turntable.gif"
+    assert widget.turntable() == {"rendered": [], "skipped": 3, "frame_count": 3,
+                                  "movie": str(tmp_path / "turn" / "turntable.gif")}
+    assert widget.status.text() == "0 frames written, 3 there already; movie turntable.gif"
+    widget.movie_box.setCurrentText("none")
+    (tmp_path / "turn" / "turntable.gif").unlink()
+    assert widget.turntable()["movie"] is None
+    assert frames_in(tmp_path / "turn") == ["turntable"]
+
+
+def test_the_turntable_button_writes_an_mp4_with_ffmpeg(make_napari_viewer, tmp_path):
+    if not shutil.which("ffmpeg") or not shutil.which("ffprobe"):
+        pytest.skip("ffmpeg is not installed (scripts/install-deps.sh installs it)")
+    viewer = make_napari_viewer()
+    add_cells(viewer, cells())
+    widget = TinvizWidget(viewer)
+    assert widget.movie_box.currentText() == "mp4"  # ffmpeg is there: the default
+    widget.width_box.setValue(32)
+    widget.height_box.setValue(24)
+    widget.frames_box.setValue(4)
+    widget.out_dir.setText(str(tmp_path))
+    widget.turntable_button.click()
+    assert mp4_frame_count(tmp_path / "turntable.mp4") == "32,24,4"
+
+
+def test_a_refused_movie_leaves_nothing_behind(make_napari_viewer, tmp_path, monkeypatch):
+    viewer = make_napari_viewer()
+    add_cells(viewer, cells())
+    widget = TinvizWidget(viewer)
+    widget.width_box.setValue(32)
+    widget.height_box.setValue(24)
+    widget.movie_box.setCurrentText("mp4")
+    widget.out_dir.setText(str(tmp_path / "out"))
+    monkeypatch.setenv("PATH", str(tmp_path))  # no ffmpeg
+    with pytest.raises(tinviz.Error, match="turntable.mp4: ffmpeg is not installed"):
+        widget.turntable()
+    assert "ffmpeg is not installed" in widget.status.text()
+    assert not (tmp_path / "out").exists(), "the folder made for the frames stayed"
+    widget.out_dir.setText(str(tmp_path / "no" / "such"))
+    with pytest.raises(tinviz.Error, match="^folder: .*no/such: No such file or directory$"):
+        widget.turntable()
 
 
 def test_napari_animation_key_frames_become_a_fly_through(make_napari_viewer, tmp_path):
@@ -188,14 +251,141 @@ def test_napari_animation_key_frames_become_a_fly_through(make_napari_viewer, tm
     widget = TinvizWidget(viewer)
     widget.width_box.setValue(40)
     widget.height_box.setValue(32)
-    widget.out_dir.setText(str(tmp_path / "fly"))
-    assert widget.fly_through(animation) == {"rendered": list(range(8)), "skipped": 0, "frame_count": 8}
-    # At each key frame (0, 4, 7) the frame is tinviz's render of that key frame's camera.
+    widget.out_dir.setText(str(tmp_path))
+    widget.movie_box.setCurrentText("gif")
+    assert widget.fly_through(animation) == {"rendered": list(range(8)), "skipped": 0, "frame_count": 8,
+                                             "movie": str(tmp_path / "fly-through.gif")}
+    assert len(gif_frames(tmp_path / "fly-through.gif")) == 8
+    # At each key frame (0, 4, 7) the frame is tinviz's render of that key frame's camera,
+    # flipped as napari's default orientation shows it.
+    assert mirrors_napari(viewer.camera)
     volume, scene = widget.volume(layers), scene_from_layers(layers, widget.volume(layers), 40, 32)
     for frame, camera in zip([0, 4, 7], cameras):
-        expected = tinviz.render(volume, {**scene.to_dict(), "camera": camera}).to_uint8()
+        expected = tinviz.render(volume, {**scene.to_dict(), "camera": camera}).to_uint8()[:, ::-1]
         assert expected.max() > 50  # the cells are in view, not an empty frame agreeing with another
-        assert np.abs(read_png(tmp_path / "fly" / f"frame-0000{frame}.png").astype(int) - expected).max() <= 2
+        written = read_png(tmp_path / "fly-through" / f"frame-0000{frame}.png").astype(int)
+        assert np.abs(written - expected).max() <= 2
     assert widget.fly_through(animation)["skipped"] == 8
     with pytest.raises(tinviz.Error, match="^key frames: a fly-through needs at least 2, got 1"):
         widget.fly_through(type("OneKey", (), {"key_frames": animation.key_frames[:1]})())
+
+
+def test_the_fly_through_button_takes_the_docked_napari_animation_key_frames(make_napari_viewer, tmp_path):
+    animation_module = pytest.importorskip("napari_animation")
+    viewer = make_napari_viewer()
+    add_cells(viewer, cells())
+    viewer.dims.ndisplay = 3
+    widget = TinvizWidget(viewer)
+    widget.width_box.setValue(32)
+    widget.height_box.setValue(24)
+    widget.out_dir.setText(str(tmp_path))
+    widget.movie_box.setCurrentText("gif")
+    with pytest.raises(tinviz.Error, match="^fly-through: no napari-animation key frames"):
+        widget.fly_through()
+    assert not (tmp_path / "fly-through").exists()
+    docked = animation_module.AnimationWidget(viewer)
+    viewer.window.add_dock_widget(docked, name="animation")
+    for angles, steps in [((0, 0, 90), 0), ((0, 40, 80), 5)]:
+        viewer.camera.angles = angles
+        docked.animation.capture_keyframe(steps=steps)
+    widget.fly_button.click()
+    assert frames_in(tmp_path / "fly-through") == [f"frame-0000{n}.png" for n in range(6)]
+    assert len(gif_frames(tmp_path / "fly-through.gif")) == 6
+
+
+def marker_side(image):
+    """-1 or +1: whether the bright marker's pixels lie left or right of the block's centre."""
+    grey = np.asarray(image, float)[..., :3].max(axis=2)
+    block_cols = np.nonzero(grey > 0.2 * grey.max())[1]
+    marker_cols = np.nonzero(grey > 0.8 * grey.max())[1]
+    return int(np.sign(marker_cols.mean() - block_cols.mean()))
+
+
+@pytest.mark.parametrize("orientation", [None, ("away", "down", "right")], ids=["napari-default", "right-handed-xyz"])
+def test_written_frames_show_what_the_render_layer_shows(make_napari_viewer, tmp_path, orientation):
+    animation_module = pytest.importorskip("napari_animation")
+    viewer = make_napari_viewer()
+    stack = np.zeros((20, 40, 48), np.uint16)
+    stack[4:16, 8:30, 10:40] = 1000   # a block
+    stack[2:6, 2:10, 38:46] = 3000    # and a brighter marker at one corner, left or right
+    viewer.add_image(stack, scale=(1.5, 0.5, 0.5), contrast_limits=[0, 3000], name="block")
+    viewer.dims.ndisplay = 3
+    if orientation:
+        viewer.camera.orientation = orientation
+    viewer.camera.angles = (0, 20, 80)
+    widget = TinvizWidget(viewer)
+    widget.width_box.setValue(64)
+    widget.height_box.setValue(48)
+    widget.out_dir.setText(str(tmp_path))
+    widget.movie_box.setCurrentText("gif")
+    shown = widget.render().data
+    # A fly-through that holds napari's camera: each frame is what the Render layer shows.
+    animation = animation_module.Animation(viewer)
+    animation.capture_keyframe(steps=0)
+    viewer.camera.zoom = viewer.camera.zoom * 1.0001
+    animation.capture_keyframe(steps=2)
+    widget.fly_through(animation)
+    written = read_png(tmp_path / "fly-through" / "frame-00000.png")
+    plain = widget.renderer.render(*widget.scene()).to_uint8()  # tinviz's own view, unflipped
+    assert marker_side(written) == marker_side(shown) == (-1 if orientation is None else 1) * marker_side(plain)
+    # The frame's camera comes through tinviz's key-frame spline, so within the 2 levels the
+    # key-frame test above allows, not bit for bit.
+    shown_png = (np.clip(shown, 0, 1) * np.float32(255) + np.float32(0.5)).astype(np.uint8)
+    assert np.abs(written.astype(int) - shown_png).max() <= 2
+    movie = gif_frames(tmp_path / "fly-through.gif")
+    assert marker_side(movie[0]) == marker_side(shown)
+    # The turntable is flipped the same way: its frames are tinviz's plain frames mirrored.
+    widget.frames_box.setValue(2)
+    widget.turntable()
+    volume, scene = widget.scene()
+    tinviz.animate(volume, scene, tinviz.turntable(volume, 2), tmp_path / "plain")
+    for n in range(2):
+        plain = read_png(tmp_path / "plain" / f"frame-0000{n}.png")
+        expected = plain[:, ::-1] if orientation is None else plain
+        np.testing.assert_array_equal(read_png(tmp_path / "turntable" / f"frame-0000{n}.png"), expected)
+
+
+def test_one_multichannel_layer_is_the_same_volume_and_scene_as_its_channels(make_napari_viewer):
+    stack = cells()
+    split_viewer = make_napari_viewer()
+    split = split_viewer.add_image(stack, channel_axis=0, name=["cells layer 0", "cells layer 1"],
+                                   scale=(1.5, 0.5, 0.5), contrast_limits=[[40, 1800], [40, 1800]])
+    assert [layer.colormap.name for layer in split] == ["magenta", "green"]  # napari's own choice
+    viewer = make_napari_viewer()
+    whole = viewer.add_image(stack, name="cells", scale=(1, 1.5, 0.5, 0.5), contrast_limits=[40, 1800])
+    viewer.dims.ndisplay = 3
+    split_viewer.dims.ndisplay = 3
+    for v in (viewer, split_viewer):
+        v.camera.angles = (0, 30, 70)
+        v.camera.zoom = 4
+    volume = volume_from_layers([whole])
+    assert volume.shape == (2, 16, 40, 48) and volume.spacing_um == (0.5, 0.5, 1.5)
+    assert volume.channel_names == ["cells layer 0", "cells layer 1"]
+    np.testing.assert_array_equal(volume.to_numpy(), volume_from_layers(split).to_numpy())
+    ours, theirs = TinvizWidget(viewer), TinvizWidget(split_viewer)
+    for w in (ours, theirs):
+        w.width_box.setValue(64)
+        w.height_box.setValue(48)
+    (_, scene), (_, split_scene) = ours.scene(), theirs.scene()
+    assert scene.to_dict() == split_scene.to_dict()
+    assert [c["color"] for c in scene.to_dict()["channels"]] == [[1, 0, 1], [0, 1, 0]]
+    assert scene.to_dict()["camera"]["fov_deg"] > 0
+    rendered = ours.render().data
+    assert rendered.max() > 0.2
+    np.testing.assert_array_equal(rendered, theirs.render().data)
+
+
+def test_multichannel_layers_that_tinviz_cannot_take_are_refused(make_napari_viewer):
+    viewer = make_napari_viewer()
+    many = viewer.add_image(np.zeros((tinviz.MAX_CHANNELS + 1, 4, 5, 6), np.uint16), name="series")
+    with pytest.raises(tinviz.Error, match=rf"^layers: series is 4-D, read as \(C, Z, Y, X\), and has "
+                                           rf"{tinviz.MAX_CHANNELS + 1} channels along its first axis; tinviz "
+                                           rf"renders at most {tinviz.MAX_CHANNELS}"):
+        volume_from_layers([many])
+    stack = viewer.add_image(np.zeros((2, 4, 5, 6), np.uint16), name="stack")
+    channel = viewer.add_image(np.zeros((4, 5, 6), np.uint16), name="channel")
+    with pytest.raises(tinviz.Error, match=r"^layers: stack is 4-D, a whole \(C, Z, Y, X\) stack; select it alone"):
+        volume_from_layers([stack, channel])
+    five = viewer.add_image(np.zeros((1, 2, 4, 5, 6), np.uint16), name="five")
+    with pytest.raises(tinviz.Error, match="^layers: five is not a 3-D"):
+        volume_from_layers([five])
