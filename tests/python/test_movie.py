@@ -4,6 +4,8 @@ mirrored frames are the plain frames flipped left to right."""
 import os
 import shutil
 import subprocess
+import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -110,17 +112,40 @@ def test_bad_movies_are_refused_before_any_frame_with_the_clis_messages(volume, 
     assert not (tmp_path / "frames").exists()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder anyway")
-def test_an_unwritable_folder_is_refused_before_any_frame(volume, tmp_path):
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o555)
+UNWRITABLE_CASE = """
+import sys, tinviz
+volume, locked, frames = tinviz.demo(), sys.argv[1], sys.argv[2]
+try:
+    tinviz.animate(volume, {"render": {"width": 8, "height": 8}}, tinviz.turntable(volume, 2), frames,
+                   movie=locked + "/turn.gif")
+except tinviz.Error as refused:
+    print(refused)
+"""
+
+
+def test_an_unwritable_folder_is_refused_before_any_frame():
+    # Root writes into any folder, so as root the case runs as nobody (setpriv), in a folder
+    # nobody may enter but not write: pytest's own tmp_path is private to root.
+    as_nobody = os.geteuid() == 0
+    if as_nobody and not shutil.which("setpriv"):
+        pytest.skip("running as root without setpriv (util-linux) to drop to nobody")
+    folder = tempfile.mkdtemp(prefix="tinviz-unwritable-")
     try:
-        with pytest.raises(tinviz.Error, match=r"^.*locked/turn\.gif: the movie's folder .*locked is not writable$"):
-            tinviz.animate(volume, SCENE, tinviz.turntable(volume, 3), tmp_path / "frames", movie=locked / "turn.gif")
+        os.chmod(folder, 0o755)
+        locked = os.path.join(folder, "locked")
+        os.mkdir(locked, 0o555)
+        os.chmod(locked, 0o555)  # whatever the umask
+        frames = os.path.join(folder, "frames")
+        command = [sys.executable, "-c", UNWRITABLE_CASE, locked, frames]
+        if as_nobody:
+            command = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *command]
+        printed = subprocess.run(command, capture_output=True, text=True)
+        assert printed.returncode == 0, printed.stderr
+        assert printed.stdout.strip() == f"{locked}/turn.gif: the movie's folder {locked} is not writable"
+        assert not os.path.exists(frames)
     finally:
-        locked.chmod(0o755)
-    assert not (tmp_path / "frames").exists()
+        os.chmod(os.path.join(folder, "locked"), 0o755)
+        shutil.rmtree(folder)
 
 
 def test_mirrored_frames_are_the_frames_flipped_left_to_right(volume, tmp_path):
