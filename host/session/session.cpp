@@ -1,7 +1,10 @@
 #include "host/session/session.h"
 
+#include <chrono>
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <spdlog/spdlog.h>
 
 #include "host/error.h"
 #include "host/scene/phantom.h"
@@ -31,7 +34,11 @@ LoadedStacks loadInput(const InputSpec& input) {
     LoadOptions load;
     load.spacing_um = input.spacing_um;
     load.progress = input.progress;
-    return loadStacks(input.paths, load);
+    const auto start = std::chrono::steady_clock::now();
+    LoadedStacks loaded = loadStacks(input.paths, load);
+    spdlog::debug("set-up: {} input(s) loaded (decoded) in {:.1f} ms", input.paths.size(),
+                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    return loaded;
 }
 
 Scene startingScene(const InputSpec& input) { return input.demo ? phantomScene() : Scene{}; }
@@ -60,7 +67,10 @@ Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options
         backend_->preprocess(volume, c, pipeline);
     }
     if (!scene.channels.empty()) backend_->volumeChanged();
+    const auto statistics_start = std::chrono::steady_clock::now();
     histograms_ = channelHistograms(volume);
+    spdlog::debug("set-up: histograms of {} channel(s) in {:.1f} ms", volume.channels.size(),
+                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - statistics_start).count());
     setup_ = resolveScene(scene, volume, &histograms_);
     scene_ = std::move(scene);
 }
