@@ -108,7 +108,7 @@ add_library(tinviz_session
 add_library(tinviz::session ALIAS tinviz_session)
 target_link_libraries(tinviz_session
   PUBLIC tinviz::host
-  PRIVATE tinviz::warnings tinviz::opencl_renderer tinviz::reference)
+  PRIVATE tinviz::warnings tinviz::opencl_renderer tinviz::reference spdlog::spdlog)
 
 # tinviz::viewer — `tinviz view`: the HTTP server (cpp-httplib), its render worker and the
 # page, embedded from viewer/page/ like the kernels.

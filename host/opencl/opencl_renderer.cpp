@@ -12,6 +12,7 @@
 #include "host/error.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
+#include "host/phase_timer.h"
 #include "host/sampling/adaptive_sampling.h"
 
 namespace tinviz {
@@ -122,7 +123,7 @@ struct OpenClRenderer::State {
         // The packet kernel reads a voxel's channels in one 4- or 8-sample load: the last
         // voxel's load runs past the volume, into this slack.
         constexpr std::size_t kLoadSlack = 8;
-        const auto start = std::chrono::steady_clock::now();
+        const PhaseTimer timer;
         std::vector<Sample> samples(total + kLoadSlack, Sample(0));
         for (std::size_t level = 0; level < layouts.size(); ++level) {
             const TzGridParams& g = grids[level];
@@ -134,11 +135,12 @@ struct OpenClRenderer::State {
                     base[a * voxel_stride + l * channel_stride] = Sample(bricked[a]);
             }
         }
-        spdlog::debug("set-up: voxels of {} level(s) bricked in {:.1f} ms", layouts.size(), msSince(start));
-        const auto upload_start = std::chrono::steady_clock::now();
+        spdlog::debug("set-up: voxels of {} level(s) bricked in {:.0f} ms (cpu {:.0f} ms)", layouts.size(),
+                      timer.wallMs(), timer.cpuMs());
+        const PhaseTimer upload_timer;
         cl::Buffer buffer = upload(samples, "the volume");
-        spdlog::debug("set-up: bricked voxels ({}) uploaded in {:.1f} ms", mib(samples.size() * sizeof(Sample)),
-                      msSince(upload_start));
+        spdlog::debug("set-up: bricked voxels ({}) uploaded in {:.0f} ms (cpu {:.0f} ms)",
+                      mib(samples.size() * sizeof(Sample)), upload_timer.wallMs(), upload_timer.cpuMs());
         return buffer;
     }
 
@@ -148,12 +150,13 @@ struct OpenClRenderer::State {
         const int channels = int(volume.channels.size());
         pyramid.reset();
         if (levels > 1) {
+            const PhaseTimer timer;
             pyramid.emplace(volume, levels, reductions);
-            spdlog::debug("set-up: level-of-detail pyramid ({} levels) built in {:.1f} ms", pyramid->levels(),
-                          msSince(start));
+            spdlog::debug("set-up: level-of-detail pyramid ({} levels) built in {:.0f} ms (cpu {:.0f} ms)",
+                          pyramid->levels(), timer.wallMs(), timer.cpuMs());
         }
         levels = pyramid ? pyramid->levels() : 1;
-        double flags_ms = 0;
+        double flags_ms = 0, flags_cpu_ms = 0;
         grids.assign(std::size_t(levels), TzGridParams{});
         level_cells.assign(std::size_t(levels), CellGrid{});
         std::vector<BrickLayout> layouts;
@@ -184,9 +187,10 @@ struct OpenClRenderer::State {
             g.cell_offset = int(cell_offset);
             voxel_offset += layout.paddedVoxelCount() * std::size_t(channels);
             // Each level's cells start at a multiple of 32: its flags start a word.
-            const auto flags_start = std::chrono::steady_clock::now();
+            const PhaseTimer flags_timer;
             const auto level_flags = homogeneousCellFlags(v);
-            flags_ms += msSince(flags_start);
+            flags_ms += flags_timer.wallMs();
+            flags_cpu_ms += flags_timer.cpuMs();
             flags.insert(flags.end(), level_flags.begin(), level_flags.end());
             cell_offset += (level_cells[std::size_t(level)].count() + 31) / 32 * 32;
             flags.resize(cell_offset / 32, 0u);
@@ -194,13 +198,12 @@ struct OpenClRenderer::State {
         if (voxel_offset > std::size_t(0x7fffffff))
             throw Error(fmt::format("the volume and its levels hold {} samples; the kernels address at most 2^31",
                                     voxel_offset));
-        spdlog::debug("set-up: homogeneous-cell flags of {} level(s) in {:.1f} ms", levels, flags_ms);
+        spdlog::debug("set-up: homogeneous-cell flags of {} level(s) in {:.0f} ms (cpu {:.0f} ms)", levels, flags_ms,
+                      flags_cpu_ms);
         grid = grids[0];
         cells = level_cells[0];
-        const auto voxels_start = std::chrono::steady_clock::now();
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
-        spdlog::debug("set-up: voxels bricked and uploaded in {:.1f} ms", msSince(voxels_start));
         brick_tables = upload(brick_tables_host, "the brick tables");
         homogeneous = upload(flags, "the homogeneous-cell flags");
         grid_buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, grids.size() * sizeof(TzGridParams),
@@ -216,36 +219,38 @@ struct OpenClRenderer::State {
     void classify(const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
         std::vector<std::uint8_t> all_masks, all_fields;
-        double occupied_ms = 0, field_ms = 0;
+        double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
         for (int level = 0; level < levels_built; ++level) {
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
-            const auto occupied_start = std::chrono::steady_clock::now();
+            const PhaseTimer occupied_timer;
             auto level_masks = occupiedCells(v, setup);
-            occupied_ms += msSince(occupied_start);
-            const auto field_start = std::chrono::steady_clock::now();
+            occupied_ms += occupied_timer.wallMs();
+            occupied_cpu_ms += occupied_timer.cpuMs();
+            const PhaseTimer field_timer;
             const auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
-            field_ms += msSince(field_start);
+            field_ms += field_timer.wallMs();
+            field_cpu_ms += field_timer.cpuMs();
             all_masks.resize(std::size_t(g.cell_offset), 0);
             all_fields.resize(std::size_t(g.cell_offset), 0);
             all_masks.insert(all_masks.end(), level_masks.begin(), level_masks.end());
             all_fields.insert(all_fields.end(), field.begin(), field.end());
             if (level == 0) masks = std::move(level_masks);
         }
-        const auto upload_start = std::chrono::steady_clock::now();
+        const PhaseTimer upload_timer;
         distance = upload(all_fields, "the distance field");
         channel_masks = upload(all_masks, "the channel masks");
         classified = classificationKey(setup);
         times.classify_ms = msSince(start);
-        spdlog::debug("set-up: occupied cells and channel masks {:.1f} ms, distance field {:.1f} ms, their upload "
-                      "{:.1f} ms ({} level(s))",
-                      occupied_ms, field_ms, msSince(upload_start), levels_built);
+        spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
+                      "(cpu {:.0f} ms), their upload {:.0f} ms ({} level(s))",
+                      occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), levels_built);
     }
 };
 
 OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& options)
     : state_(std::make_unique<State>(volume, options)) {
-    const auto constructed = std::chrono::steady_clock::now();
+    const PhaseTimer constructed;
     State& s = *state_;
     const int channels = int(volume.channels.size());
     if (channels < 1 || channels > TZ_MAX_CHANNELS)
@@ -275,8 +280,8 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
             s.kernel = cl::Kernel(s.program.program, "tz_raycast");
         }
 
-        spdlog::debug("set-up: OpenCL context and program ({}) in {:.1f} ms",
-                      s.program.from_cache ? "from the cache" : "compiled", msSince(constructed));
+        spdlog::debug("set-up: OpenCL context and program ({}) in {:.0f} ms (cpu {:.0f} ms)",
+                      s.program.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
         s.setUpLevels(1, {});
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {

@@ -1,12 +1,11 @@
 #include "host/session/session.h"
 
-#include <chrono>
-
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include "host/error.h"
+#include "host/phase_timer.h"
 #include "host/scene/phantom.h"
 #include "host/views/histogram_plot.h"
 #include "host/views/overview.h"
@@ -34,10 +33,10 @@ LoadedStacks loadInput(const InputSpec& input) {
     LoadOptions load;
     load.spacing_um = input.spacing_um;
     load.progress = input.progress;
-    const auto start = std::chrono::steady_clock::now();
+    const PhaseTimer timer;
     LoadedStacks loaded = loadStacks(input.paths, load);
-    spdlog::debug("set-up: {} input(s) loaded (decoded) in {:.1f} ms", input.paths.size(),
-                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    spdlog::debug("set-up: {} input(s) loaded (decoded) in {:.0f} ms (cpu {:.0f} ms)", input.paths.size(), timer.wallMs(),
+                  timer.cpuMs());
     return loaded;
 }
 
@@ -67,10 +66,10 @@ Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options
         backend_->preprocess(volume, c, pipeline);
     }
     if (!scene.channels.empty()) backend_->volumeChanged();
-    const auto statistics_start = std::chrono::steady_clock::now();
+    const PhaseTimer statistics_timer;
     histograms_ = channelHistograms(volume);
-    spdlog::debug("set-up: histograms of {} channel(s) in {:.1f} ms", volume.channels.size(),
-                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - statistics_start).count());
+    spdlog::debug("set-up: histograms of {} channel(s) in {:.0f} ms (cpu {:.0f} ms)", volume.channels.size(),
+                  statistics_timer.wallMs(), statistics_timer.cpuMs());
     setup_ = resolveScene(scene, volume, &histograms_);
     scene_ = std::move(scene);
 }
