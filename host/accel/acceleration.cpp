@@ -3,10 +3,14 @@
 #include "host/accel/acceleration.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cfloat>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <string>
+#include <thread>
 
 #include "host/error.h"
 
@@ -148,6 +152,18 @@ void checkSetup(const Volume& volume, const RenderSetup& setup) {
 void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w, int* v, double* z,
                    double* h) {
     constexpr double inf = std::numeric_limits<double>::infinity();
+    // Lines of one value: all 0 (inside the dilated set, most lines of a dense stack) or all
+    // ∞ (no site). The envelope below gives exactly this for them (every breakpoint of equal
+    // parabolas is (q + r)/2, exact), without the m divisions.
+    const double first = f[0];
+    if (first == 0.0 || first == inf) {
+        int p = 1;
+        while (p < m && f[std::size_t(p) * step] == first) ++p;
+        if (p == m) {
+            for (p = 0; p < m; ++p) d[std::size_t(p) * step] = first;
+            return;
+        }
+    }
     const double inv_2w = 0.5 / w;
     int k = -1;
     for (int q = 0; q < m; ++q) {
@@ -188,76 +204,86 @@ void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w
     }
 }
 
-// One separable pass of the distance transform along `axis`, in place, with weight spacing².
-// Along y and z the lines are strided; they are gathered a block of neighbouring x at a time,
-// element p of every line together, so that each cache line read or written is used whole
-// (the z stride, a multiple of a large power of two, would otherwise thrash the cache sets).
-void transformAxis(std::vector<double>& d2, const CellGrid& grid, int axis, double weight) {
-    const int m = grid.cells[axis];
-    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
-    std::vector<int> v(static_cast<std::size_t>(m));
-    std::vector<double> z(static_cast<std::size_t>(m) + 1), h(static_cast<std::size_t>(m));
-    if (axis == 0) {
-        std::vector<double> line(static_cast<std::size_t>(m));
-        for (int k = 0; k < nz; ++k)
-            for (int j = 0; j < ny; ++j) {
-                double* row = d2.data() + grid.index(0, j, k);
-                std::copy(row, row + m, line.begin());
-                lowerEnvelope(line.data(), row, m, 1, weight, v.data(), z.data(), h.data());
-            }
-        return;
-    }
-    constexpr int block = 16;
-    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
-    std::vector<double> in(std::size_t(block) * std::size_t(m)), out(in.size());
-    const int other = axis == 1 ? nz : ny;
-    for (int o = 0; o < other; ++o) {
-        for (int x0 = 0; x0 < nx; x0 += block) {
-            const int count = std::min(block, nx - x0);
-            double* start = d2.data() + (axis == 1 ? grid.index(x0, 0, o) : grid.index(x0, o, 0));
-            for (int p = 0; p < m; ++p)
-                std::copy(start + std::size_t(p) * stride, start + std::size_t(p) * stride + count,
-                          in.begin() + std::ptrdiff_t(p) * block);
-            for (int b = 0; b < count; ++b)
-                lowerEnvelope(in.data() + b, out.data() + b, m, block, weight, v.data(), z.data(), h.data());
-            for (int p = 0; p < m; ++p)
-                std::copy(out.begin() + std::ptrdiff_t(p) * block, out.begin() + std::ptrdiff_t(p) * block + count,
-                          start + std::size_t(p) * stride);
-        }
-    }
+// How many threads parallelTasks uses for `tasks` tasks: the hardware's, at most 8.
+std::size_t workerCount(std::size_t tasks) {
+    return std::max<std::size_t>(1, std::min<std::size_t>(tasks, std::clamp(std::thread::hardware_concurrency(), 1u, 8u)));
 }
 
-// Dilation by one cell along one axis (the OR of a cell and its two neighbours), in place;
-// one per axis makes the 26-neighbourhood dilation. Lines along y and z are handled a whole
-// row of x at a time, so every access is contiguous.
-void dilateAxis(std::vector<std::uint8_t>& cells, const CellGrid& grid, int axis) {
+// Runs fn(task, worker) for task = 0 .. tasks−1 on workerCount(tasks) threads, each taking the
+// next task in turn; worker (0 .. workerCount − 1) names the thread, for its own scratch. The
+// first exception, if any, is rethrown here.
+template <class Fn>
+void parallelTasks(std::size_t tasks, Fn&& fn) {
+    const std::size_t threads = workerCount(tasks);
+    std::atomic<std::size_t> next{0};
+    std::exception_ptr failure;
+    std::mutex failure_mutex;
+    const auto work = [&](std::size_t worker) {
+        try {
+            for (std::size_t t = next++; t < tasks; t = next++) fn(t, worker);
+        } catch (...) {
+            const std::lock_guard<std::mutex> lock(failure_mutex);
+            if (!failure) failure = std::current_exception();
+            next = tasks;
+        }
+    };
+    std::vector<std::thread> workers;
+    for (std::size_t t = 1; t < threads; ++t) workers.emplace_back(work, t);
+    work(0);
+    for (auto& w : workers) w.join();
+    if (failure) std::rethrow_exception(failure);
+}
+
+// The distance transform's first pass, along x, for one slice k: per cell the distance in
+// cells to the nearest cell of the dilated occupied set in its row, kNoSite where the row has
+// none. The 3×3×3 dilation is folded in: rows are ORed with their neighbours along y and z,
+// and the dilation along x is the −1 (the nearest cell within one of a site is one nearer).
+// On a set of sites (f = 0 or ∞) the lower envelope of the x pass is exactly the nearest site
+// (every breakpoint (q + r)/2 is exact in doubles), so w·dx·dx reproduces its values.
+constexpr std::uint16_t kNoSite = 0xffff;
+
+// The y and z passes work on blocks of kBlock neighbouring x; the x pass stores its distances
+// block by block, [block][k][j][x within the block], so that a block's are one contiguous run
+// (read in place, a block's values would be 16 bytes every row, a cache line and a page for
+// every few of them).
+constexpr int kBlock = 8;
+
+std::size_t blockedIndex(const CellGrid& grid, int i, int j, int k) {
+    const std::size_t block = std::size_t(i / kBlock);
+    return ((block * std::size_t(grid.cells[2]) + std::size_t(k)) * std::size_t(grid.cells[1]) + std::size_t(j)) *
+               kBlock +
+           std::size_t(i % kBlock);
+}
+
+void nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& grid, int k,
+                   std::vector<std::uint8_t>& across_z, std::vector<std::uint8_t>& row, std::vector<std::uint16_t>& out,
+                   std::uint16_t* dx_blocked) {
     const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
-    const std::vector<std::uint8_t> src = cells;
-    if (axis == 0) {
-        for (std::size_t row = 0; row < std::size_t(ny) * std::size_t(nz); ++row) {
-            const std::uint8_t* in = src.data() + row * std::size_t(nx);
-            std::uint8_t* out = cells.data() + row * std::size_t(nx);
-            for (int i = 0; i < nx; ++i) {
-                std::uint8_t value = in[i];
-                if (i > 0) value |= in[i - 1];
-                if (i + 1 < nx) value |= in[i + 1];
-                out[i] = value;
-            }
+    const std::size_t slice = std::size_t(nx) * std::size_t(ny);
+    const std::uint8_t* here = occupied.data() + std::size_t(k) * slice;
+    const std::uint8_t* below = k > 0 ? here - slice : here;
+    const std::uint8_t* above = k + 1 < nz ? here + slice : here;
+    for (std::size_t c = 0; c < slice; ++c) across_z[c] = std::uint8_t(here[c] | below[c] | above[c]);
+    for (int j = 0; j < ny; ++j) {
+        const std::uint8_t* mid = across_z.data() + std::size_t(j) * std::size_t(nx);
+        const std::uint8_t* before = j > 0 ? mid - nx : mid;
+        const std::uint8_t* after = j + 1 < ny ? mid + nx : mid;
+        for (int i = 0; i < nx; ++i) row[std::size_t(i)] = std::uint8_t(mid[i] | before[i] | after[i]);
+        // Distance to the nearest site of the row (not yet dilated along x): forwards, then backwards.
+        constexpr int far = std::numeric_limits<int>::max() / 2;
+        int last = -far;
+        for (int i = 0; i < nx; ++i) {
+            if (row[std::size_t(i)]) last = i;
+            out[std::size_t(i)] = std::uint16_t(std::min(i - last, int(kNoSite)));
         }
-        return;
-    }
-    const int m = axis == 1 ? ny : nz;
-    const int other = axis == 1 ? nz : ny;
-    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
-    for (int o = 0; o < other; ++o) {
-        const std::size_t start = axis == 1 ? grid.index(0, 0, o) : grid.index(0, o, 0);
-        for (int p = 0; p < m; ++p) {
-            const std::uint8_t* in = src.data() + start + std::size_t(p) * stride;
-            std::uint8_t* out = cells.data() + start + std::size_t(p) * stride;
-            const std::uint8_t* before = p > 0 ? in - stride : in;
-            const std::uint8_t* after = p + 1 < m ? in + stride : in;
-            for (int i = 0; i < nx; ++i) out[i] = std::uint8_t(in[i] | before[i] | after[i]);
+        last = far;
+        for (int i = nx - 1; i >= 0; --i) {
+            if (row[std::size_t(i)]) last = i;
+            const int nearest = std::min(int(out[std::size_t(i)]), last - i);
+            out[std::size_t(i)] = nearest >= int(kNoSite) ? kNoSite : std::uint16_t(std::max(nearest - 1, 0));
         }
+        for (int x0 = 0; x0 < nx; x0 += kBlock)
+            std::copy_n(out.data() + x0, std::min(kBlock, nx - x0), dx_blocked + blockedIndex(grid, x0, j, k));
     }
 }
 
@@ -374,27 +400,95 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     if (!(unit_um > 0)) throw Error("distanceField: the distance unit must be positive");
     for (double s : spacing_um)
         if (!(s > 0)) throw Error("distanceField: voxel spacings must be positive");
+    if (grid.cells[0] >= int(kNoSite))
+        throw Error("distanceField: " + std::to_string(grid.cells[0]) + " cells along x; at most 65534");
     if (count == 0) return {};
+    if (std::all_of(occupied.begin(), occupied.end(), [](std::uint8_t o) { return o == 0; }))
+        return std::vector<std::uint8_t>(count, 255);
 
     // Centre-to-centre distances to the dilated set equal box-to-box gaps to the original set:
     // along each axis the gap between cells a and b is max(0, |a − b| − 1) cells, which is the
     // distance from a to the nearest cell of b's 3×3×3 neighbourhood.
-    std::vector<std::uint8_t> dilated(occupied.size());
-    for (std::size_t c = 0; c < count; ++c) dilated[c] = occupied[c] ? 1 : 0;
-    for (int a = 0; a < 3; ++a) dilateAxis(dilated, grid, a);
-    if (std::find(dilated.begin(), dilated.end(), std::uint8_t(1)) == dilated.end())
-        return std::vector<std::uint8_t>(count, 255);
+    //
+    // The exact separable transform (Felzenszwalb–Huttenlocher) along x, then y, then z. Its
+    // values are those of one pass after another over a whole grid of doubles, bit for bit,
+    // but the grid is never held: the x pass keeps only the distance in cells (2 bytes a cell),
+    // and the y and z passes run together over blocks of neighbouring x, each block's
+    // intermediate values (ny · nz · kBlock doubles) in its thread's scratch. Both stages run
+    // on several threads (slices, then blocks).
+    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+    const std::size_t slice = std::size_t(nx) * std::size_t(ny);
+    const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
+    std::vector<std::uint16_t> dx(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
+    {
+        struct Scratch {
+            std::vector<std::uint8_t> across_z, row;
+            std::vector<std::uint16_t> out;
+        };
+        std::vector<Scratch> scratch(workerCount(std::size_t(nz)));
+        parallelTasks(std::size_t(nz), [&](std::size_t k, std::size_t worker) {
+            Scratch& s = scratch[worker];
+            s.across_z.resize(slice);
+            s.row.resize(std::size_t(nx));
+            s.out.resize(std::size_t(nx));
+            nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.data());
+        });
+    }
 
     constexpr double inf = std::numeric_limits<double>::infinity();
-    std::vector<double> d2(count);
-    for (std::size_t c = 0; c < count; ++c) d2[c] = dilated[c] ? 0.0 : inf;
-    for (int a = 0; a < 3; ++a) transformAxis(d2, grid, a, spacing_um[a] * spacing_um[a]);
-
+    const double wx = spacing_um[0] * spacing_um[0], wy = spacing_um[1] * spacing_um[1];
+    const double wz = spacing_um[2] * spacing_um[2];
     std::vector<std::uint8_t> field(count);
-    for (std::size_t c = 0; c < count; ++c) {
-        const double units = std::floor(std::sqrt(d2[c]) / unit_um);
-        field[c] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
-    }
+    struct Scratch {
+        std::vector<double> after_y, in, out, z, h;
+        std::vector<int> v;
+    };
+    std::vector<Scratch> scratch(workerCount(blocks));
+    parallelTasks(blocks, [&](std::size_t task, std::size_t worker) {
+        const int x0 = int(task) * kBlock, width = std::min(kBlock, nx - x0);
+        const std::size_t longest = std::size_t(std::max(ny, nz));
+        Scratch& s = scratch[worker];
+        std::vector<double>&after_y = s.after_y, &in = s.in, &out = s.out, &z = s.z, &h = s.h;
+        std::vector<int>& v = s.v;
+        after_y.resize(std::size_t(nz) * std::size_t(ny) * kBlock);  // [k][j][b]
+        in.resize(longest * kBlock);
+        out.resize(in.size());
+        v.resize(longest);
+        z.resize(longest + 1);
+        h.resize(longest);
+        // Element p of every line of the block lies together (p · kBlock + b), in the blocked
+        // distances as in these buffers.
+        for (int k = 0; k < nz; ++k) {
+            // The x pass's values, w·dp·dp + 0 as its lower envelope writes them.
+            const std::uint16_t* cells = dx.data() + blockedIndex(grid, x0, 0, k);
+            for (std::size_t c = 0; c < std::size_t(ny) * kBlock; ++c) {
+                const double d = double(cells[c]);
+                in[c] = cells[c] == kNoSite ? inf : wx * d * d + 0.0;
+            }
+            double* y_out = after_y.data() + std::size_t(k) * std::size_t(ny) * kBlock;
+            for (int b = 0; b < width; ++b)
+                lowerEnvelope(in.data() + b, y_out + b, ny, kBlock, wy, v.data(), z.data(), h.data());
+        }
+        for (int j = 0; j < ny; ++j) {
+            for (int k = 0; k < nz; ++k)
+                std::copy_n(after_y.data() + (std::size_t(k) * std::size_t(ny) + std::size_t(j)) * kBlock, kBlock,
+                            in.data() + std::size_t(k) * kBlock);
+            for (int b = 0; b < width; ++b)
+                lowerEnvelope(in.data() + b, out.data() + b, nz, kBlock, wz, v.data(), z.data(), h.data());
+            for (int k = 0; k < nz; ++k) {
+                std::uint8_t* cells = field.data() + grid.index(x0, j, k);
+                for (int b = 0; b < width; ++b) {
+                    const double d2 = out[std::size_t(k) * kBlock + std::size_t(b)];
+                    if (d2 == 0.0) {
+                        cells[b] = 0;  // inside the dilated set; floor(sqrt(0) / unit) = 0
+                        continue;
+                    }
+                    const double units = std::floor(std::sqrt(d2) / unit_um);
+                    cells[b] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
+                }
+            }
+        }
+    });
     return field;
 }
 

@@ -6,10 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <random>
 #include <string>
 
 #include "host/accel/acceleration.h"
+#include "host/accel/pyramid.h"
 #include "tests/support/test_volumes.h"
 #include "host/error.h"
 
@@ -443,6 +445,124 @@ TEST(DistanceField, MatchesBruteForceOnLongerLines) {
     for (auto& o : occupied) o = occupied_p(rng) ? 1 : 0;
     expectField(distanceField(occupied, grid, spacing, 0.2), bruteDistances(occupied, grid, spacing), 0.2,
                 "37x19x11");
+}
+
+// Occupancy patterns with the symmetries random grids lack (equidistant sites, whole planes
+// and lines, sites on the borders), on a grid whose rows are longer than the transform's
+// blocks of 8 lines and end in an uneven block.
+std::vector<std::pair<std::string, std::vector<std::uint8_t>>> structuredOccupancies(const CellGrid& g) {
+    const auto make = [&](const std::function<bool(int, int, int)>& occupied) {
+        std::vector<std::uint8_t> cells(g.count(), 0);
+        for (int k = 0; k < g.cells[2]; ++k)
+            for (int j = 0; j < g.cells[1]; ++j)
+                for (int i = 0; i < g.cells[0]; ++i) cells[g.index(i, j, k)] = occupied(i, j, k) ? 1 : 0;
+        return cells;
+    };
+    const int nx = g.cells[0], ny = g.cells[1], nz = g.cells[2];
+    return {
+        {"one corner", make([](int i, int j, int k) { return i == 0 && j == 0 && k == 0; })},
+        {"two opposite corners",
+         make([&](int i, int j, int k) { return (i == 0 && j == 0 && k == 0) || (i == nx - 1 && j == ny - 1 && k == nz - 1); })},
+        {"a plane across x", make([&](int i, int, int) { return i == nx / 2; })},
+        {"a line along z", make([&](int i, int j, int) { return i == 3 && j == ny - 2; })},
+        {"a line along x", make([&](int, int j, int k) { return j == 1 && k == nz / 2; })},
+        {"a lattice every 6, 5, 3 cells", make([](int i, int j, int k) { return i % 6 == 1 && j % 5 == 2 && k % 3 == 0; })},
+        {"a hollow box", make([&](int i, int j, int k) {
+             const bool inside = i >= 2 && i <= nx - 3 && j >= 2 && j <= ny - 3 && k >= 1 && k <= nz - 2;
+             const bool border = i == 2 || i == nx - 3 || j == 2 || j == ny - 3 || k == 1 || k == nz - 2;
+             return inside && border;
+         })},
+        {"a sphere's shell", make([&](int i, int j, int k) {
+             const double r2 = (i - nx / 2.0) * (i - nx / 2.0) + (j - ny / 2.0) * (j - ny / 2.0) +
+                               4.0 * (k - nz / 2.0) * (k - nz / 2.0);
+             return r2 >= 16 && r2 < 25;
+         })},
+        {"a channel mask (non-zero bytes other than 1)",
+         make([](int i, int j, int k) { return (i + 2 * j + 3 * k) % 29 == 0; })},
+    };
+}
+
+TEST(DistanceField, MatchesBruteForceOnStructuredGrids) {
+    const CellGrid grid{{21, 13, 7}};
+    // Isotropic, the 0.2 × 0.2 × 0.5 µm, and anisotropic along every axis.
+    const std::vector<std::pair<std::array<double, 3>, double>> spacings_units{
+        {{0.2, 0.2, 0.2}, 0.2}, {{0.2, 0.2, 0.5}, 0.2}, {{0.3, 0.5, 1.7}, 0.3}, {{1.3, 0.4, 0.4}, 0.4}, {{0.2, 0.2, 0.5}, 0.07}};
+    int checked = 0;
+    for (auto [name, occupied] : structuredOccupancies(grid)) {
+        if (name.rfind("a channel mask", 0) == 0)
+            for (std::size_t c = 0; c < occupied.size(); ++c) occupied[c] = occupied[c] ? std::uint8_t(1u << (c % 3)) : 0;
+        for (const auto& [spacing, unit] : spacings_units) {
+            const std::string what = name + ", spacing " + std::to_string(spacing[0]) + " " + std::to_string(spacing[1]) +
+                                     " " + std::to_string(spacing[2]) + ", unit " + std::to_string(unit);
+            expectField(distanceField(occupied, grid, spacing, unit), bruteDistances(occupied, grid, spacing), unit, what);
+            ++checked;
+        }
+    }
+    EXPECT_EQ(checked, 45);
+}
+
+TEST(DistanceField, IsExactOnIntegerSpacings) {
+    // With whole-number spacings and unit every squared distance is an integer, held exactly,
+    // so the field must equal floor(sqrt(n) / unit) everywhere, boundaries included (the
+    // brute force here is in integers: no tolerance at all).
+    const CellGrid grid{{19, 11, 9}};
+    for (const auto& [spacing, unit] : std::vector<std::pair<std::array<int, 3>, int>>{
+             {{1, 1, 1}, 1}, {{1, 1, 2}, 1}, {{3, 1, 2}, 1}, {{2, 2, 5}, 2}}) {
+        for (const auto& [name, occupied] : structuredOccupancies(grid)) {
+            const auto field = distanceField(occupied, grid, {double(spacing[0]), double(spacing[1]), double(spacing[2])},
+                                             double(unit));
+            ASSERT_EQ(field.size(), grid.count());
+            for (int k = 0; k < grid.cells[2]; ++k)
+                for (int j = 0; j < grid.cells[1]; ++j)
+                    for (int i = 0; i < grid.cells[0]; ++i) {
+                        long long best = std::numeric_limits<long long>::max();
+                        for (int kb = 0; kb < grid.cells[2]; ++kb)
+                            for (int jb = 0; jb < grid.cells[1]; ++jb)
+                                for (int ib = 0; ib < grid.cells[0]; ++ib) {
+                                    if (!occupied[grid.index(ib, jb, kb)]) continue;
+                                    const long long gx = std::max(0, std::abs(i - ib) - 1) * spacing[0];
+                                    const long long gy = std::max(0, std::abs(j - jb) - 1) * spacing[1];
+                                    const long long gz = std::max(0, std::abs(k - kb) - 1) * spacing[2];
+                                    best = std::min(best, gx * gx + gy * gy + gz * gz);
+                                }
+                        long long root = 0;  // floor(sqrt(best))
+                        while ((root + 1) * (root + 1) <= best) ++root;
+                        const long long expected = std::min<long long>(255, root / unit);
+                        ASSERT_EQ(field[grid.index(i, j, k)], expected)
+                            << name << ", spacing " << spacing[0] << " " << spacing[1] << " " << spacing[2] << ", unit "
+                            << unit << ", cell " << i << " " << j << " " << k << " (squared distance " << best << ")";
+                    }
+        }
+    }
+}
+
+TEST(DistanceField, MatchesBruteForceOnEveryLevelOfTheLodPyramid) {
+    // What the renderer builds per level (host/opencl/opencl_renderer.cpp classify()): the
+    // level's occupancy under the classification, its own spacing, the unit its finest spacing.
+    // 0.2 × 0.2 × 0.5 µm: levels 1 and 2 keep z, level 3 halves it, so the levels' spacings
+    // change from anisotropic to isotropic and back.
+    const Volume v = makeVolume({44, 34, 12}, {0.2, 0.2, 0.5}, 2, [](int c, int x, int y, int z) {
+        const double blob = std::exp(-((x - 14.0 - 12 * c) * (x - 14.0 - 12 * c) + (y - 17.0) * (y - 17.0)) / 18.0 -
+                                     (z - 6.0) * (z - 6.0) / 4.0);
+        return int(200 * blob) + ((x * 7 + y * 3 + z + c) % 5);
+    });
+    const RenderSetup setup = makeSetup(v, {{0, 255, stepTable(256, 40)}, {0, 255, rampTable(256, 90)}}, 0);
+    for (const auto& reductions : {std::vector<LodReduction>{LodReduction::Average, LodReduction::Average},
+                                   std::vector<LodReduction>{LodReduction::Max, LodReduction::Average}}) {
+        const LodPyramid pyramid(v, 4, reductions);
+        ASSERT_EQ(pyramid.levels(), 4);
+        for (int l = 0; l < pyramid.levels(); ++l) {
+            const Volume& level = pyramid.level(l);
+            const CellGrid grid{{level.size[0] - 1, level.size[1] - 1, level.size[2] - 1}};
+            const std::vector<std::uint8_t> occupied = occupiedCells(level, setup);
+            const std::size_t count = std::size_t(std::count_if(occupied.begin(), occupied.end(), [](auto o) { return o != 0; }));
+            ASSERT_GT(count, 0u) << "level " << l;
+            ASSERT_LT(count, occupied.size()) << "level " << l;
+            const double unit = std::min({level.spacing_um[0], level.spacing_um[1], level.spacing_um[2]});
+            expectField(distanceField(occupied, grid, level.spacing_um, unit), bruteDistances(occupied, grid, level.spacing_um),
+                        unit, "level " + std::to_string(l) + (reductions[0] == LodReduction::Max ? ", max" : ", average"));
+        }
+    }
 }
 
 TEST(DistanceField, NoOccupiedCellIsFarEverywhere) {
