@@ -3,16 +3,13 @@
 #include "host/accel/acceleration.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cfloat>
 #include <cmath>
-#include <exception>
 #include <limits>
-#include <mutex>
 #include <string>
-#include <thread>
 
 #include "host/error.h"
+#include "host/parallel_tasks.h"
 
 namespace tinviz {
 
@@ -202,36 +199,6 @@ void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w
         const double dp = double(p - v[j]);
         d[std::size_t(p) * step] = w * dp * dp + f[std::size_t(v[j]) * step];
     }
-}
-
-// How many threads parallelTasks uses for `tasks` tasks: the hardware's, at most 8.
-std::size_t workerCount(std::size_t tasks) {
-    return std::max<std::size_t>(1, std::min<std::size_t>(tasks, std::clamp(std::thread::hardware_concurrency(), 1u, 8u)));
-}
-
-// Runs fn(task, worker) for task = 0 .. tasks−1 on workerCount(tasks) threads, each taking the
-// next task in turn; worker (0 .. workerCount − 1) names the thread, for its own scratch. The
-// first exception, if any, is rethrown here.
-template <class Fn>
-void parallelTasks(std::size_t tasks, Fn&& fn) {
-    const std::size_t threads = workerCount(tasks);
-    std::atomic<std::size_t> next{0};
-    std::exception_ptr failure;
-    std::mutex failure_mutex;
-    const auto work = [&](std::size_t worker) {
-        try {
-            for (std::size_t t = next++; t < tasks; t = next++) fn(t, worker);
-        } catch (...) {
-            const std::lock_guard<std::mutex> lock(failure_mutex);
-            if (!failure) failure = std::current_exception();
-            next = tasks;
-        }
-    };
-    std::vector<std::thread> workers;
-    for (std::size_t t = 1; t < threads; ++t) workers.emplace_back(work, t);
-    work(0);
-    for (auto& w : workers) w.join();
-    if (failure) std::rethrow_exception(failure);
 }
 
 // The distance transform's first pass, along x, for one slice k: per cell the distance in

@@ -1,7 +1,10 @@
 #include "host/opencl/opencl_renderer.h"
 
+#include <sys/mman.h>
+
 #include <chrono>
 #include <cstdlib>
+#include <utility>
 
 #include <CL/opencl.hpp>
 #include <fmt/format.h>
@@ -12,6 +15,7 @@
 #include "host/error.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
+#include "host/parallel_tasks.h"
 #include "host/phase_timer.h"
 #include "host/sampling/adaptive_sampling.h"
 
@@ -45,6 +49,42 @@ ClassificationKey classificationKey(const RenderSetup& setup) {
     }
     return key;
 }
+
+// Page-aligned, zero-filled host memory straight from the kernel (anonymous mmap): zero pages
+// cost nothing until written, and the alignment suits CL_MEM_USE_HOST_PTR.
+class ZeroedHostMemory {
+public:
+    ZeroedHostMemory() = default;
+    explicit ZeroedHostMemory(std::size_t bytes) : size_(bytes) {
+        data_ = mmap(nullptr, std::max<std::size_t>(bytes, 1), PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (data_ == MAP_FAILED) {
+            data_ = nullptr;
+            throw Error(fmt::format("cannot allocate {} of host memory for the bricked volume", mib(bytes)));
+        }
+    }
+    ZeroedHostMemory(ZeroedHostMemory&& other) noexcept
+        : data_(std::exchange(other.data_, nullptr)), size_(std::exchange(other.size_, 0)) {}
+    ZeroedHostMemory& operator=(ZeroedHostMemory&& other) noexcept {
+        if (this != &other) {
+            release();
+            data_ = std::exchange(other.data_, nullptr);
+            size_ = std::exchange(other.size_, 0);
+        }
+        return *this;
+    }
+    ~ZeroedHostMemory() { release(); }
+    void* data() const { return data_; }
+    std::size_t size() const { return size_; }
+
+private:
+    void release() {
+        if (data_) munmap(data_, std::max<std::size_t>(size_, 1));
+        data_ = nullptr;
+        size_ = 0;
+    }
+    void* data_ = nullptr;
+    std::size_t size_ = 0;
+};
 
 }  // namespace
 
@@ -82,27 +122,46 @@ struct OpenClRenderer::State {
     std::vector<LodReduction> reductions_built;
     std::vector<TzGridParams> grids;
     std::vector<CellGrid> level_cells;
+    bool device_is_cpu = false;
+    // The bricked voxels a CPU device's buffer uses in place (uploadVoxels); declared before
+    // the buffer, so that it outlives it.
+    ZeroedHostMemory voxel_memory;
+    // Every level's channel masks (occupiedCells) and distance field, at the levels' cell
+    // offsets; the buffers of a CPU device use them in place. Level 0's masks, first, are
+    // adaptive sampling's footprint too.
+    std::vector<std::uint8_t> masks, fields;
     cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     std::size_t image_capacity = 0;  // pixels the image buffers hold
     cl::Buffer pixel_list, opacity_image;  // adaptive sampling's passes (never empty: a kernel argument)
     std::size_t list_capacity = 0;         // pixels both hold
-    std::vector<std::uint8_t> masks;       // occupiedCells, kept for adaptive sampling's footprint
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     FrameTimes times;
 
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
 
-    template <typename T>
-    cl::Buffer upload(const std::vector<T>& data, const char* what) {
-        const std::uint64_t bytes = data.size() * sizeof(T);
+    void checkBufferSize(std::uint64_t bytes, const char* what) const {
         const std::uint64_t limit = options.max_buffer_bytes ? std::min(options.max_buffer_bytes, device.max_allocation)
                                                              : device.max_allocation;
         if (bytes > limit)
             throw Error(fmt::format("{} needs {} on the device, but {} allows at most {} per buffer "
                                     "(use --backend reference, or crop the volume)",
                                     what, mib(bytes), device.name, mib(limit)));
+    }
+
+    // A buffer over `data`, used in place on a CPU device (data must then stay as it is while
+    // the buffer lives), copied elsewhere.
+    cl::Buffer uploadInPlace(std::vector<std::uint8_t>& data, const char* what) {
+        if (!device_is_cpu || data.empty()) return upload(data, what);
+        checkBufferSize(data.size(), what);
+        return cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, data.size(), data.data());
+    }
+
+    template <typename T>
+    cl::Buffer upload(const std::vector<T>& data, const char* what) {
+        const std::uint64_t bytes = data.size() * sizeof(T);
+        checkBufferSize(bytes, what);
         return cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, std::max<std::size_t>(bytes, sizeof(T)),
                           const_cast<T*>(data.data()));
     }
@@ -110,6 +169,11 @@ struct OpenClRenderer::State {
     const Volume& levelVolume(int l) const { return l == 0 ? volume : pyramid->level(l); }
 
     // All levels' bricked voxels in one buffer, level l from grids[l].voxel_offset.
+    //
+    // On a CPU device (PoCL) the buffer is the bricked copy itself (CL_MEM_USE_HOST_PTR): a
+    // copied buffer would be a second copy in the same host memory (the volume is then held
+    // twice, as loaded and bricked, instead of three times). Elsewhere the copy goes to the
+    // device and the bricked one is freed.
     template <typename Sample>
     cl::Buffer uploadVoxels(const std::vector<BrickLayout>& layouts) {
         const std::size_t channels = volume.channels.size();
@@ -124,23 +188,45 @@ struct OpenClRenderer::State {
         // voxel's load runs past the volume, into this slack.
         constexpr std::size_t kLoadSlack = 8;
         const PhaseTimer timer;
-        std::vector<Sample> samples(total + kLoadSlack, Sample(0));
-        for (std::size_t level = 0; level < layouts.size(); ++level) {
+        checkBufferSize((total + kLoadSlack) * sizeof(Sample), "the volume");
+        // Zeroed pages: padding voxels and the slack are 0 without a pass of their own.
+        ZeroedHostMemory bricked((total + kLoadSlack) * sizeof(Sample));
+        Sample* samples = static_cast<Sample*>(bricked.data());
+        // Tasks are (level, z) sections; sections write disjoint bricked addresses.
+        std::vector<std::pair<std::size_t, int>> sections;
+        for (std::size_t level = 0; level < layouts.size(); ++level)
+            for (int z = 0; z < layouts[level].size[2]; ++z) sections.emplace_back(level, z);
+        parallelTasks(sections.size(), [&](std::size_t task, std::size_t) {
+            const auto [level, z] = sections[task];
+            const Volume& v = levelVolume(int(level));
+            const BrickLayout& layout = layouts[level];
             const TzGridParams& g = grids[level];
             const std::size_t voxel_stride = std::size_t(g.voxel_stride), channel_stride = std::size_t(g.channel_stride);
-            Sample* base = samples.data() + std::size_t(g.voxel_offset);
-            for (std::size_t l = 0; l < channels; ++l) {
-                const auto bricked = brickChannel(levelVolume(int(level)), int(l), layouts[level]);
-                for (std::size_t a = 0; a < bricked.size(); ++a)
-                    base[a * voxel_stride + l * channel_stride] = Sample(bricked[a]);
+            Sample* base = samples + std::size_t(g.voxel_offset);
+            for (int y = 0; y < v.size[1]; ++y) {
+                const std::uint32_t row_address = layout.h[std::size_t(y)] + layout.i[std::size_t(z)];
+                const std::size_t row = v.index(0, y, z);
+                for (std::size_t l = 0; l < channels; ++l) {
+                    const std::uint16_t* in = v.channels[l].voxels.data() + row;
+                    Sample* out = base + l * channel_stride;
+                    for (int x = 0; x < v.size[0]; ++x)
+                        out[std::size_t(row_address + layout.g[std::size_t(x)]) * voxel_stride] = Sample(in[x]);
+                }
             }
-        }
+        });
         spdlog::debug("set-up: voxels of {} level(s) bricked in {:.0f} ms (cpu {:.0f} ms)", layouts.size(),
                       timer.wallMs(), timer.cpuMs());
         const PhaseTimer upload_timer;
-        cl::Buffer buffer = upload(samples, "the volume");
-        spdlog::debug("set-up: bricked voxels ({}) uploaded in {:.0f} ms (cpu {:.0f} ms)",
-                      mib(samples.size() * sizeof(Sample)), upload_timer.wallMs(), upload_timer.cpuMs());
+        cl::Buffer buffer;
+        if (device_is_cpu) {
+            buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bricked.size(), bricked.data());
+            voxel_memory = std::move(bricked);
+        } else {
+            buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bricked.size(), bricked.data());
+        }
+        spdlog::debug("set-up: bricked voxels ({}) {} in {:.0f} ms (cpu {:.0f} ms)", mib(bytes),
+                      device_is_cpu ? "handed to the device in place" : "uploaded", upload_timer.wallMs(),
+                      upload_timer.cpuMs());
         return buffer;
     }
 
@@ -148,6 +234,9 @@ struct OpenClRenderer::State {
     void setUpLevels(int levels, const std::vector<LodReduction>& reductions) {
         const auto start = std::chrono::steady_clock::now();
         const int channels = int(volume.channels.size());
+        // A new set of levels replaces the old: freed first, so that both are never held.
+        voxels = cl::Buffer();
+        voxel_memory = ZeroedHostMemory();
         pyramid.reset();
         if (levels > 1) {
             const PhaseTimer timer;
@@ -218,6 +307,13 @@ struct OpenClRenderer::State {
     // The channel masks and the distance field of every level, at the levels' cell offsets.
     void classify(const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
+        // The previous classification goes first, so that two are never held at once (and a
+        // failure below leaves none, which the next frame redoes).
+        classified.reset();
+        distance = cl::Buffer();
+        channel_masks = cl::Buffer();
+        masks = {};
+        fields = {};
         std::vector<std::uint8_t> all_masks, all_fields;
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
         for (int level = 0; level < levels_built; ++level) {
@@ -228,18 +324,24 @@ struct OpenClRenderer::State {
             occupied_ms += occupied_timer.wallMs();
             occupied_cpu_ms += occupied_timer.cpuMs();
             const PhaseTimer field_timer;
-            const auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
+            auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
+            if (level == 0) {  // at cell offset 0: taken as they are, not copied
+                all_masks = std::move(level_masks);
+                all_fields = std::move(field);
+                continue;
+            }
             all_masks.resize(std::size_t(g.cell_offset), 0);
             all_fields.resize(std::size_t(g.cell_offset), 0);
             all_masks.insert(all_masks.end(), level_masks.begin(), level_masks.end());
             all_fields.insert(all_fields.end(), field.begin(), field.end());
-            if (level == 0) masks = std::move(level_masks);
         }
         const PhaseTimer upload_timer;
-        distance = upload(all_fields, "the distance field");
-        channel_masks = upload(all_masks, "the channel masks");
+        masks = std::move(all_masks);
+        fields = std::move(all_fields);
+        distance = uploadInPlace(fields, "the distance field");
+        channel_masks = uploadInPlace(masks, "the channel masks");
         classified = classificationKey(setup);
         times.classify_ms = msSince(start);
         spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
@@ -264,6 +366,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         // Developers' switch: extra build options (e.g. -D flags for experiments).
         if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra)
             build_options = fmt::format("{} {}", build_options, extra);
+        s.device_is_cpu = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
         s.kernel_kind = options.kernel;
         if (s.kernel_kind == RayKernel::Auto)
             s.kernel_kind = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) ? RayKernel::Packet
