@@ -5,7 +5,9 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <atomic>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "host/error.h"
@@ -23,52 +25,47 @@ CellGrid cellGridOf(const Volume& volume) {
     return grid;
 }
 
-// Calls fn(k, min, max) for every layer k of cells (·, ·, k) in order, where min and max hold
-// the smallest and largest of each cell's 8 vertex values in one channel, indexed i + j·cx.
-// The reduction is separable (pairs along x, then y, then z) and each vertex slice is reduced
-// once, so a vertex is read once instead of once per cell that shares it.
+// Calls fn(k, j, min, max) for every row j of every layer k of cells (·, j, k), k0 <= k < k1,
+// in order, where min[i] and max[i] are the smallest and largest of cell (i, j, k)'s 8 vertex
+// values in one channel. Row by row the four vertex rows a cell row spans are reduced across
+// y and z first, then pairs along x: everything a row needs stays in the first-level cache.
 template <class Fn>
-void forEachCellLayer(const Volume& volume, int channel, Fn&& fn) {
+void forEachCellRow(const Volume& volume, int channel, int k0, int k1, Fn&& fn) {
     const int nx = volume.size[0], ny = volume.size[1], nz = volume.size[2];
     const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
-    if (cx <= 0 || cy <= 0 || cz <= 0) return;
-    const std::size_t layer = std::size_t(cx) * std::size_t(cy);
-    std::vector<std::uint16_t> row_min(std::size_t(cx) * std::size_t(ny));
-    std::vector<std::uint16_t> row_max(row_min.size());
-    std::vector<std::uint16_t> below_min(layer), below_max(layer), above_min(layer), above_max(layer);
-    std::vector<std::uint16_t> cell_min(layer), cell_max(layer);
-    const std::uint16_t* voxels = volume.channels[channel].voxels.data();
-
-    // Min and max over the 2×2 vertex squares of slice z.
-    const auto reduceSlice = [&](int z, std::vector<std::uint16_t>& sq_min,
-                                 std::vector<std::uint16_t>& sq_max) {
-        const std::uint16_t* slice = voxels + volume.index(0, 0, z);
-        for (int y = 0; y < ny; ++y) {
-            const std::uint16_t* row = slice + std::size_t(y) * std::size_t(nx);
-            std::uint16_t* out_min = row_min.data() + std::size_t(y) * std::size_t(cx);
-            std::uint16_t* out_max = row_max.data() + std::size_t(y) * std::size_t(cx);
-            for (int i = 0; i < cx; ++i) {
-                out_min[i] = std::min(row[i], row[i + 1]);
-                out_max[i] = std::max(row[i], row[i + 1]);
+    if (cx <= 0 || cy <= 0 || cz <= 0 || k0 >= k1) return;
+    std::vector<std::uint16_t> across_min(static_cast<std::size_t>(nx)), across_max(static_cast<std::size_t>(nx));
+    std::vector<std::uint16_t> cell_min(static_cast<std::size_t>(cx)), cell_max(static_cast<std::size_t>(cx));
+    const std::uint16_t* voxels = volume.channels[std::size_t(channel)].voxels.data();
+    for (int k = k0; k < std::min(k1, cz); ++k)
+        for (int j = 0; j < cy; ++j) {
+            const std::uint16_t* r00 = voxels + volume.index(0, j, k);
+            const std::uint16_t* r10 = voxels + volume.index(0, j + 1, k);
+            const std::uint16_t* r01 = voxels + volume.index(0, j, k + 1);
+            const std::uint16_t* r11 = voxels + volume.index(0, j + 1, k + 1);
+            for (int i = 0; i < nx; ++i) {
+                across_min[std::size_t(i)] = std::min(std::min(r00[i], r10[i]), std::min(r01[i], r11[i]));
+                across_max[std::size_t(i)] = std::max(std::max(r00[i], r10[i]), std::max(r01[i], r11[i]));
             }
+            for (int i = 0; i < cx; ++i) {
+                cell_min[std::size_t(i)] = std::min(across_min[std::size_t(i)], across_min[std::size_t(i) + 1]);
+                cell_max[std::size_t(i)] = std::max(across_max[std::size_t(i)], across_max[std::size_t(i) + 1]);
+            }
+            fn(k, j, cell_min.data(), cell_max.data());
         }
-        for (std::size_t c = 0; c < layer; ++c) {
-            sq_min[c] = std::min(row_min[c], row_min[c + std::size_t(cx)]);
-            sq_max[c] = std::max(row_max[c], row_max[c + std::size_t(cx)]);
-        }
-    };
+}
 
-    reduceSlice(0, below_min, below_max);
-    for (int k = 0; k < cz; ++k) {
-        reduceSlice(k + 1, above_min, above_max);
-        for (std::size_t c = 0; c < layer; ++c) {
-            cell_min[c] = std::min(below_min[c], above_min[c]);
-            cell_max[c] = std::max(below_max[c], above_max[c]);
-        }
-        fn(k, cell_min.data(), cell_max.data());
-        std::swap(below_min, above_min);
-        std::swap(below_max, above_max);
-    }
+// Runs fn(k0, k1) over ranges of cell layers on several threads (a few layers each: tasks
+// that are not too small, and enough of them to share out evenly).
+template <class Fn>
+void forLayerRanges(const Volume& volume, Fn&& fn) {
+    const int layers = std::max(volume.size[2] - 1, 0);
+    const int per_task = std::max(1, layers / int(4 * workerCount(std::size_t(layers))));
+    const std::size_t tasks = std::size_t((layers + per_task - 1) / per_task);
+    parallelTasks(tasks, [&](std::size_t task, std::size_t) {
+        const int k0 = int(task) * per_task;
+        fn(k0, std::min(layers, k0 + per_task));
+    });
 }
 
 // For every data value v of one channel, how many non-zero table entries lie before the first
@@ -106,28 +103,44 @@ public:
             return std::clamp((v - low) / (high - low), 0.0, 1.0);
         };
         const double scale = double(n - 1);
-        below_.resize(std::size_t(max_value) + 1);
-        through_.resize(below_.size());
-        for (std::size_t v = 0; v < below_.size(); ++v) {
+        entries_.resize(std::size_t(max_value) + 1);
+        for (std::size_t v = 0; v < entries_.size(); ++v) {
             const double ua = window(double(v) - dv), ub = window(double(v) + dv);
             const double f0 = std::max((std::min(ua, ub) - du) * scale, 0.0);
             const double f1 = (std::max(ua, ub) + du) * scale;
             const int first = std::min(int(std::floor(f0)), n - 1);
             const int last = std::min(int(std::floor(f1)) + 1, n - 1);
-            below_[v] = nonzero[first];
-            through_[v] = nonzero[last + 1];
+            entries_[v] = {nonzero[first], nonzero[last + 1]};
         }
     }
 
     bool any() const { return any_; }
     bool reachesNonZero(std::uint16_t vmin, std::uint16_t vmax) const {
-        return std::max(through_[vmin], through_[vmax]) - std::min(below_[vmin], below_[vmax]) > 0;
+        const Entries a = entries_[vmin], b = entries_[vmax];
+        return std::max(a.through, b.through) - std::min(a.below, b.below) > 0;
     }
 
 private:
+    // below and through of one value side by side: one cache line read per value, not two.
+    struct Entries {
+        int below, through;
+    };
     bool any_ = false;
-    std::vector<int> below_, through_;
+    std::vector<Entries> entries_;
 };
+
+// The largest value of a channel (0 when empty), on several threads.
+std::uint16_t maxValue(const std::vector<std::uint16_t>& voxels) {
+    constexpr std::size_t chunk = std::size_t(1) << 22;
+    const std::size_t tasks = (voxels.size() + chunk - 1) / chunk;
+    std::vector<std::uint16_t> maxima(tasks, 0);
+    parallelTasks(tasks, [&](std::size_t task, std::size_t) {
+        const auto begin = voxels.begin() + std::ptrdiff_t(task * chunk);
+        const auto end = voxels.begin() + std::ptrdiff_t(std::min(voxels.size(), (task + 1) * chunk));
+        maxima[task] = *std::max_element(begin, end);
+    });
+    return maxima.empty() ? 0 : *std::max_element(maxima.begin(), maxima.end());
+}
 
 void checkSetup(const Volume& volume, const RenderSetup& setup) {
     const int channels = setup.channel_count();
@@ -309,17 +322,23 @@ std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
     // Start with every cell homogeneous and clear the cells where some channel varies.
     std::vector<std::uint32_t> flags((count + 31) / 32, 0xffffffffu);
     if (count % 32 != 0) flags.back() = (std::uint32_t(1) << (count % 32)) - 1;
-    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
-    for (int l = 0; l < int(volume.channels.size()); ++l) {
-        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
-            const std::size_t first = std::size_t(k) * layer;
-            for (std::size_t c = 0; c < layer; ++c)
-                if (mn[c] != mx[c]) {
+    forLayerRanges(volume, [&](int k0, int k1) {
+        for (int l = 0; l < int(volume.channels.size()); ++l) {
+            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                // A word at either end of a range of layers is shared with the neighbouring
+                // range's thread: bits are cleared a word at a time, atomically.
+                const std::size_t first = grid.index(0, j, k), row = std::size_t(grid.cells[0]);
+                for (std::size_t c = 0; c < row;) {
                     const std::size_t cell = first + c;
-                    flags[cell / 32] &= ~(std::uint32_t(1) << (cell % 32));
+                    const std::size_t end = std::min(row, c + (32 - cell % 32));
+                    std::uint32_t varies = 0;
+                    for (; c < end; ++c)
+                        if (mn[c] != mx[c]) varies |= std::uint32_t(1) << ((first + c) % 32);
+                    if (varies) std::atomic_ref<std::uint32_t>(flags[cell / 32]).fetch_and(~varies, std::memory_order_relaxed);
                 }
-        });
-    }
+            });
+        }
+    });
     return flags;
 }
 
@@ -327,34 +346,42 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
     checkSetup(volume, setup);
     const CellGrid grid = cellGridOf(volume);
     std::vector<std::uint8_t> occupied(grid.count(), 0);
-    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
+    const std::size_t row = std::size_t(grid.cells[0]);
+    // Per channel what decides a cell: the iso value, or the reachable table entries.
+    std::vector<std::optional<ReachableEntries>> entries(std::size_t(setup.channel_count()));
     for (int l = 0; l < setup.channel_count(); ++l) {
         const TzChannelParams& ch = setup.params.channels[l];
-        const std::uint8_t channel_bit = std::uint8_t(1u << l);
-        if (ch.mode == TZ_MODE_ISO) {
-            // An iso surface's first sample at or above the value lies in a cell whose largest
-            // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
-            // the field is continuous, and a crossing's cell reaches the value).
-            forEachCellLayer(volume, l, [&](int k, const std::uint16_t*, const std::uint16_t* mx) {
-                std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
-                for (std::size_t c = 0; c < layer; ++c)
-                    out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
-            });
-            continue;
-        }
-        // Composite, additive and MIP channels: where the opacity table may be non-zero (MIP
-        // counts only the samples the table classifies as visible).
+        if (ch.mode == TZ_MODE_ISO) continue;
         const float* table = setup.tables.data() + ch.lut_offset;
-        const std::vector<std::uint16_t>& voxels = volume.channels[l].voxels;
-        const std::uint16_t max_value = voxels.empty() ? 0 : *std::max_element(voxels.begin(), voxels.end());
-        const ReachableEntries entries(ch, table, max_value);
-        if (!entries.any()) continue;  // a fully transparent channel occupies nothing
-        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
-            std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
-            for (std::size_t c = 0; c < layer; ++c)
-                out[c] = std::uint8_t(out[c] | (entries.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
-        });
+        entries[std::size_t(l)].emplace(ch, table, maxValue(volume.channels[std::size_t(l)].voxels));
     }
+    // Threads take ranges of layers, each channel in turn (a cell's byte gathers every channel's bit).
+    forLayerRanges(volume, [&](int k0, int k1) {
+        for (int l = 0; l < setup.channel_count(); ++l) {
+            const TzChannelParams& ch = setup.params.channels[l];
+            const std::uint8_t channel_bit = std::uint8_t(1u << l);
+            if (ch.mode == TZ_MODE_ISO) {
+                // An iso surface's first sample at or above the value lies in a cell whose largest
+                // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
+                // the field is continuous, and a crossing's cell reaches the value).
+                forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t*, const std::uint16_t* mx) {
+                    std::uint8_t* out = occupied.data() + grid.index(0, j, k);
+                    for (std::size_t c = 0; c < row; ++c)
+                        out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
+                });
+                continue;
+            }
+            // Composite, additive and MIP channels: where the opacity table may be non-zero (MIP
+            // counts only the samples the table classifies as visible).
+            const ReachableEntries& reach = *entries[std::size_t(l)];
+            if (!reach.any()) continue;  // a fully transparent channel occupies nothing
+            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                std::uint8_t* out = occupied.data() + grid.index(0, j, k);
+                for (std::size_t c = 0; c < row; ++c)
+                    out[c] = std::uint8_t(out[c] | (reach.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
+            });
+        }
+    });
     return occupied;
 }
 
