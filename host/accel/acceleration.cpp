@@ -5,10 +5,13 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <atomic>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "host/error.h"
+#include "host/parallel_tasks.h"
 
 namespace tinviz {
 
@@ -22,52 +25,47 @@ CellGrid cellGridOf(const Volume& volume) {
     return grid;
 }
 
-// Calls fn(k, min, max) for every layer k of cells (·, ·, k) in order, where min and max hold
-// the smallest and largest of each cell's 8 vertex values in one channel, indexed i + j·cx.
-// The reduction is separable (pairs along x, then y, then z) and each vertex slice is reduced
-// once, so a vertex is read once instead of once per cell that shares it.
+// Calls fn(k, j, min, max) for every row j of every layer k of cells (·, j, k), k0 <= k < k1,
+// in order, where min[i] and max[i] are the smallest and largest of cell (i, j, k)'s 8 vertex
+// values in one channel. Row by row the four vertex rows a cell row spans are reduced across
+// y and z first, then pairs along x: everything a row needs stays in the first-level cache.
 template <class Fn>
-void forEachCellLayer(const Volume& volume, int channel, Fn&& fn) {
+void forEachCellRow(const Volume& volume, int channel, int k0, int k1, Fn&& fn) {
     const int nx = volume.size[0], ny = volume.size[1], nz = volume.size[2];
     const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
-    if (cx <= 0 || cy <= 0 || cz <= 0) return;
-    const std::size_t layer = std::size_t(cx) * std::size_t(cy);
-    std::vector<std::uint16_t> row_min(std::size_t(cx) * std::size_t(ny));
-    std::vector<std::uint16_t> row_max(row_min.size());
-    std::vector<std::uint16_t> below_min(layer), below_max(layer), above_min(layer), above_max(layer);
-    std::vector<std::uint16_t> cell_min(layer), cell_max(layer);
-    const std::uint16_t* voxels = volume.channels[channel].voxels.data();
-
-    // Min and max over the 2×2 vertex squares of slice z.
-    const auto reduceSlice = [&](int z, std::vector<std::uint16_t>& sq_min,
-                                 std::vector<std::uint16_t>& sq_max) {
-        const std::uint16_t* slice = voxels + volume.index(0, 0, z);
-        for (int y = 0; y < ny; ++y) {
-            const std::uint16_t* row = slice + std::size_t(y) * std::size_t(nx);
-            std::uint16_t* out_min = row_min.data() + std::size_t(y) * std::size_t(cx);
-            std::uint16_t* out_max = row_max.data() + std::size_t(y) * std::size_t(cx);
-            for (int i = 0; i < cx; ++i) {
-                out_min[i] = std::min(row[i], row[i + 1]);
-                out_max[i] = std::max(row[i], row[i + 1]);
+    if (cx <= 0 || cy <= 0 || cz <= 0 || k0 >= k1) return;
+    std::vector<std::uint16_t> across_min(static_cast<std::size_t>(nx)), across_max(static_cast<std::size_t>(nx));
+    std::vector<std::uint16_t> cell_min(static_cast<std::size_t>(cx)), cell_max(static_cast<std::size_t>(cx));
+    const std::uint16_t* voxels = volume.channels[std::size_t(channel)].voxels.data();
+    for (int k = k0; k < std::min(k1, cz); ++k)
+        for (int j = 0; j < cy; ++j) {
+            const std::uint16_t* r00 = voxels + volume.index(0, j, k);
+            const std::uint16_t* r10 = voxels + volume.index(0, j + 1, k);
+            const std::uint16_t* r01 = voxels + volume.index(0, j, k + 1);
+            const std::uint16_t* r11 = voxels + volume.index(0, j + 1, k + 1);
+            for (int i = 0; i < nx; ++i) {
+                across_min[std::size_t(i)] = std::min(std::min(r00[i], r10[i]), std::min(r01[i], r11[i]));
+                across_max[std::size_t(i)] = std::max(std::max(r00[i], r10[i]), std::max(r01[i], r11[i]));
             }
+            for (int i = 0; i < cx; ++i) {
+                cell_min[std::size_t(i)] = std::min(across_min[std::size_t(i)], across_min[std::size_t(i) + 1]);
+                cell_max[std::size_t(i)] = std::max(across_max[std::size_t(i)], across_max[std::size_t(i) + 1]);
+            }
+            fn(k, j, cell_min.data(), cell_max.data());
         }
-        for (std::size_t c = 0; c < layer; ++c) {
-            sq_min[c] = std::min(row_min[c], row_min[c + std::size_t(cx)]);
-            sq_max[c] = std::max(row_max[c], row_max[c + std::size_t(cx)]);
-        }
-    };
+}
 
-    reduceSlice(0, below_min, below_max);
-    for (int k = 0; k < cz; ++k) {
-        reduceSlice(k + 1, above_min, above_max);
-        for (std::size_t c = 0; c < layer; ++c) {
-            cell_min[c] = std::min(below_min[c], above_min[c]);
-            cell_max[c] = std::max(below_max[c], above_max[c]);
-        }
-        fn(k, cell_min.data(), cell_max.data());
-        std::swap(below_min, above_min);
-        std::swap(below_max, above_max);
-    }
+// Runs fn(k0, k1) over ranges of cell layers on several threads (a few layers each: tasks
+// that are not too small, and enough of them to share out evenly).
+template <class Fn>
+void forLayerRanges(const Volume& volume, Fn&& fn) {
+    const int layers = std::max(volume.size[2] - 1, 0);
+    const int per_task = std::max(1, layers / int(4 * workerCount(std::size_t(layers))));
+    const std::size_t tasks = std::size_t((layers + per_task - 1) / per_task);
+    parallelTasks(tasks, [&](std::size_t task, std::size_t) {
+        const int k0 = int(task) * per_task;
+        fn(k0, std::min(layers, k0 + per_task));
+    });
 }
 
 // For every data value v of one channel, how many non-zero table entries lie before the first
@@ -105,28 +103,44 @@ public:
             return std::clamp((v - low) / (high - low), 0.0, 1.0);
         };
         const double scale = double(n - 1);
-        below_.resize(std::size_t(max_value) + 1);
-        through_.resize(below_.size());
-        for (std::size_t v = 0; v < below_.size(); ++v) {
+        entries_.resize(std::size_t(max_value) + 1);
+        for (std::size_t v = 0; v < entries_.size(); ++v) {
             const double ua = window(double(v) - dv), ub = window(double(v) + dv);
             const double f0 = std::max((std::min(ua, ub) - du) * scale, 0.0);
             const double f1 = (std::max(ua, ub) + du) * scale;
             const int first = std::min(int(std::floor(f0)), n - 1);
             const int last = std::min(int(std::floor(f1)) + 1, n - 1);
-            below_[v] = nonzero[first];
-            through_[v] = nonzero[last + 1];
+            entries_[v] = {nonzero[first], nonzero[last + 1]};
         }
     }
 
     bool any() const { return any_; }
     bool reachesNonZero(std::uint16_t vmin, std::uint16_t vmax) const {
-        return std::max(through_[vmin], through_[vmax]) - std::min(below_[vmin], below_[vmax]) > 0;
+        const Entries a = entries_[vmin], b = entries_[vmax];
+        return std::max(a.through, b.through) - std::min(a.below, b.below) > 0;
     }
 
 private:
+    // below and through of one value side by side: one cache line read per value, not two.
+    struct Entries {
+        int below, through;
+    };
     bool any_ = false;
-    std::vector<int> below_, through_;
+    std::vector<Entries> entries_;
 };
+
+// The largest value of a channel (0 when empty), on several threads.
+std::uint16_t maxValue(const std::vector<std::uint16_t>& voxels) {
+    constexpr std::size_t chunk = std::size_t(1) << 22;
+    const std::size_t tasks = (voxels.size() + chunk - 1) / chunk;
+    std::vector<std::uint16_t> maxima(tasks, 0);
+    parallelTasks(tasks, [&](std::size_t task, std::size_t) {
+        const auto begin = voxels.begin() + std::ptrdiff_t(task * chunk);
+        const auto end = voxels.begin() + std::ptrdiff_t(std::min(voxels.size(), (task + 1) * chunk));
+        maxima[task] = *std::max_element(begin, end);
+    });
+    return maxima.empty() ? 0 : *std::max_element(maxima.begin(), maxima.end());
+}
 
 void checkSetup(const Volume& volume, const RenderSetup& setup) {
     const int channels = setup.channel_count();
@@ -148,6 +162,18 @@ void checkSetup(const Volume& volume, const RenderSetup& setup) {
 void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w, int* v, double* z,
                    double* h) {
     constexpr double inf = std::numeric_limits<double>::infinity();
+    // Lines of one value: all 0 (inside the dilated set, most lines of a dense stack) or all
+    // ∞ (no site). The envelope below gives exactly this for them (every breakpoint of equal
+    // parabolas is (q + r)/2, exact), without the m divisions.
+    const double first = f[0];
+    if (first == 0.0 || first == inf) {
+        int p = 1;
+        while (p < m && f[std::size_t(p) * step] == first) ++p;
+        if (p == m) {
+            for (p = 0; p < m; ++p) d[std::size_t(p) * step] = first;
+            return;
+        }
+    }
     const double inv_2w = 0.5 / w;
     int k = -1;
     for (int q = 0; q < m; ++q) {
@@ -188,76 +214,56 @@ void lowerEnvelope(const double* f, double* d, int m, std::size_t step, double w
     }
 }
 
-// One separable pass of the distance transform along `axis`, in place, with weight spacing².
-// Along y and z the lines are strided; they are gathered a block of neighbouring x at a time,
-// element p of every line together, so that each cache line read or written is used whole
-// (the z stride, a multiple of a large power of two, would otherwise thrash the cache sets).
-void transformAxis(std::vector<double>& d2, const CellGrid& grid, int axis, double weight) {
-    const int m = grid.cells[axis];
-    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
-    std::vector<int> v(static_cast<std::size_t>(m));
-    std::vector<double> z(static_cast<std::size_t>(m) + 1), h(static_cast<std::size_t>(m));
-    if (axis == 0) {
-        std::vector<double> line(static_cast<std::size_t>(m));
-        for (int k = 0; k < nz; ++k)
-            for (int j = 0; j < ny; ++j) {
-                double* row = d2.data() + grid.index(0, j, k);
-                std::copy(row, row + m, line.begin());
-                lowerEnvelope(line.data(), row, m, 1, weight, v.data(), z.data(), h.data());
-            }
-        return;
-    }
-    constexpr int block = 16;
-    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
-    std::vector<double> in(std::size_t(block) * std::size_t(m)), out(in.size());
-    const int other = axis == 1 ? nz : ny;
-    for (int o = 0; o < other; ++o) {
-        for (int x0 = 0; x0 < nx; x0 += block) {
-            const int count = std::min(block, nx - x0);
-            double* start = d2.data() + (axis == 1 ? grid.index(x0, 0, o) : grid.index(x0, o, 0));
-            for (int p = 0; p < m; ++p)
-                std::copy(start + std::size_t(p) * stride, start + std::size_t(p) * stride + count,
-                          in.begin() + std::ptrdiff_t(p) * block);
-            for (int b = 0; b < count; ++b)
-                lowerEnvelope(in.data() + b, out.data() + b, m, block, weight, v.data(), z.data(), h.data());
-            for (int p = 0; p < m; ++p)
-                std::copy(out.begin() + std::ptrdiff_t(p) * block, out.begin() + std::ptrdiff_t(p) * block + count,
-                          start + std::size_t(p) * stride);
-        }
-    }
+// The distance transform's first pass, along x, for one slice k: per cell the distance in
+// cells to the nearest cell of the dilated occupied set in its row, kNoSite where the row has
+// none. The 3×3×3 dilation is folded in: rows are ORed with their neighbours along y and z,
+// and the dilation along x is the −1 (the nearest cell within one of a site is one nearer).
+// On a set of sites (f = 0 or ∞) the lower envelope of the x pass is exactly the nearest site
+// (every breakpoint (q + r)/2 is exact in doubles), so w·dx·dx reproduces its values.
+constexpr std::uint16_t kNoSite = 0xffff;
+
+// The y and z passes work on blocks of kBlock neighbouring x; the x pass stores its distances
+// block by block, [block][k][j][x within the block], so that a block's are one contiguous run
+// (read in place, a block's values would be 16 bytes every row, a cache line and a page for
+// every few of them).
+constexpr int kBlock = 8;
+
+std::size_t blockedIndex(const CellGrid& grid, int i, int j, int k) {
+    const std::size_t block = std::size_t(i / kBlock);
+    return ((block * std::size_t(grid.cells[2]) + std::size_t(k)) * std::size_t(grid.cells[1]) + std::size_t(j)) *
+               kBlock +
+           std::size_t(i % kBlock);
 }
 
-// Dilation by one cell along one axis (the OR of a cell and its two neighbours), in place;
-// one per axis makes the 26-neighbourhood dilation. Lines along y and z are handled a whole
-// row of x at a time, so every access is contiguous.
-void dilateAxis(std::vector<std::uint8_t>& cells, const CellGrid& grid, int axis) {
+void nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& grid, int k,
+                   std::vector<std::uint8_t>& across_z, std::vector<std::uint8_t>& row, std::vector<std::uint16_t>& out,
+                   std::uint16_t* dx_blocked) {
     const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
-    const std::vector<std::uint8_t> src = cells;
-    if (axis == 0) {
-        for (std::size_t row = 0; row < std::size_t(ny) * std::size_t(nz); ++row) {
-            const std::uint8_t* in = src.data() + row * std::size_t(nx);
-            std::uint8_t* out = cells.data() + row * std::size_t(nx);
-            for (int i = 0; i < nx; ++i) {
-                std::uint8_t value = in[i];
-                if (i > 0) value |= in[i - 1];
-                if (i + 1 < nx) value |= in[i + 1];
-                out[i] = value;
-            }
+    const std::size_t slice = std::size_t(nx) * std::size_t(ny);
+    const std::uint8_t* here = occupied.data() + std::size_t(k) * slice;
+    const std::uint8_t* below = k > 0 ? here - slice : here;
+    const std::uint8_t* above = k + 1 < nz ? here + slice : here;
+    for (std::size_t c = 0; c < slice; ++c) across_z[c] = std::uint8_t(here[c] | below[c] | above[c]);
+    for (int j = 0; j < ny; ++j) {
+        const std::uint8_t* mid = across_z.data() + std::size_t(j) * std::size_t(nx);
+        const std::uint8_t* before = j > 0 ? mid - nx : mid;
+        const std::uint8_t* after = j + 1 < ny ? mid + nx : mid;
+        for (int i = 0; i < nx; ++i) row[std::size_t(i)] = std::uint8_t(mid[i] | before[i] | after[i]);
+        // Distance to the nearest site of the row (not yet dilated along x): forwards, then backwards.
+        constexpr int far = std::numeric_limits<int>::max() / 2;
+        int last = -far;
+        for (int i = 0; i < nx; ++i) {
+            if (row[std::size_t(i)]) last = i;
+            out[std::size_t(i)] = std::uint16_t(std::min(i - last, int(kNoSite)));
         }
-        return;
-    }
-    const int m = axis == 1 ? ny : nz;
-    const int other = axis == 1 ? nz : ny;
-    const std::size_t stride = axis == 1 ? std::size_t(nx) : std::size_t(nx) * std::size_t(ny);
-    for (int o = 0; o < other; ++o) {
-        const std::size_t start = axis == 1 ? grid.index(0, 0, o) : grid.index(0, o, 0);
-        for (int p = 0; p < m; ++p) {
-            const std::uint8_t* in = src.data() + start + std::size_t(p) * stride;
-            std::uint8_t* out = cells.data() + start + std::size_t(p) * stride;
-            const std::uint8_t* before = p > 0 ? in - stride : in;
-            const std::uint8_t* after = p + 1 < m ? in + stride : in;
-            for (int i = 0; i < nx; ++i) out[i] = std::uint8_t(in[i] | before[i] | after[i]);
+        last = far;
+        for (int i = nx - 1; i >= 0; --i) {
+            if (row[std::size_t(i)]) last = i;
+            const int nearest = std::min(int(out[std::size_t(i)]), last - i);
+            out[std::size_t(i)] = nearest >= int(kNoSite) ? kNoSite : std::uint16_t(std::max(nearest - 1, 0));
         }
+        for (int x0 = 0; x0 < nx; x0 += kBlock)
+            std::copy_n(out.data() + x0, std::min(kBlock, nx - x0), dx_blocked + blockedIndex(grid, x0, j, k));
     }
 }
 
@@ -316,17 +322,23 @@ std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
     // Start with every cell homogeneous and clear the cells where some channel varies.
     std::vector<std::uint32_t> flags((count + 31) / 32, 0xffffffffu);
     if (count % 32 != 0) flags.back() = (std::uint32_t(1) << (count % 32)) - 1;
-    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
-    for (int l = 0; l < int(volume.channels.size()); ++l) {
-        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
-            const std::size_t first = std::size_t(k) * layer;
-            for (std::size_t c = 0; c < layer; ++c)
-                if (mn[c] != mx[c]) {
+    forLayerRanges(volume, [&](int k0, int k1) {
+        for (int l = 0; l < int(volume.channels.size()); ++l) {
+            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                // A word at either end of a range of layers is shared with the neighbouring
+                // range's thread: bits are cleared a word at a time, atomically.
+                const std::size_t first = grid.index(0, j, k), row = std::size_t(grid.cells[0]);
+                for (std::size_t c = 0; c < row;) {
                     const std::size_t cell = first + c;
-                    flags[cell / 32] &= ~(std::uint32_t(1) << (cell % 32));
+                    const std::size_t end = std::min(row, c + (32 - cell % 32));
+                    std::uint32_t varies = 0;
+                    for (; c < end; ++c)
+                        if (mn[c] != mx[c]) varies |= std::uint32_t(1) << ((first + c) % 32);
+                    if (varies) std::atomic_ref<std::uint32_t>(flags[cell / 32]).fetch_and(~varies, std::memory_order_relaxed);
                 }
-        });
-    }
+            });
+        }
+    });
     return flags;
 }
 
@@ -334,34 +346,42 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
     checkSetup(volume, setup);
     const CellGrid grid = cellGridOf(volume);
     std::vector<std::uint8_t> occupied(grid.count(), 0);
-    const std::size_t layer = std::size_t(grid.cells[0]) * std::size_t(grid.cells[1]);
+    const std::size_t row = std::size_t(grid.cells[0]);
+    // Per channel what decides a cell: the iso value, or the reachable table entries.
+    std::vector<std::optional<ReachableEntries>> entries(std::size_t(setup.channel_count()));
     for (int l = 0; l < setup.channel_count(); ++l) {
         const TzChannelParams& ch = setup.params.channels[l];
-        const std::uint8_t channel_bit = std::uint8_t(1u << l);
-        if (ch.mode == TZ_MODE_ISO) {
-            // An iso surface's first sample at or above the value lies in a cell whose largest
-            // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
-            // the field is continuous, and a crossing's cell reaches the value).
-            forEachCellLayer(volume, l, [&](int k, const std::uint16_t*, const std::uint16_t* mx) {
-                std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
-                for (std::size_t c = 0; c < layer; ++c)
-                    out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
-            });
-            continue;
-        }
-        // Composite, additive and MIP channels: where the opacity table may be non-zero (MIP
-        // counts only the samples the table classifies as visible).
+        if (ch.mode == TZ_MODE_ISO) continue;
         const float* table = setup.tables.data() + ch.lut_offset;
-        const std::vector<std::uint16_t>& voxels = volume.channels[l].voxels;
-        const std::uint16_t max_value = voxels.empty() ? 0 : *std::max_element(voxels.begin(), voxels.end());
-        const ReachableEntries entries(ch, table, max_value);
-        if (!entries.any()) continue;  // a fully transparent channel occupies nothing
-        forEachCellLayer(volume, l, [&](int k, const std::uint16_t* mn, const std::uint16_t* mx) {
-            std::uint8_t* out = occupied.data() + std::size_t(k) * layer;
-            for (std::size_t c = 0; c < layer; ++c)
-                out[c] = std::uint8_t(out[c] | (entries.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
-        });
+        entries[std::size_t(l)].emplace(ch, table, maxValue(volume.channels[std::size_t(l)].voxels));
     }
+    // Threads take ranges of layers, each channel in turn (a cell's byte gathers every channel's bit).
+    forLayerRanges(volume, [&](int k0, int k1) {
+        for (int l = 0; l < setup.channel_count(); ++l) {
+            const TzChannelParams& ch = setup.params.channels[l];
+            const std::uint8_t channel_bit = std::uint8_t(1u << l);
+            if (ch.mode == TZ_MODE_ISO) {
+                // An iso surface's first sample at or above the value lies in a cell whose largest
+                // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
+                // the field is continuous, and a crossing's cell reaches the value).
+                forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t*, const std::uint16_t* mx) {
+                    std::uint8_t* out = occupied.data() + grid.index(0, j, k);
+                    for (std::size_t c = 0; c < row; ++c)
+                        out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
+                });
+                continue;
+            }
+            // Composite, additive and MIP channels: where the opacity table may be non-zero (MIP
+            // counts only the samples the table classifies as visible).
+            const ReachableEntries& reach = *entries[std::size_t(l)];
+            if (!reach.any()) continue;  // a fully transparent channel occupies nothing
+            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                std::uint8_t* out = occupied.data() + grid.index(0, j, k);
+                for (std::size_t c = 0; c < row; ++c)
+                    out[c] = std::uint8_t(out[c] | (reach.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));
+            });
+        }
+    });
     return occupied;
 }
 
@@ -374,27 +394,95 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     if (!(unit_um > 0)) throw Error("distanceField: the distance unit must be positive");
     for (double s : spacing_um)
         if (!(s > 0)) throw Error("distanceField: voxel spacings must be positive");
+    if (grid.cells[0] >= int(kNoSite))
+        throw Error("distanceField: " + std::to_string(grid.cells[0]) + " cells along x; at most 65534");
     if (count == 0) return {};
+    if (std::all_of(occupied.begin(), occupied.end(), [](std::uint8_t o) { return o == 0; }))
+        return std::vector<std::uint8_t>(count, 255);
 
     // Centre-to-centre distances to the dilated set equal box-to-box gaps to the original set:
     // along each axis the gap between cells a and b is max(0, |a − b| − 1) cells, which is the
     // distance from a to the nearest cell of b's 3×3×3 neighbourhood.
-    std::vector<std::uint8_t> dilated(occupied.size());
-    for (std::size_t c = 0; c < count; ++c) dilated[c] = occupied[c] ? 1 : 0;
-    for (int a = 0; a < 3; ++a) dilateAxis(dilated, grid, a);
-    if (std::find(dilated.begin(), dilated.end(), std::uint8_t(1)) == dilated.end())
-        return std::vector<std::uint8_t>(count, 255);
+    //
+    // The exact separable transform (Felzenszwalb–Huttenlocher) along x, then y, then z. Its
+    // values are those of one pass after another over a whole grid of doubles, bit for bit,
+    // but the grid is never held: the x pass keeps only the distance in cells (2 bytes a cell),
+    // and the y and z passes run together over blocks of neighbouring x, each block's
+    // intermediate values (ny · nz · kBlock doubles) in its thread's scratch. Both stages run
+    // on several threads (slices, then blocks).
+    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+    const std::size_t slice = std::size_t(nx) * std::size_t(ny);
+    const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
+    std::vector<std::uint16_t> dx(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
+    {
+        struct Scratch {
+            std::vector<std::uint8_t> across_z, row;
+            std::vector<std::uint16_t> out;
+        };
+        std::vector<Scratch> scratch(workerCount(std::size_t(nz)));
+        parallelTasks(std::size_t(nz), [&](std::size_t k, std::size_t worker) {
+            Scratch& s = scratch[worker];
+            s.across_z.resize(slice);
+            s.row.resize(std::size_t(nx));
+            s.out.resize(std::size_t(nx));
+            nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.data());
+        });
+    }
 
     constexpr double inf = std::numeric_limits<double>::infinity();
-    std::vector<double> d2(count);
-    for (std::size_t c = 0; c < count; ++c) d2[c] = dilated[c] ? 0.0 : inf;
-    for (int a = 0; a < 3; ++a) transformAxis(d2, grid, a, spacing_um[a] * spacing_um[a]);
-
+    const double wx = spacing_um[0] * spacing_um[0], wy = spacing_um[1] * spacing_um[1];
+    const double wz = spacing_um[2] * spacing_um[2];
     std::vector<std::uint8_t> field(count);
-    for (std::size_t c = 0; c < count; ++c) {
-        const double units = std::floor(std::sqrt(d2[c]) / unit_um);
-        field[c] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
-    }
+    struct Scratch {
+        std::vector<double> after_y, in, out, z, h;
+        std::vector<int> v;
+    };
+    std::vector<Scratch> scratch(workerCount(blocks));
+    parallelTasks(blocks, [&](std::size_t task, std::size_t worker) {
+        const int x0 = int(task) * kBlock, width = std::min(kBlock, nx - x0);
+        const std::size_t longest = std::size_t(std::max(ny, nz));
+        Scratch& s = scratch[worker];
+        std::vector<double>&after_y = s.after_y, &in = s.in, &out = s.out, &z = s.z, &h = s.h;
+        std::vector<int>& v = s.v;
+        after_y.resize(std::size_t(nz) * std::size_t(ny) * kBlock);  // [k][j][b]
+        in.resize(longest * kBlock);
+        out.resize(in.size());
+        v.resize(longest);
+        z.resize(longest + 1);
+        h.resize(longest);
+        // Element p of every line of the block lies together (p · kBlock + b), in the blocked
+        // distances as in these buffers.
+        for (int k = 0; k < nz; ++k) {
+            // The x pass's values, w·dp·dp + 0 as its lower envelope writes them.
+            const std::uint16_t* cells = dx.data() + blockedIndex(grid, x0, 0, k);
+            for (std::size_t c = 0; c < std::size_t(ny) * kBlock; ++c) {
+                const double d = double(cells[c]);
+                in[c] = cells[c] == kNoSite ? inf : wx * d * d + 0.0;
+            }
+            double* y_out = after_y.data() + std::size_t(k) * std::size_t(ny) * kBlock;
+            for (int b = 0; b < width; ++b)
+                lowerEnvelope(in.data() + b, y_out + b, ny, kBlock, wy, v.data(), z.data(), h.data());
+        }
+        for (int j = 0; j < ny; ++j) {
+            for (int k = 0; k < nz; ++k)
+                std::copy_n(after_y.data() + (std::size_t(k) * std::size_t(ny) + std::size_t(j)) * kBlock, kBlock,
+                            in.data() + std::size_t(k) * kBlock);
+            for (int b = 0; b < width; ++b)
+                lowerEnvelope(in.data() + b, out.data() + b, nz, kBlock, wz, v.data(), z.data(), h.data());
+            for (int k = 0; k < nz; ++k) {
+                std::uint8_t* cells = field.data() + grid.index(x0, j, k);
+                for (int b = 0; b < width; ++b) {
+                    const double d2 = out[std::size_t(k) * kBlock + std::size_t(b)];
+                    if (d2 == 0.0) {
+                        cells[b] = 0;  // inside the dilated set; floor(sqrt(0) / unit) = 0
+                        continue;
+                    }
+                    const double units = std::floor(std::sqrt(d2) / unit_um);
+                    cells[b] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
+                }
+            }
+        }
+    });
     return field;
 }
 

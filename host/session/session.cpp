@@ -2,8 +2,10 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <spdlog/spdlog.h>
 
 #include "host/error.h"
+#include "host/phase_timer.h"
 #include "host/scene/phantom.h"
 #include "host/views/histogram_plot.h"
 #include "host/views/overview.h"
@@ -31,7 +33,11 @@ LoadedStacks loadInput(const InputSpec& input) {
     LoadOptions load;
     load.spacing_um = input.spacing_um;
     load.progress = input.progress;
-    return loadStacks(input.paths, load);
+    const PhaseTimer timer;
+    LoadedStacks loaded = loadStacks(input.paths, load);
+    spdlog::debug("set-up: {} input(s) loaded (decoded) in {:.0f} ms (cpu {:.0f} ms)", input.paths.size(), timer.wallMs(),
+                  timer.cpuMs());
+    return loaded;
 }
 
 Scene startingScene(const InputSpec& input) { return input.demo ? phantomScene() : Scene{}; }
@@ -60,7 +66,10 @@ Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options
         backend_->preprocess(volume, c, pipeline);
     }
     if (!scene.channels.empty()) backend_->volumeChanged();
+    const PhaseTimer statistics_timer;
     histograms_ = channelHistograms(volume);
+    spdlog::debug("set-up: histograms of {} channel(s) in {:.0f} ms (cpu {:.0f} ms)", volume.channels.size(),
+                  statistics_timer.wallMs(), statistics_timer.cpuMs());
     setup_ = resolveScene(scene, volume, &histograms_);
     scene_ = std::move(scene);
 }
