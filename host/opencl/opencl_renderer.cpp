@@ -395,8 +395,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         s.device_is_cpu = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
         s.kernel_kind = options.kernel;
         if (s.kernel_kind == RayKernel::Auto)
-            s.kernel_kind = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) ? RayKernel::Packet
-                                                                                             : RayKernel::PerRay;
+            s.kernel_kind = s.device_is_cpu ? RayKernel::Packet : RayKernel::PerRay;
         if (s.kernel_kind == RayKernel::Packet) {
             if (options.packet_lanes < 1 || options.packet_lanes > 64)
                 throw Error(fmt::format("packet lanes must be 1 to 64, not {}", options.packet_lanes));
@@ -405,7 +404,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         s.kernelFor(1);
 
         spdlog::debug("set-up: OpenCL context and program ({}) in {:.0f} ms (cpu {:.0f} ms)",
-                      s.program.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
+                      s.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
         s.setUpLevels(1, {});
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {
