@@ -306,13 +306,8 @@ std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const
         throw Error("brickChannel: no channel " + std::to_string(channel));
     if (layout.size != volume.size) throw Error("brickChannel: the layout was made for another size");
     std::vector<std::uint16_t> bricked(layout.paddedVoxelCount(), 0);
-    const std::uint16_t* voxels = volume.channels[channel].voxels.data();
     for (int z = 0; z < volume.size[2]; ++z)
-        for (int y = 0; y < volume.size[1]; ++y) {
-            const std::uint32_t base = layout.h[y] + layout.i[z];
-            const std::uint16_t* row = voxels + volume.index(0, y, z);
-            for (int x = 0; x < volume.size[0]; ++x) bricked[base + layout.g[x]] = row[x];
-        }
+        for (int y = 0; y < volume.size[1]; ++y) brickRow(volume, channel, layout, y, z, bricked.data(), 1);
     return bricked;
 }
 

@@ -6,6 +6,7 @@
 // A *cell* is the box between 8 neighbouring voxel centres: cell (i, j, k), 0 <= i < nx−1 …,
 // has vertex (i, j, k) as its v0.
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -26,6 +27,17 @@ struct BrickLayout {
     std::size_t paddedVoxelCount() const;
     std::uint32_t address(int x, int y, int z) const { return g[x] + h[y] + i[z]; }
 };
+
+// Row (y, z) of channel `channel` in bricked order: the voxel at bricked address a goes to
+// out[a · stride] (stride > 1 interleaves channels). Rows write disjoint addresses, so they may
+// be bricked in parallel.
+template <typename Sample>
+void brickRow(const Volume& volume, int channel, const BrickLayout& layout, int y, int z, Sample* out,
+              std::size_t stride) {
+    const std::uint32_t base = layout.h[std::size_t(y)] + layout.i[std::size_t(z)];
+    const std::uint16_t* row = volume.channels[std::size_t(channel)].voxels.data() + volume.index(0, y, z);
+    for (int x = 0; x < volume.size[0]; ++x) out[std::size_t(base + layout.g[std::size_t(x)]) * stride] = Sample(row[x]);
+}
 
 // Channel `channel` of the volume in bricked order (padding voxels are 0).
 std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const BrickLayout& layout);

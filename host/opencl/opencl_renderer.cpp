@@ -225,20 +225,13 @@ struct OpenClRenderer::State {
         parallelTasks(sections.size(), [&](std::size_t task, std::size_t) {
             const auto [level, z] = sections[task];
             const Volume& v = levelVolume(int(level));
-            const BrickLayout& layout = layouts[level];
             const TzGridParams& g = grids[level];
-            const std::size_t voxel_stride = std::size_t(g.voxel_stride), channel_stride = std::size_t(g.channel_stride);
             Sample* base = samples + std::size_t(g.voxel_offset);
-            for (int y = 0; y < v.size[1]; ++y) {
-                const std::uint32_t row_address = layout.h[std::size_t(y)] + layout.i[std::size_t(z)];
-                const std::size_t row = v.index(0, y, z);
-                for (std::size_t l = 0; l < channels; ++l) {
-                    const std::uint16_t* in = v.channels[l].voxels.data() + row;
-                    Sample* out = base + l * channel_stride;
-                    for (int x = 0; x < v.size[0]; ++x)
-                        out[std::size_t(row_address + layout.g[std::size_t(x)]) * voxel_stride] = Sample(in[x]);
-                }
-            }
+            // Row by row, all channels of a row together: interleaved channels share cache lines.
+            for (int y = 0; y < v.size[1]; ++y)
+                for (std::size_t l = 0; l < channels; ++l)
+                    brickRow(v, int(l), layouts[level], y, z, base + l * std::size_t(g.channel_stride),
+                             std::size_t(g.voxel_stride));
         });
         spdlog::debug("set-up: voxels of {} level(s) bricked in {:.0f} ms (cpu {:.0f} ms)", layouts.size(),
                       timer.wallMs(), timer.cpuMs());
