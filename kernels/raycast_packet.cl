@@ -185,8 +185,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
         for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
 #if !TZ_LOD
+        /* In the grid of level 0 as uploaded: the volume's, or a coarser level of its pyramid
+         * where the volume exceeds the device budget (the box stays the volume's). */
+        const float grid_spacing[3] = {grid->spacing_um[0], grid->spacing_um[1], grid->spacing_um[2]};
         float o[3], g[3];
-        tz_grid_ray(origin, d, spacing, o, g);
+        tz_grid_ray(origin, d, grid_spacing, o, g);
         for (int a = 0; a < 3; ++a) {
             og_l[a][j] = o[a];
             dg_l[a][j] = g[a];

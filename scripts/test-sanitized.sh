@@ -12,18 +12,35 @@ bash scripts/install-deps.sh
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DTINVIZ_SANITIZE=ON
 cmake --build build-asan -j2
-# Leak detection stays on: PoCL (the OpenCL driver) gave no leak reports in this suite
-# (docs/reliability.md), so no suppressions are needed. halt_on_error: the first report fails
-# the test that made it.
-export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:halt_on_error=1}"
+# Leak detection stays on, with one suppression (scripts/lsan-suppressions.txt): PoCL, the
+# OpenCL driver, leaks an object each time it compiles a kernel that its own cache lacks, which
+# on a fresh machine is every test's first build. halt_on_error: the first report fails the test
+# that made it. use_sigaltstack=0: PoCL initialises LLVM, which replaces the alternate
+# signal stack of the thread it runs in by a malloc'ed one wherever ASan's is smaller than LLVM
+# wants (on the AMD EPYC machines here, MINSIGSTKSZ is 13504 bytes); when that thread exits, ASan
+# tries to munmap LLVM's heap block and aborts every OpenCL run ("AddressSanitizer failed to
+# deallocate 0x134c0 (79040) bytes ... unable to unmap"). Without its own alternate stack ASan
+# still reports every memory error; only a stack overflow shows as a plain SEGV.
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:halt_on_error=1:use_sigaltstack=0}"
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$PWD/scripts/lsan-suppressions.txt}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # The browser test is left out: under ASan a full 512x512 frame took 4-7 s here, past its 20 s
 # budget for the page to settle after several edits. It found no sanitizer report before it
 # timed out, and viewer_server_test still drives the same server and Viewer under ASan.
-# A failing test is run once more (--repeat until-pass:2), for one reason: LeakSanitizer's own
-# tracer sometimes crashes while it stops the threads at exit ("Tracer caught signal 11 ...
-# LeakSanitizer has encountered a fatal error", google/sanitizers#1353), more often on a loaded
-# machine; it did so once in 737 tests here, in a CLI run with PoCL's threads alive. What tinviz
-# itself gets wrong is found on the same fixed inputs every time, so it fails both tries; ctest
-# lists every test that needed the second.
-ctest --test-dir build-asan --output-on-failure -j2 --repeat until-pass:2 -E '^viewer_browser_test$' "$@"
+#
+# A failed test is run again for one reason only: LeakSanitizer's own tracer sometimes crashes
+# while it stops the threads at exit ("Tracer caught signal 11 ... LeakSanitizer has encountered a
+# fatal error", google/sanitizers#1353), after the test's body has finished; on a loaded CI machine
+# it hit 4 of 906 tests twice in a row. scripts/lsan_tracer_crashes.py reads every failure's
+# output: if any failure lacks that crash, or shows a memory error, a leak or undefined behaviour,
+# the run fails at once; if all of them are the crash, those tests (and only they) get up to three
+# more tries, one at a time.
+report="$PWD/build-asan/sanitized-junit.xml"
+if ctest --test-dir build-asan --output-on-failure -j2 --output-junit "$report" -E '^viewer_browser_test$' "$@"; then
+  exit 0
+fi
+if ! python3 scripts/lsan_tracer_crashes.py "$report"; then
+  exit 1
+fi
+echo "test-sanitized.sh: the failures above were LeakSanitizer's tracer crash; running those tests again"
+ctest --test-dir build-asan --output-on-failure -j1 --rerun-failed --repeat until-pass:3

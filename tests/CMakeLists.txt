@@ -62,6 +62,9 @@ add_test(NAME tinviz_links_no_openimageio
 # (scripts/install-deps.sh installs chromium, chromium-driver and python3-selenium). Debian's
 # Python, not whichever python3 comes first on PATH: that is where python3-selenium lives.
 find_program(TINVIZ_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+# CI's rule for rerunning sanitized tests (scripts/test-sanitized.sh, docs/reliability.md).
+add_test(NAME lsan_tracer_crashes_test
+  COMMAND ${TINVIZ_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/lsan_tracer_crashes_test.py)
 add_test(NAME viewer_browser_test
   COMMAND ${TINVIZ_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/viewer/browser_test.py
           --tinviz $<TARGET_FILE:tinviz> --out ${CMAKE_BINARY_DIR}/test-tmp/browser)

@@ -139,6 +139,7 @@ void addAnimateCommand(CLI::App& app) {
     addSamplingOptions(*cmd, o->sampling);
     addModeOptions(*cmd, o->modes);
     addBackendOptions(*cmd, o->backend);
+    addDeviceBudgetOption(*cmd, o->backend);
     cmd->callback([o] { run(*o); });
 }
 

@@ -28,8 +28,11 @@ struct BackendOptions {
     std::string backend = "opencl";
     std::string device;
     std::string ray_kernel = "auto";
+    double device_budget_mib = 0;  // --device-budget (render, animate, view); 0: the device's memory
 };
 void addBackendOptions(CLI::App& command, BackendOptions& options);
+// --device-budget, for the commands that ray cast.
+void addDeviceBudgetOption(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);
 
 // --sampling, --adaptive-tolerance, --lod and --lod-bias (render, animate, bench): they

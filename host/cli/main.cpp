@@ -91,8 +91,16 @@ void addBackendOptions(CLI::App& command, BackendOptions& options) {
         ->capture_default_str();
 }
 
+void addDeviceBudgetOption(CLI::App& command, BackendOptions& options) {
+    command.add_option("--device-budget", options.device_budget_mib,
+                       "OpenCL device memory the volume may take, in MiB (default: all of the device's); a volume "
+                       "over it renders from the finest pyramid level that fits, and says so")
+        ->check(CLI::Range(1.0, 1e9));
+}
+
 BackendChoice backendChoice(const BackendOptions& options) {
-    return BackendChoice{parseBackendKind(options.backend), options.device, options.ray_kernel};
+    return BackendChoice{parseBackendKind(options.backend), options.device, options.ray_kernel,
+                         options.device_budget_mib};
 }
 
 void addSamplingOptions(CLI::App& command, SamplingOptions& options) {

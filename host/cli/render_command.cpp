@@ -110,6 +110,7 @@ void addRenderCommand(CLI::App& app) {
     addInputOptions(*cmd, opts->input);
     cmd->add_option("-o,--output", opts->out_dir, "Output folder")->required();
     addBackendOptions(*cmd, opts->backend);
+    addDeviceBudgetOption(*cmd, opts->backend);
     cmd->add_option("--scene", opts->scene_file, "Scene file (JSON): channels, camera, lighting, render, background");
     cmd->add_option("--width", opts->width, "Image width in pixels (default 512)")->check(CLI::Range(1, 16384));
     cmd->add_option("--height", opts->height, "Image height in pixels (default 512)")->check(CLI::Range(1, 16384));

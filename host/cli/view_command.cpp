@@ -76,6 +76,7 @@ void addViewCommand(CLI::App& app) {
                 "histograms, navigation, key frames) on a local port; open the printed URL");
     addInputOptions(*cmd, o->input);
     addBackendOptions(*cmd, o->backend);
+    addDeviceBudgetOption(*cmd, o->backend);
     cmd->add_option("--scene", o->scene_file, "Scene file (JSON) to start from");
     cmd->add_option("--host", o->host, "Address to listen on (default 127.0.0.1: this machine only)")
         ->capture_default_str();

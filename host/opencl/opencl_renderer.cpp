@@ -144,8 +144,13 @@ struct OpenClRenderer::State {
     // Level of detail: the levels uploaded (1: the volume alone), their grids and how the
     // pyramid was reduced; rebuilt when a frame asks for levels or reductions not there.
     std::optional<LodPyramid> pyramid;
-    int levels_built = 0;
+    int levels_built = 0;      // levels uploaded, from first_level on
+    int levels_requested = 0;  // levels the set was built for (more than built where it ran out)
     std::vector<LodReduction> reductions_built;
+    // Larger than the device: the pyramid level uploaded as the kernels' level 0. 0 unless the
+    // volume's levels exceed the device budget (planLevels).
+    int first_level = 0;
+    TzRenderParams frame_params{};  // the frame's parameters, as written (asynchronously) to `params`
     std::vector<TzGridParams> grids;
     std::vector<CellGrid> level_cells;
     bool device_is_cpu = false;
@@ -168,8 +173,7 @@ struct OpenClRenderer::State {
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
 
     void checkBufferSize(std::uint64_t bytes, const char* what) const {
-        const std::uint64_t limit = options.max_buffer_bytes ? std::min(options.max_buffer_bytes, device.max_allocation)
-                                                             : device.max_allocation;
+        const std::uint64_t limit = bufferLimit();
         if (bytes > limit)
             throw Error(fmt::format("{} needs {} on the device, but {} allows at most {} per buffer "
                                     "(use --backend reference, or crop the volume)",
@@ -192,7 +196,64 @@ struct OpenClRenderer::State {
                           const_cast<T*>(data.data()));
     }
 
-    const Volume& levelVolume(int l) const { return l == 0 ? volume : pyramid->level(l); }
+    // Level l as the kernels number them: the pyramid's level first_level + l.
+    const Volume& levelVolume(int l) const {
+        const int d = first_level + l;
+        return d == 0 ? volume : pyramid->level(d);
+    }
+
+    std::uint64_t bufferLimit() const {
+        return options.max_buffer_bytes ? std::min(options.max_buffer_bytes, device.max_allocation)
+                                        : device.max_allocation;
+    }
+
+    // Which pyramid levels to upload for a frame that asks for `levels`: from the finest level
+    // whose bricked voxels fit one buffer and whose voxels, channel masks, distance field and
+    // flags fit the device budget together, as many of the levels asked for as exist below it.
+    struct LevelPlan {
+        int first = 0, count = 1;
+        std::uint64_t bytes = 0;       // on the device, the levels uploaded
+        std::uint64_t full_bytes = 0;  // the same from level 0
+    };
+    LevelPlan planLevels(int levels) const {
+        const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+        const std::uint64_t channels = volume.channels.size();
+        const int available = lodLevelCount(volume.size);
+        std::vector<std::uint64_t> voxel_bytes, other_bytes;
+        std::array<int, 3> size = volume.size;
+        std::array<double, 3> spacing = volume.spacing_um;
+        for (int d = 0; d < available; ++d) {
+            voxel_bytes.push_back(BrickLayout::make(size, options.brick_edge).paddedVoxelCount() * channels * sample_bytes);
+            const std::uint64_t cell_count =
+                std::uint64_t(size[0] - 1) * std::uint64_t(size[1] - 1) * std::uint64_t(size[2] - 1);
+            other_bytes.push_back(2 * cell_count + cell_count / 8);  // masks, distance field (a byte each), flags
+            const auto next_size = coarserSize(size, spacing);
+            spacing = coarserSpacing(size, spacing);
+            size = next_size;
+        }
+        const std::uint64_t budget =
+            options.device_budget_bytes ? std::min(options.device_budget_bytes, device.global_memory) : device.global_memory;
+        const std::uint64_t limit = bufferLimit();
+        LevelPlan plan;
+        const auto sum = [&](int first, int count, bool with_other) {
+            std::uint64_t bytes = 0;
+            for (int d = first; d < first + count; ++d) bytes += voxel_bytes[d] + (with_other ? other_bytes[d] : 0);
+            return bytes;
+        };
+        plan.full_bytes = sum(0, std::min(std::max(levels, 1), available), true);
+        for (int first = 0; first < available; ++first) {
+            const int count = std::min(std::max(levels, 1), available - first);
+            if (sum(first, count, false) + 8 * sample_bytes <= limit && sum(first, count, true) <= budget) {
+                plan.first = first;
+                plan.count = count;
+                plan.bytes = sum(first, count, true);
+                return plan;
+            }
+        }
+        throw Error(fmt::format("the volume needs {} on the device even at its coarsest level, but {} allows at most "
+                                "{} per buffer and {} in all (use --backend reference, or crop the volume)",
+                                mib(sum(available - 1, 1, true)), device.name, mib(limit), mib(budget)));
+    }
 
     // All levels' bricked voxels in one buffer, level l from grids[l].voxel_offset.
     //
@@ -257,13 +318,23 @@ struct OpenClRenderer::State {
         voxels = cl::Buffer();
         voxel_memory = ZeroedHostMemory();
         pyramid.reset();
-        if (levels > 1) {
+        const LevelPlan plan = planLevels(levels);
+        levels_requested = levels;
+        first_level = plan.first;
+        if (plan.first + plan.count > 1) {
             const PhaseTimer timer;
-            pyramid.emplace(volume, levels, reductions);
+            pyramid.emplace(volume, plan.first + plan.count, reductions);
             spdlog::debug("set-up: level-of-detail pyramid ({} levels) built in {:.0f} ms (cpu {:.0f} ms)",
                           pyramid->levels(), timer.wallMs(), timer.cpuMs());
         }
-        levels = pyramid ? pyramid->levels() : 1;
+        if (first_level > 0) {
+            const Volume& finest = levelVolume(0);
+            spdlog::warn("the volume needs {} on {} at full resolution, over its budget: rendering from level {} of "
+                         "its pyramid ({}x{}x{} voxels of {:g}x{:g}x{:g} um, {})",
+                         mib(plan.full_bytes), device.name, first_level, finest.size[0], finest.size[1], finest.size[2],
+                         finest.spacing_um[0], finest.spacing_um[1], finest.spacing_um[2], mib(plan.bytes));
+        }
+        levels = plan.count;
         double flags_ms = 0, flags_cpu_ms = 0;
         grids.assign(std::size_t(levels), TzGridParams{});
         level_cells.assign(std::size_t(levels), CellGrid{});
@@ -398,7 +469,9 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
 
         spdlog::debug("set-up: OpenCL context and program ({}) in {:.0f} ms (cpu {:.0f} ms)",
                       s.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
-        s.setUpLevels(1, {});
+        // Averages until a frame says which channels need maxima (used only where the volume
+        // exceeds the device budget and a coarser level stands in for it).
+        s.setUpLevels(1, std::vector<LodReduction>(std::size_t(channels), LodReduction::Average));
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "setting up the OpenCL renderer on " + s.device.name));
@@ -416,14 +489,13 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
     try {
         s.times.classify_ms = 0;
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
-        const int levels = std::max(1, setup.params.lod_levels);
-        if (levels > 1) {
+        // A volume over the device budget renders from a coarser level with lod off too.
+        const int requested = std::max(1, setup.params.lod_levels);
+        if (requested > 1 || s.first_level > 0) {
             const auto reductions = lodReductions(setup);
-            if (levels > s.levels_built || reductions != s.reductions_built) s.setUpLevels(levels, reductions);
+            if (requested > s.levels_requested || reductions != s.reductions_built) s.setUpLevels(requested, reductions);
         }
-        if (levels > s.levels_built)
-            throw Error(fmt::format("internal: the frame asks for {} levels of detail, the volume has {}", levels,
-                                    s.levels_built));
+        const int levels = std::min(requested, s.levels_built);
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
         // The image buffers only grow: the viewer alternates previews and full frames, and
         // reallocating them each time cost a few ms a frame. The kernel packs each image at
@@ -434,7 +506,12 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.combined_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float));
             s.image_capacity = pixels;
         }
-        s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &setup.params);
+        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
+        // times farther (the footprint they follow is the full-resolution one's).
+        s.frame_params = setup.params;
+        s.frame_params.lod_levels = levels;
+        s.frame_params.lod_scale_um = setup.params.lod_scale_um * float(1 << s.first_level);
+        s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &s.frame_params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
         const std::size_t table_bytes = setup.tables.size() * sizeof(float);
         if (s.tables_bytes != table_bytes) {
@@ -482,7 +559,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             // The refinement is decided on the host (shared with the reference); each pass
             // casts its list of pixels in one 1-D launch, results packed in list order.
             s.times.kernel_ms = 0;
-            const auto footprint = materialFootprint(s.masks, s.cells.cells, setup.params.spacing_um, setup.camera);
+            const auto footprint = materialFootprint(s.masks, s.cells.cells, s.grid.spacing_um, setup.camera);
             RenderResult result = renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
                 const std::size_t n = batch.size();
                 ensureList(n);
@@ -545,6 +622,7 @@ const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
 RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
 double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
+int OpenClRenderer::finestLevel() const { return state_->first_level; }
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
 
 }  // namespace tinviz

@@ -32,6 +32,10 @@ struct OpenClOptions {
     int packet_lanes = 8;      // rays per work-item of the packet kernel (TZ_LANES)
     std::array<int, 2> local_size{8, 8};  // pixels per work-group (the packet kernel's too)
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
+    // Device memory the volume's levels, masks and distance field may take (0: the device's
+    // global memory). Where the volume does not fit, the finest pyramid level that does is
+    // rendered instead (docs/large-stacks.md, "Larger than the device").
+    std::uint64_t device_budget_bytes = 0;
 };
 
 struct FrameTimes {
@@ -57,6 +61,9 @@ public:
     double programBuildMs() const;     // the programs built so far: compile or cache load
                                        // (the level-of-detail variant on its first frame)
     bool programFromCache() const;     // all of them loaded from the cache
+    // The pyramid level the kernels read as their finest: 0, or more where the volume exceeds
+    // the device budget (OpenClOptions::device_budget_bytes).
+    int finestLevel() const;
     const FrameTimes& lastFrame() const;
 
 private:

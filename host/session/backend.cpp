@@ -58,7 +58,10 @@ public:
     // The renderer is made at the first frame: a backend that only pre-processes (or whose
     // volume is about to change) never bricks and uploads the volume for nothing.
     OpenClBackend(const Volume& volume, const BackendChoice& choice)
-        : volume_(volume), device_(choice.device), kernel_(parseRayKernel(choice.ray_kernel)) {}
+        : volume_(volume),
+          device_(choice.device),
+          kernel_(parseRayKernel(choice.ray_kernel)),
+          budget_bytes_(std::uint64_t(choice.device_budget_mib * 1024 * 1024)) {}
 
     RenderResult render(const RenderSetup& setup) override {
         // Bricks, flags and the upload follow the voxels: rebuilt once after they change.
@@ -75,10 +78,12 @@ public:
     double lastFrameMs() const override { return last_ms_; }
     std::string describe() const override {
         if (!renderer_) return "OpenCL";
-        return fmt::format("OpenCL on {}, {} kernel (program {} in {:.0f} ms)", renderer_->device().name,
+        const int finest = renderer_->finestLevel();
+        return fmt::format("OpenCL on {}, {} kernel (program {} in {:.0f} ms){}", renderer_->device().name,
                            rayKernelName(renderer_->kernel()),
                            renderer_->programFromCache() ? "loaded from cache" : "compiled",
-                           renderer_->programBuildMs());
+                           renderer_->programBuildMs(),
+                           finest > 0 ? fmt::format(", from pyramid level {} (over the device budget)", finest) : "");
     }
 
 private:
@@ -86,12 +91,14 @@ private:
         OpenClOptions o;
         o.device = device_;
         o.kernel = kernel_;
+        o.device_budget_bytes = budget_bytes_;
         return o;
     }
 
     const Volume& volume_;
     std::string device_;
     RayKernel kernel_;
+    std::uint64_t budget_bytes_;
     std::unique_ptr<OpenClRenderer> renderer_;
     std::unique_ptr<OpenClPreprocessor> preprocessor_;
     double last_ms_ = 0;

@@ -23,6 +23,9 @@ struct BackendChoice {
     BackendKind kind = BackendKind::OpenCl;
     std::string device;  // OpenCL only: "", N, cpu, gpu or a name substring (tinviz devices)
     std::string ray_kernel = "auto";  // OpenCL only: auto, ray or packet (OpenClOptions::kernel)
+    // OpenCL only: device memory the volume may take, in MiB (0: all of the device's); a volume
+    // over it renders from a coarser pyramid level (OpenClOptions::device_budget_bytes).
+    double device_budget_mib = 0;
 };
 
 class Backend {

@@ -267,6 +267,39 @@ TEST(Cli, BothBackendsRenderTheSameImages) {
     }
 }
 
+TEST(Cli, DeviceBudgetRendersFromTheLevelThatFitsAndSaysSo) {
+    const fs::path dir = scratch("budget");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    // The demo (257×257×64×3 uint8) takes 32 MiB on the device with its masks and distance
+    // field; level 1 (129×129×64) 8.5 MiB.
+    const std::string common = "render --demo --width 64 --height 48 --fov 25 ";
+    auto r = runCli(common + "--device-budget 16 -o " + (dir / "capped").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.out.find("from pyramid level 1 (over the device budget)"), std::string::npos) << r.out;
+    EXPECT_NE(r.err.find("rendering from level 1 of its pyramid (129x129x64 voxels"), std::string::npos) << r.err;
+    ASSERT_EQ(runCli(common + "-o " + (dir / "full").string(), dir).exit_code, 0);
+    const Image capped = readImage((dir / "capped" / "combined.png").string());
+    const Image full = readImage((dir / "full" / "combined.png").string());
+    ASSERT_EQ(capped.rgb.size(), full.rgb.size());
+    double energy = 0;
+    for (float v : capped.rgb) energy += v;
+    EXPECT_GT(energy, 1.0) << "the capped render is empty";
+    EXPECT_NE(capped.rgb, full.rgb) << "a budget below the volume changed nothing";
+    r = runCli(common + "--device-budget 64 -o " + (dir / "roomy").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(r.out.find("pyramid level"), std::string::npos) << r.out;
+    EXPECT_EQ(readImage((dir / "roomy" / "combined.png").string()).rgb, full.rgb);
+    for (const char* bad : {"0", "-5", "lots"}) {
+        r = runCli(common + "--device-budget " + bad + " -o " + (dir / "bad").string(), dir);
+        EXPECT_NE(r.exit_code, 0) << bad;
+        EXPECT_NE(r.err.find("--device-budget"), std::string::npos) << r.err;
+        EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "one line: " << r.err;
+        EXPECT_FALSE(fs::exists(dir / "bad")) << bad;
+    }
+    for (const char* command : {"animate", "view"})
+        EXPECT_NE(runCli(std::string(command) + " --help", dir).out.find("--device-budget"), std::string::npos) << command;
+}
+
 TEST(Cli, LevelOfDetailFlagsOnRenderAnimateAndBench) {
     const fs::path dir = scratch("lod");
     if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";

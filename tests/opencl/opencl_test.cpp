@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "host/accel/acceleration.h"
+#include "host/accel/pyramid.h"
 #include "host/error.h"
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
@@ -657,22 +658,97 @@ TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
     unsetenv("TINVIZ_KERNEL_CACHE");
 }
 
-TEST(OpenClHost, OversizedVolumeIsAClearError) {
+// Larger than the device (issue 12 part 3, first step): a volume over the device budget is
+// rendered from the finest pyramid level that fits. With x and y odd and z not halved, level 1
+// spans the same box as the volume, so the frame must be, bit for bit, the frame of level 1
+// given as the volume itself, with the same explicit step, opacity unit and windows.
+TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
     REQUIRE_OPENCL();
-    // A buffer cap below the volume's size stands in for a small device: the renderer must
+    const Volume v = blobs(3, SampleType::UInt16);  // 37×29×17 at 0.3×0.3×0.9 µm
+    Scene scene;
+    scene.render.width = 45;
+    scene.render.height = 31;
+    scene.render.step_um = 0.2;
+    scene.render.opacity_unit_um = 0.3;
+    scene.lighting.shading = true;
+    for (int c = 0; c < 3; ++c) {
+        ChannelSettings ch;
+        ch.window = std::array<double, 2>{100, 4000};
+        ch.transfer = {0.0, 1.0, 0.4};
+        scene.channels.push_back(ch);
+    }
+    const auto e = v.extentUm();
+    scene.camera.eye = Vec3{0.4 * e[0], 0.45 * e[1], 0.5 * e[2]};  // inside, as biologists look
+    scene.camera.look_at = Vec3{0.9 * e[0], 0.8 * e[1], 0.6 * e[2]};
+    scene.camera.fov_deg = 70;
+    for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip}) {
+        scene.render.mode = mode;
+        const RenderSetup setup = resolveScene(scene, v);
+        const Volume level1 = coarsenVolume(v, lodReductions(setup));
+        ASSERT_EQ(level1.size, (std::array<int, 3>{19, 15, 17}));
+        const RenderSetup level1_setup = resolveScene(scene, level1);
+        for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+            const std::string what = fmt::format("{} {}", renderModeName(mode), rayKernelName(kernel));
+            OpenClOptions o;
+            o.device = testDevice();
+            o.kernel = kernel;
+            const RenderResult full = OpenClRenderer(v, o).render(setup);
+            const RenderResult expected = OpenClRenderer(level1, o).render(level1_setup);
+            // The volume takes about 218 KiB on the device with its masks and distance field,
+            // level 1 64 KiB.
+            o.device_budget_bytes = 100 * 1024;
+            OpenClRenderer capped(v, o);
+            EXPECT_EQ(capped.finestLevel(), 1) << what;
+            const RenderResult result = capped.render(setup);
+            EXPECT_EQ(capped.finestLevel(), 1) << what;
+            for (int l = 0; l < 3; ++l) EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << " " << l;
+            EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what;
+            EXPECT_NE(result.combined.rgb, full.combined.rgb) << what << ": the full volume's frame";
+            // A budget the volume fits changes nothing.
+            o.device_budget_bytes = 1024 * 1024;
+            OpenClRenderer roomy(v, o);
+            EXPECT_EQ(roomy.render(setup).combined.rgb, full.combined.rgb) << what;
+            EXPECT_EQ(roomy.finestLevel(), 0) << what;
+        }
+    }
+    // Level of detail on: the levels below the one that fits.
+    scene.render.mode = RenderMode::Composite;
+    scene.render.lod = true;
+    const RenderSetup lod = resolveScene(scene, v);
+    ASSERT_EQ(lod.params.lod_levels, 4);
+    OpenClOptions o;
+    o.device = testDevice();
+    o.device_budget_bytes = 100 * 1024;
+    OpenClRenderer capped(v, o);
+    const RenderResult coarse = capped.render(lod);
+    EXPECT_EQ(capped.finestLevel(), 1);
+    double energy = 0;
+    for (float x : coarse.combined.rgb) energy += x;
+    EXPECT_GT(energy, 1.0) << "level of detail over the budget rendered nothing";
+}
+
+TEST(OpenClHost, AVolumeNoLevelOfWhichFitsIsAClearError) {
+    REQUIRE_OPENCL();
+    // A buffer cap below even the coarsest level stands in for a tiny device: the renderer must
     // refuse with the sizes, not crash or fail inside the driver.
     OpenClOptions o;
     o.device = testDevice();
-    o.max_buffer_bytes = 64 * 1024;
-    const Volume v = blobs(5, SampleType::UInt16);  // 40×32×24 padded × 5 × 2 bytes ≈ 300 KiB
+    o.max_buffer_bytes = 4 * 1024;
+    const Volume v = blobs(5, SampleType::UInt16);  // coarsest level 5×4×17 padded 8×8×24 × 5 × 2 bytes
     try {
         OpenClRenderer r(v, o);
         FAIL() << "an oversized volume was accepted";
     } catch (const Error& e) {
         const std::string what = e.what();
-        EXPECT_NE(what.find("the volume needs 0.3 MiB"), std::string::npos) << what;
-        EXPECT_NE(what.find("at most 0.1 MiB per buffer"), std::string::npos) << what;
+        EXPECT_NE(what.find("on the device even at its coarsest level"), std::string::npos) << what;
+        EXPECT_NE(what.find("per buffer"), std::string::npos) << what;
+        EXPECT_NE(what.find("use --backend reference, or crop the volume"), std::string::npos) << what;
+        EXPECT_EQ(what.find('\n'), std::string::npos) << "one line: " << what;
     }
+    // The budget refuses the same way.
+    o.max_buffer_bytes = 0;
+    o.device_budget_bytes = 1024;
+    EXPECT_THROW(OpenClRenderer(v, o), Error);
 }
 
 }  // namespace

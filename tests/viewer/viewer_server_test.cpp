@@ -200,8 +200,15 @@ TEST_F(ViewerServerTest, FramesOfEveryViewAtBothQualities) {
     EXPECT_EQ(p->get_header_value("Content-Type"), "image/jpeg");
     EXPECT_EQ(p->get_header_value("X-Tinviz-Quality"), "preview");
     const Image preview = decode(p->body);
-    EXPECT_EQ(preview.width, 48);
-    EXPECT_EQ(preview.height, 40);
+    // 1/2 of the frame, or less where the first frame measured slow (previewDivisor; on a fresh
+    // machine PoCL compiles the kernel for its work-group size during the first frame, and
+    // under load that took long enough for a divisor of 4). Whichever: both axes by the same.
+    const int divisor = (96 + preview.width - 1) / preview.width;
+    EXPECT_GE(divisor, 2);
+    EXPECT_LE(divisor, kMaxPreviewDivisor);
+    EXPECT_EQ(preview.width, std::max(16, (96 + divisor - 1) / divisor));
+    EXPECT_EQ(preview.height, std::max(16, (80 + divisor - 1) / divisor));
+    EXPECT_EQ(p->get_header_value("X-Tinviz-Size"), fmt::format("{}x{}", preview.width, preview.height));
     EXPECT_GT(meanValue(preview), 0.01);
 
     for (int c = 0; c < 3; ++c) {
@@ -215,7 +222,9 @@ TEST_F(ViewerServerTest, FramesOfEveryViewAtBothQualities) {
     const Image mosaic = frame("view=mosaic");
     EXPECT_GT(mosaic.width, 96 * 2);
     const Image png_preview = frame("view=channel-1&quality=preview&format=png");
-    EXPECT_EQ(png_preview.width, 48);
+    const int png_divisor = (96 + png_preview.width - 1) / png_preview.width;
+    EXPECT_GE(png_divisor, 2);
+    EXPECT_EQ(png_preview.height, std::max(16, (80 + png_divisor - 1) / png_divisor));
 }
 
 TEST_F(ViewerServerTest, OneRenderServesEveryViewOfAScene) {
