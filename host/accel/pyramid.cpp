@@ -2,7 +2,8 @@
 #include "host/accel/pyramid.h"
 
 #include <algorithm>
-#include <thread>
+
+#include "host/parallel_tasks.h"
 
 namespace tinviz {
 
@@ -15,65 +16,68 @@ bool halvesZ(const std::array<int, 3>& size, const std::array<double, 3>& spacin
 
 int halved(int n) { return n < 3 ? n : n / 2 + 1; }  // covers the fine box: 2·(n' − 1) >= n − 1
 
-// One axis of the reduction: out[i] = reduce(in[2i−1], in[2i], in[2i+1]) (indices clamped),
-// for every line along `axis` of a grid of `size` (x fastest). Values are kept ×4 per averaged
-// axis (the tent's weights 1, 2, 1), so the sums stay exact until the final rounding.
-template <LodReduction R>
-std::vector<std::uint32_t> reduceAxis(const std::vector<std::uint32_t>& in, const std::array<int, 3>& size, int axis,
-                                      std::array<int, 3>& out_size) {
-    out_size = size;
-    const int n = size[axis], m = halved(n);
-    out_size[axis] = m;
-    const std::size_t count = std::size_t(out_size[0]) * std::size_t(out_size[1]) * std::size_t(out_size[2]);
-    std::vector<std::uint32_t> out(count);
-    const std::size_t stride_in = axis == 0 ? 1 : axis == 1 ? std::size_t(size[0]) : std::size_t(size[0]) * std::size_t(size[1]);
-    const std::size_t stride_out =
-        axis == 0 ? 1 : axis == 1 ? std::size_t(out_size[0]) : std::size_t(out_size[0]) * std::size_t(out_size[1]);
-    // Lines: every combination of the other two axes' indices.
-    const int a1 = axis == 0 ? 1 : 0, a2 = axis == 2 ? 1 : 2;
-    const auto index = [](const std::array<int, 3>& s, int x, int y, int z) {
-        return (std::size_t(z) * std::size_t(s[1]) + std::size_t(y)) * std::size_t(s[0]) + std::size_t(x);
-    };
-    for (int j2 = 0; j2 < size[a2]; ++j2)
-        for (int j1 = 0; j1 < size[a1]; ++j1) {
-            std::array<int, 3> c{0, 0, 0};
-            c[a1] = j1;
-            c[a2] = j2;
-            const std::uint32_t* src = in.data() + index(size, c[0], c[1], c[2]);
-            std::uint32_t* dst = out.data() + index(out_size, c[0], c[1], c[2]);
-            for (int i = 0; i < m; ++i) {
-                const int centre = std::min(2 * i, n - 1);
-                const std::uint32_t a = src[std::size_t(std::max(centre - 1, 0)) * stride_in];
-                const std::uint32_t b = src[std::size_t(centre) * stride_in];
-                const std::uint32_t d = src[std::size_t(std::min(centre + 1, n - 1)) * stride_in];
-                dst[std::size_t(i) * stride_out] = R == LodReduction::Max ? std::max({a, b, d}) : a + 2 * b + d;
-            }
-        }
-    return out;
+// The taps of output index i along an axis of n samples: in[2i−1], in[2i], in[2i+1] with
+// weights 1, 2, 1 (indices clamped), or in[i] alone where the axis is not reduced.
+struct Taps {
+    int count = 1;
+    int index[3] = {0, 0, 0};
+    std::uint32_t weight[3] = {1, 1, 1};
+};
+
+Taps tapsOf(int i, int n, bool reduced) {
+    Taps t;
+    if (!reduced) {
+        t.index[0] = i;
+        return t;
+    }
+    const int centre = std::min(2 * i, n - 1);
+    t.count = 3;
+    t.index[0] = std::max(centre - 1, 0);
+    t.index[1] = centre;
+    t.index[2] = std::min(centre + 1, n - 1);
+    t.weight[1] = 2;
+    return t;
 }
 
+// One output section k of a channel: out(i, j, k) = reduce over the taps of i, j and k of
+// in(x, y, z), the tent's weights multiplied (1, 2, 1 per reduced axis, so the sums stay exact
+// integers until the final rounding) or the maximum. Each output row first combines its input
+// rows (over the y and z taps) into one 32-bit row, in the cache, then reduces along x: the same
+// integers as reducing x, y and z in turn over whole-volume 32-bit copies, which took 1.3 GB of
+// scratch and 6 s of CPU for a 629 MB stack.
 template <LodReduction R>
-std::vector<std::uint16_t> coarsenChannel(const Volume& volume, int channel, bool halve_z) {
-    const auto& voxels = volume.channels[std::size_t(channel)].voxels;
-    std::vector<std::uint32_t> data(voxels.begin(), voxels.end());
-    std::array<int, 3> size = volume.size, out_size{};
-    int averaged_axes = 0;
-    for (int axis = 0; axis < 3; ++axis) {
-        if (axis == 2 && !halve_z) continue;
-        if (size[axis] < 3) continue;  // halved() keeps it; nothing to reduce
-        data = reduceAxis<R>(data, size, axis, out_size);
-        size = out_size;
-        ++averaged_axes;
+void coarsenSection(const std::vector<std::uint16_t>& in, const std::array<int, 3>& size, const std::array<bool, 3>& reduced,
+                    const std::array<int, 3>& out_size, int k, std::vector<std::uint32_t>& row, std::uint16_t* out) {
+    const std::size_t nx = std::size_t(size[0]), ny = std::size_t(size[1]);
+    const int averaged_axes = int(reduced[0]) + int(reduced[1]) + int(reduced[2]);
+    const int shift = 2 * averaged_axes;  // the weights sum to 4 per averaged axis
+    const std::uint32_t half = shift > 0 ? 1u << (shift - 1) : 0u;
+    const Taps tz = tapsOf(k, size[2], reduced[2]);
+    row.resize(nx);
+    std::vector<Taps> tx(static_cast<std::size_t>(out_size[0]));
+    for (int i = 0; i < out_size[0]; ++i) tx[std::size_t(i)] = tapsOf(i, size[0], reduced[0]);
+    for (int j = 0; j < out_size[1]; ++j) {
+        const Taps ty = tapsOf(j, size[1], reduced[1]);
+        std::fill(row.begin(), row.end(), 0u);
+        std::uint32_t* r = row.data();
+        for (int a = 0; a < tz.count; ++a)
+            for (int b = 0; b < ty.count; ++b) {
+                const std::uint16_t* src = in.data() + (std::size_t(tz.index[a]) * ny + std::size_t(ty.index[b])) * nx;
+                const std::uint32_t w = tz.weight[a] * ty.weight[b];
+                if (R == LodReduction::Max)
+                    for (std::size_t x = 0; x < nx; ++x) r[x] = std::max(r[x], std::uint32_t(src[x]));
+                else
+                    for (std::size_t x = 0; x < nx; ++x) r[x] += w * src[x];
+            }
+        std::uint16_t* dst = out + std::size_t(j) * std::size_t(out_size[0]);
+        for (int i = 0; i < out_size[0]; ++i) {
+            const Taps& t = tx[std::size_t(i)];
+            std::uint32_t v = 0;
+            for (int c = 0; c < t.count; ++c)
+                v = R == LodReduction::Max ? std::max(v, r[t.index[c]]) : v + t.weight[c] * r[t.index[c]];
+            dst[i] = R == LodReduction::Max ? std::uint16_t(v) : std::uint16_t((v + half) >> shift);
+        }
     }
-    std::vector<std::uint16_t> result(data.size());
-    if (R == LodReduction::Max) {
-        std::copy(data.begin(), data.end(), result.begin());
-    } else {
-        const int shift = 2 * averaged_axes;  // the weights sum to 4 per axis
-        const std::uint32_t half = shift > 0 ? 1u << (shift - 1) : 0u;
-        for (std::size_t i = 0; i < data.size(); ++i) result[i] = std::uint16_t((data[i] + half) >> shift);
-    }
-    return result;
 }
 
 }  // namespace
@@ -104,19 +108,29 @@ Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& redu
     out.spacing_um = coarserSpacing(volume.size, volume.spacing_um);
     out.sample_type = volume.sample_type;
     out.channels.resize(volume.channels.size());
-    const bool halve_z = halvesZ(volume.size, volume.spacing_um);
-    // One thread per channel: the channels are independent and each pass streams memory.
-    std::vector<std::thread> workers;
+    // An axis of fewer than 3 samples keeps its size (halved()): nothing to reduce along it.
+    const std::array<bool, 3> reduced{volume.size[0] >= 3, volume.size[1] >= 3,
+                                      halvesZ(volume.size, volume.spacing_um) && volume.size[2] >= 3};
+    const std::size_t section = std::size_t(out.size[0]) * std::size_t(out.size[1]);
     for (std::size_t l = 0; l < volume.channels.size(); ++l) {
         out.channels[l].name = volume.channels[l].name;
         out.channels[l].source = volume.channels[l].source;
-        const LodReduction r = l < reductions.size() ? reductions[l] : LodReduction::Average;
-        workers.emplace_back([&, l, r] {
-            out.channels[l].voxels = r == LodReduction::Max ? coarsenChannel<LodReduction::Max>(volume, int(l), halve_z)
-                                                            : coarsenChannel<LodReduction::Average>(volume, int(l), halve_z);
-        });
+        out.channels[l].voxels.resize(section * std::size_t(out.size[2]));
     }
-    for (auto& w : workers) w.join();
+    // Tasks are (channel, output section): they write disjoint sections.
+    const std::size_t sections = std::size_t(out.size[2]);
+    std::vector<std::vector<std::uint32_t>> rows(workerCount(volume.channels.size() * sections));
+    parallelTasks(volume.channels.size() * sections, [&](std::size_t task, std::size_t worker) {
+        const std::size_t l = task / sections;
+        const int k = int(task % sections);
+        const LodReduction r = l < reductions.size() ? reductions[l] : LodReduction::Average;
+        std::uint16_t* dst = out.channels[l].voxels.data() + std::size_t(k) * section;
+        if (r == LodReduction::Max)
+            coarsenSection<LodReduction::Max>(volume.channels[l].voxels, volume.size, reduced, out.size, k, rows[worker], dst);
+        else
+            coarsenSection<LodReduction::Average>(volume.channels[l].voxels, volume.size, reduced, out.size, k,
+                                                  rows[worker], dst);
+    });
     return out;
 }
 

@@ -469,9 +469,10 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
 
         spdlog::debug("set-up: OpenCL context and program ({}) in {:.0f} ms (cpu {:.0f} ms)",
                       s.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
-        // Averages until a frame says which channels need maxima (used only where the volume
-        // exceeds the device budget and a coarser level stands in for it).
-        s.setUpLevels(1, std::vector<LodReduction>(std::size_t(channels), LodReduction::Average));
+        // The levels are bricked and uploaded on the first frame, which says how many it wants
+        // and how to reduce them (building level 0 here would brick it twice for a first frame
+        // with level of detail on). What does not fit the device at all is refused here.
+        s.first_level = s.planLevels(1).first;
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "setting up the OpenCL renderer on " + s.device.name));
@@ -491,9 +492,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume over the device budget renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
-        if (requested > 1 || s.first_level > 0) {
+        const bool nothing_built = s.levels_requested == 0;
+        if (nothing_built || requested > 1 || s.first_level > 0) {
             const auto reductions = lodReductions(setup);
-            if (requested > s.levels_requested || reductions != s.reductions_built) s.setUpLevels(requested, reductions);
+            if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built)
+                s.setUpLevels(requested, reductions);
         }
         const int levels = std::min(requested, s.levels_built);
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);

@@ -365,15 +365,24 @@ class Renderer:
     ``backend``: ``"opencl"`` (the kernels, the default; on PoCL without a GPU) or
     ``"reference"`` (the scalar reference caster). ``device``: as ``tinviz --device`` takes it
     (``None``: the first GPU, else the first CPU; ``"cpu"``, ``"gpu"``, an index or part of a
-    name; ``tinviz devices`` lists them).
+    name; ``tinviz devices`` lists them). ``device_budget_mib``: device memory the volume may
+    take (``None``: all of the device's); a volume over it renders from the finest level of its
+    pyramid that fits, as ``tinviz render --device-budget`` does, and :attr:`Frame.backend` says
+    which.
 
     The renderer keeps a copy of the last volume it rendered, uploaded and pre-processed, so
     further frames of the same volume pay only for the scene; rendering another volume
     replaces it. A Renderer may be shared between threads (one frame at a time).
     """
 
-    def __init__(self, backend: str = "opencl", device: Optional[str] = None, ray_kernel: str = "auto"):
-        self._impl = _core.Renderer(str(backend), "" if device is None else str(device), str(ray_kernel))
+    def __init__(self, backend: str = "opencl", device: Optional[str] = None, ray_kernel: str = "auto",
+                 device_budget_mib: Optional[float] = None):
+        budget = 0.0
+        if device_budget_mib is not None:
+            budget = float(device_budget_mib)
+            if not (1.0 <= budget <= 1e9):
+                raise ValueError(f"device_budget_mib {device_budget_mib!r}: expected MiB from 1 to 1e9, or None")
+        self._impl = _core.Renderer(str(backend), "" if device is None else str(device), str(ray_kernel), budget)
 
     def render(self, volume: Volume, scene: SceneLike = None) -> Frame:
         """Renders one frame of ``volume`` as ``scene`` says (a :class:`Scene`, a dict in the

@@ -83,5 +83,92 @@ TEST(LodPyramid, MaxReductionKeepsEveryPeak) {
     EXPECT_EQ(top, 4000);
 }
 
+// The reduction straight from its definition: every output voxel from its up to 27 taps, the
+// weights 1, 2, 1 multiplied per reduced axis, rounded once (or the maximum of the taps).
+Volume bruteForceCoarsen(const Volume& v, const std::vector<LodReduction>& reductions) {
+    Volume out;
+    out.size = coarserSize(v.size, v.spacing_um);
+    out.spacing_um = coarserSpacing(v.size, v.spacing_um);
+    out.sample_type = v.sample_type;
+    std::array<bool, 3> reduced{};
+    for (int a = 0; a < 3; ++a) reduced[a] = out.size[a] != v.size[a];
+    int shift = 0;
+    for (bool r : reduced) shift += r ? 2 : 0;
+    for (std::size_t l = 0; l < v.channels.size(); ++l) {
+        Channel c;
+        c.voxels.resize(out.voxelCount());
+        for (int k = 0; k < out.size[2]; ++k)
+            for (int j = 0; j < out.size[1]; ++j)
+                for (int i = 0; i < out.size[0]; ++i) {
+                    const std::array<int, 3> o{i, j, k};
+                    std::uint64_t sum = 0, top = 0;
+                    for (int dz = -1; dz <= 1; ++dz)
+                        for (int dy = -1; dy <= 1; ++dy)
+                            for (int dx = -1; dx <= 1; ++dx) {
+                                const std::array<int, 3> d{dx, dy, dz};
+                                std::array<int, 3> p{};
+                                std::uint64_t w = 1;
+                                bool tap = true;
+                                for (int a = 0; a < 3; ++a) {
+                                    if (!reduced[a]) {
+                                        tap = tap && d[a] == 0;
+                                        p[a] = o[a];
+                                        continue;
+                                    }
+                                    const int centre = std::min(2 * o[a], v.size[a] - 1);
+                                    p[a] = std::clamp(centre + d[a], 0, v.size[a] - 1);
+                                    w *= d[a] == 0 ? 2 : 1;
+                                }
+                                if (!tap) continue;
+                                const std::uint64_t x = v.at(int(l), p[0], p[1], p[2]);
+                                sum += w * x;
+                                top = std::max(top, x);
+                            }
+                    const bool max = l < reductions.size() && reductions[l] == LodReduction::Max;
+                    c.voxels[out.index(i, j, k)] =
+                        std::uint16_t(max ? top : shift > 0 ? (sum + (1u << (shift - 1))) >> shift : sum);
+                }
+        out.channels.push_back(std::move(c));
+    }
+    return out;
+}
+
+TEST(LodPyramid, BothReductionsAreTheirDefinitionOnEveryShape) {
+    // Odd and even sizes, axes too short to reduce (1 and 2 samples), z halved and kept,
+    // random 16-bit values up to 65535 (the 32-bit sums of 27 taps must not overflow).
+    std::uint32_t state = 12345;
+    const auto next = [&] {
+        state = state * 1664525u + 1013904223u;
+        return std::uint16_t(state >> 16);
+    };
+    struct Shape {
+        std::array<int, 3> size;
+        std::array<double, 3> spacing;
+    };
+    const Shape shapes[] = {{{21, 17, 9}, {0.3, 0.3, 0.3}}, {{20, 16, 8}, {0.3, 0.3, 0.3}}, {{19, 12, 7}, {0.2, 0.2, 0.6}},
+                            {{2, 9, 5}, {0.3, 0.3, 0.3}},   {{9, 1, 4}, {0.3, 0.3, 0.2}},   {{5, 6, 2}, {0.3, 0.3, 0.3}},
+                            {{33, 30, 1}, {0.1, 0.1, 0.1}}};
+    for (const Shape& shape : shapes) {
+        Volume v;
+        v.size = shape.size;
+        v.spacing_um = shape.spacing;
+        v.sample_type = SampleType::UInt16;
+        for (int l = 0; l < 2; ++l) {
+            Channel c;
+            c.voxels.resize(v.voxelCount());
+            for (auto& x : c.voxels) x = next();
+            v.channels.push_back(std::move(c));
+        }
+        const std::vector<LodReduction> reductions{LodReduction::Average, LodReduction::Max};
+        const Volume fast = coarsenVolume(v, reductions);
+        const Volume slow = bruteForceCoarsen(v, reductions);
+        const std::string what = std::to_string(shape.size[0]) + "x" + std::to_string(shape.size[1]) + "x" +
+                                 std::to_string(shape.size[2]);
+        ASSERT_EQ(fast.size, slow.size) << what;
+        EXPECT_EQ(fast.spacing_um, slow.spacing_um) << what;
+        for (int l = 0; l < 2; ++l) EXPECT_EQ(fast.channels[l].voxels, slow.channels[l].voxels) << what << " channel " << l;
+    }
+}
+
 }  // namespace
 }  // namespace tinviz

@@ -65,6 +65,21 @@ Volume blobs(int channels, SampleType type) {
     return v;
 }
 
+// A scene of `channels` channels, each with `window` and an opacity ramp from 0 to `top`
+// over it, at width × height pixels.
+Scene rampScene(int channels, std::array<double, 2> window, double top, int width, int height) {
+    Scene scene;
+    scene.render.width = width;
+    scene.render.height = height;
+    for (int c = 0; c < channels; ++c) {
+        ChannelSettings ch;
+        ch.window = window;
+        ch.transfer = {0.0, 1.0, top};
+        scene.channels.push_back(ch);
+    }
+    return scene;
+}
+
 struct Specimen {
     std::string name;
     Volume volume;
@@ -377,15 +392,7 @@ Volume noise(int channels) {
 
 TEST(AdaptiveSampling, WhereEverythingIsRefinedItEqualsExact) {
     const Volume v = noise(2);
-    Scene scene;
-    scene.render.width = 37;
-    scene.render.height = 29;
-    for (int c = 0; c < 2; ++c) {
-        ChannelSettings ch;
-        ch.window = std::array<double, 2>{0, 255};
-        ch.transfer = {0.0, 1.0, 0.3};
-        scene.channels.push_back(ch);
-    }
+    Scene scene = rampScene(2, {0, 255}, 0.3, 37, 29);
     const auto e = v.extentUm();
     scene.camera.eye = Vec3{0.5 * e[0], 0.5 * e[1], 0.3 * e[2]};  // inside: every ray meets noise
     scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], e[2]};
@@ -665,18 +672,10 @@ TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
 TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
     REQUIRE_OPENCL();
     const Volume v = blobs(3, SampleType::UInt16);  // 37×29×17 at 0.3×0.3×0.9 µm
-    Scene scene;
-    scene.render.width = 45;
-    scene.render.height = 31;
+    Scene scene = rampScene(3, {100, 4000}, 0.4, 45, 31);
     scene.render.step_um = 0.2;
     scene.render.opacity_unit_um = 0.3;
     scene.lighting.shading = true;
-    for (int c = 0; c < 3; ++c) {
-        ChannelSettings ch;
-        ch.window = std::array<double, 2>{100, 4000};
-        ch.transfer = {0.0, 1.0, 0.4};
-        scene.channels.push_back(ch);
-    }
     const auto e = v.extentUm();
     scene.camera.eye = Vec3{0.4 * e[0], 0.45 * e[1], 0.5 * e[2]};  // inside, as biologists look
     scene.camera.look_at = Vec3{0.9 * e[0], 0.8 * e[1], 0.6 * e[2]};

@@ -126,3 +126,26 @@ def test_other_threads_run_while_a_frame_renders():
     inside = [start] + [t for t in ticks if start < t < end] + [end]
     longest_gap = max(b - a for a, b in zip(inside, inside[1:]))
     assert len(during) >= 3 and longest_gap < 0.8 * (end - start), (len(during), longest_gap, end - start)
+
+
+def test_a_device_budget_renders_from_the_level_that_fits_as_the_cli_does(tmp_path, cli):
+    # 2 channels of 257 x 257 x 40 uint16: about 21 MiB on the device with masks and distance
+    # field; level 1 (129 x 129 x 40) about 5 MiB.
+    stack = cell_stack(channels=2, z=40, y=257, x=257)
+    spacing = (0.2, 0.2, 0.6)
+    path = tmp_path / "cells.tif"
+    write_hyperstack(path, stack, spacing)
+    volume = tinviz.load(path)
+    capped = tinviz.Renderer("opencl", device_budget_mib=8).render(volume, SMALL)
+    assert "from pyramid level 1 (over the device budget)" in capped.backend
+    full = tinviz.Renderer("opencl").render(volume, SMALL)
+    assert "pyramid level" not in full.backend
+    assert capped.combined.max() > 0.2
+    assert not np.array_equal(capped.combined, full.combined)
+    printed = cli("render", path, "--width", 64, "--height", 48, "--device-budget", 8, "-o", tmp_path / "out")
+    assert printed.returncode == 0, printed.stderr
+    assert "rendering from level 1 of its pyramid (129x129x40 voxels" in printed.stderr
+    np.testing.assert_array_equal(read_png(tmp_path / "out" / "combined.png"), capped.to_uint8())
+    for bad in (0, -1, float("nan"), 1e10):
+        with pytest.raises(ValueError, match=r"^device_budget_mib .*: expected MiB from 1 to 1e9, or None$"):
+            tinviz.Renderer("opencl", device_budget_mib=bad)
