@@ -224,6 +224,7 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
 
         super().__init__()
         self.viewer = napari_viewer
+        self._backend = backend
         self.renderer = tinviz.Renderer(backend)
         self._volume_key: Optional[Tuple] = None
         self._volume: Optional[tinviz.Volume] = None
@@ -232,6 +233,13 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         for box in (self.width_box, self.height_box):
             box.setRange(16, 4096)
             box.setValue(512)
+        # Device memory the volume may take (0: all of the device's): a stack over it renders
+        # from the finest pyramid level that fits (tinviz render --device-budget).
+        self.budget_box = QSpinBox()
+        self.budget_box.setRange(0, 1_000_000)
+        self.budget_box.setSuffix(" MiB")
+        self.budget_box.setSpecialValueText("all of the device")
+        self.budget_box.valueChanged.connect(lambda _: self._use_budget())
         self.frames_box = QSpinBox()
         self.frames_box.setRange(2, 3600)
         self.frames_box.setValue(36)
@@ -249,6 +257,7 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         self.fly_button.clicked.connect(lambda: self.fly_through())
         layout.addRow("width", self.width_box)
         layout.addRow("height", self.height_box)
+        layout.addRow("device budget", self.budget_box)
         layout.addRow(self.render_button)
         layout.addRow("frames", self.frames_box)
         layout.addRow("folder", self.out_dir)
@@ -256,6 +265,11 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         layout.addRow(self.turntable_button)
         layout.addRow(self.fly_button)
         layout.addRow(self.status)
+
+    def _use_budget(self) -> None:
+        """A new renderer for the budget box's value: the old one's upload was sized for the old."""
+        budget = self.budget_box.value()
+        self.renderer = tinviz.Renderer(self._backend, device_budget_mib=budget if budget > 0 else None)
 
     def selected_layers(self) -> list:
         """The channels, in the layer list's order: the selected image layers when two or more
@@ -298,7 +312,9 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         image = np.clip(frame.combined, 0, 1)
         if self.viewer.dims.ndisplay == 3 and mirrors_napari(self.viewer.camera):
             image = image[:, ::-1]  # as napari shows the volume (see camera_from_napari)
-        self.status.setText(f"{frame.frame_ms:.0f} ms")
+        # "…, from pyramid level 1 (over the device budget)" where the budget made it coarser.
+        coarser = frame.backend.find("from pyramid level")
+        self.status.setText(f"{frame.frame_ms:.0f} ms" + (f", {frame.backend[coarser:]}" if coarser >= 0 else ""))
         for layer in self.viewer.layers:
             if layer.metadata.get(_OUTPUT_KEY) == id(self):
                 layer.data = image

@@ -106,6 +106,31 @@ def test_render_adds_the_combined_image_that_tinviz_render_makes(make_napari_vie
     assert widget.render() is layer  # a second render updates the layer
 
 
+def test_a_device_budget_renders_from_the_level_that_fits_and_says_so(make_napari_viewer):
+    viewer = make_napari_viewer()
+    # 2 channels of 257 x 257 x 65 uint16 (z at 1.5 um, so not halved): 27.7 MiB on the device
+    # with masks and distance field, level 1 (129 x 129 x 65) 7.2 MiB.
+    stack = np.zeros((2, 65, 257, 257), np.uint16)
+    stack[:, 20:45, 60:200, 60:200] = 1500
+    stack[1, 25:40, 100:150, 90:170] = 3000
+    add_cells(viewer, stack)
+    widget = TinvizWidget(viewer)
+    widget.width_box.setValue(64)
+    widget.height_box.setValue(48)
+    full = np.array(widget.render().data)
+    assert "pyramid" not in widget.status.text()
+    widget.budget_box.setValue(16)
+    capped = np.array(widget.render().data)
+    assert widget.status.text().endswith(", from pyramid level 1 (over the device budget)"), widget.status.text()
+    volume, scene = widget.scene()
+    expected = tinviz.Renderer("opencl", device_budget_mib=16).render(volume, scene).combined
+    np.testing.assert_array_equal(capped, np.clip(expected, 0, 1))
+    assert capped.max() > 0.2 and not np.array_equal(capped, full)
+    widget.budget_box.setValue(0)  # all of the device again
+    np.testing.assert_array_equal(np.array(widget.render().data), full)
+    assert "pyramid" not in widget.status.text()
+
+
 def bounding_box(image, level):
     bright = np.asarray(image, float)[..., :3].max(axis=2) > level
     rows, cols = np.nonzero(bright)
