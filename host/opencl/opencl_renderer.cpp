@@ -103,6 +103,9 @@ RayKernel parseRayKernel(const std::string& name) {
     throw Error(fmt::format("ray kernel \"{}\": expected auto, ray or packet", name));
 }
 
+// The kernels address the bricked samples of all levels with 32-bit signed offsets.
+constexpr std::uint64_t kMaxSamples = 0x7fffffff;
+
 struct OpenClRenderer::State {
     const Volume& volume;
     OpenClOptions options;
@@ -208,12 +211,13 @@ struct OpenClRenderer::State {
     }
 
     // Which pyramid levels to upload for a frame that asks for `levels`: from the finest level
-    // whose bricked voxels fit one buffer and whose voxels, channel masks, distance field and
-    // flags fit the device budget together, as many of the levels asked for as exist below it.
+    // whose bricked voxels fit one buffer and the kernels' 31-bit sample offsets, and whose
+    // voxels, channel masks, distance field and flags fit the device budget together, as many
+    // of the levels asked for as exist below it.
     struct LevelPlan {
         int first = 0, count = 1;
-        std::uint64_t bytes = 0;       // on the device, the levels uploaded
-        std::uint64_t full_bytes = 0;  // the same from level 0
+        std::uint64_t bytes = 0;  // on the device, the levels uploaded
+        std::string why_coarser;  // what kept level 0 off the device, when first > 0
     };
     LevelPlan planLevels(int levels) const {
         const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
@@ -240,18 +244,26 @@ struct OpenClRenderer::State {
             for (int d = first; d < first + count; ++d) bytes += voxel_bytes[d] + (with_other ? other_bytes[d] : 0);
             return bytes;
         };
-        plan.full_bytes = sum(0, std::min(std::max(levels, 1), available), true);
         for (int first = 0; first < available; ++first) {
             const int count = std::min(std::max(levels, 1), available - first);
-            if (sum(first, count, false) + 8 * sample_bytes <= limit && sum(first, count, true) <= budget) {
+            const std::uint64_t voxels_bytes = sum(first, count, false), all_bytes = sum(first, count, true);
+            if (voxels_bytes + 8 * sample_bytes <= limit && voxels_bytes / sample_bytes <= kMaxSamples &&
+                all_bytes <= budget) {
                 plan.first = first;
                 plan.count = count;
-                plan.bytes = sum(first, count, true);
+                plan.bytes = all_bytes;
                 return plan;
             }
+            if (first == 0)
+                plan.why_coarser =
+                    all_bytes > budget ? fmt::format("it needs {}, over the budget of {}", mib(all_bytes), mib(budget))
+                    : voxels_bytes / sample_bytes > kMaxSamples
+                        ? fmt::format("its {} bricked samples exceed the kernels' 2^31", voxels_bytes / sample_bytes)
+                        : fmt::format("its voxels need {}, over one buffer's {}", mib(voxels_bytes), mib(limit));
         }
         throw Error(fmt::format("the volume needs {} on the device even at its coarsest level, but {} allows at most "
-                                "{} per buffer and {} in all (use --backend reference, or crop the volume)",
+                                "{} per buffer and {} in all, and the kernels address 2^31 samples (use --backend "
+                                "reference, or crop the volume)",
                                 mib(sum(available - 1, 1, true)), device.name, mib(limit), mib(budget)));
     }
 
@@ -329,9 +341,9 @@ struct OpenClRenderer::State {
         }
         if (first_level > 0) {
             const Volume& finest = levelVolume(0);
-            spdlog::warn("the volume needs {} on {} at full resolution, over its budget: rendering from level {} of "
-                         "its pyramid ({}x{}x{} voxels of {:g}x{:g}x{:g} um, {})",
-                         mib(plan.full_bytes), device.name, first_level, finest.size[0], finest.size[1], finest.size[2],
+            spdlog::warn("the volume does not fit {} at full resolution ({}): rendering from level {} of its pyramid "
+                         "({}x{}x{} voxels of {:g}x{:g}x{:g} um, {})",
+                         device.name, plan.why_coarser, first_level, finest.size[0], finest.size[1], finest.size[2],
                          finest.spacing_um[0], finest.spacing_um[1], finest.spacing_um[2], mib(plan.bytes));
         }
         levels = plan.count;
@@ -374,7 +386,7 @@ struct OpenClRenderer::State {
             cell_offset += (level_cells[std::size_t(level)].count() + 31) / 32 * 32;
             flags.resize(cell_offset / 32, 0u);
         }
-        if (voxel_offset > std::size_t(0x7fffffff))
+        if (voxel_offset > std::size_t(kMaxSamples))
             throw Error(fmt::format("the volume and its levels hold {} samples; the kernels address at most 2^31",
                                     voxel_offset));
         spdlog::debug("set-up: homogeneous-cell flags of {} level(s) in {:.0f} ms (cpu {:.0f} ms)", levels, flags_ms,
@@ -490,7 +502,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
     try {
         s.times.classify_ms = 0;
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
-        // A volume over the device budget renders from a coarser level with lod off too.
+        // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
         const bool nothing_built = s.levels_requested == 0;
         if (nothing_built || requested > 1 || s.first_level > 0) {

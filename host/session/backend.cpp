@@ -83,7 +83,7 @@ public:
                            rayKernelName(renderer_->kernel()),
                            renderer_->programFromCache() ? "loaded from cache" : "compiled",
                            renderer_->programBuildMs(),
-                           finest > 0 ? fmt::format(", from pyramid level {} (over the device budget)", finest) : "");
+                           finest > 0 ? fmt::format(", from pyramid level {} (too large for the device)", finest) : "");
     }
 
 private:

@@ -312,7 +312,7 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         image = np.clip(frame.combined, 0, 1)
         if self.viewer.dims.ndisplay == 3 and mirrors_napari(self.viewer.camera):
             image = image[:, ::-1]  # as napari shows the volume (see camera_from_napari)
-        # "…, from pyramid level 1 (over the device budget)" where the budget made it coarser.
+        # "…, from pyramid level 1 (too large for the device)" where the budget made it coarser.
         coarser = frame.backend.find("from pyramid level")
         self.status.setText(f"{frame.frame_ms:.0f} ms" + (f", {frame.backend[coarser:]}" if coarser >= 0 else ""))
         for layer in self.viewer.layers:

@@ -275,8 +275,11 @@ TEST(Cli, DeviceBudgetRendersFromTheLevelThatFitsAndSaysSo) {
     const std::string common = "render --demo --width 64 --height 48 --fov 25 ";
     auto r = runCli(common + "--device-budget 16 -o " + (dir / "capped").string(), dir);
     ASSERT_EQ(r.exit_code, 0) << r.err;
-    EXPECT_NE(r.out.find("from pyramid level 1 (over the device budget)"), std::string::npos) << r.out;
-    EXPECT_NE(r.err.find("rendering from level 1 of its pyramid (129x129x64 voxels"), std::string::npos) << r.err;
+    EXPECT_NE(r.out.find("from pyramid level 1 (too large for the device)"), std::string::npos) << r.out;
+    EXPECT_NE(r.err.find("(it needs 32.3 MiB, over the budget of 16.0 MiB): rendering from level 1 of its pyramid "
+                         "(129x129x64 voxels"),
+              std::string::npos)
+        << r.err;
     ASSERT_EQ(runCli(common + "-o " + (dir / "full").string(), dir).exit_code, 0);
     const Image capped = readImage((dir / "capped" / "combined.png").string());
     const Image full = readImage((dir / "full" / "combined.png").string());

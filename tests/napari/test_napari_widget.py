@@ -121,7 +121,7 @@ def test_a_device_budget_renders_from_the_level_that_fits_and_says_so(make_napar
     assert "pyramid" not in widget.status.text()
     widget.budget_box.setValue(16)
     capped = np.array(widget.render().data)
-    assert widget.status.text().endswith(", from pyramid level 1 (over the device budget)"), widget.status.text()
+    assert widget.status.text().endswith(", from pyramid level 1 (too large for the device)"), widget.status.text()
     volume, scene = widget.scene()
     expected = tinviz.Renderer("opencl", device_budget_mib=16).render(volume, scene).combined
     np.testing.assert_array_equal(capped, np.clip(expected, 0, 1))

@@ -137,7 +137,7 @@ def test_a_device_budget_renders_from_the_level_that_fits_as_the_cli_does(tmp_pa
     write_hyperstack(path, stack, spacing)
     volume = tinviz.load(path)
     capped = tinviz.Renderer("opencl", device_budget_mib=8).render(volume, SMALL)
-    assert "from pyramid level 1 (over the device budget)" in capped.backend
+    assert "from pyramid level 1 (too large for the device)" in capped.backend
     full = tinviz.Renderer("opencl").render(volume, SMALL)
     assert "pyramid level" not in full.backend
     assert capped.combined.max() > 0.2
