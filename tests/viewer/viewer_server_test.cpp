@@ -200,9 +200,9 @@ TEST_F(ViewerServerTest, FramesOfEveryViewAtBothQualities) {
     EXPECT_EQ(p->get_header_value("Content-Type"), "image/jpeg");
     EXPECT_EQ(p->get_header_value("X-Tinviz-Quality"), "preview");
     const Image preview = decode(p->body);
-    // 1/2 of the frame, or less where the first frame measured slow (previewDivisor; on a fresh
-    // machine PoCL compiles the kernel for its work-group size during the first frame, and
-    // under load that took long enough for a divisor of 4). Whichever: both axes by the same.
+    // 1/2 of the frame, or less where the first frame measured slow (previewDivisor): on a
+    // fresh, loaded machine it once picked 4; the first frame holds one-time costs (PoCL
+    // compiling for the work-group size, as we read it). Whichever: both axes by the same.
     const int divisor = (96 + preview.width - 1) / preview.width;
     EXPECT_GE(divisor, 2);
     EXPECT_LE(divisor, kMaxPreviewDivisor);
