@@ -150,6 +150,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     float planes[4 * TZ_MAX_CLIP_PLANES];
     for (int i = 0; i < 4 * params->clip_plane_count; ++i) planes[i] = params->clip_planes[i / 4][i % 4];
 
+#if !TZ_LOD
+    /* Rays run in the grid of level 0 as uploaded: the volume's, or a coarser level of its
+     * pyramid where the volume is too large for the device (the box stays the volume's). */
+    const float grid_spacing[3] = {grid->spacing_um[0], grid->spacing_um[1], grid->spacing_um[2]};
+#endif
     /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
     int live_l[TZ_LANES], first_l[TZ_LANES];
@@ -185,9 +190,6 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
         for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
 #if !TZ_LOD
-        /* In the grid of level 0 as uploaded: the volume's, or a coarser level of its pyramid
-         * where the volume exceeds the device budget (the box stays the volume's). */
-        const float grid_spacing[3] = {grid->spacing_um[0], grid->spacing_um[1], grid->spacing_um[2]};
         float o[3], g[3];
         tz_grid_ray(origin, d, grid_spacing, o, g);
         for (int a = 0; a < 3; ++a) {

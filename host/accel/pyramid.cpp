@@ -47,15 +47,14 @@ Taps tapsOf(int i, int n, bool reduced) {
 // scratch and 6 s of CPU for a 629 MB stack.
 template <LodReduction R>
 void coarsenSection(const std::vector<std::uint16_t>& in, const std::array<int, 3>& size, const std::array<bool, 3>& reduced,
-                    const std::array<int, 3>& out_size, int k, std::vector<std::uint32_t>& row, std::uint16_t* out) {
+                    const std::array<int, 3>& out_size, const std::vector<Taps>& tx, int k, std::vector<std::uint32_t>& row,
+                    std::uint16_t* out) {
     const std::size_t nx = std::size_t(size[0]), ny = std::size_t(size[1]);
     const int averaged_axes = int(reduced[0]) + int(reduced[1]) + int(reduced[2]);
     const int shift = 2 * averaged_axes;  // the weights sum to 4 per averaged axis
     const std::uint32_t half = shift > 0 ? 1u << (shift - 1) : 0u;
     const Taps tz = tapsOf(k, size[2], reduced[2]);
     row.resize(nx);
-    std::vector<Taps> tx(static_cast<std::size_t>(out_size[0]));
-    for (int i = 0; i < out_size[0]; ++i) tx[std::size_t(i)] = tapsOf(i, size[0], reduced[0]);
     for (int j = 0; j < out_size[1]; ++j) {
         const Taps ty = tapsOf(j, size[1], reduced[1]);
         std::fill(row.begin(), row.end(), 0u);
@@ -117,6 +116,9 @@ Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& redu
         out.channels[l].source = volume.channels[l].source;
         out.channels[l].voxels.resize(section * std::size_t(out.size[2]));
     }
+    // The x taps are the same for every row.
+    std::vector<Taps> tx(static_cast<std::size_t>(out.size[0]));
+    for (int i = 0; i < out.size[0]; ++i) tx[std::size_t(i)] = tapsOf(i, volume.size[0], reduced[0]);
     // Tasks are (channel, output section): they write disjoint sections.
     const std::size_t sections = std::size_t(out.size[2]);
     std::vector<std::vector<std::uint32_t>> rows(workerCount(volume.channels.size() * sections));
@@ -126,9 +128,10 @@ Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& redu
         const LodReduction r = l < reductions.size() ? reductions[l] : LodReduction::Average;
         std::uint16_t* dst = out.channels[l].voxels.data() + std::size_t(k) * section;
         if (r == LodReduction::Max)
-            coarsenSection<LodReduction::Max>(volume.channels[l].voxels, volume.size, reduced, out.size, k, rows[worker], dst);
+            coarsenSection<LodReduction::Max>(volume.channels[l].voxels, volume.size, reduced, out.size, tx, k, rows[worker],
+                                              dst);
         else
-            coarsenSection<LodReduction::Average>(volume.channels[l].voxels, volume.size, reduced, out.size, k,
+            coarsenSection<LodReduction::Average>(volume.channels[l].voxels, volume.size, reduced, out.size, tx, k,
                                                   rows[worker], dst);
     });
     return out;
