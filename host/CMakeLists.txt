@@ -89,6 +89,7 @@ add_library(tinviz_opencl_renderer
   opencl/opencl_error.cpp
   opencl/devices.cpp
   opencl/program_cache.cpp
+  opencl/brick_cache.cpp
   opencl/opencl_renderer.cpp
   opencl/opencl_preprocessor.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_kernels.cpp)

@@ -9,12 +9,18 @@
  *   TZ_CHANNELS   channel count (1..TZ_MAX_CHANNELS); fixed per program so the per-channel
  *                 loops unroll and the private arrays stay in registers
  *   TZ_SAMPLE_T   uchar for 8-bit data, ushort for 16-bit
+ *   TZ_BRICK_CACHE 1: level 0 is read from the brick cache (TzBrickCacheParams), the kernels'
+ *                 level 0 where a brick is not resident; frames with one level and no iso
+ *                 channel only (the host sees to both)
  */
 #ifndef TZ_CHANNELS
 #define TZ_CHANNELS 3
 #endif
 #ifndef TZ_SAMPLE_T
 #define TZ_SAMPLE_T ushort
+#endif
+#ifndef TZ_BRICK_CACHE
+#define TZ_BRICK_CACHE 0
 #endif
 
 #include "tinviz_shared.h"
@@ -28,7 +34,13 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                        constant TzGridParams* grid, const TzCamera camera,
                        const uint accelerations, global float* channel_images,
                        global float* combined_image, global const uint* pixel_list,
-                       const int pixel_count, global float* opacity_image) {
+                       const int pixel_count, global float* opacity_image
+#if TZ_BRICK_CACHE
+                       , global const TZ_SAMPLE_T* cache_voxels, global const uint* page_table,
+                       global const uchar* brick_masks, global uchar* wanted_bricks,
+                       constant TzBrickCacheParams* cache
+#endif
+                       ) {
     /* pixel_count == 0: one work-item per pixel of the frame (2-D range), images at frame
      * layout. Otherwise adaptive sampling's pass (host/sampling/adaptive_sampling.h): a 1-D
      * range over the listed pixels (x | y << 16), results packed in list order. */
@@ -109,6 +121,23 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
         uint active = 0u;      /* channels that may contribute in the cell */
         int homogeneous = 0;
         float values[8 * TZ_CHANNELS];
+#if TZ_BRICK_CACHE
+        /* Level 0 at full resolution, brick by brick: its grid, and the brick and cell last
+         * read from it. `resident` says which of the two grids the sample was read from. */
+        float og0[3], dg0[3], inv_spacing0[3];
+        int last_cell0[3];
+        {
+            const float spacing0[3] = {cache->spacing_um[0], cache->spacing_um[1], cache->spacing_um[2]};
+            tz_grid_ray(origin, dir, spacing0, og0, dg0);
+            for (int a = 0; a < 3; ++a) {
+                inv_spacing0[a] = 1.0f / spacing0[a];
+                last_cell0[a] = cache->cells[a] - 1;
+            }
+        }
+        const int E = cache->brick_edge, A = cache->slot_edge;
+        int cached_brick = -1, cached_cell0 = -1, resident = 0;
+        uint brick_channels = 0u, brick_slot = TZ_NOT_RESIDENT;
+#endif
 
         for (int k = k_first;; k += 1 << level) {
             const float t = t_start + (float)k * step;
@@ -138,16 +167,89 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
 
             int cell[3];
             float frac[3]; /* local coordinates in the cell ("local" is an OpenCL keyword) */
+#if TZ_BRICK_CACHE
+            {
+                int cell0[3];
+                tz_locate(og0, dg0, t, last_cell0, cell0, frac);
+                const int b[3] = {cell0[0] / E, cell0[1] / E, cell0[2] / E};
+                const int brick = (b[2] * cache->bricks[1] + b[1]) * cache->bricks[0] + b[0];
+                if (brick != cached_brick) {
+                    cached_brick = brick;
+                    brick_channels = brick_masks[brick];
+                    brick_slot = page_table[brick];
+                    /* What the frame touched: the host makes these resident for the next. */
+                    if (brick_channels != 0u) wanted_bricks[brick] = (uchar)1;
+                }
+                if (brick_channels == 0u) {
+                    /* Every cell of the brick is transparent in every channel: on to its far
+                     * side. The sample taken is the last one before the exit, less one, so
+                     * that rounding never jumps a sample of the next brick. */
+                    if (skip_empty) {
+                        float exit = 1e30f;
+                        for (int a = 0; a < 3; ++a) {
+                            if (dg0[a] > 0.0f) exit = fmin(exit, ((float)((b[a] + 1) * E) - og0[a]) / dg0[a]);
+                            if (dg0[a] < 0.0f) exit = fmin(exit, ((float)(b[a] * E) - og0[a]) / dg0[a]);
+                        }
+                        const int before_exit = (int)ceil((exit - t_start) / step) - 2;
+                        if (before_exit > k) k = before_exit;
+                    }
+                    continue;
+                }
+                resident = brick_slot != TZ_NOT_RESIDENT;
+                if (resident) {
+                    const int cell_index0 = (cell0[2] * cache->cells[1] + cell0[1]) * cache->cells[0] + cell0[0];
+                    if (cell_index0 != cached_cell0) {
+                        cached_cell0 = cell_index0;
+                        cached_cell = -1;
+                        /* All channels are read, and the cell is homogeneous when all eight
+                         * vertices agree in every channel (the flags' definition), so that a
+                         * frame with every brick resident is the uncapped frame bit for bit. */
+                        const uint C = (uint)TZ_CHANNELS, dx = C, dy = (uint)A * C, dz = (uint)(A * A) * C;
+                        const uint base = brick_slot * (uint)cache->slot_samples +
+                                          ((uint)(((cell0[2] - b[2] * E) * A + cell0[1] - b[1] * E) * A) +
+                                           (uint)(cell0[0] - b[0] * E)) * C;
+                        const uint address[8] = {base,           base + dx,      base + dy,      base + dz,
+                                                 base + dx + dz, base + dy + dz, base + dx + dy, base + dx + dy + dz};
+                        int equal = 1;
+                        for (int l = 0; l < TZ_CHANNELS; ++l)
+                            for (int n = 0; n < 8; ++n) {
+                                values[8 * l + n] = (float)cache_voxels[address[n] + (uint)l];
+                                equal &= values[8 * l + n] == values[8 * l];
+                            }
+                        homogeneous = use_homogeneous && equal;
+                        active = brick_channels;
+                        for (int l = 0; l < TZ_CHANNELS; ++l)
+                            if (modes[l] == TZ_MODE_MIP && skip_empty) { /* as below */
+                                float top = values[8 * l];
+                                for (int n = 1; n < 8; ++n) top = fmax(top, values[8 * l + n]);
+                                constant const TzChannelParams* ch = &params->channels[l];
+                                if (tz_window(top, ch->window_low, ch->window_high) <= mip_max[l]) active &= ~(1u << l);
+                            }
+                    }
+                }
+            }
+            if (!resident) { /* the kernels' level 0 stands in for a brick not resident */
+#else
+            {
+#endif
             tz_locate(og, dg, t, last_cell, cell, frac);
             /* Cells are numbered across the levels (cell_offset): the cache below, the
              * distance field, the masks and the flags all index by it. */
             const int cell_index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
 
             if (cell_index != cached_cell) {
+#if TZ_BRICK_CACHE
+                cached_cell0 = -1;
+#endif
                 active = (1u << TZ_CHANNELS) - 1u; /* all, when skipping is off */
                 if (skip_empty) {
                     const uint free_cells = distance_field[cell_index];
                     if (free_cells > 0u) {
+#if TZ_BRICK_CACHE
+                        /* Free at the coarser level, not necessarily in level 0's bricks
+                         * within that radius: no jump, only this sample is left out. */
+                        continue;
+#endif
                         /* Every point closer than free_cells·unit to this sample lies in cells
                          * that classify to zero opacity in every channel, so the samples
                          * strictly inside that radius add nothing: jump over them. */
@@ -189,6 +291,7 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                         if (tz_window(top, ch->window_low, ch->window_high) <= mip_max[l]) active &= ~(1u << l);
                     }
                 }
+            }
             }
             if (active == 0u) continue; /* near material, but none in this cell */
 
@@ -242,7 +345,11 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                 float factor = 1.0f, spec = 0.0f;
                 if (params->shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
                     float grad[3] = {0.0f, 0.0f, 0.0f}; /* a homogeneous cell has none */
+#if TZ_BRICK_CACHE
+                    if (!homogeneous) tz_physical_gradient(v, frac, resident ? inv_spacing0 : inv_spacing, grad);
+#else
                     if (!homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
+#endif
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
                              params->shininess, &factor, &spec);
                 }

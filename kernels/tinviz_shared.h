@@ -172,6 +172,22 @@ typedef struct TzGridParams {
     tz_int32 pad1;
 } TzGridParams;
 
+/* The brick cache (raycast.cl built with TZ_BRICK_CACHE; docs/large-stacks.md): where the volume
+ * does not fit the device, level 0 is read brick by brick from a fixed number of slots, and the
+ * kernels' level 0 (a coarser pyramid level that fits) stands in where a brick is not resident.
+ * A brick is edge^3 of level 0's cells; its slot holds the (edge + 1)^3 vertices of those cells,
+ * channels interleaved, so that a cell's eight vertices are always in one slot. */
+#define TZ_NOT_RESIDENT 0xffffffffu /* a page table entry: the brick has no slot */
+typedef struct TzBrickCacheParams {
+    tz_int32 bricks[4];    /* bricks per axis over level 0's cells; [3] unused */
+    tz_int32 cells[4];     /* level 0's cells per axis; [3] unused */
+    float spacing_um[4];   /* level 0's voxel spacing */
+    tz_int32 brick_edge;   /* cells per brick edge */
+    tz_int32 slot_edge;    /* vertices per slot edge: brick_edge + 1 */
+    tz_int32 slot_samples; /* samples per slot: slot_edge^3 · channels */
+    tz_int32 pad0;
+} TzBrickCacheParams;
+
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */
 #define TZ_SKIP_EMPTY_SPACE 1u     /* jump the distance field's free radius; skip channels
                                       * that are transparent in the whole cell */
@@ -664,6 +680,7 @@ static_assert(offsetof(TzRenderParams, channels) == 192, "TzRenderParams layout 
 static_assert(offsetof(TzRenderParams, lod_scale_um) == 192 + 48 * TZ_MAX_CHANNELS, "TzRenderParams layout");
 static_assert(sizeof(TzRenderParams) == 192 + 48 * TZ_MAX_CHANNELS + 16, "TzRenderParams layout");
 static_assert(sizeof(TzGridParams) == 96, "TzGridParams layout must match");
+static_assert(sizeof(TzBrickCacheParams) == 64, "TzBrickCacheParams layout must match");
 static_assert(offsetof(TzGridParams, spacing_um) == 64, "TzGridParams layout must match");
 static_assert(offsetof(TzGridParams, distance_unit_um) == 48, "TzGridParams layout must match");
 #endif

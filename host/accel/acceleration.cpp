@@ -380,6 +380,65 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
     return occupied;
 }
 
+CellBricks CellBricks::of(const std::array<int, 3>& volume_size, int edge) {
+    if (edge < 1) throw Error("brick edge must be at least 1, got " + std::to_string(edge));
+    CellBricks b;
+    b.edge = edge;
+    for (int a = 0; a < 3; ++a) b.bricks[a] = (std::max(volume_size[a] - 1, 0) + edge - 1) / edge;
+    return b;
+}
+
+BrickRanges brickRanges(const Volume& volume, int edge) {
+    BrickRanges ranges;
+    ranges.bricks = CellBricks::of(volume.size, edge);
+    ranges.channels = int(volume.channels.size());
+    const std::size_t entries = ranges.bricks.count() * std::size_t(ranges.channels);
+    ranges.min.assign(entries, std::numeric_limits<std::uint16_t>::max());
+    ranges.max.assign(entries, 0);
+    // A task per layer of bricks: the cells of one layer's bricks are no other task's.
+    const CellBricks& b = ranges.bricks;
+    parallelTasks(std::size_t(b.bricks[2]), [&](std::size_t bz, std::size_t) {
+        const int k0 = int(bz) * edge;
+        for (int l = 0; l < ranges.channels; ++l)
+            forEachCellRow(volume, l, k0, k0 + edge, [&](int, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                const std::size_t first = b.index(0, j / edge, int(bz));
+                for (int i = 0; i < volume.size[0] - 1; ++i) {
+                    const std::size_t e = (first + std::size_t(i / edge)) * std::size_t(ranges.channels) + std::size_t(l);
+                    ranges.min[e] = std::min(ranges.min[e], mn[i]);
+                    ranges.max[e] = std::max(ranges.max[e], mx[i]);
+                }
+            });
+    });
+    return ranges;
+}
+
+std::vector<std::uint8_t> occupiedBricks(const Volume& volume, const BrickRanges& ranges, const RenderSetup& setup) {
+    checkSetup(volume, setup);
+    if (ranges.channels != setup.channel_count() || ranges.bricks.bricks != CellBricks::of(volume.size, ranges.bricks.edge).bricks)
+        throw Error("occupiedBricks: the brick ranges were computed for another volume");
+    const std::size_t count = ranges.bricks.count();
+    std::vector<std::uint8_t> occupied(count, 0);
+    for (int l = 0; l < setup.channel_count(); ++l) {
+        const TzChannelParams& ch = setup.params.channels[l];
+        const std::uint8_t channel_bit = std::uint8_t(1u << l);
+        const auto entry = [&](std::size_t brick) { return brick * std::size_t(ranges.channels) + std::size_t(l); };
+        if (ch.mode == TZ_MODE_ISO) {  // as occupiedCells: where the largest vertex reaches the value
+            for (std::size_t brick = 0; brick < count; ++brick)
+                if (ranges.min[entry(brick)] <= ranges.max[entry(brick)] && float(ranges.max[entry(brick)]) >= ch.iso_value)
+                    occupied[brick] |= channel_bit;
+            continue;
+        }
+        const ReachableEntries reach(ch, setup.tables.data() + ch.lut_offset,
+                                     maxValue(volume.channels[std::size_t(l)].voxels));
+        if (!reach.any()) continue;
+        for (std::size_t brick = 0; brick < count; ++brick) {
+            const std::uint16_t mn = ranges.min[entry(brick)], mx = ranges.max[entry(brick)];
+            if (mn <= mx && reach.reachesNonZero(mn, mx)) occupied[brick] |= channel_bit;
+        }
+    }
+    return occupied;
+}
+
 std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
                                         const std::array<double, 3>& spacing_um, double unit_um) {
     const std::size_t count = grid.count();

@@ -60,6 +60,30 @@ std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume);
 // can reach is 0, so a caster may skip that channel there without changing the image.
 std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup);
 
+// The brick cache's unit (docs/large-stacks.md): bricks of `edge`^3 cells, brick (bx, by, bz)
+// holding cells bx·edge .. bx·edge + edge − 1 along x (and so on), whose vertices are
+// bx·edge .. bx·edge + edge.
+struct CellBricks {
+    int edge = 16;
+    std::array<int, 3> bricks{};  // per axis, over the volume's cells
+    static CellBricks of(const std::array<int, 3>& volume_size, int edge);
+    std::size_t count() const { return std::size_t(bricks[0]) * bricks[1] * bricks[2]; }
+    std::size_t index(int bx, int by, int bz) const { return (std::size_t(bz) * bricks[1] + by) * bricks[0] + bx; }
+};
+
+// Per brick and channel, the smallest and largest vertex value of the brick's cells, at
+// [brick · channels + channel]: what classifying a brick needs, computed once per volume.
+struct BrickRanges {
+    CellBricks bricks;
+    int channels = 0;
+    std::vector<std::uint16_t> min, max;
+};
+BrickRanges brickRanges(const Volume& volume, int edge);
+
+// Per brick, the channels that may classify to a non-zero opacity in some cell of it: the
+// union of occupiedCells' masks over its cells, or more (conservative in the same way).
+std::vector<std::uint8_t> occupiedBricks(const Volume& volume, const BrickRanges& ranges, const RenderSetup& setup);
+
 // Distance field: for every cell, floor(d / unit_um) clamped to 255, where d is the smallest
 // Euclidean distance in µm (anisotropic spacing) between this cell's box and the box of any
 // occupied cell (0 for occupied cells and their 26 neighbours). From any point in a cell with

@@ -13,6 +13,7 @@
 #include "host/accel/acceleration.h"
 #include "host/accel/pyramid.h"
 #include "host/error.h"
+#include "host/opencl/brick_cache.h"
 #include "host/opencl/opencl_error.h"
 #include "host/opencl/program_cache.h"
 #include "host/parallel_tasks.h"
@@ -123,16 +124,19 @@ struct OpenClRenderer::State {
         cl::Kernel kernel;
     };
     std::optional<RayProgram> single_level, multi_level;
+    std::optional<RayProgram> cached;  // raycast.cl with TZ_BRICK_CACHE, for frames through the brick cache
     double build_ms = 0;     // all builds so far
     bool from_cache = true;  // all of them loaded from the cache
 
-    cl::Kernel& kernelFor(int levels) {
+    cl::Kernel& kernelFor(int levels, bool through_cache) {
         const bool lod = levels > 1 && kernel_kind == RayKernel::Packet;
-        std::optional<RayProgram>& slot = lod ? multi_level : single_level;
+        std::optional<RayProgram>& slot = through_cache ? cached : lod ? multi_level : single_level;
         if (!slot) {
-            const bool packet = kernel_kind == RayKernel::Packet;
+            const bool packet = kernel_kind == RayKernel::Packet && !through_cache;
             const std::string program_options =
-                packet ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}", build_options, lanes, lod ? 1 : 0) : build_options;
+                through_cache ? build_options + " -DTZ_BRICK_CACHE=1"
+                : packet      ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}", build_options, lanes, lod ? 1 : 0)
+                              : build_options;
             RayProgram built;
             built.program = buildProgram(context, device, packet ? "raycast_packet.cl" : "raycast.cl", program_options);
             built.kernel = cl::Kernel(built.program.program, packet ? "tz_raycast_packet" : "tz_raycast");
@@ -153,6 +157,10 @@ struct OpenClRenderer::State {
     // Larger than the device: the pyramid level uploaded as the kernels' level 0. 0 unless the
     // volume's levels exceed the device budget (planLevels).
     int first_level = 0;
+    bool fits_device = true;  // level 0 fits the device budget (else first_level > 0, or the cache)
+    // The brick cache, for frames with one level that do not fit (setUpLevels).
+    std::optional<BrickCache> cache;
+    bool cache_planned = false;  // the levels were set up for frames through the cache
     TzRenderParams frame_params{};  // the frame's parameters, as written (asynchronously) to `params`
     std::vector<TzGridParams> grids;
     std::vector<CellGrid> level_cells;
@@ -219,7 +227,13 @@ struct OpenClRenderer::State {
         std::uint64_t bytes = 0;  // on the device, the levels uploaded
         std::string why_coarser;  // what kept level 0 off the device, when first > 0
     };
-    LevelPlan planLevels(int levels) const {
+    std::uint64_t deviceBudget() const {
+        return options.device_budget_bytes ? std::min(options.device_budget_bytes, device.global_memory)
+                                           : device.global_memory;
+    }
+
+    // `share`: the part of the budget the levels may take (the brick cache takes the rest).
+    LevelPlan planLevels(int levels, double share = 1.0) const {
         const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
         const std::uint64_t channels = volume.channels.size();
         const int available = lodLevelCount(volume.size);
@@ -235,8 +249,7 @@ struct OpenClRenderer::State {
             spacing = coarserSpacing(size, spacing);
             size = next_size;
         }
-        const std::uint64_t budget =
-            options.device_budget_bytes ? std::min(options.device_budget_bytes, device.global_memory) : device.global_memory;
+        const std::uint64_t budget = std::uint64_t(double(deviceBudget()) * share);
         const std::uint64_t limit = bufferLimit();
         LevelPlan plan;
         const auto sum = [&](int first, int count, bool with_other) {
@@ -322,15 +335,42 @@ struct OpenClRenderer::State {
         return buffer;
     }
 
-    // Uploads `levels` levels of the volume (built with `reductions`) and their encodings.
-    void setUpLevels(int levels, const std::vector<LodReduction>& reductions) {
+    // Where the volume does not fit and the frame goes through the brick cache, the level that
+    // stands in for bricks not resident takes at most this part of the budget, the slots the rest.
+    static constexpr double kStandInShare = 0.25;
+
+    // Uploads `levels` levels of the volume (built with `reductions`) and their encodings, and
+    // with `through_cache` (one level) the brick cache where level 0 does not fit.
+    void setUpLevels(int levels, const std::vector<LodReduction>& reductions, bool through_cache) {
         const auto start = std::chrono::steady_clock::now();
         const int channels = int(volume.channels.size());
         // A new set of levels replaces the old: freed first, so that both are never held.
         voxels = cl::Buffer();
         voxel_memory = ZeroedHostMemory();
         pyramid.reset();
-        const LevelPlan plan = planLevels(levels);
+        cache.reset();
+        LevelPlan plan = planLevels(levels);
+        std::size_t slots = 0;
+        if (through_cache && plan.first > 0) {
+            try {
+                LevelPlan stand_in = planLevels(1, kStandInShare);
+                const std::uint64_t bricks = CellBricks::of(volume.size, BrickCache::kBrickEdge).count();
+                const std::uint64_t slot_bytes = BrickCache::slotBytes(volume);
+                const std::uint64_t fixed = stand_in.bytes + bricks * BrickCache::kBytesPerBrick + sizeof(TzBrickCacheParams);
+                const std::uint64_t budget = deviceBudget();
+                std::uint64_t n = budget > fixed ? (budget - fixed) / slot_bytes : 0;
+                const std::uint64_t slot_samples = slot_bytes / (volume.sample_type == SampleType::UInt8 ? 1 : 2);
+                n = std::min<std::uint64_t>({n, bricks, bufferLimit() / slot_bytes, 0xffffffffull / slot_samples});
+                if (n > 0) {
+                    stand_in.why_coarser = plan.why_coarser;
+                    plan = stand_in;
+                    slots = std::size_t(n);
+                }
+            } catch (const Error&) {
+                // No level fits the stand-in's share: the level that fits the whole budget, uncached.
+            }
+        }
+        cache_planned = through_cache;
         levels_requested = levels;
         first_level = plan.first;
         if (plan.first + plan.count > 1) {
@@ -339,7 +379,16 @@ struct OpenClRenderer::State {
             spdlog::debug("set-up: level-of-detail pyramid ({} levels) built in {:.0f} ms (cpu {:.0f} ms)",
                           pyramid->levels(), timer.wallMs(), timer.cpuMs());
         }
-        if (first_level > 0) {
+        if (first_level > 0 && slots > 0) {
+            const Volume& stand_in = levelVolume(0);
+            spdlog::warn("the volume does not fit {} at full resolution ({}): up to {} of its {} bricks are cached on "
+                         "the device at a time ({}), level {} of its pyramid ({}x{}x{} voxels of {:g}x{:g}x{:g} um, {}) "
+                         "standing in for the others",
+                         device.name, plan.why_coarser, slots, CellBricks::of(volume.size, BrickCache::kBrickEdge).count(),
+                         mib(slots * BrickCache::slotBytes(volume)), first_level, stand_in.size[0], stand_in.size[1],
+                         stand_in.size[2], stand_in.spacing_um[0], stand_in.spacing_um[1], stand_in.spacing_um[2],
+                         mib(plan.bytes));
+        } else if (first_level > 0) {
             const Volume& finest = levelVolume(0);
             spdlog::warn("the volume does not fit {} at full resolution ({}): rendering from level {} of its pyramid "
                          "({}x{}x{} voxels of {:g}x{:g}x{:g} um, {})",
@@ -402,6 +451,7 @@ struct OpenClRenderer::State {
         levels_built = levels;
         reductions_built = reductions;
         classified.reset();
+        if (slots > 0) cache.emplace(volume, slots, context, queue);
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
@@ -444,6 +494,7 @@ struct OpenClRenderer::State {
         fields = std::move(all_fields);
         distance = uploadInPlace(fields, "the distance field");
         channel_masks = uploadInPlace(masks, "the channel masks");
+        if (cache) cache->classify(setup);
         classified = classificationKey(setup);
         times.classify_ms = msSince(start);
         spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
@@ -477,7 +528,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
                 throw Error(fmt::format("packet lanes must be 1 to 64, not {}", options.packet_lanes));
             s.lanes = options.packet_lanes;
         }
-        s.kernelFor(1);
+        s.kernelFor(1, false);
 
         spdlog::debug("set-up: OpenCL context and program ({}) in {:.0f} ms (cpu {:.0f} ms)",
                       s.from_cache ? "from the cache" : "compiled", constructed.wallMs(), constructed.cpuMs());
@@ -485,6 +536,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         // and how to reduce them (building level 0 here would brick it twice for a first frame
         // with level of detail on). What does not fit the device at all is refused here.
         s.first_level = s.planLevels(1).first;
+        s.fits_device = s.first_level == 0;
         s.params = cl::Buffer(s.context, CL_MEM_READ_ONLY, sizeof(TzRenderParams));
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "setting up the OpenCL renderer on " + s.device.name));
@@ -505,10 +557,16 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
         const bool nothing_built = s.levels_requested == 0;
-        if (nothing_built || requested > 1 || s.first_level > 0) {
+        // Through the brick cache: frames with one level, where level 0 does not fit. Iso
+        // channels bisect through the levels' own tables, which the cache lacks.
+        bool any_iso = false;
+        for (int l = 0; l < channels; ++l) any_iso = any_iso || setup.params.channels[l].mode == TZ_MODE_ISO;
+        const bool through_cache = s.options.brick_cache && !s.fits_device && requested == 1 && !any_iso;
+        if (nothing_built || requested > 1 || s.first_level > 0 || through_cache != s.cache_planned) {
             const auto reductions = lodReductions(setup);
-            if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built)
-                s.setUpLevels(requested, reductions);
+            if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built ||
+                through_cache != s.cache_planned)
+                s.setUpLevels(requested, reductions, through_cache);
         }
         const int levels = std::min(requested, s.levels_built);
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
@@ -544,7 +602,9 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.queue.enqueueWriteBuffer(s.color_tables, CL_FALSE, 0, setup.color_tables.size() * sizeof(float),
                                        setup.color_tables.data());
 
-        cl::Kernel& kernel = s.kernelFor(levels);
+        const bool cached = s.cache.has_value();
+        cl::Kernel& kernel = s.kernelFor(levels, cached);
+        const int lanes = cached ? 1 : s.lanes;  // rays per work-item of the kernel in use
         int arg = 0;
         kernel.setArg(arg++, s.voxels);
         kernel.setArg(arg++, s.brick_tables);
@@ -570,10 +630,12 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.opacity_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, s.list_capacity * sizeof(float));
         };
 
+        // One pass of the frame: every pixel cast once (adaptive sampling: its passes).
+        const auto castFrame = [&]() -> RenderResult {
+        if (cached) s.cache->prepareFrame(kernel, arg + 3);
         if (setup.sampling == Sampling::Adaptive) {
             // The refinement is decided on the host (shared with the reference); each pass
             // casts its list of pixels in one 1-D launch, results packed in list order.
-            s.times.kernel_ms = 0;
             const auto footprint = materialFootprint(s.masks, s.cells.cells, s.grid.spacing_um, setup.camera);
             RenderResult result = renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
                 const std::size_t n = batch.size();
@@ -583,8 +645,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 kernel.setArg(arg + 1, cl_int(n));
                 kernel.setArg(arg + 2, s.opacity_image);
                 // 64 pixels per work-group: 64 work-items, or 64 / lanes packets.
-                const std::size_t group = std::max<std::size_t>(1, 64 / std::size_t(s.lanes));
-                const std::size_t items = (n + std::size_t(s.lanes) - 1) / std::size_t(s.lanes);
+                const std::size_t group = std::max<std::size_t>(1, 64 / std::size_t(lanes));
+                const std::size_t items = (n + std::size_t(lanes) - 1) / std::size_t(lanes);
                 cl::Event event;
                 s.queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange((items + group - 1) / group * group),
                                              cl::NDRange(group), nullptr, &event);
@@ -596,18 +658,17 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 s.times.kernel_ms += kernelMs(event);
                 spdlog::debug("adaptive pass: {} rays, kernel {:.1f} ms", n, kernelMs(event));
             }, &footprint);
-            s.times.frame_ms = msSince(start);
             return result;
         }
 
         ensureList(1);
-        kernel.setArg(arg++, s.pixel_list);
-        kernel.setArg(arg++, cl_int(0));
-        kernel.setArg(arg++, s.opacity_image);
+        kernel.setArg(arg, s.pixel_list);
+        kernel.setArg(arg + 1, cl_int(0));
+        kernel.setArg(arg + 2, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
         // A packet work-item covers `lanes` pixels of a row: the same pixels per group.
-        const int lx = std::max(1, s.options.local_size[0] / s.lanes), ly = s.options.local_size[1];
-        const int items_x = (w + s.lanes - 1) / s.lanes;
+        const int lx = std::max(1, s.options.local_size[0] / lanes), ly = s.options.local_size[1];
+        const int items_x = (w + lanes - 1) / lanes;
         const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
         cl::Event event;
         s.queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
@@ -622,10 +683,30 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.queue.enqueueReadBuffer(s.channel_images, CL_FALSE, plane_bytes * std::size_t(l), plane_bytes,
                                       result.channels[l].rgb.data());
         s.queue.enqueueReadBuffer(s.combined_image, CL_TRUE, 0, plane_bytes, result.combined.rgb.data());
-        s.times.kernel_ms = kernelMs(event);
+        s.times.kernel_ms += kernelMs(event);
+        return result;
+        };
+
+        s.times.kernel_ms = 0;
+        RenderResult result = castFrame();
+        if (cached) {
+            // Each pass loads the bricks the one before wanted and missed; the last pass's
+            // loads serve the next frame.
+            BrickCacheStats& stats = s.cache->stats();
+            stats.passes = 1;
+            const std::array<float, 3> eye{setup.camera.eye[0], setup.camera.eye[1], setup.camera.eye[2]};
+            for (;;) {
+                const std::size_t loaded = s.cache->update(eye);
+                spdlog::debug("brick cache, pass {}: {} bricks wanted, {} missed, {} loaded, {} of {} slots in use",
+                              stats.passes, stats.wanted, stats.missed, loaded, stats.resident, stats.slots);
+                if (loaded == 0 || stats.passes >= s.options.brick_cache_passes) break;
+                result = castFrame();
+                ++stats.passes;
+            }
+        }
         s.times.frame_ms = msSince(start);
         spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms, kernel {:.1f} ms, frame {:.1f} ms", w, h,
-                      rayKernelName(s.kernel_kind), s.times.classify_ms, s.times.kernel_ms, s.times.frame_ms);
+                      rayKernelName(cached ? RayKernel::PerRay : s.kernel_kind), s.times.classify_ms, s.times.kernel_ms, s.times.frame_ms);
         return result;
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "rendering on " + s.device.name));
@@ -634,10 +715,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
-RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
+RayKernel OpenClRenderer::kernel() const { return state_->cache ? RayKernel::PerRay : state_->kernel_kind; }
 double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
 int OpenClRenderer::finestLevel() const { return state_->first_level; }
+const BrickCacheStats* OpenClRenderer::brickCache() const { return state_->cache ? &state_->cache->stats() : nullptr; }
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
 
 }  // namespace tinviz

@@ -36,7 +36,15 @@ struct OpenClOptions {
     // global memory). Where the volume does not fit, the finest pyramid level that does is
     // rendered instead (docs/large-stacks.md, "Larger than the device").
     std::uint64_t device_budget_bytes = 0;
+    // Where the volume does not fit, frames with one level (lod off) and no iso channel read
+    // level 0 brick by brick from a cache on the device, the level that fits standing in for
+    // bricks not resident (docs/large-stacks.md). A frame takes up to this many passes, each
+    // loading what the one before missed (1: one pass; the next frame is finer).
+    bool brick_cache = true;
+    int brick_cache_passes = 4;
 };
+
+struct BrickCacheStats;
 
 struct FrameTimes {
     double kernel_ms = 0;       // the ray casting kernel itself (profiling events)
@@ -64,6 +72,8 @@ public:
     // The pyramid level the kernels read as their finest: 0, or more where the volume exceeds
     // the device budget (OpenClOptions::device_budget_bytes).
     int finestLevel() const;
+    // The brick cache's state after the last frame, or nullptr when the frame did not use one.
+    const BrickCacheStats* brickCache() const;
     const FrameTimes& lastFrame() const;
 
 private:

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "host/error.h"
+#include "host/opencl/brick_cache.h"
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
 #include "reference/reference_caster.h"
@@ -79,11 +80,17 @@ public:
     std::string describe() const override {
         if (!renderer_) return "OpenCL";
         const int finest = renderer_->finestLevel();
+        std::string scale;
+        if (const BrickCacheStats* cache = renderer_->brickCache())
+            scale = fmt::format(", full resolution from a brick cache ({} of {} bricks wanted were resident; pyramid "
+                                "level {} for the rest; too large for the device)",
+                                cache->wanted - cache->missed, cache->wanted, finest);
+        else if (finest > 0)
+            scale = fmt::format(", from pyramid level {} (too large for the device)", finest);
         return fmt::format("OpenCL on {}, {} kernel (program {} in {:.0f} ms){}", renderer_->device().name,
                            rayKernelName(renderer_->kernel()),
                            renderer_->programFromCache() ? "loaded from cache" : "compiled",
-                           renderer_->programBuildMs(),
-                           finest > 0 ? fmt::format(", from pyramid level {} (too large for the device)", finest) : "");
+                           renderer_->programBuildMs(), scale);
     }
 
 private:

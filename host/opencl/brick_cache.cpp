@@ -1,0 +1,169 @@
+#include "host/opencl/brick_cache.h"
+
+#include <algorithm>
+#include <numeric>
+
+#include "host/error.h"
+#include "host/parallel_tasks.h"
+
+namespace tinviz {
+
+namespace {
+
+std::size_t sampleBytes(const Volume& volume) { return volume.sample_type == SampleType::UInt8 ? 1 : 2; }
+
+std::size_t slotSamples(const Volume& volume) {
+    const std::size_t a = BrickCache::kBrickEdge + 1;
+    return a * a * a * volume.channels.size();
+}
+
+}  // namespace
+
+std::uint64_t BrickCache::slotBytes(const Volume& volume) { return slotSamples(volume) * sampleBytes(volume); }
+
+BrickCache::BrickCache(const Volume& volume, std::size_t slots, const cl::Context& context, cl::CommandQueue& queue)
+    : volume_(volume), queue_(queue), ranges_(brickRanges(volume, kBrickEdge)), slots_(slots),
+      sample_bytes_(sampleBytes(volume)) {
+    const std::size_t bricks = ranges_.bricks.count();
+    if (slots_ < 1 || bricks < 1) throw Error("internal: a brick cache needs a slot and a brick");
+    // The kernel addresses the slots' samples with 32-bit offsets.
+    if (std::uint64_t(slots_) * slotSamples(volume) > 0xffffffffull)
+        throw Error("internal: the brick cache's slots exceed 32-bit sample offsets");
+    for (int a = 0; a < 3; ++a) {
+        params_.bricks[a] = ranges_.bricks.bricks[a];
+        params_.cells[a] = volume.size[a] - 1;
+        params_.spacing_um[a] = float(volume.spacing_um[a]);
+    }
+    params_.brick_edge = kBrickEdge;
+    params_.slot_edge = kBrickEdge + 1;
+    params_.slot_samples = int(slotSamples(volume));
+    page_table_.assign(bricks, TZ_NOT_RESIDENT);
+    slot_brick_.assign(slots_, 0);
+    slot_used_.assign(slots_, 0);
+    wanted_.assign(bricks, 0);
+    stats_.bricks = bricks;
+    stats_.slots = slots_;
+    voxels_ = cl::Buffer(context, CL_MEM_READ_ONLY, slots_ * slotBytes(volume));
+    page_table_buffer_ = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bricks * sizeof(std::uint32_t),
+                                    page_table_.data());
+    masks_ = cl::Buffer(context, CL_MEM_READ_ONLY, bricks);
+    wanted_buffer_ = cl::Buffer(context, CL_MEM_READ_WRITE, bricks);
+    params_buffer_ = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(params_), &params_);
+}
+
+std::uint64_t BrickCache::deviceBytes() const {
+    return std::uint64_t(slots_) * slotBytes(volume_) + stats_.bricks * kBytesPerBrick + sizeof(params_);
+}
+
+void BrickCache::classify(const RenderSetup& setup) {
+    const auto masks = occupiedBricks(volume_, ranges_, setup);
+    queue_.enqueueWriteBuffer(masks_, CL_TRUE, 0, masks.size(), masks.data());
+}
+
+void BrickCache::prepareFrame(cl::Kernel& kernel, int arg) {
+    queue_.enqueueFillBuffer(wanted_buffer_, cl_uchar(0), 0, wanted_.size());
+    kernel.setArg(arg++, voxels_);
+    kernel.setArg(arg++, page_table_buffer_);
+    kernel.setArg(arg++, masks_);
+    kernel.setArg(arg++, wanted_buffer_);
+    kernel.setArg(arg++, params_buffer_);
+}
+
+void BrickCache::fillSlot(std::size_t brick, void* out) const {
+    const int e = kBrickEdge, a = kBrickEdge + 1;
+    const auto& b = ranges_.bricks.bricks;
+    const int bx = int(brick % std::size_t(b[0])), by = int(brick / std::size_t(b[0]) % std::size_t(b[1]));
+    const int bz = int(brick / (std::size_t(b[0]) * std::size_t(b[1])));
+    const std::size_t channels = volume_.channels.size();
+    // Vertices past the volume's far faces are never read (the cells stop there): zero.
+    const int nx = std::min(a, volume_.size[0] - bx * e), ny = std::min(a, volume_.size[1] - by * e),
+              nz = std::min(a, volume_.size[2] - bz * e);
+    const auto fill = [&](auto* samples) {
+        using Sample = std::remove_pointer_t<decltype(samples)>;
+        std::fill_n(samples, slotSamples(volume_), Sample(0));
+        for (int z = 0; z < nz; ++z)
+            for (int y = 0; y < ny; ++y)
+                for (std::size_t l = 0; l < channels; ++l) {
+                    const std::uint16_t* row =
+                        volume_.channels[l].voxels.data() + volume_.index(bx * e, by * e + y, bz * e + z);
+                    Sample* to = samples + (std::size_t(z * a + y) * std::size_t(a)) * channels + l;
+                    for (int x = 0; x < nx; ++x) to[std::size_t(x) * channels] = Sample(row[x]);
+                }
+    };
+    if (sample_bytes_ == 1) fill(static_cast<std::uint8_t*>(out));
+    else fill(static_cast<std::uint16_t*>(out));
+}
+
+std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
+    queue_.enqueueReadBuffer(wanted_buffer_, CL_TRUE, 0, wanted_.size(), wanted_.data());
+    ++pass_;
+    std::vector<std::uint32_t> missing;
+    stats_.wanted = 0;
+    for (std::size_t brick = 0; brick < wanted_.size(); ++brick) {
+        if (!wanted_[brick]) continue;
+        ++stats_.wanted;
+        if (page_table_[brick] != TZ_NOT_RESIDENT) slot_used_[page_table_[brick]] = pass_;
+        else missing.push_back(std::uint32_t(brick));
+    }
+    stats_.missed = missing.size();
+    stats_.loaded = 0;
+    if (missing.empty()) return 0;
+
+    // Nearest the eye first: inside the specimen, what is close covers the most pixels.
+    const auto& b = ranges_.bricks.bricks;
+    const auto distance2 = [&](std::uint32_t brick) {
+        const std::size_t i[3] = {brick % std::size_t(b[0]), brick / std::size_t(b[0]) % std::size_t(b[1]),
+                                  brick / (std::size_t(b[0]) * std::size_t(b[1]))};
+        double d2 = 0;
+        for (int ax = 0; ax < 3; ++ax) {
+            const double centre = (double(i[ax]) + 0.5) * kBrickEdge * volume_.spacing_um[std::size_t(ax)];
+            d2 += (centre - eye_um[std::size_t(ax)]) * (centre - eye_um[std::size_t(ax)]);
+        }
+        return d2;
+    };
+    std::vector<std::pair<double, std::uint32_t>> order;
+    order.reserve(missing.size());
+    for (std::uint32_t brick : missing) order.emplace_back(distance2(brick), brick);
+    std::sort(order.begin(), order.end());
+
+    // Free slots, then those whose bricks this pass did not want, least recently wanted first.
+    std::vector<std::uint32_t> candidates;
+    for (std::size_t slot = stats_.resident; slot < slots_; ++slot) candidates.push_back(std::uint32_t(slot));
+    std::vector<std::uint32_t> evictable;
+    for (std::size_t slot = 0; slot < stats_.resident; ++slot)
+        if (slot_used_[slot] < pass_) evictable.push_back(std::uint32_t(slot));
+    std::stable_sort(evictable.begin(), evictable.end(),
+                     [&](std::uint32_t x, std::uint32_t y) { return slot_used_[x] < slot_used_[y]; });
+    candidates.insert(candidates.end(), evictable.begin(), evictable.end());
+
+    const std::size_t loads = std::min(order.size(), candidates.size());
+    if (loads == 0) return 0;
+    std::vector<std::uint32_t> load_slot(loads);
+    for (std::size_t n = 0; n < loads; ++n) {
+        const std::uint32_t slot = candidates[n], brick = order[n].second;
+        if (slot < stats_.resident) page_table_[slot_brick_[slot]] = TZ_NOT_RESIDENT;
+        else ++stats_.resident;
+        slot_brick_[slot] = brick;
+        slot_used_[slot] = pass_;
+        page_table_[brick] = slot;
+        load_slot[n] = slot;
+    }
+    // Filled in parallel into one staging area, written run by run of consecutive slots.
+    const std::size_t slot_bytes = slotBytes(volume_);
+    std::vector<std::uint8_t> staging(loads * slot_bytes);
+    parallelTasks(loads, [&](std::size_t n, std::size_t) { fillSlot(order[n].second, staging.data() + n * slot_bytes); });
+    for (std::size_t n = 0; n < loads;) {
+        std::size_t run = 1;
+        while (n + run < loads && load_slot[n + run] == load_slot[n] + run) ++run;
+        queue_.enqueueWriteBuffer(voxels_, CL_FALSE, std::size_t(load_slot[n]) * slot_bytes, run * slot_bytes,
+                                  staging.data() + n * slot_bytes);
+        n += run;
+    }
+    queue_.enqueueWriteBuffer(page_table_buffer_, CL_FALSE, 0, page_table_.size() * sizeof(std::uint32_t),
+                              page_table_.data());
+    queue_.finish();  // the staging area goes now
+    stats_.loaded = loads;
+    return loads;
+}
+
+}  // namespace tinviz
