@@ -29,9 +29,10 @@ struct BackendOptions {
     std::string device;
     std::string ray_kernel = "auto";
     double device_budget_mib = 0;  // --device-budget (render, animate, view); 0: the device's memory
+    std::string brick_cache = "on";  // --brick-cache on|off, with --device-budget
 };
 void addBackendOptions(CLI::App& command, BackendOptions& options);
-// --device-budget, for the commands that ray cast.
+// --device-budget and --brick-cache, for the commands that ray cast.
 void addDeviceBudgetOption(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);
 

@@ -96,11 +96,17 @@ void addDeviceBudgetOption(CLI::App& command, BackendOptions& options) {
                        "OpenCL device memory the volume may take, in MiB (default: all of the device's); a volume "
                        "over it renders from the finest pyramid level that fits, and says so")
         ->check(CLI::Range(1.0, 1e9));
+    command.add_option("--brick-cache", options.brick_cache,
+                       "A volume over the device's memory (or --device-budget): on renders level 0 from a cache of "
+                       "its bricks on the device, the pyramid level that fits standing in where a brick is not "
+                       "resident (lod off, no iso channel); off renders all of it from the level that fits")
+        ->check(CLI::IsMember({"on", "off"}))
+        ->capture_default_str();
 }
 
 BackendChoice backendChoice(const BackendOptions& options) {
     return BackendChoice{parseBackendKind(options.backend), options.device, options.ray_kernel,
-                         options.device_budget_mib};
+                         options.device_budget_mib, options.brick_cache == "on"};
 }
 
 void addSamplingOptions(CLI::App& command, SamplingOptions& options) {

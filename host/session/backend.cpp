@@ -62,7 +62,8 @@ public:
         : volume_(volume),
           device_(choice.device),
           kernel_(parseRayKernel(choice.ray_kernel)),
-          budget_bytes_(std::uint64_t(choice.device_budget_mib * 1024 * 1024)) {}
+          budget_bytes_(std::uint64_t(choice.device_budget_mib * 1024 * 1024)),
+          brick_cache_(choice.brick_cache) {}
 
     RenderResult render(const RenderSetup& setup) override {
         // Bricks, flags and the upload follow the voxels: rebuilt once after they change.
@@ -99,6 +100,7 @@ private:
         o.device = device_;
         o.kernel = kernel_;
         o.device_budget_bytes = budget_bytes_;
+        o.brick_cache = brick_cache_;
         return o;
     }
 
@@ -106,6 +108,7 @@ private:
     std::string device_;
     RayKernel kernel_;
     std::uint64_t budget_bytes_;
+    bool brick_cache_;
     std::unique_ptr<OpenClRenderer> renderer_;
     std::unique_ptr<OpenClPreprocessor> preprocessor_;
     double last_ms_ = 0;

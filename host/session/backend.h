@@ -26,6 +26,8 @@ struct BackendChoice {
     // OpenCL only: device memory the volume may take, in MiB (0: all of the device's); a volume
     // over it renders from a coarser pyramid level (OpenClOptions::device_budget_bytes).
     double device_budget_mib = 0;
+    // OpenCL only: over the budget, read level 0 through a brick cache (OpenClOptions::brick_cache).
+    bool brick_cache = true;
 };
 
 class Backend {

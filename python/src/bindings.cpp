@@ -459,15 +459,17 @@ PYBIND11_MODULE(_core, m) {
 
     py::class_<Renderer>(m, "Renderer")
         .def(py::init([](const std::string& backend, const std::string& device, const std::string& ray_kernel,
-                         double device_budget_mib) {
+                         double device_budget_mib, bool brick_cache) {
                  BackendChoice choice;
                  choice.kind = parseBackendKind(backend);
                  choice.device = device;
                  choice.ray_kernel = ray_kernel;
                  choice.device_budget_mib = device_budget_mib;
+                 choice.brick_cache = brick_cache;
                  return std::make_unique<Renderer>(choice);
              }),
-             py::arg("backend"), py::arg("device"), py::arg("ray_kernel"), py::arg("device_budget_mib"))
+             py::arg("backend"), py::arg("device"), py::arg("ray_kernel"), py::arg("device_budget_mib"),
+             py::arg("brick_cache"))
         .def("describe", &Renderer::describe)
         .def("render", &Renderer::render, py::arg("volume"), py::arg("scene"))
         .def(

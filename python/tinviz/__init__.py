@@ -366,9 +366,10 @@ class Renderer:
     ``"reference"`` (the scalar reference caster). ``device``: as ``tinviz --device`` takes it
     (``None``: the first GPU, else the first CPU; ``"cpu"``, ``"gpu"``, an index or part of a
     name; ``tinviz devices`` lists them). ``device_budget_mib``: device memory the volume may
-    take (``None``: all of the device's); a volume over it renders from the finest level of its
-    pyramid that fits, as ``tinviz render --device-budget`` does, and :attr:`Frame.backend` says
-    which.
+    take (``None``: all of the device's). A volume over it renders level 0 through a cache of
+    its bricks on the device, the pyramid level that fits standing in where a brick is not
+    resident (``brick_cache=False``: all from the level that fits), as ``tinviz render
+    --device-budget`` does, and :attr:`Frame.backend` says which.
 
     The renderer keeps a copy of the last volume it rendered, uploaded and pre-processed, so
     further frames of the same volume pay only for the scene; rendering another volume
@@ -376,13 +377,16 @@ class Renderer:
     """
 
     def __init__(self, backend: str = "opencl", device: Optional[str] = None, ray_kernel: str = "auto",
-                 device_budget_mib: Optional[float] = None):
+                 device_budget_mib: Optional[float] = None, brick_cache: bool = True):
         budget = 0.0
         if device_budget_mib is not None:
             budget = float(device_budget_mib)
             if not (1.0 <= budget <= 1e9):
                 raise ValueError(f"device_budget_mib {device_budget_mib!r}: expected MiB from 1 to 1e9, or None")
-        self._impl = _core.Renderer(str(backend), "" if device is None else str(device), str(ray_kernel), budget)
+        if not isinstance(brick_cache, bool):
+            raise ValueError(f"brick_cache {brick_cache!r}: expected True or False")
+        self._impl = _core.Renderer(str(backend), "" if device is None else str(device), str(ray_kernel), budget,
+                                    brick_cache)
 
     def render(self, volume: Volume, scene: SceneLike = None) -> Frame:
         """Renders one frame of ``volume`` as ``scene`` says (a :class:`Scene`, a dict in the

@@ -234,7 +234,8 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
             box.setRange(16, 4096)
             box.setValue(512)
         # Device memory the volume may take (0: all of the device's): a stack over it renders
-        # from the finest pyramid level that fits (tinviz render --device-budget).
+        # through a cache of its bricks, the finest pyramid level that fits standing in where a
+        # brick is not resident (tinviz render --device-budget).
         self.budget_box = QSpinBox()
         self.budget_box.setRange(0, 1_000_000)
         self.budget_box.setSuffix(" MiB")
@@ -312,9 +313,12 @@ class TinvizWidget(_qt_widget_base()):  # type: ignore[misc]
         image = np.clip(frame.combined, 0, 1)
         if self.viewer.dims.ndisplay == 3 and mirrors_napari(self.viewer.camera):
             image = image[:, ::-1]  # as napari shows the volume (see camera_from_napari)
-        # "…, from pyramid level 1 (too large for the device)" where the budget made it coarser.
-        coarser = frame.backend.find("from pyramid level")
-        self.status.setText(f"{frame.frame_ms:.0f} ms" + (f", {frame.backend[coarser:]}" if coarser >= 0 else ""))
+        # Where the stack was over the budget: "…, from pyramid level 1 (too large for the device)",
+        # or "…, full resolution from a brick cache (…; too large for the device)".
+        found = [i for i in (frame.backend.find("from pyramid level"), frame.backend.find("full resolution from a brick cache"))
+                 if i >= 0]
+        scale = frame.backend[min(found):] if found else ""
+        self.status.setText(f"{frame.frame_ms:.0f} ms" + (f", {scale}" if scale else ""))
         for layer in self.viewer.layers:
             if layer.metadata.get(_OUTPUT_KEY) == id(self):
                 layer.data = image

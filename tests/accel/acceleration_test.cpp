@@ -628,3 +628,68 @@ TEST(Acceleration, OccupancyFeedsTheDistanceField) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------
+// The brick cache's encodings: per-brick value ranges and channel masks.
+
+TEST(BrickRanges, AreTheRangesOfTheBricksCellsVertices) {
+    // Odd sizes: the last bricks along each axis are partial.
+    const Volume v = smoothVolume({37, 21, 11}, 2, 4000, 5);
+    for (int edge : {4, 5, 16}) {
+        const BrickRanges r = brickRanges(v, edge);
+        const CellBricks& b = r.bricks;
+        ASSERT_EQ(b.bricks, (std::array<int, 3>{(36 + edge - 1) / edge, (20 + edge - 1) / edge, (10 + edge - 1) / edge}));
+        ASSERT_EQ(r.min.size(), b.count() * 2);
+        for (int bz = 0; bz < b.bricks[2]; ++bz)
+            for (int by = 0; by < b.bricks[1]; ++by)
+                for (int bx = 0; bx < b.bricks[0]; ++bx)
+                    for (int l = 0; l < 2; ++l) {
+                        // Brick (bx, by, bz)'s cells have vertices bx·edge .. bx·edge + edge, clipped.
+                        std::uint16_t mn = 65535, mx = 0;
+                        for (int z = bz * edge; z <= std::min(bz * edge + edge, 10); ++z)
+                            for (int y = by * edge; y <= std::min(by * edge + edge, 20); ++y)
+                                for (int x = bx * edge; x <= std::min(bx * edge + edge, 36); ++x) {
+                                    mn = std::min(mn, v.at(l, x, y, z));
+                                    mx = std::max(mx, v.at(l, x, y, z));
+                                }
+                        const std::size_t e = b.index(bx, by, bz) * 2 + std::size_t(l);
+                        ASSERT_EQ(r.min[e], mn) << edge << " brick " << bx << "," << by << "," << bz << " channel " << l;
+                        ASSERT_EQ(r.max[e], mx) << edge << " brick " << bx << "," << by << "," << bz << " channel " << l;
+                    }
+    }
+}
+
+TEST(OccupiedBricks, HoldEveryChannelOfTheirCellsAndAreEmptyWhereTheCellsAre) {
+    const Volume v = smoothVolume({37, 21, 11}, 2, 4000, 6);
+    const float low = 7.5f, high = low + 4095.0f;
+    const RenderSetup setup = makeSetup(v, {{low, high, stepTable(4096, 3600)}, {low, high, bandTable(4096, 100, 300)}},
+                                        TZ_POST_CLASSIFICATION);
+    const auto cells = occupiedCells(v, setup);
+    const CellGrid grid{{36, 20, 10}};
+    const int edge = 5;
+    const BrickRanges ranges = brickRanges(v, edge);
+    const auto bricks = occupiedBricks(v, ranges, setup);
+    ASSERT_EQ(bricks.size(), ranges.bricks.count());
+    int empty = 0, full = 0;
+    for (std::size_t brick = 0; brick < bricks.size(); ++brick) {
+        empty += bricks[brick] == 0;
+        full += bricks[brick] == 3;
+    }
+    for (int k = 0; k < 10; ++k)
+        for (int j = 0; j < 20; ++j)
+            for (int i = 0; i < 36; ++i) {
+                const std::uint8_t brick = bricks[ranges.bricks.index(i / edge, j / edge, k / edge)];
+                ASSERT_EQ(brick & cells[grid.index(i, j, k)], cells[grid.index(i, j, k)])
+                    << "cell " << i << "," << j << "," << k << " shows a channel its brick leaves out";
+            }
+    // The volume has both: bricks to skip and bricks with both channels.
+    EXPECT_GT(empty, 0);
+    EXPECT_GT(full, 0);
+    // Transparent everywhere: no brick shows anything.
+    const RenderSetup none = makeSetup(v, {{low, high, std::vector<float>(4096, 0.0f)}, {low, high, std::vector<float>(4096, 0.0f)}},
+                                       TZ_POST_CLASSIFICATION);
+    for (std::uint8_t m : occupiedBricks(v, ranges, none)) ASSERT_EQ(m, 0);
+    // Ranges of another volume are refused.
+    const Volume other = smoothVolume({20, 21, 11}, 2, 4000, 6);
+    EXPECT_THROW(occupiedBricks(other, ranges, makeSetup(other, {{low, high, stepTable(4096, 3600)}, {low, high, stepTable(4096, 3600)}}, TZ_POST_CLASSIFICATION)), Error);
+}

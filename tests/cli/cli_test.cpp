@@ -273,7 +273,7 @@ TEST(Cli, DeviceBudgetRendersFromTheLevelThatFitsAndSaysSo) {
     // The demo (257×257×64×3 uint8) takes 32 MiB on the device with its masks and distance
     // field; level 1 (129×129×64) 8.5 MiB.
     const std::string common = "render --demo --width 64 --height 48 --fov 25 ";
-    auto r = runCli(common + "--device-budget 16 -o " + (dir / "capped").string(), dir);
+    auto r = runCli(common + "--device-budget 16 --brick-cache off -o " + (dir / "capped").string(), dir);
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("from pyramid level 1 (too large for the device)"), std::string::npos) << r.out;
     EXPECT_NE(r.err.find("(it needs 32.3 MiB, over the budget of 16.0 MiB): rendering from level 1 of its pyramid "
@@ -301,6 +301,23 @@ TEST(Cli, DeviceBudgetRendersFromTheLevelThatFitsAndSaysSo) {
     }
     for (const char* command : {"animate", "view"})
         EXPECT_NE(runCli(std::string(command) + " --help", dir).out.find("--device-budget"), std::string::npos) << command;
+
+    // The brick cache (the default). 32 MiB hold every brick (1024 slots of 28.8 KiB) beside
+    // level 2: the frame is the full one. 16 MiB hold 482 of them.
+    r = runCli(common + "--device-budget 32 -o " + (dir / "cached").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.err.find("up to 1024 of its 1024 bricks are cached on the device at a time"), std::string::npos) << r.err;
+    EXPECT_NE(r.out.find(", full resolution from a brick cache ("), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("; pyramid level 2 for the rest; too large for the device)"), std::string::npos) << r.out;
+    EXPECT_EQ(readImage((dir / "cached" / "combined.png").string()).rgb, full.rgb);
+    r = runCli(common + "--device-budget 16 -o " + (dir / "small-cache").string(), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.err.find("up to 482 of its 1024 bricks are cached"), std::string::npos) << r.err;
+    r = runCli(common + "--brick-cache maybe -o " + (dir / "bad").string(), dir);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.err.find("--brick-cache"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "one line: " << r.err;
+    EXPECT_FALSE(fs::exists(dir / "bad"));
 }
 
 TEST(Cli, LevelOfDetailFlagsOnRenderAnimateAndBench) {

@@ -1,6 +1,7 @@
 """The napari dock widget, headless (QT_QPA_PLATFORM=offscreen): the scene it builds from
 layers, its render against the CLI's, and its camera against napari's own 3-D view."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -106,7 +107,7 @@ def test_render_adds_the_combined_image_that_tinviz_render_makes(make_napari_vie
     assert widget.render() is layer  # a second render updates the layer
 
 
-def test_a_device_budget_renders_from_the_level_that_fits_and_says_so(make_napari_viewer):
+def test_a_device_budget_renders_through_the_brick_cache_and_says_so(make_napari_viewer):
     viewer = make_napari_viewer()
     # 2 channels of 257 x 257 x 65 uint16 (z at 1.5 um, so not halved): 27.7 MiB on the device
     # with masks and distance field, level 1 (129 x 129 x 65) 7.2 MiB.
@@ -121,11 +122,20 @@ def test_a_device_budget_renders_from_the_level_that_fits_and_says_so(make_napar
     assert "pyramid" not in widget.status.text()
     widget.budget_box.setValue(16)
     capped = np.array(widget.render().data)
-    assert widget.status.text().endswith(", from pyramid level 1 (too large for the device)"), widget.status.text()
+    # 16 MiB hold 749 of the 1024 bricks' slots beside level 2, more than this view wants: every
+    # brick wanted is resident, and the frame is the full one.
+    status = widget.status.text()
+    resident = re.search(r", full resolution from a brick cache \((\d+) of (\d+) bricks wanted were resident; "
+                         r"pyramid level 2 for the rest; too large for the device\)$", status)
+    assert resident and resident.group(1) == resident.group(2), status
     volume, scene = widget.scene()
     expected = tinviz.Renderer("opencl", device_budget_mib=16).render(volume, scene).combined
     np.testing.assert_array_equal(capped, np.clip(expected, 0, 1))
-    assert capped.max() > 0.2 and not np.array_equal(capped, full)
+    np.testing.assert_array_equal(capped, full)
+    # Without the cache, the level that fits (level 1), coarser.
+    uncached = tinviz.Renderer("opencl", device_budget_mib=16, brick_cache=False).render(volume, scene)
+    assert "from pyramid level 1 (too large for the device)" in uncached.backend
+    assert uncached.combined.max() > 0.2 and not np.array_equal(np.clip(uncached.combined, 0, 1), full)
     widget.budget_box.setValue(0)  # all of the device again
     np.testing.assert_array_equal(np.array(widget.render().data), full)
     assert "pyramid" not in widget.status.text()

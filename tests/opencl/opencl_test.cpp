@@ -16,6 +16,7 @@
 #include "host/accel/acceleration.h"
 #include "host/accel/pyramid.h"
 #include "host/error.h"
+#include "host/opencl/brick_cache.h"
 #include "host/opencl/devices.h"
 #include "host/opencl/opencl_renderer.h"
 #include "host/opencl/program_cache.h"
@@ -696,6 +697,7 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
             // The volume takes about 218 KiB on the device with its masks and distance field,
             // level 1 64 KiB.
             o.device_budget_bytes = 100 * 1024;
+            o.brick_cache = false;  // the level that fits alone (the cache: the tests below)
             OpenClRenderer capped(v, o);
             EXPECT_EQ(capped.finestLevel(), 1) << what;
             const RenderResult result = capped.render(setup);
@@ -724,6 +726,148 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
     double energy = 0;
     for (float x : coarse.combined.rgb) energy += x;
     EXPECT_GT(energy, 1.0) << "level of detail over the budget rendered nothing";
+}
+
+// A volume of whole 16-cell bricks (128×96×48 cells), 3 channels: blobs spread through it, a
+// flat block (homogeneous cells) and empty space (bricks to skip), at 0.3×0.3×0.9 µm.
+Volume brickCacheVolume() {
+    Volume v;
+    v.size = {129, 97, 49};
+    v.spacing_um = {0.3, 0.3, 0.9};
+    v.sample_type = SampleType::UInt16;
+    for (int c = 0; c < 3; ++c) {
+        Channel ch;
+        ch.name = fmt::format("blobs{}", c);
+        ch.voxels.resize(v.voxelCount());
+        for (int z = 0; z < v.size[2]; ++z)
+            for (int y = 0; y < v.size[1]; ++y)
+                for (int x = 0; x < v.size[0]; ++x) {
+                    double value = x > 100 && y > 70 && z < 20 ? 0.5 : 0.0;
+                    for (int b = 0; b < 6; ++b) {
+                        const double cx = 12 + 19.0 * b + 4 * c, cy = 15 + 13.0 * ((b + c) % 5), cz = 8 + 7.0 * ((b * 2 + c) % 5);
+                        const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 9 * (z - cz) * (z - cz);
+                        value = std::max(value, std::exp(-d2 / 40));
+                    }
+                    ch.voxels[v.index(x, y, z)] = std::uint16_t(4000 * value);
+                }
+        v.channels.push_back(std::move(ch));
+    }
+    return v;
+}
+
+double meanDifference(const Image& a, const Image& b) {
+    double sum = 0;
+    for (std::size_t i = 0; i < a.rgb.size(); ++i) sum += std::fabs(a.rgb[i] - b.rgb[i]);
+    return sum / double(a.rgb.size());
+}
+
+// Larger than the device, with the brick cache (issue 12 part 3): once every brick a frame
+// wants is resident, the frame is the uncapped frame bit for bit, whichever mode, camera and
+// accelerations; the same view again needs no loads.
+TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsResident) {
+    REQUIRE_OPENCL();
+    const Volume v = brickCacheVolume();
+    Scene scene = rampScene(3, {300, 4000}, 0.5, 48, 40);
+    // Opacity from a tenth into the window: the blobs' tails and the zeros are transparent, so
+    // bricks far from the blobs are empty (a ramp from the window's bottom reaches every cell).
+    for (ChannelSettings& ch : scene.channels) ch.transfer.from = 0.1;
+    scene.render.step_um = 0.2;
+    scene.render.opacity_unit_um = 0.3;
+    scene.lighting.shading = true;
+    const auto e = v.extentUm();
+    struct Viewpoint {
+        const char* name;
+        Vec3 eye, look_at;
+    };
+    const Viewpoint views[] = {{"inside", {0.3 * e[0], 0.4 * e[1], 0.5 * e[2]}, {0.9 * e[0], 0.7 * e[1], 0.6 * e[2]}},
+                          {"outside", {0.5 * e[0], -1.2 * e[1], 1.5 * e[2]}, {0.5 * e[0], 0.5 * e[1], 0.5 * e[2]}}};
+    for (const Viewpoint& view : views)
+        for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive})
+            for (unsigned accelerations : {0xffu, 0u}) {
+                const std::string what =
+                    fmt::format("{}, {}, accelerations {}", view.name, renderModeName(mode), accelerations ? "on" : "off");
+                scene.camera.eye = view.eye;
+                scene.camera.look_at = view.look_at;
+                scene.camera.fov_deg = 70;
+                scene.render.mode = mode;
+                const RenderSetup setup = resolveScene(scene, v);
+                OpenClOptions o;
+                o.device = testDevice();
+                o.kernel = RayKernel::PerRay;
+                OpenClRenderer uncapped(v, o);
+                uncapped.setAccelerations(accelerations ? o.accelerations : 0u);
+                const RenderResult full = uncapped.render(setup);
+                EXPECT_EQ(uncapped.brickCache(), nullptr) << what;
+                // The volume needs about 6.0 MB with its masks and field: 5.6 MB leave level 0
+                // off the device but hold all 144 bricks' slots (4.2 MB) beside level 2.
+                o.device_budget_bytes = 5600 * 1000;
+                o.kernel = RayKernel::Auto;  // the cache runs one ray per work-item regardless
+                OpenClRenderer capped(v, o);
+                capped.setAccelerations(accelerations ? o.accelerations : 0u);
+                const RenderResult result = capped.render(setup);
+                const BrickCacheStats* stats = capped.brickCache();
+                ASSERT_NE(stats, nullptr) << what;
+                EXPECT_EQ(capped.kernel(), RayKernel::PerRay) << what;
+                EXPECT_EQ(stats->bricks, 144u) << what;
+                EXPECT_GE(stats->slots, 144u) << what;
+                EXPECT_GT(capped.finestLevel(), 0) << what;
+                EXPECT_GE(stats->passes, 2) << what << ": the first pass has nothing resident";
+                EXPECT_GT(stats->wanted, 0u) << what;
+                EXPECT_EQ(stats->missed, 0u) << what;
+                for (int l = 0; l < 3; ++l) EXPECT_EQ(result.channels[l].rgb, full.channels[l].rgb) << what << " " << l;
+                EXPECT_EQ(result.combined.rgb, full.combined.rgb) << what;
+                // The same view again: everything it wants is there.
+                const RenderResult again = capped.render(setup);
+                EXPECT_EQ(stats->passes, 1) << what;
+                EXPECT_EQ(stats->missed, 0u) << what;
+                EXPECT_EQ(stats->loaded, 0u) << what;
+                EXPECT_EQ(again.combined.rgb, full.combined.rgb) << what;
+                // Empty space is not loaded: with skipping on, fewer bricks than all are wanted.
+                if (accelerations && mode == RenderMode::Composite) {
+                    EXPECT_LT(stats->wanted, stats->bricks) << what;
+                }
+            }
+}
+
+// A cache too small for what the frame wants: it fills every slot, nearest the eye first, and
+// the frame lies between the level that stands in and the full-resolution one.
+TEST(OpenClRenderer, ABrickCacheTooSmallForTheFrameIsFullWhereItCanBe) {
+    REQUIRE_OPENCL();
+    const Volume v = brickCacheVolume();
+    Scene scene = rampScene(3, {300, 4000}, 0.5, 48, 40);
+    scene.render.step_um = 0.2;
+    scene.lighting.shading = true;
+    const auto e = v.extentUm();
+    scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
+    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+    const RenderSetup setup = resolveScene(scene, v);
+    OpenClOptions o;
+    o.device = testDevice();
+    const RenderResult full = OpenClRenderer(v, o).render(setup);
+    o.device_budget_bytes = 1500 * 1000;
+    OpenClRenderer capped(v, o);
+    const RenderResult result = capped.render(setup);
+    const BrickCacheStats* stats = capped.brickCache();
+    ASSERT_NE(stats, nullptr);
+    EXPECT_LT(stats->slots, stats->wanted);
+    EXPECT_EQ(stats->resident, stats->slots) << "a slot was left empty";
+    EXPECT_EQ(stats->missed, stats->wanted - stats->slots);
+    // The level standing in, alone (no cache), with the same budget.
+    o.brick_cache = false;
+    o.device_budget_bytes = 1500 * 1000 / 4;
+    OpenClRenderer stand_in(v, o);
+    const RenderResult coarse = stand_in.render(setup);
+    EXPECT_EQ(stand_in.finestLevel(), capped.finestLevel());
+    const double cached_error = meanDifference(result.combined, full.combined);
+    const double coarse_error = meanDifference(coarse.combined, full.combined);
+    EXPECT_GT(cached_error, 0.0) << "a cache smaller than the frame cannot give the full frame";
+    EXPECT_LT(cached_error, 0.8 * coarse_error) << "the cached bricks did not bring the frame closer";
+    // With the cache off, the whole budget goes to the level that fits (finer than the stand-in).
+    o.device_budget_bytes = 1500 * 1000;
+    OpenClRenderer uncached(v, o);
+    uncached.render(setup);
+    EXPECT_EQ(uncached.brickCache(), nullptr);
+    EXPECT_LE(uncached.finestLevel(), capped.finestLevel());
 }
 
 TEST(OpenClHost, AVolumeNoLevelOfWhichFitsIsAClearError) {

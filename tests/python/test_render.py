@@ -136,16 +136,28 @@ def test_a_device_budget_renders_from_the_level_that_fits_as_the_cli_does(tmp_pa
     path = tmp_path / "cells.tif"
     write_hyperstack(path, stack, spacing)
     volume = tinviz.load(path)
-    capped = tinviz.Renderer("opencl", device_budget_mib=8).render(volume, SMALL)
+    capped = tinviz.Renderer("opencl", device_budget_mib=8, brick_cache=False).render(volume, SMALL)
     assert "from pyramid level 1 (too large for the device)" in capped.backend
     full = tinviz.Renderer("opencl").render(volume, SMALL)
     assert "pyramid level" not in full.backend
     assert capped.combined.max() > 0.2
     assert not np.array_equal(capped.combined, full.combined)
-    printed = cli("render", path, "--width", 64, "--height", 48, "--device-budget", 8, "-o", tmp_path / "out")
+    printed = cli("render", path, "--width", 64, "--height", 48, "--device-budget", 8, "--brick-cache", "off",
+                  "-o", tmp_path / "out")
     assert printed.returncode == 0, printed.stderr
     assert "rendering from level 1 of its pyramid (129x129x40 voxels" in printed.stderr
     np.testing.assert_array_equal(read_png(tmp_path / "out" / "combined.png"), capped.to_uint8())
+    # The brick cache (the default): full resolution where its slots hold the bricks wanted.
+    cached = tinviz.Renderer("opencl", device_budget_mib=8).render(volume, SMALL)
+    assert "full resolution from a brick cache (" in cached.backend, cached.backend
+    assert "too large for the device" in cached.backend
+    assert np.abs(cached.combined - full.combined).mean() < np.abs(capped.combined - full.combined).mean()
+    printed = cli("render", path, "--width", 64, "--height", 48, "--device-budget", 8, "-o", tmp_path / "cached")
+    assert printed.returncode == 0, printed.stderr
+    assert "bricks are cached on the device at a time" in printed.stderr, printed.stderr
+    np.testing.assert_array_equal(read_png(tmp_path / "cached" / "combined.png"), cached.to_uint8())
     for bad in (0, -1, float("nan"), 1e10):
         with pytest.raises(ValueError, match=r"^device_budget_mib .*: expected MiB from 1 to 1e9, or None$"):
             tinviz.Renderer("opencl", device_budget_mib=bad)
+    with pytest.raises(ValueError, match=r"^brick_cache 'yes': expected True or False$"):
+        tinviz.Renderer("opencl", brick_cache="yes")
