@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <numeric>
 
+#include <spdlog/spdlog.h>
+
 #include "host/error.h"
 #include "host/parallel_tasks.h"
+#include "host/phase_timer.h"
 
 namespace tinviz {
 
@@ -22,8 +25,11 @@ std::size_t slotSamples(const Volume& volume) {
 std::uint64_t BrickCache::slotBytes(const Volume& volume) { return slotSamples(volume) * sampleBytes(volume); }
 
 BrickCache::BrickCache(const Volume& volume, std::size_t slots, const cl::Context& context, cl::CommandQueue& queue)
-    : volume_(volume), queue_(queue), ranges_(brickRanges(volume, kBrickEdge)), slots_(slots),
-      sample_bytes_(sampleBytes(volume)) {
+    : volume_(volume), queue_(queue), slots_(slots), sample_bytes_(sampleBytes(volume)) {
+    const PhaseTimer timer;
+    ranges_ = brickRanges(volume, kBrickEdge);
+    spdlog::debug("set-up: brick cache's value ranges ({} bricks) in {:.0f} ms (cpu {:.0f} ms)", ranges_.bricks.count(),
+                  timer.wallMs(), timer.cpuMs());
     const std::size_t bricks = ranges_.bricks.count();
     if (slots_ < 1 || bricks < 1) throw Error("internal: a brick cache needs a slot and a brick");
     // The kernel addresses the slots' samples with 32-bit offsets.
@@ -138,6 +144,7 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
 
     const std::size_t loads = std::min(order.size(), candidates.size());
     if (loads == 0) return 0;
+    const PhaseTimer timer;
     std::vector<std::uint32_t> load_slot(loads);
     for (std::size_t n = 0; n < loads; ++n) {
         const std::uint32_t slot = candidates[n], brick = order[n].second;
@@ -148,20 +155,29 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
         page_table_[brick] = slot;
         load_slot[n] = slot;
     }
-    // Filled in parallel into one staging area, written run by run of consecutive slots.
+    // A batch at a time (so that staging stays small beside the cache), filled in parallel and
+    // written run by run of consecutive slots.
     const std::size_t slot_bytes = slotBytes(volume_);
-    std::vector<std::uint8_t> staging(loads * slot_bytes);
-    parallelTasks(loads, [&](std::size_t n, std::size_t) { fillSlot(order[n].second, staging.data() + n * slot_bytes); });
-    for (std::size_t n = 0; n < loads;) {
-        std::size_t run = 1;
-        while (n + run < loads && load_slot[n + run] == load_slot[n] + run) ++run;
-        queue_.enqueueWriteBuffer(voxels_, CL_FALSE, std::size_t(load_slot[n]) * slot_bytes, run * slot_bytes,
-                                  staging.data() + n * slot_bytes);
-        n += run;
+    constexpr std::size_t kBatch = 1024;
+    std::vector<std::uint8_t> staging(std::min(loads, kBatch) * slot_bytes);
+    for (std::size_t first = 0; first < loads; first += kBatch) {
+        const std::size_t count = std::min(kBatch, loads - first);
+        parallelTasks(count, [&](std::size_t n, std::size_t) {
+            fillSlot(order[first + n].second, staging.data() + n * slot_bytes);
+        });
+        for (std::size_t n = 0; n < count;) {
+            std::size_t run = 1;
+            while (n + run < count && load_slot[first + n + run] == load_slot[first + n] + run) ++run;
+            queue_.enqueueWriteBuffer(voxels_, CL_FALSE, std::size_t(load_slot[first + n]) * slot_bytes, run * slot_bytes,
+                                      staging.data() + n * slot_bytes);
+            n += run;
+        }
+        queue_.finish();  // before the staging area is refilled
     }
-    queue_.enqueueWriteBuffer(page_table_buffer_, CL_FALSE, 0, page_table_.size() * sizeof(std::uint32_t),
+    queue_.enqueueWriteBuffer(page_table_buffer_, CL_TRUE, 0, page_table_.size() * sizeof(std::uint32_t),
                               page_table_.data());
-    queue_.finish();  // the staging area goes now
+    spdlog::debug("brick cache: {} bricks ({:.1f} MiB) loaded in {:.0f} ms (cpu {:.0f} ms)", loads,
+                  double(loads * slot_bytes) / (1 << 20), timer.wallMs(), timer.cpuMs());
     stats_.loaded = loads;
     return loads;
 }
