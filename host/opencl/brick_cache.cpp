@@ -24,12 +24,11 @@ std::size_t slotSamples(const Volume& volume) {
 
 std::uint64_t BrickCache::slotBytes(const Volume& volume) { return slotSamples(volume) * sampleBytes(volume); }
 
-BrickCache::BrickCache(const Volume& volume, std::size_t slots, const cl::Context& context, cl::CommandQueue& queue)
-    : volume_(volume), queue_(queue), slots_(slots), sample_bytes_(sampleBytes(volume)) {
-    const PhaseTimer timer;
-    ranges_ = brickRanges(volume, kBrickEdge);
-    spdlog::debug("set-up: brick cache's value ranges ({} bricks) in {:.0f} ms (cpu {:.0f} ms)", ranges_.bricks.count(),
-                  timer.wallMs(), timer.cpuMs());
+BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
+                       cl::CommandQueue& queue)
+    : volume_(volume), queue_(queue), ranges_(ranges), slots_(slots), sample_bytes_(sampleBytes(volume)) {
+    if (ranges_.bricks.edge != kBrickEdge || ranges_.channels != int(volume.channels.size()))
+        throw Error("internal: the brick cache's ranges were computed for other bricks");
     const std::size_t bricks = ranges_.bricks.count();
     if (slots_ < 1 || bricks < 1) throw Error("internal: a brick cache needs a slot and a brick");
     // The kernel addresses the slots' samples with 32-bit offsets.
@@ -59,6 +58,14 @@ BrickCache::BrickCache(const Volume& volume, std::size_t slots, const cl::Contex
 
 std::uint64_t BrickCache::deviceBytes() const {
     return std::uint64_t(slots_) * slotBytes(volume_) + stats_.bricks * kBytesPerBrick + sizeof(params_);
+}
+
+void BrickCache::clear() {
+    std::fill(page_table_.begin(), page_table_.end(), TZ_NOT_RESIDENT);
+    std::fill(slot_used_.begin(), slot_used_.end(), 0);
+    stats_.resident = 0;
+    queue_.enqueueWriteBuffer(page_table_buffer_, CL_TRUE, 0, page_table_.size() * sizeof(std::uint32_t),
+                              page_table_.data());
 }
 
 void BrickCache::classify(const RenderSetup& setup) {

@@ -35,7 +35,9 @@ public:
     static std::uint64_t slotBytes(const Volume& volume);
     static constexpr std::uint64_t kBytesPerBrick = 4 + 1 + 1;
 
-    BrickCache(const Volume& volume, std::size_t slots, const cl::Context& context, cl::CommandQueue& queue);
+    // `ranges`: brickRanges(volume, kBrickEdge), which must outlive the cache.
+    BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
+               cl::CommandQueue& queue);
 
     // The channels each brick may show under the setup's classification (when it changed).
     void classify(const RenderSetup& setup);
@@ -46,6 +48,9 @@ public:
     // number of bricks loaded (0: the next pass would be the same).
     std::size_t update(const std::array<float, 3>& eye_um);
 
+    // No brick resident any more (the slots' contents are left, unreferenced).
+    void clear();
+
     const BrickCacheStats& stats() const { return stats_; }
     BrickCacheStats& stats() { return stats_; }
     std::uint64_t deviceBytes() const;
@@ -55,7 +60,7 @@ private:
 
     const Volume& volume_;
     cl::CommandQueue& queue_;
-    BrickRanges ranges_;
+    const BrickRanges& ranges_;
     TzBrickCacheParams params_{};
     std::size_t slots_ = 0, sample_bytes_ = 1;
     std::vector<std::uint32_t> page_table_;  // brick -> slot, or TZ_NOT_RESIDENT

@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <utility>
@@ -158,9 +159,12 @@ struct OpenClRenderer::State {
     // volume's levels exceed the device budget (planLevels).
     int first_level = 0;
     bool fits_device = true;  // level 0 fits the device budget (else first_level > 0, or the cache)
-    // The brick cache, for frames with one level that do not fit (setUpLevels).
+    // The brick cache, for frames with one level that do not fit (setUpLevels), and its bricks'
+    // value ranges (computed once per volume).
+    std::optional<BrickRanges> brick_ranges;
     std::optional<BrickCache> cache;
-    bool cache_planned = false;  // the levels were set up for frames through the cache
+    bool cache_declined = false;  // a cache would not have helped (setUpLevels): not tried again
+    bool last_frame_cached = false;
     TzRenderParams frame_params{};  // the frame's parameters, as written (asynchronously) to `params`
     std::vector<TzGridParams> grids;
     std::vector<CellGrid> level_cells;
@@ -338,10 +342,16 @@ struct OpenClRenderer::State {
     // Where the volume does not fit and the frame goes through the brick cache, the level that
     // stands in for bricks not resident takes at most this part of the budget, the slots the rest.
     static constexpr double kStandInShare = 0.25;
+    // A cache whose slots hold fewer than this part of the bricks that show (under the first
+    // frame's classification) gives a worse frame than the level that fits: not used then
+    // (measured, docs/large-stacks.md).
+    static constexpr double kLeastCachedShare = 1.0 / 3.0;
 
     // Uploads `levels` levels of the volume (built with `reductions`) and their encodings, and
-    // with `through_cache` (one level) the brick cache where level 0 does not fit.
-    void setUpLevels(int levels, const std::vector<LodReduction>& reductions, bool through_cache) {
+    // with `through_cache` (one level) the brick cache where level 0 does not fit and a cache
+    // would hold enough of what `setup` shows.
+    void setUpLevels(int levels, const std::vector<LodReduction>& reductions, bool through_cache,
+                     const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
         const int channels = int(volume.channels.size());
         // A new set of levels replaces the old: freed first, so that both are never held.
@@ -351,6 +361,7 @@ struct OpenClRenderer::State {
         cache.reset();
         LevelPlan plan = planLevels(levels);
         std::size_t slots = 0;
+        std::string declined;  // why there is no cache, when one was asked for
         if (through_cache && plan.first > 0) {
             try {
                 LevelPlan stand_in = planLevels(1, kStandInShare);
@@ -361,16 +372,26 @@ struct OpenClRenderer::State {
                 std::uint64_t n = budget > fixed ? (budget - fixed) / slot_bytes : 0;
                 const std::uint64_t slot_samples = slot_bytes / (volume.sample_type == SampleType::UInt8 ? 1 : 2);
                 n = std::min<std::uint64_t>({n, bricks, bufferLimit() / slot_bytes, 0xffffffffull / slot_samples});
-                if (n > 0) {
+                if (!brick_ranges) {
+                    const PhaseTimer timer;
+                    brick_ranges = brickRanges(volume, BrickCache::kBrickEdge);
+                    spdlog::debug("set-up: value ranges of {} bricks in {:.0f} ms (cpu {:.0f} ms)",
+                                  brick_ranges->bricks.count(), timer.wallMs(), timer.cpuMs());
+                }
+                const auto shown = occupiedBricks(volume, *brick_ranges, setup);
+                const auto showing = std::uint64_t(std::count_if(shown.begin(), shown.end(), [](std::uint8_t m) { return m != 0; }));
+                if (n > 0 && double(n) >= kLeastCachedShare * double(showing)) {
                     stand_in.why_coarser = plan.why_coarser;
                     plan = stand_in;
                     slots = std::size_t(n);
+                } else {
+                    declined = fmt::format("; a brick cache would hold {} of the {} bricks that show", n, showing);
                 }
             } catch (const Error&) {
-                // No level fits the stand-in's share: the level that fits the whole budget, uncached.
+                declined = "; no level fits beside a brick cache";
             }
         }
-        cache_planned = through_cache;
+        cache_declined = through_cache && slots == 0;
         levels_requested = levels;
         first_level = plan.first;
         if (plan.first + plan.count > 1) {
@@ -391,9 +412,9 @@ struct OpenClRenderer::State {
         } else if (first_level > 0) {
             const Volume& finest = levelVolume(0);
             spdlog::warn("the volume does not fit {} at full resolution ({}): rendering from level {} of its pyramid "
-                         "({}x{}x{} voxels of {:g}x{:g}x{:g} um, {})",
+                         "({}x{}x{} voxels of {:g}x{:g}x{:g} um, {}){}",
                          device.name, plan.why_coarser, first_level, finest.size[0], finest.size[1], finest.size[2],
-                         finest.spacing_um[0], finest.spacing_um[1], finest.spacing_um[2], mib(plan.bytes));
+                         finest.spacing_um[0], finest.spacing_um[1], finest.spacing_um[2], mib(plan.bytes), declined);
         }
         levels = plan.count;
         double flags_ms = 0, flags_cpu_ms = 0;
@@ -451,7 +472,7 @@ struct OpenClRenderer::State {
         levels_built = levels;
         reductions_built = reductions;
         classified.reset();
-        if (slots > 0) cache.emplace(volume, slots, context, queue);
+        if (slots > 0) cache.emplace(volume, *brick_ranges, slots, context, queue);
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
@@ -561,12 +582,17 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // channels bisect through the levels' own tables, which the cache lacks.
         bool any_iso = false;
         for (int l = 0; l < channels; ++l) any_iso = any_iso || setup.params.channels[l].mode == TZ_MODE_ISO;
-        const bool through_cache = s.options.brick_cache && !s.fits_device && requested == 1 && !any_iso;
-        if (nothing_built || requested > 1 || s.first_level > 0 || through_cache != s.cache_planned) {
+        const bool cache_frame =
+            s.options.brick_cache && !s.fits_device && !s.cache_declined && requested == 1 && !any_iso;
+        if (cache_frame || s.cache) {
+            // Once the cache is set up, a frame it cannot serve renders from its stand-in level
+            // alone, without a rebuild: the viewer's level-of-detail previews between full frames.
             const auto reductions = lodReductions(setup);
-            if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built ||
-                through_cache != s.cache_planned)
-                s.setUpLevels(requested, reductions, through_cache);
+            if (!s.cache || reductions != s.reductions_built) s.setUpLevels(1, reductions, true, setup);
+        } else if (nothing_built || requested > 1 || s.first_level > 0) {
+            const auto reductions = lodReductions(setup);
+            if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built)
+                s.setUpLevels(requested, reductions, false, setup);
         }
         const int levels = std::min(requested, s.levels_built);
         if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
@@ -602,7 +628,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.queue.enqueueWriteBuffer(s.color_tables, CL_FALSE, 0, setup.color_tables.size() * sizeof(float),
                                        setup.color_tables.data());
 
-        const bool cached = s.cache.has_value();
+        const bool cached = s.cache && cache_frame;
+        s.last_frame_cached = cached;
         cl::Kernel& kernel = s.kernelFor(levels, cached);
         const int lanes = cached ? 1 : s.lanes;  // rays per work-item of the kernel in use
         int arg = 0;
@@ -715,11 +742,18 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
-RayKernel OpenClRenderer::kernel() const { return state_->cache ? RayKernel::PerRay : state_->kernel_kind; }
+RayKernel OpenClRenderer::kernel() const {
+    return state_->last_frame_cached ? RayKernel::PerRay : state_->kernel_kind;
+}
 double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
 int OpenClRenderer::finestLevel() const { return state_->first_level; }
-const BrickCacheStats* OpenClRenderer::brickCache() const { return state_->cache ? &state_->cache->stats() : nullptr; }
+const BrickCacheStats* OpenClRenderer::brickCache() const {
+    return state_->last_frame_cached ? &state_->cache->stats() : nullptr;
+}
+void OpenClRenderer::forgetCachedBricks() {
+    if (state_->cache) state_->cache->clear();
+}
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
 
 }  // namespace tinviz

@@ -74,6 +74,9 @@ public:
     int finestLevel() const;
     // The brick cache's state after the last frame, or nullptr when the frame did not use one.
     const BrickCacheStats* brickCache() const;
+    // Empties the brick cache, so that the next frame is what a new renderer's first frame
+    // would be (where the cache cannot hold all a frame wants, frames depend on the ones before).
+    void forgetCachedBricks();
     const FrameTimes& lastFrame() const;
 
 private:

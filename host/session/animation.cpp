@@ -133,6 +133,9 @@ void Animation::renderFrame(int n) {
                                       session_.volume().extentUm(), moves_clipping_);
     setup.view = path_.cameraAt(n);
     setup.camera = viewingPyramid(setup.view, setup.camera.width, setup.camera.height);
+    // A frame is the same whichever frames were rendered before it, so that a resumed run
+    // matches an uninterrupted one (the brick cache of a stack too large for the device).
+    session_.backend().forgetHistory();
     RenderResult result = session_.render(setup);
     if (output_.mirrored) {
         flipLeftToRight(result.combined);

@@ -77,6 +77,9 @@ public:
         preprocessor_->apply(volume, channel, pipeline);
     }
     void volumeChanged() override { renderer_.reset(); }
+    void forgetHistory() override {
+        if (renderer_) renderer_->forgetCachedBricks();
+    }
     double lastFrameMs() const override { return last_ms_; }
     std::string describe() const override {
         if (!renderer_) return "OpenCL";

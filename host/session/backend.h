@@ -43,7 +43,10 @@ public:
     // is rebuilt before the next frame.
     virtual void volumeChanged() = 0;
     virtual double lastFrameMs() const = 0;
-    virtual std::string describe() const = 0;  // backend, device, how the program was obtained
+    virtual std::string describe() const = 0;
+    // The next frame must not depend on the frames before it (an animation's frames, so that a
+    // resumed run renders the same pixels): caches that shape the image are emptied.
+    virtual void forgetHistory() {}  // backend, device, how the program was obtained
 };
 
 // A backend for `volume`, which must outlive it.

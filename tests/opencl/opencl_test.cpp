@@ -862,6 +862,33 @@ TEST(OpenClRenderer, ABrickCacheTooSmallForTheFrameIsFullWhereItCanBe) {
     const double coarse_error = meanDifference(coarse.combined, full.combined);
     EXPECT_GT(cached_error, 0.0) << "a cache smaller than the frame cannot give the full frame";
     EXPECT_LT(cached_error, 0.8 * coarse_error) << "the cached bricks did not bring the frame closer";
+    // After another view, forgetting the cache gives what a new renderer gives (animations
+    // call it before each frame, so that a resumed run renders the same pixels).
+    Scene other = scene;
+    other.camera.eye = Vec3{1.6 * e[0], 0.5 * e[1], 0.2 * e[2]};
+    capped.render(resolveScene(other, v));
+    capped.forgetCachedBricks();
+    EXPECT_EQ(capped.render(setup).combined.rgb, result.combined.rgb);
+    // A level-of-detail frame (the viewer's previews) renders from the stand-in alone, without
+    // setting the levels up again; the next frame goes through the cache as before.
+    Scene preview = scene;
+    preview.render.lod = true;
+    const RenderResult lod = capped.render(resolveScene(preview, v));
+    EXPECT_EQ(capped.brickCache(), nullptr);
+    EXPECT_GT(meanDifference(lod.combined, full.combined), 0.0);
+    EXPECT_EQ(capped.render(setup).combined.rgb, result.combined.rgb);
+    EXPECT_NE(capped.brickCache(), nullptr);
+    // A budget whose slots would hold under a third of the bricks that show: no cache, the
+    // level that fits the whole budget, as with the cache off.
+    o.brick_cache = true;
+    o.device_budget_bytes = 600 * 1000;
+    OpenClRenderer tight(v, o);
+    const RenderResult tight_frame = tight.render(setup);
+    EXPECT_EQ(tight.brickCache(), nullptr);
+    o.brick_cache = false;
+    OpenClRenderer tight_uncached(v, o);
+    EXPECT_EQ(tight_frame.combined.rgb, tight_uncached.render(setup).combined.rgb);
+    EXPECT_EQ(tight.finestLevel(), tight_uncached.finestLevel());
     // With the cache off, the whole budget goes to the level that fits (finer than the stand-in).
     o.device_budget_bytes = 1500 * 1000;
     OpenClRenderer uncached(v, o);
