@@ -395,19 +395,37 @@ BrickRanges brickRanges(const Volume& volume, int edge) {
     const std::size_t entries = ranges.bricks.count() * std::size_t(ranges.channels);
     ranges.min.assign(entries, std::numeric_limits<std::uint16_t>::max());
     ranges.max.assign(entries, 0);
-    // A task per layer of bricks: the cells of one layer's bricks are no other task's.
+    // Straight from the voxels: brick (bx, by, bz)'s vertices are x in [bx·edge, bx·edge + edge]
+    // and so on, so a voxel on a brick boundary belongs to the bricks on both sides. A task per
+    // (channel, layer of bricks): it writes only its own layer's entries of its channel.
     const CellBricks& b = ranges.bricks;
-    parallelTasks(std::size_t(b.bricks[2]), [&](std::size_t bz, std::size_t) {
-        const int k0 = int(bz) * edge;
-        for (int l = 0; l < ranges.channels; ++l)
-            forEachCellRow(volume, l, k0, k0 + edge, [&](int, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
-                const std::size_t first = b.index(0, j / edge, int(bz));
-                for (int i = 0; i < volume.size[0] - 1; ++i) {
-                    const std::size_t e = (first + std::size_t(i / edge)) * std::size_t(ranges.channels) + std::size_t(l);
-                    ranges.min[e] = std::min(ranges.min[e], mn[i]);
-                    ranges.max[e] = std::max(ranges.max[e], mx[i]);
+    const int nx = volume.size[0], ny = volume.size[1], nz = volume.size[2];
+    const std::size_t layers = std::size_t(b.bricks[2]);
+    parallelTasks(layers * std::size_t(ranges.channels), [&](std::size_t task, std::size_t) {
+        const int l = int(task / layers), bz = int(task % layers);
+        const std::uint16_t* voxels = volume.channels[std::size_t(l)].voxels.data();
+        std::vector<std::uint16_t> row_min(std::size_t(b.bricks[0])), row_max(std::size_t(b.bricks[0]));
+        for (int z = bz * edge; z <= std::min(bz * edge + edge, nz - 1); ++z)
+            for (int y = 0; y < ny; ++y) {
+                const std::uint16_t* row = voxels + volume.index(0, y, z);
+                for (int bx = 0; bx < b.bricks[0]; ++bx) {
+                    const int x1 = std::min(bx * edge + edge, nx - 1);
+                    std::uint16_t mn = row[bx * edge], mx = row[bx * edge];
+                    for (int x = bx * edge + 1; x <= x1; ++x) {
+                        mn = std::min(mn, row[x]);
+                        mx = std::max(mx, row[x]);
+                    }
+                    row_min[std::size_t(bx)] = mn;
+                    row_max[std::size_t(bx)] = mx;
                 }
-            });
+                // The row belongs to brick row y / edge, and to the one before on a boundary.
+                for (int by = std::min(y / edge, b.bricks[1] - 1); by >= 0 && by * edge + edge >= y; --by)
+                    for (int bx = 0; bx < b.bricks[0]; ++bx) {
+                        const std::size_t e = b.index(bx, by, bz) * std::size_t(ranges.channels) + std::size_t(l);
+                        ranges.min[e] = std::min(ranges.min[e], row_min[std::size_t(bx)]);
+                        ranges.max[e] = std::max(ranges.max[e], row_max[std::size_t(bx)]);
+                    }
+            }
     });
     return ranges;
 }

@@ -362,7 +362,11 @@ struct OpenClRenderer::State {
         LevelPlan plan = planLevels(levels);
         std::size_t slots = 0;
         std::string declined;  // why there is no cache, when one was asked for
-        if (through_cache && plan.first > 0) {
+        const std::uint64_t level0_cells =
+            std::uint64_t(volume.size[0] - 1) * std::uint64_t(volume.size[1] - 1) * std::uint64_t(volume.size[2] - 1);
+        if (through_cache && plan.first > 0 && level0_cells > 0x7fffffffull) {
+            declined = "; its cells exceed the brick cache kernel's 2^31";  // it numbers them in an int
+        } else if (through_cache && plan.first > 0) {
             try {
                 LevelPlan stand_in = planLevels(1, kStandInShare);
                 const std::uint64_t bricks = CellBricks::of(volume.size, BrickCache::kBrickEdge).count();
