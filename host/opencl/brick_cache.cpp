@@ -69,8 +69,8 @@ void BrickCache::clear() {
 }
 
 void BrickCache::classify(const RenderSetup& setup) {
-    const auto masks = occupiedBricks(volume_, ranges_, setup);
-    queue_.enqueueWriteBuffer(masks_, CL_TRUE, 0, masks.size(), masks.data());
+    masks_host_ = occupiedBricks(volume_, ranges_, setup);
+    queue_.enqueueWriteBuffer(masks_, CL_TRUE, 0, masks_host_.size(), masks_host_.data());
 }
 
 void BrickCache::prepareFrame(cl::Kernel& kernel, int arg) {
@@ -119,9 +119,20 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
         else missing.push_back(std::uint32_t(brick));
     }
     stats_.missed = missing.size();
-    stats_.loaded = 0;
-    if (missing.empty()) return 0;
+    stats_.loaded = loadNearest(missing, eye_um);
+    return stats_.loaded;
+}
 
+std::size_t BrickCache::prefill(const std::array<float, 3>& eye_um) {
+    if (stats_.resident > 0) return 0;
+    std::vector<std::uint32_t> showing;
+    for (std::size_t brick = 0; brick < masks_host_.size(); ++brick)
+        if (masks_host_[brick]) showing.push_back(std::uint32_t(brick));
+    return loadNearest(showing, eye_um);
+}
+
+std::size_t BrickCache::loadNearest(const std::vector<std::uint32_t>& missing, const std::array<float, 3>& eye_um) {
+    if (missing.empty()) return 0;
     // Nearest the eye first: inside the specimen, what is close covers the most pixels.
     const auto& b = ranges_.bricks.bricks;
     const auto distance2 = [&](std::uint32_t brick) {
@@ -152,9 +163,14 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
     const std::size_t loads = std::min(order.size(), candidates.size());
     if (loads == 0) return 0;
     const PhaseTimer timer;
+    // The bricks chosen, in the volume's order: neighbouring bricks share the volume's cache
+    // lines and pages as they are filled (nearest first took 1.5x longer on a 4 GiB stack).
+    std::vector<std::uint32_t> chosen(loads);
+    for (std::size_t n = 0; n < loads; ++n) chosen[n] = order[n].second;
+    std::sort(chosen.begin(), chosen.end());
     std::vector<std::uint32_t> load_slot(loads);
     for (std::size_t n = 0; n < loads; ++n) {
-        const std::uint32_t slot = candidates[n], brick = order[n].second;
+        const std::uint32_t slot = candidates[n], brick = chosen[n];
         if (slot < stats_.resident) page_table_[slot_brick_[slot]] = TZ_NOT_RESIDENT;
         else ++stats_.resident;
         slot_brick_[slot] = brick;
@@ -170,7 +186,7 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
     for (std::size_t first = 0; first < loads; first += kBatch) {
         const std::size_t count = std::min(kBatch, loads - first);
         parallelTasks(count, [&](std::size_t n, std::size_t) {
-            fillSlot(order[first + n].second, staging.data() + n * slot_bytes);
+            fillSlot(chosen[first + n], staging.data() + n * slot_bytes);
         });
         for (std::size_t n = 0; n < count;) {
             std::size_t run = 1;
@@ -185,7 +201,6 @@ std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
                               page_table_.data());
     spdlog::debug("brick cache: {} bricks ({:.1f} MiB) loaded in {:.0f} ms (cpu {:.0f} ms)", loads,
                   double(loads * slot_bytes) / (1 << 20), timer.wallMs(), timer.cpuMs());
-    stats_.loaded = loads;
     return loads;
 }
 

@@ -47,6 +47,9 @@ public:
     // slots, then into the least recently used slots of bricks it did not want. Returns the
     // number of bricks loaded (0: the next pass would be the same).
     std::size_t update(const std::array<float, 3>& eye_um);
+    // Before a frame, with nothing resident: the bricks that show, nearest `eye_um` first, as
+    // many as the slots hold (where they hold all, the frame needs one pass).
+    std::size_t prefill(const std::array<float, 3>& eye_um);
 
     // No brick resident any more (the slots' contents are left, unreferenced).
     void clear();
@@ -57,6 +60,9 @@ public:
 
 private:
     void fillSlot(std::size_t brick, void* out) const;
+    // Loads `missing` into free slots, then into those of bricks the current pass did not want
+    // (least recently wanted first), nearest `eye_um` first. Returns the number loaded.
+    std::size_t loadNearest(const std::vector<std::uint32_t>& missing, const std::array<float, 3>& eye_um);
 
     const Volume& volume_;
     cl::CommandQueue& queue_;
@@ -68,6 +74,7 @@ private:
     std::vector<std::uint64_t> slot_used_;   // slot -> the last pass that wanted its brick
     std::uint64_t pass_ = 0;
     std::vector<std::uint8_t> wanted_;
+    std::vector<std::uint8_t> masks_host_;  // occupiedBricks under the current classification
     cl::Buffer voxels_, page_table_buffer_, masks_, wanted_buffer_, params_buffer_;
     BrickCacheStats stats_;
 };

@@ -719,13 +719,14 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         };
 
         s.times.kernel_ms = 0;
+        const std::array<float, 3> eye{setup.camera.eye[0], setup.camera.eye[1], setup.camera.eye[2]};
+        if (cached) s.cache->prefill(eye);
         RenderResult result = castFrame();
         if (cached) {
             // Each pass loads the bricks the one before wanted and missed; the last pass's
             // loads serve the next frame.
             BrickCacheStats& stats = s.cache->stats();
             stats.passes = 1;
-            const std::array<float, 3> eye{setup.camera.eye[0], setup.camera.eye[1], setup.camera.eye[2]};
             for (;;) {
                 const std::size_t loaded = s.cache->update(eye);
                 spdlog::debug("brick cache, pass {}: {} bricks wanted, {} missed, {} loaded, {} of {} slots in use",

@@ -811,7 +811,8 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                 EXPECT_EQ(stats->bricks, 144u) << what;
                 EXPECT_GE(stats->slots, 144u) << what;
                 EXPECT_GT(capped.finestLevel(), 0) << what;
-                EXPECT_GE(stats->passes, 2) << what << ": the first pass has nothing resident";
+                // Every brick that shows was loaded before the first pass: one pass.
+                EXPECT_EQ(stats->passes, 1) << what;
                 EXPECT_GT(stats->wanted, 0u) << what;
                 EXPECT_EQ(stats->missed, 0u) << what;
                 for (int l = 0; l < 3; ++l) EXPECT_EQ(result.channels[l].rgb, full.channels[l].rgb) << what << " " << l;
