@@ -26,6 +26,7 @@
 #include "reference/reference_caster.h"
 #include "tests/support/image_compare.h"
 #include "tests/support/test_opencl.h"
+#include "tests/support/test_volumes.h"
 
 namespace {
 
@@ -731,28 +732,18 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
 // A volume of whole 16-cell bricks (128×96×48 cells), 3 channels: blobs spread through it, a
 // flat block (homogeneous cells) and empty space (bricks to skip), at 0.3×0.3×0.9 µm.
 Volume brickCacheVolume() {
-    Volume v;
-    v.size = {129, 97, 49};
-    v.spacing_um = {0.3, 0.3, 0.9};
-    v.sample_type = SampleType::UInt16;
-    for (int c = 0; c < 3; ++c) {
-        Channel ch;
-        ch.name = fmt::format("blobs{}", c);
-        ch.voxels.resize(v.voxelCount());
-        for (int z = 0; z < v.size[2]; ++z)
-            for (int y = 0; y < v.size[1]; ++y)
-                for (int x = 0; x < v.size[0]; ++x) {
-                    double value = x > 100 && y > 70 && z < 20 ? 0.5 : 0.0;
-                    for (int b = 0; b < 6; ++b) {
-                        const double cx = 12 + 19.0 * b + 4 * c, cy = 15 + 13.0 * ((b + c) % 5), cz = 8 + 7.0 * ((b * 2 + c) % 5);
-                        const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 9 * (z - cz) * (z - cz);
-                        value = std::max(value, std::exp(-d2 / 40));
-                    }
-                    ch.voxels[v.index(x, y, z)] = std::uint16_t(4000 * value);
-                }
-        v.channels.push_back(std::move(ch));
-    }
-    return v;
+    return test::makeVolume({129, 97, 49}, {0.3, 0.3, 0.9}, 3,
+                      [](int c, int x, int y, int z) {
+                          double value = x > 100 && y > 70 && z < 20 ? 0.5 : 0.0;
+                          for (int b = 0; b < 6; ++b) {
+                              const double cx = 12 + 19.0 * b + 4 * c, cy = 15 + 13.0 * ((b + c) % 5),
+                                           cz = 8 + 7.0 * ((b * 2 + c) % 5);
+                              const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 9 * (z - cz) * (z - cz);
+                              value = std::max(value, std::exp(-d2 / 40));
+                          }
+                          return int(4000 * value);
+                      },
+                      SampleType::UInt16);
 }
 
 double meanDifference(const Image& a, const Image& b) {
