@@ -731,9 +731,10 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
 
 // A volume of whole 16-cell bricks (128×96×48 cells), 3 channels: blobs spread through it, a
 // flat block (homogeneous cells) and empty space (bricks to skip), at 0.3×0.3×0.9 µm.
-Volume brickCacheVolume() {
-    return test::makeVolume({129, 97, 49}, {0.3, 0.3, 0.9}, 3,
-                      [](int c, int x, int y, int z) {
+Volume brickCacheVolume(int channels = 3, SampleType type = SampleType::UInt16) {
+    const double peak = type == SampleType::UInt8 ? 250 : 4000;
+    return test::makeVolume({129, 97, 49}, {0.3, 0.3, 0.9}, channels,
+                      [peak](int c, int x, int y, int z) {
                           double value = x > 100 && y > 70 && z < 20 ? 0.5 : 0.0;
                           for (int b = 0; b < 6; ++b) {
                               const double cx = 12 + 19.0 * b + 4 * c, cy = 15 + 13.0 * ((b + c) % 5),
@@ -741,9 +742,9 @@ Volume brickCacheVolume() {
                               const double d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy) + 9 * (z - cz) * (z - cz);
                               value = std::max(value, std::exp(-d2 / 40));
                           }
-                          return int(4000 * value);
+                          return int(peak * value);
                       },
-                      SampleType::UInt16);
+                      type);
 }
 
 double meanDifference(const Image& a, const Image& b) {
@@ -819,6 +820,53 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                     EXPECT_LT(stats->wanted, stats->bricks) << what;
                 }
             }
+}
+
+// The same for 8-bit samples, other channel counts and channels kept in planes (the stand-in
+// level's layout; slots are always interleaved).
+TEST(OpenClRenderer, TheBrickCacheIsExactForEightBitSamplesAndChannelPlanes) {
+    REQUIRE_OPENCL();
+    struct Variant {
+        int channels;
+        bool interleave;
+        std::uint64_t budget;  // under the volume's need, over the stand-in and every slot
+    };
+    for (const Variant& variant : {Variant{1, true, 1900 * 1000}, Variant{2, false, 2600 * 1000}}) {
+        const Volume v = brickCacheVolume(variant.channels, SampleType::UInt8);
+        Scene scene = rampScene(variant.channels, {20, 250}, 0.5, 40, 32);
+        for (ChannelSettings& ch : scene.channels) ch.transfer.from = 0.1;
+        scene.render.step_um = 0.2;
+        scene.lighting.shading = true;
+        const auto e = v.extentUm();
+        scene.camera.eye = Vec3{0.3 * e[0], 0.4 * e[1], 0.5 * e[2]};
+        scene.camera.look_at = Vec3{0.9 * e[0], 0.7 * e[1], 0.6 * e[2]};
+        scene.camera.fov_deg = 70;
+        for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip}) {
+            const std::string what = fmt::format("{} channel(s), {}, {}", variant.channels,
+                                                 variant.interleave ? "interleaved" : "planes", renderModeName(mode));
+            scene.render.mode = mode;
+            const RenderSetup setup = resolveScene(scene, v);
+            OpenClOptions o;
+            o.device = testDevice();
+            o.kernel = RayKernel::PerRay;
+            o.interleave_channels = variant.interleave;
+            const RenderResult full = OpenClRenderer(v, o).render(setup);
+            o.device_budget_bytes = variant.budget;
+            OpenClRenderer capped(v, o);
+            const RenderResult result = capped.render(setup);
+            const BrickCacheStats* stats = capped.brickCache();
+            ASSERT_NE(stats, nullptr) << what;
+            EXPECT_GE(stats->slots, stats->bricks) << what;
+            EXPECT_GT(capped.finestLevel(), 0) << what;
+            EXPECT_EQ(stats->missed, 0u) << what;
+            for (int l = 0; l < variant.channels; ++l)
+                EXPECT_EQ(result.channels[l].rgb, full.channels[l].rgb) << what << " " << l;
+            EXPECT_EQ(result.combined.rgb, full.combined.rgb) << what;
+            double energy = 0;
+            for (float x : full.combined.rgb) energy += x;
+            EXPECT_GT(energy, 1.0) << what << ": an empty frame proves nothing";
+        }
+    }
 }
 
 // A cache too small for what the frame wants: it fills every slot, nearest the eye first, and
