@@ -869,6 +869,52 @@ TEST(OpenClRenderer, TheBrickCacheIsExactForEightBitSamplesAndChannelPlanes) {
     }
 }
 
+// On the shared stacks, capped against uncapped (issue 12 §3's test), with their default
+// scenes at 96×80: coloc at 3 MiB holds every brick and gives the uncapped frame bit for bit;
+// mesc at 2 MiB holds under half of its bricks and comes closer to the uncapped frame than the
+// level that fits the same budget.
+TEST(OpenClRenderer, TheBrickCacheOnTheSharedStacks) {
+    REQUIRE_OPENCL();
+    const Specimen* coloc = specimen("coloc");
+    const Specimen* mesc = specimen("mesc");
+    if (!coloc || !mesc) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+    const auto frames = [](const Specimen& s, std::uint64_t budget, bool cache) {
+        Scene scene = s.scene;
+        scene.render.width = 96;
+        scene.render.height = 80;
+        const RenderSetup setup = resolveScene(scene, s.volume);
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = RayKernel::PerRay;
+        o.device_budget_bytes = budget;
+        o.brick_cache = cache;
+        OpenClRenderer renderer(s.volume, o);
+        RenderResult result = renderer.render(setup);
+        const BrickCacheStats* stats = renderer.brickCache();
+        return std::make_pair(std::move(result), stats ? std::optional<BrickCacheStats>(*stats) : std::nullopt);
+    };
+    const auto [coloc_full, coloc_full_stats] = frames(*coloc, 0, true);
+    EXPECT_FALSE(coloc_full_stats);
+    const auto [coloc_capped, coloc_stats] = frames(*coloc, 3 << 20, true);
+    ASSERT_TRUE(coloc_stats);
+    EXPECT_EQ(coloc_stats->slots, coloc_stats->bricks);
+    EXPECT_EQ(coloc_stats->missed, 0u);
+    for (int l = 0; l < 2; ++l) EXPECT_EQ(coloc_capped.channels[l].rgb, coloc_full.channels[l].rgb) << l;
+    EXPECT_EQ(coloc_capped.combined.rgb, coloc_full.combined.rgb);
+
+    const auto [mesc_full, mesc_full_stats] = frames(*mesc, 0, true);
+    const auto [mesc_cached, mesc_stats] = frames(*mesc, 2 << 20, true);
+    const auto [mesc_level, mesc_level_stats] = frames(*mesc, 2 << 20, false);
+    ASSERT_TRUE(mesc_stats);
+    EXPECT_FALSE(mesc_level_stats);
+    EXPECT_LT(2 * mesc_stats->slots, mesc_stats->bricks);
+    EXPECT_GT(mesc_stats->missed, 0u);
+    const double cached_error = meanDifference(mesc_cached.combined, mesc_full.combined);
+    const double level_error = meanDifference(mesc_level.combined, mesc_full.combined);
+    EXPECT_GT(cached_error, 0.0);
+    EXPECT_LT(cached_error, 0.8 * level_error);
+}
+
 // A cache too small for what the frame wants: it fills every slot, nearest the eye first, and
 // the frame lies between the level that stands in and the full-resolution one.
 TEST(OpenClRenderer, ABrickCacheTooSmallForTheFrameIsFullWhereItCanBe) {
