@@ -87,6 +87,20 @@ TEST(Animate, TurntableFramesSplitRangesAndResumeAgree) {
     expectSameFrames(dir / "straight", dir / "split", 6);
 }
 
+// Through a brick cache too small for what a frame wants (the demo at 12 MiB), what is resident
+// would depend on the frames before: each frame starts from an empty cache, so split ranges give
+// the frames of a straight run.
+TEST(Animate, ThroughABrickCacheTooSmallForTheFrameSplitRangesAgree) {
+    const fs::path dir = scratch("brick-cache");
+    const std::string animate = kDemo + "--device-budget 12 ";
+    const CliRun straight = runCli(animate + "-o " + (dir / "straight").string(), dir);
+    ASSERT_EQ(straight.exit_code, 0) << straight.err;
+    EXPECT_NE(straight.err.find("bricks are cached on the device at a time"), std::string::npos) << straight.err;
+    for (const char* range : {"0:3", "3:"})
+        ASSERT_EQ(runCli(animate + "--frames " + range + " -o " + (dir / "split").string(), dir).exit_code, 0) << range;
+    expectSameFrames(dir / "straight", dir / "split", 6);
+}
+
 TEST(Animate, KilledRunsLeaveWholeFramesAndResume) {
     const fs::path dir = scratch("kill");
     const std::vector<std::string> args{"animate", "--demo", "--width", "48", "--height", "40", "--turntable", "60",
