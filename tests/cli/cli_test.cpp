@@ -299,8 +299,11 @@ TEST(Cli, DeviceBudgetRendersFromTheLevelThatFitsAndSaysSo) {
         EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "one line: " << r.err;
         EXPECT_FALSE(fs::exists(dir / "bad")) << bad;
     }
-    for (const char* command : {"animate", "view"})
-        EXPECT_NE(runCli(std::string(command) + " --help", dir).out.find("--device-budget"), std::string::npos) << command;
+    for (const char* command : {"animate", "view"}) {
+        const std::string help = runCli(std::string(command) + " --help", dir).out;
+        EXPECT_NE(help.find("--device-budget"), std::string::npos) << command;
+        EXPECT_NE(help.find("--brick-cache"), std::string::npos) << command;
+    }
 
     // The brick cache (the default). 32 MiB hold every brick (1024 slots of 28.8 KiB) beside
     // level 2: the frame is the full one. 16 MiB hold 482 of them.
