@@ -7,6 +7,7 @@
 #include <cmath>
 #include <atomic>
 #include <limits>
+#include <numeric>
 #include <optional>
 #include <string>
 
@@ -235,9 +236,11 @@ std::size_t blockedIndex(const CellGrid& grid, int i, int j, int k) {
            std::size_t(i % kBlock);
 }
 
-void nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& grid, int k,
-                   std::vector<std::uint8_t>& across_z, std::vector<std::uint8_t>& row, std::vector<std::uint16_t>& out,
-                   std::uint16_t* dx_blocked) {
+// Returns how many of the slice's cells lie outside the dilated set (a distance above 0).
+std::size_t nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& grid, int k,
+                          std::vector<std::uint8_t>& across_z, std::vector<std::uint8_t>& row,
+                          std::vector<std::uint16_t>& out, std::uint16_t* dx_blocked) {
+    std::size_t outside = 0;
     const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
     const std::size_t slice = std::size_t(nx) * std::size_t(ny);
     const std::uint8_t* here = occupied.data() + std::size_t(k) * slice;
@@ -261,10 +264,85 @@ void nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& gr
             if (row[std::size_t(i)]) last = i;
             const int nearest = std::min(int(out[std::size_t(i)]), last - i);
             out[std::size_t(i)] = nearest >= int(kNoSite) ? kNoSite : std::uint16_t(std::max(nearest - 1, 0));
+            outside += out[std::size_t(i)] != 0;
         }
         for (int x0 = 0; x0 < nx; x0 += kBlock)
             std::copy_n(out.data() + x0, std::min(kBlock, nx - x0), dx_blocked + blockedIndex(grid, x0, j, k));
     }
+    return outside;
+}
+
+// The distance field where almost every cell lies in the dilated set (a stack whose fog or
+// tissue fills it): the few cells outside it are computed one by one from the x pass's
+// distances, as min over rows (j', k') of wz·dk·dk + (wy·dj·dj + (wx·dx·dx + 0.0)), the values
+// the y and z passes' envelopes take their minimum of, written in the same order. Rows are
+// searched ring by ring around the cell until no farther row can come nearer. Returns false
+// (field untouched) when a cell's search would reach past kMaxRadius rows, or all searches
+// together past a quarter as many rows as the grid has cells: then the separable passes are
+// cheaper.
+constexpr int kMaxRadius = 64;
+bool distanceFieldOfFewOutside(const std::uint16_t* dx, const CellGrid& grid, const std::array<double, 3>& w,
+                               double unit_um, const std::vector<std::size_t>& outside_per_slice,
+                               std::vector<std::uint8_t>& field) {
+    const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+    // The cells outside, slice by slice in parallel, each slice at its place in the list.
+    std::vector<std::size_t> first(std::size_t(nz) + 1, 0);
+    for (int k = 0; k < nz; ++k) first[std::size_t(k) + 1] = first[std::size_t(k)] + outside_per_slice[std::size_t(k)];
+    std::vector<std::array<int, 3>> cells(first.back());
+    parallelTasks(std::size_t(nz), [&](std::size_t k, std::size_t) {
+        std::size_t n = first[k];
+        for (int j = 0; j < ny; ++j)
+            for (int x0 = 0; x0 < nx; x0 += kBlock) {
+                const std::uint16_t* row = dx + blockedIndex(grid, x0, j, int(k));
+                for (int b = 0; b < std::min(kBlock, nx - x0); ++b)
+                    if (row[b] != 0) cells[n++] = {x0 + b, j, int(k)};
+            }
+    });
+    std::vector<std::uint8_t> values(cells.size());
+    std::atomic<bool> too_far{false};
+    std::atomic<std::size_t> rows_read{0};
+    const std::size_t rows_allowed = grid.count() / 4;
+    const double nearest_step = std::min(w[1], w[2]);
+    parallelTasks((cells.size() + 255) / 256, [&](std::size_t task, std::size_t) {
+        for (std::size_t n = task * 256; n < std::min(cells.size(), task * 256 + 256) && !too_far; ++n) {
+            const auto [i, j, k] = cells[n];
+            double best = std::numeric_limits<double>::infinity();
+            bool settled = false;
+            std::size_t searched = 0;
+            for (int r = 0; r <= kMaxRadius && !settled; ++r) {
+                for (int dk = -r; dk <= r; ++dk) {
+                    const int kk = k + dk;
+                    if (kk < 0 || kk >= nz) continue;
+                    // On the ring: every dj where |dk| = r, else only dj = ±r.
+                    const int step = (dk == -r || dk == r) ? 1 : std::max(2 * r, 1);
+                    for (int dj = -r; dj <= r; dj += step) {
+                        const int jj = j + dj;
+                        if (jj < 0 || jj >= ny) continue;
+                        const std::uint16_t d = dx[blockedIndex(grid, i, jj, kk)];
+                        ++searched;
+                        if (d == kNoSite) continue;
+                        const double dd = double(d), ddj = double(dj), ddk = double(dk);
+                        const double along_x = w[0] * dd * dd + 0.0;
+                        const double along_y = w[1] * ddj * ddj + along_x;
+                        best = std::min(best, w[2] * ddk * ddk + along_y);
+                    }
+                }
+                // Rows not yet searched lie at least r + 1 rows away along y or z.
+                const double farther = nearest_step * double(r + 1) * double(r + 1);
+                settled = best <= farther || std::sqrt(std::min(best, farther)) / unit_um >= 256.0;
+            }
+            if (!settled || rows_read.fetch_add(searched, std::memory_order_relaxed) + searched > rows_allowed) {
+                too_far = true;
+                return;
+            }
+            const double units = std::floor(std::sqrt(best) / unit_um);
+            values[n] = units >= 255.0 ? std::uint8_t(255) : std::uint8_t(units);
+        }
+    });
+    if (too_far) return false;
+    std::fill(field.begin(), field.end(), std::uint8_t(0));
+    for (std::size_t n = 0; n < cells.size(); ++n) field[grid.index(cells[n][0], cells[n][1], cells[n][2])] = values[n];
+    return true;
 }
 
 }  // namespace
@@ -459,6 +537,11 @@ std::vector<std::uint8_t> occupiedBricks(const Volume& volume, const BrickRanges
 
 std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
                                         const std::array<double, 3>& spacing_um, double unit_um) {
+    return distanceField(occupied, grid, spacing_um, unit_um, DistanceMethod::Fastest);
+}
+
+std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
+                                        const std::array<double, 3>& spacing_um, double unit_um, DistanceMethod method) {
     const std::size_t count = grid.count();
     if (occupied.size() != count)
         throw Error("distanceField: " + std::to_string(occupied.size()) + " occupancy entries for " +
@@ -486,6 +569,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     const std::size_t slice = std::size_t(nx) * std::size_t(ny);
     const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
     std::vector<std::uint16_t> dx(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
+    std::vector<std::size_t> outside_per_slice(std::size_t(nz), 0);
     {
         struct Scratch {
             std::vector<std::uint8_t> across_z, row;
@@ -497,7 +581,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
             s.across_z.resize(slice);
             s.row.resize(std::size_t(nx));
             s.out.resize(std::size_t(nx));
-            nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.data());
+            outside_per_slice[k] = nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.data());
         });
     }
 
@@ -505,6 +589,11 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     const double wx = spacing_um[0] * spacing_um[0], wy = spacing_um[1] * spacing_um[1];
     const double wz = spacing_um[2] * spacing_um[2];
     std::vector<std::uint8_t> field(count);
+    // Nearly every cell inside the dilated set (x distance 0): the few others one by one.
+    const std::size_t outside = std::accumulate(outside_per_slice.begin(), outside_per_slice.end(), std::size_t(0));
+    if (method == DistanceMethod::Fastest && outside <= count / 64 &&
+        distanceFieldOfFewOutside(dx.data(), grid, {wx, wy, wz}, unit_um, outside_per_slice, field))
+        return field;
     struct Scratch {
         std::vector<double> after_y, in, out, z, h;
         std::vector<int> v;

@@ -91,5 +91,10 @@ std::vector<std::uint8_t> occupiedBricks(const Volume& volume, const BrickRanges
 // Computed by an exact separable Euclidean distance transform, not a search.
 std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
                                         const std::array<double, 3>& spacing_um, double unit_um);
+// How: the separable transform over the whole grid, or (Fastest) where almost every cell lies
+// within one cell of an occupied one, the few others one by one (the same values; for tests).
+enum class DistanceMethod { Fastest, Separable };
+std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
+                                        const std::array<double, 3>& spacing_um, double unit_um, DistanceMethod method);
 
 }  // namespace tinviz
