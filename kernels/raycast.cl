@@ -134,7 +134,7 @@ kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* bric
                 last_cell0[a] = cache->cells[a] - 1;
             }
         }
-        const int E = cache->brick_edge, A = cache->slot_edge;
+        const int E = TZ_CACHE_BRICK_EDGE, A = TZ_CACHE_SLOT_EDGE;
         int cached_brick = -1, cached_cell0 = -1, resident = 0;
         uint brick_channels = 0u, brick_slot = TZ_NOT_RESIDENT;
 #endif

@@ -178,14 +178,17 @@ typedef struct TzGridParams {
  * A brick is edge^3 of level 0's cells; its slot holds the (edge + 1)^3 vertices of those cells,
  * channels interleaved, so that a cell's eight vertices are always in one slot. */
 #define TZ_NOT_RESIDENT 0xffffffffu /* a page table entry: the brick has no slot */
+/* Cells per brick edge, fixed so that the kernel's per-sample brick of a cell is a shift. */
+#define TZ_CACHE_BRICK_EDGE 16
+#define TZ_CACHE_SLOT_EDGE (TZ_CACHE_BRICK_EDGE + 1) /* vertices per slot edge */
 typedef struct TzBrickCacheParams {
     tz_int32 bricks[4];    /* bricks per axis over level 0's cells; [3] unused */
     tz_int32 cells[4];     /* level 0's cells per axis; [3] unused */
     float spacing_um[4];   /* level 0's voxel spacing */
-    tz_int32 brick_edge;   /* cells per brick edge */
-    tz_int32 slot_edge;    /* vertices per slot edge: brick_edge + 1 */
-    tz_int32 slot_samples; /* samples per slot: slot_edge^3 · channels */
+    tz_int32 slot_samples; /* samples per slot: TZ_CACHE_SLOT_EDGE^3 · channels */
     tz_int32 pad0;
+    tz_int32 pad1;
+    tz_int32 pad2;
 } TzBrickCacheParams;
 
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */

@@ -24,6 +24,13 @@ std::size_t slotSamples(const Volume& volume) {
 
 std::uint64_t BrickCache::slotBytes(const Volume& volume) { return slotSamples(volume) * sampleBytes(volume); }
 
+std::size_t BrickCache::slotsFitting(const Volume& volume, std::uint64_t bytes, std::uint64_t buffer_limit) {
+    const std::uint64_t bricks = CellBricks::of(volume.size, kBrickEdge).count();
+    const std::uint64_t fixed = bricks * kBytesPerBrick + sizeof(TzBrickCacheParams);
+    const std::uint64_t n = bytes > fixed ? (bytes - fixed) / slotBytes(volume) : 0;
+    return std::size_t(std::min<std::uint64_t>({n, bricks, buffer_limit / slotBytes(volume), 0xffffffffull / slotSamples(volume)}));
+}
+
 BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
                        cl::CommandQueue& queue)
     : volume_(volume), queue_(queue), ranges_(ranges), slots_(slots), sample_bytes_(sampleBytes(volume)) {
@@ -39,8 +46,6 @@ BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::siz
         params_.cells[a] = volume.size[a] - 1;
         params_.spacing_um[a] = float(volume.spacing_um[a]);
     }
-    params_.brick_edge = kBrickEdge;
-    params_.slot_edge = kBrickEdge + 1;
     params_.slot_samples = int(slotSamples(volume));
     page_table_.assign(bricks, TZ_NOT_RESIDENT);
     slot_brick_.assign(slots_, 0);

@@ -29,11 +29,14 @@ struct BrickCacheStats {
 
 class BrickCache {
 public:
-    static constexpr int kBrickEdge = 16;  // cells per brick edge; a slot holds 17^3 vertices
+    static constexpr int kBrickEdge = TZ_CACHE_BRICK_EDGE;  // cells per brick edge; a slot holds 17^3 vertices
 
     // Device bytes a slot takes, and per brick for the page table, masks and marks.
     static std::uint64_t slotBytes(const Volume& volume);
     static constexpr std::uint64_t kBytesPerBrick = 4 + 1 + 1;
+    // The slots `bytes` of device memory hold beside the page table, masks and marks: at most
+    // one per brick, within one buffer of `buffer_limit` and the kernel's 32-bit slot offsets.
+    static std::size_t slotsFitting(const Volume& volume, std::uint64_t bytes, std::uint64_t buffer_limit);
 
     // `ranges`: brickRanges(volume, kBrickEdge), which must outlive the cache.
     BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,

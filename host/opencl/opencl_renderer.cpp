@@ -369,13 +369,8 @@ struct OpenClRenderer::State {
         } else if (through_cache && plan.first > 0) {
             try {
                 LevelPlan stand_in = planLevels(1, kStandInShare);
-                const std::uint64_t bricks = CellBricks::of(volume.size, BrickCache::kBrickEdge).count();
-                const std::uint64_t slot_bytes = BrickCache::slotBytes(volume);
-                const std::uint64_t fixed = stand_in.bytes + bricks * BrickCache::kBytesPerBrick + sizeof(TzBrickCacheParams);
                 const std::uint64_t budget = deviceBudget();
-                std::uint64_t n = budget > fixed ? (budget - fixed) / slot_bytes : 0;
-                const std::uint64_t slot_samples = slot_bytes / (volume.sample_type == SampleType::UInt8 ? 1 : 2);
-                n = std::min<std::uint64_t>({n, bricks, bufferLimit() / slot_bytes, 0xffffffffull / slot_samples});
+                const std::size_t n = BrickCache::slotsFitting(volume, budget - stand_in.bytes, bufferLimit());
                 if (!brick_ranges) {
                     const PhaseTimer timer;
                     brick_ranges = brickRanges(volume, BrickCache::kBrickEdge);
@@ -387,7 +382,7 @@ struct OpenClRenderer::State {
                 if (n > 0 && double(n) >= kLeastCachedShare * double(showing)) {
                     stand_in.why_coarser = plan.why_coarser;
                     plan = stand_in;
-                    slots = std::size_t(n);
+                    slots = n;
                 } else {
                     declined = fmt::format("; a brick cache would hold {} of the {} bricks that show", n, showing);
                 }
@@ -409,7 +404,7 @@ struct OpenClRenderer::State {
             spdlog::warn("the volume does not fit {} at full resolution ({}): up to {} of its {} bricks are cached on "
                          "the device at a time ({}), level {} of its pyramid ({}x{}x{} voxels of {:g}x{:g}x{:g} um, {}) "
                          "standing in for the others",
-                         device.name, plan.why_coarser, slots, CellBricks::of(volume.size, BrickCache::kBrickEdge).count(),
+                         device.name, plan.why_coarser, slots, brick_ranges->bricks.count(),
                          mib(slots * BrickCache::slotBytes(volume)), first_level, stand_in.size[0], stand_in.size[1],
                          stand_in.size[2], stand_in.spacing_um[0], stand_in.spacing_um[1], stand_in.spacing_um[2],
                          mib(plan.bytes));

@@ -593,6 +593,13 @@ TEST(DistanceField, SingleOccupiedCell) {
     EXPECT_EQ(field[grid.index(6, 6, 6)], int(std::floor(std::sqrt(0.36 + 1.0 + 11.56) / 0.3)));
 }
 
+// Clears the cells [lo, hi) of an occupancy grid.
+void emptyBox(std::vector<std::uint8_t>& occupied, const CellGrid& grid, std::array<int, 3> lo, std::array<int, 3> hi) {
+    for (int k = lo[2]; k < hi[2]; ++k)
+        for (int j = lo[1]; j < hi[1]; ++j)
+            for (int i = lo[0]; i < hi[0]; ++i) occupied[grid.index(i, j, k)] = 0;
+}
+
 // Dense occupancy (a stack whose fog fills it): almost every cell within one cell of an occupied
 // one. The few others are computed one by one; the field must be the separable transform's,
 // byte for byte, and the brute force's.
@@ -601,12 +608,8 @@ TEST(DistanceField, DenseOccupancyGivesTheSeparableTransformsField) {
     std::vector<std::uint8_t> occupied(grid.count(), 1);
     // A hole of 5³ empty cells (27 cells outside the dilated set), and a 3×3 tunnel through the
     // whole of x (its middle row has no site at all: 40 cells outside).
-    for (int k = 2; k < 7; ++k)
-        for (int j = 4; j < 9; ++j)
-            for (int i = 3; i < 8; ++i) occupied[grid.index(i, j, k)] = 0;
-    for (int k = 9; k < 12; ++k)
-        for (int j = 20; j < 23; ++j)
-            for (int i = 0; i < 40; ++i) occupied[grid.index(i, j, k)] = 0;
+    emptyBox(occupied, grid, {3, 4, 2}, {8, 9, 7});
+    emptyBox(occupied, grid, {0, 20, 9}, {40, 23, 12});
     const std::array<double, 3> spacing{0.2, 0.3, 0.9};
     const std::vector<double> brute = bruteDistances(occupied, grid, spacing);
     const int outside = int(std::count_if(brute.begin(), brute.end(), [](double d) { return d > 0; }));
@@ -619,19 +622,17 @@ TEST(DistanceField, DenseOccupancyGivesTheSeparableTransformsField) {
     }
 }
 
-// Dense, but a cell far from every site along y and z (x spacing 100× y's and z's): the
-// one-by-one search gives up and the separable passes run, with the same field.
+// Dense, but 1156 cells far from every site along y and z (x spacing 100× y's and z's): their
+// searches together would read more rows than a quarter of the grid's cells, so the separable
+// passes run instead, with the same field.
 TEST(DistanceField, ADenseGridWithAFarCellFallsBackToTheSeparablePasses) {
     const CellGrid grid{{100, 60, 60}};
     std::vector<std::uint8_t> occupied(grid.count(), 1);
-    for (int k = 10; k < 46; ++k)
-        for (int j = 10; j < 46; ++j)
-            for (int i = 40; i < 43; ++i) occupied[grid.index(i, j, k)] = 0;
+    emptyBox(occupied, grid, {40, 10, 10}, {43, 46, 46});
     const std::array<double, 3> spacing{1.0, 0.01, 0.01};
     const auto fastest = distanceField(occupied, grid, spacing, 0.01);
     EXPECT_EQ(fastest, distanceField(occupied, grid, spacing, 0.01, DistanceMethod::Separable));
-    // The hole's middle cell: 1 µm from the dilated set along x, 0.17 µm along y and z (17
-    // rows, past the one-by-one search's 16).
+    // The hole's middle cell: 1 µm from the dilated set along x, 0.17 µm (17 rows) along y and z.
     EXPECT_EQ(fastest[grid.index(41, 27, 27)], 17);
     EXPECT_EQ(fastest[grid.index(20, 27, 27)], 0);
 }
