@@ -31,19 +31,26 @@ CellGrid cellGridOf(const Volume& volume) {
 // values in one channel. Row by row the four vertex rows a cell row spans are reduced across
 // y and z first, then pairs along x: everything a row needs stays in the first-level cache.
 template <class Fn>
-void forEachCellRow(const Volume& volume, int channel, int k0, int k1, Fn&& fn) {
+void forEachCellRow(const VoxelRows& voxels, int channel, int k0, int k1, Fn&& fn) {
+    const Volume& volume = voxels.shape();
     const int nx = volume.size[0], ny = volume.size[1], nz = volume.size[2];
     const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
     if (cx <= 0 || cy <= 0 || cz <= 0 || k0 >= k1) return;
     std::vector<std::uint16_t> across_min(static_cast<std::size_t>(nx)), across_max(static_cast<std::size_t>(nx));
     std::vector<std::uint16_t> cell_min(static_cast<std::size_t>(cx)), cell_max(static_cast<std::size_t>(cx));
-    const std::uint16_t* voxels = volume.channels[std::size_t(channel)].voxels.data();
-    for (int k = k0; k < std::min(k1, cz); ++k)
+    // Where rows are gathered from bricks: row j + 1 of a layer is row j of the next cell row,
+    // so each is gathered once per layer (four buffers, two of them swapped in per row).
+    std::vector<std::uint16_t> scratch(4 * static_cast<std::size_t>(nx));
+    for (int k = k0; k < std::min(k1, cz); ++k) {
+        std::uint16_t* s00 = scratch.data();
+        std::uint16_t* s01 = s00 + nx;
+        std::uint16_t* s10 = s01 + nx;
+        std::uint16_t* s11 = s10 + nx;
+        const std::uint16_t* r00 = voxels.row(channel, 0, k, s00);
+        const std::uint16_t* r01 = voxels.row(channel, 0, k + 1, s01);
         for (int j = 0; j < cy; ++j) {
-            const std::uint16_t* r00 = voxels + volume.index(0, j, k);
-            const std::uint16_t* r10 = voxels + volume.index(0, j + 1, k);
-            const std::uint16_t* r01 = voxels + volume.index(0, j, k + 1);
-            const std::uint16_t* r11 = voxels + volume.index(0, j + 1, k + 1);
+            const std::uint16_t* r10 = voxels.row(channel, j + 1, k, s10);
+            const std::uint16_t* r11 = voxels.row(channel, j + 1, k + 1, s11);
             for (int i = 0; i < nx; ++i) {
                 across_min[std::size_t(i)] = std::min(std::min(r00[i], r10[i]), std::min(r01[i], r11[i]));
                 across_max[std::size_t(i)] = std::max(std::max(r00[i], r10[i]), std::max(r01[i], r11[i]));
@@ -53,7 +60,12 @@ void forEachCellRow(const Volume& volume, int channel, int k0, int k1, Fn&& fn) 
                 cell_max[std::size_t(i)] = std::max(across_max[std::size_t(i)], across_max[std::size_t(i) + 1]);
             }
             fn(k, j, cell_min.data(), cell_max.data());
+            std::swap(s00, s10);
+            std::swap(s01, s11);
+            r00 = r10;
+            r01 = r11;
         }
+    }
 }
 
 // Runs fn(k0, k1) over ranges of cell layers on several threads (a few layers each: tasks
@@ -379,6 +391,56 @@ std::size_t BrickLayout::paddedVoxelCount() const {
     return std::size_t(padded_size[0]) * std::size_t(padded_size[1]) * std::size_t(padded_size[2]);
 }
 
+VoxelRows::VoxelRows(const Volume& volume) : shape_(volume) {}
+
+VoxelRows::VoxelRows(const Volume& shape, const BrickLayout& layout, const void* samples, std::size_t voxel_stride,
+                     std::size_t channel_stride)
+    : shape_(shape), layout_(&layout), samples_(samples), voxel_stride_(voxel_stride), channel_stride_(channel_stride) {
+    if (layout.size != shape.size) throw Error("VoxelRows: the layout was made for another size");
+}
+
+namespace {
+template <typename Sample>
+void gatherRow(const Sample* samples, const BrickLayout& layout, std::size_t stride, int nx, int y, int z,
+               std::uint16_t* out) {
+    const std::uint32_t base = layout.h[std::size_t(y)] + layout.i[std::size_t(z)];
+    for (int x = 0; x < nx; ++x) out[x] = samples[std::size_t(base + layout.g[std::size_t(x)]) * stride];
+}
+
+// The largest of every stride-th sample, on several threads.
+template <typename Sample>
+std::uint16_t maxOfEvery(const Sample* samples, std::size_t count, std::size_t stride) {
+    constexpr std::size_t chunk = std::size_t(1) << 22;
+    const std::size_t tasks = (count + chunk - 1) / chunk;
+    std::vector<std::uint16_t> maxima(tasks, 0);
+    parallelTasks(tasks, [&](std::size_t task, std::size_t) {
+        Sample m = 0;
+        for (std::size_t a = task * chunk; a < std::min(count, (task + 1) * chunk); ++a) m = std::max(m, samples[a * stride]);
+        maxima[task] = m;
+    });
+    return maxima.empty() ? 0 : *std::max_element(maxima.begin(), maxima.end());
+}
+}  // namespace
+
+const std::uint16_t* VoxelRows::row(int channel, int y, int z, std::uint16_t* scratch) const {
+    if (!layout_) return shape_.channels[std::size_t(channel)].voxels.data() + shape_.index(0, y, z);
+    const std::size_t first = std::size_t(channel) * channel_stride_;
+    if (shape_.sample_type == SampleType::UInt8)
+        gatherRow(static_cast<const std::uint8_t*>(samples_) + first, *layout_, voxel_stride_, shape_.size[0], y, z, scratch);
+    else
+        gatherRow(static_cast<const std::uint16_t*>(samples_) + first, *layout_, voxel_stride_, shape_.size[0], y, z, scratch);
+    return scratch;
+}
+
+std::uint16_t VoxelRows::maxValue(int channel) const {
+    if (!layout_) return tinviz::maxValue(shape_.channels[std::size_t(channel)].voxels);
+    // Padding voxels are 0: they do not raise the maximum.
+    const std::size_t first = std::size_t(channel) * channel_stride_, count = layout_->paddedVoxelCount();
+    return shape_.sample_type == SampleType::UInt8
+               ? maxOfEvery(static_cast<const std::uint8_t*>(samples_) + first, count, voxel_stride_)
+               : maxOfEvery(static_cast<const std::uint16_t*>(samples_) + first, count, voxel_stride_);
+}
+
 std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const BrickLayout& layout) {
     if (channel < 0 || channel >= int(volume.channels.size()))
         throw Error("brickChannel: no channel " + std::to_string(channel));
@@ -389,7 +451,10 @@ std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const
     return bricked;
 }
 
-std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
+std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) { return homogeneousCellFlags(VoxelRows(volume)); }
+
+std::vector<std::uint32_t> homogeneousCellFlags(const VoxelRows& voxels) {
+    const Volume& volume = voxels.shape();
     const CellGrid grid = cellGridOf(volume);
     const std::size_t count = grid.count();
     // Start with every cell homogeneous and clear the cells where some channel varies.
@@ -397,7 +462,7 @@ std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
     if (count % 32 != 0) flags.back() = (std::uint32_t(1) << (count % 32)) - 1;
     forLayerRanges(volume, [&](int k0, int k1) {
         for (int l = 0; l < int(volume.channels.size()); ++l) {
-            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+            forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
                 // A word at either end of a range of layers is shared with the neighbouring
                 // range's thread: bits are cleared a word at a time, atomically.
                 const std::size_t first = grid.index(0, j, k), row = std::size_t(grid.cells[0]);
@@ -416,6 +481,11 @@ std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume) {
 }
 
 std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup) {
+    return occupiedCells(VoxelRows(volume), setup);
+}
+
+std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSetup& setup) {
+    const Volume& volume = voxels.shape();
     checkSetup(volume, setup);
     const CellGrid grid = cellGridOf(volume);
     std::vector<std::uint8_t> occupied(grid.count(), 0);
@@ -426,7 +496,7 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
         const TzChannelParams& ch = setup.params.channels[l];
         if (ch.mode == TZ_MODE_ISO) continue;
         const float* table = setup.tables.data() + ch.lut_offset;
-        entries[std::size_t(l)].emplace(ch, table, maxValue(volume.channels[std::size_t(l)].voxels));
+        entries[std::size_t(l)].emplace(ch, table, voxels.maxValue(l));
     }
     // Threads take ranges of layers, each channel in turn (a cell's byte gathers every channel's bit).
     forLayerRanges(volume, [&](int k0, int k1) {
@@ -437,7 +507,7 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
                 // An iso surface's first sample at or above the value lies in a cell whose largest
                 // vertex reaches it; cells wholly below are skipped (and cannot hide a crossing:
                 // the field is continuous, and a crossing's cell reaches the value).
-                forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t*, const std::uint16_t* mx) {
+                forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t*, const std::uint16_t* mx) {
                     std::uint8_t* out = occupied.data() + grid.index(0, j, k);
                     for (std::size_t c = 0; c < row; ++c)
                         out[c] = std::uint8_t(out[c] | (float(mx[c]) >= ch.iso_value ? channel_bit : 0));
@@ -448,7 +518,7 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
             // counts only the samples the table classifies as visible).
             const ReachableEntries& reach = *entries[std::size_t(l)];
             if (!reach.any()) continue;  // a fully transparent channel occupies nothing
-            forEachCellRow(volume, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+            forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
                 std::uint8_t* out = occupied.data() + grid.index(0, j, k);
                 for (std::size_t c = 0; c < row; ++c)
                     out[c] = std::uint8_t(out[c] | (reach.reachesNonZero(mn[c], mx[c]) ? channel_bit : 0));

@@ -42,6 +42,31 @@ void brickRow(const Volume& volume, int channel, const BrickLayout& layout, int 
 // Channel `channel` of the volume in bricked order (padding voxels are 0).
 std::vector<std::uint16_t> brickChannel(const Volume& volume, int channel, const BrickLayout& layout);
 
+// A volume's voxels row by row: as loaded (a Volume), or as a renderer holds them once it has
+// released the loaded copy (docs/large-stacks.md, "One copy of the voxels"): bricked in a
+// BrickLayout, a voxel's channel l at samples[address · voxel_stride + l · channel_stride]
+// (channels interleaved: voxel_stride = channels, channel_stride = 1; or in planes).
+class VoxelRows {
+public:
+    explicit VoxelRows(const Volume& volume);  // the volume's own voxels
+    // `shape`: the volume these voxels are (its size, channels and sample type; its voxel
+    // vectors may be empty). `samples` are bytes for UInt8 volumes, else uint16, with padding
+    // voxels 0, and must outlive this object.
+    VoxelRows(const Volume& shape, const BrickLayout& layout, const void* samples, std::size_t voxel_stride,
+              std::size_t channel_stride);
+    const Volume& shape() const { return shape_; }
+    // Row (y, z) of a channel, nx values: a pointer into the volume, or `scratch` (nx values)
+    // filled from the bricks.
+    const std::uint16_t* row(int channel, int y, int z, std::uint16_t* scratch) const;
+    std::uint16_t maxValue(int channel) const;  // 0 for an empty volume
+
+private:
+    const Volume& shape_;
+    const BrickLayout* layout_ = nullptr;  // null: the volume's own voxels
+    const void* samples_ = nullptr;
+    std::size_t voxel_stride_ = 1, channel_stride_ = 0;
+};
+
 struct CellGrid {
     std::array<int, 3> cells{};  // nx−1, ny−1, nz−1
     std::size_t count() const { return std::size_t(cells[0]) * cells[1] * cells[2]; }
@@ -53,12 +78,14 @@ struct CellGrid {
 // One bit per cell, cell index c at bit (c % 32) of word c / 32: set when all 8 vertices are
 // equal in every channel (no interpolation or gradient needed there).
 std::vector<std::uint32_t> homogeneousCellFlags(const Volume& volume);
+std::vector<std::uint32_t> homogeneousCellFlags(const VoxelRows& voxels);
 
 // Per cell, a mask of the channels that may classify to a non-zero opacity there under the
 // setup's windows and tables: bit l for channel l (TZ_MAX_CHANNELS <= 8 fits a byte).
 // Conservative: a channel's bit is clear only if every table entry its values in the cell
 // can reach is 0, so a caster may skip that channel there without changing the image.
 std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup);
+std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSetup& setup);
 
 // The brick cache's unit (docs/large-stacks.md): bricks of `edge`^3 cells, brick (bx, by, bz)
 // holding cells bx·edge .. bx·edge + edge − 1 along x (and so on), whose vertices are

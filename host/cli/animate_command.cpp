@@ -68,6 +68,7 @@ void run(const AnimateOptions& o) {
     const FrameRange range = parseFrameRange(o.frames, path.frameCount());
     SessionOptions options;
     options.backend = backendChoice(o.backend);
+    options.release_voxels = true;  // frames read the bricks; nothing here reads the loaded copy
     Session session(std::move(loaded), std::move(scene), options);
     const AnimationOutput output{o.out_dir, o.views, o.overview, false};
     Animation animation(session, std::move(path), output, range,

@@ -25,7 +25,7 @@ void run(const HistogramOptions& o) {
     // no OpenCL device), before the windows are resolved from it.
     SessionOptions options;
     options.backend.kind = BackendKind::Reference;
-    const Session session(loadInput(inputSpec(o.input)), std::move(scene), options);
+    Session session(loadInput(inputSpec(o.input)), std::move(scene), options);
     const std::vector<Image> plots = session.histogramPlots(o.plot);
 
     std::filesystem::create_directories(o.out_dir);

@@ -66,6 +66,7 @@ void run(const RenderOptions& o) {
     Scene scene = buildScene(o);
     SessionOptions options;
     options.backend = backendChoice(o.backend);
+    options.release_voxels = true;  // one frame: the bricks are the only copy it needs
     // The OpenCL drivers load while the stacks are read: ~0.1 s of a one-frame process.
     std::future<void> set_up = startBackendSetUp(options.backend);
     LoadedStacks loaded = loadInput(inputSpec(o.input));

@@ -88,6 +88,15 @@ private:
     std::size_t size_ = 0;
 };
 
+// Gives the whole pages within bytes [from, to) of `buffer` back to the system (they read as
+// zeros afterwards; the allocation itself stays until its owner frees it).
+void discardPages(const void* buffer, std::size_t from, std::size_t to) {
+    static const std::uintptr_t page = std::uintptr_t(sysconf(_SC_PAGESIZE));
+    const std::uintptr_t base = reinterpret_cast<std::uintptr_t>(buffer);
+    const std::uintptr_t begin = (base + from + page - 1) / page * page, end = (base + to) / page * page;
+    if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_DONTNEED);
+}
+
 }  // namespace
 
 const char* rayKernelName(RayKernel kernel) {
@@ -172,6 +181,11 @@ struct OpenClRenderer::State {
     // The bricked voxels a CPU device's buffer uses in place (uploadVoxels); declared before
     // the buffer, so that it outlives it.
     ZeroedHostMemory voxel_memory;
+    // One copy of the voxels (allowReleasingVoxels): the volume, mutable, whose loaded voxels
+    // may be given back once bricked; whether they are; and level 0's layout, to read them.
+    Volume* releasable = nullptr;
+    bool voxels_released = false;
+    BrickLayout level0_layout;
     // Every level's channel masks (occupiedCells) and distance field, at the levels' cell
     // offsets; the buffers of a CPU device use them in place. Level 0's masks, first, are
     // adaptive sampling's footprint too.
@@ -308,23 +322,48 @@ struct OpenClRenderer::State {
         // Zeroed pages: padding voxels and the slack are 0 without a pass of their own.
         ZeroedHostMemory bricked((total + kLoadSlack) * sizeof(Sample));
         Sample* samples = static_cast<Sample*>(bricked.data());
-        // Tasks are (level, z) sections; sections write disjoint bricked addresses.
+        // Tasks are (level, z) sections, level 0's first; sections write disjoint bricked addresses.
         std::vector<std::pair<std::size_t, int>> sections;
         for (std::size_t level = 0; level < layouts.size(); ++level)
             for (int z = 0; z < layouts[level].size[2]; ++z) sections.emplace_back(level, z);
-        parallelTasks(sections.size(), [&](std::size_t task, std::size_t) {
-            const auto [level, z] = sections[task];
-            const Volume& v = levelVolume(int(level));
-            const TzGridParams& g = grids[level];
-            Sample* base = samples + std::size_t(g.voxel_offset);
-            // Row by row, all channels of a row together: interleaved channels share cache lines.
-            for (int y = 0; y < v.size[1]; ++y)
-                for (std::size_t l = 0; l < channels; ++l)
-                    brickRow(v, int(l), layouts[level], y, z, base + l * std::size_t(g.channel_stride),
-                             std::size_t(g.voxel_stride));
-        });
-        spdlog::debug("set-up: voxels of {} level(s) bricked in {:.0f} ms (cpu {:.0f} ms)", layouts.size(),
-                      timer.wallMs(), timer.cpuMs());
+        const auto brickSections = [&](std::size_t begin, std::size_t end) {
+            parallelTasks(end - begin, [&](std::size_t task, std::size_t) {
+                const auto [level, z] = sections[begin + task];
+                const Volume& v = levelVolume(int(level));
+                const TzGridParams& g = grids[level];
+                Sample* base = samples + std::size_t(g.voxel_offset);
+                // Row by row, all channels of a row together: interleaved channels share cache lines.
+                for (int y = 0; y < v.size[1]; ++y)
+                    for (std::size_t l = 0; l < channels; ++l)
+                        brickRow(v, int(l), layouts[level], y, z, base + l * std::size_t(g.channel_stride),
+                                 std::size_t(g.voxel_stride));
+            });
+        };
+        // One copy of the voxels: where the bricks stay in host memory, level 0's loaded sections
+        // go back to the system a few at a time as they are bricked, so that the two copies are
+        // never both whole; the volume's vectors are emptied at the end.
+        const bool release = releasing();
+        if (!release) {
+            brickSections(0, sections.size());
+        } else {
+            // 16 sections of every channel at a time: 100 MB of 1024² uint16 sections in flight
+            // (the peak lies in the classification before, measured); smaller runs cost more barriers.
+            constexpr std::size_t kSectionsAtATime = 16;
+            const std::size_t level0_sections = std::size_t(volume.size[2]);
+            const std::size_t section_bytes = std::size_t(volume.size[0]) * std::size_t(volume.size[1]) * 2;
+            for (std::size_t z0 = 0; z0 < level0_sections; z0 += kSectionsAtATime) {
+                const std::size_t z1 = std::min(level0_sections, z0 + kSectionsAtATime);
+                brickSections(z0, z1);
+                for (const Channel& channel : volume.channels)
+                    discardPages(channel.voxels.data(), z0 * section_bytes, z1 * section_bytes);
+            }
+            brickSections(level0_sections, sections.size());
+            for (Channel& channel : releasable->channels) std::vector<std::uint16_t>().swap(channel.voxels);
+            voxels_released = true;
+            level0_layout = layouts[0];
+        }
+        spdlog::debug("set-up: voxels of {} level(s) bricked in {:.0f} ms (cpu {:.0f} ms){}", layouts.size(),
+                      timer.wallMs(), timer.cpuMs(), release ? ", the loaded copy given back" : "");
         const PhaseTimer upload_timer;
         cl::Buffer buffer;
         if (device_is_cpu) {
@@ -337,6 +376,35 @@ struct OpenClRenderer::State {
                       device_is_cpu ? "handed to the device in place" : "uploaded", upload_timer.wallMs(),
                       upload_timer.cpuMs());
         return buffer;
+    }
+
+    // Whether the levels being set up give the loaded voxels back as level 0 is bricked: where
+    // allowed, and where the bricks stay in host memory and hold all of level 0.
+    bool releasing() const { return releasable != nullptr && device_is_cpu && first_level == 0; }
+
+    // Level l's voxels row by row: level 0's from its bricks once the loaded copy is given back.
+    VoxelRows levelRows(int level) const {
+        if (level > 0 || !voxels_released) return VoxelRows(levelVolume(level));
+        const TzGridParams& g = grids[0];
+        return VoxelRows(volume, level0_layout, voxel_memory.data(), std::size_t(g.voxel_stride),
+                         std::size_t(g.channel_stride));
+    }
+
+    // Fills the volume's voxel vectors again from level 0's bricks.
+    void restoreVoxels() {
+        if (!voxels_released) return;
+        const PhaseTimer timer;
+        const VoxelRows rows = levelRows(0);
+        const int ny = volume.size[1], nz = volume.size[2];
+        for (Channel& channel : releasable->channels) channel.voxels.resize(volume.voxelCount());
+        parallelTasks(std::size_t(nz) * releasable->channels.size(), [&](std::size_t task, std::size_t) {
+            const int l = int(task / std::size_t(nz)), z = int(task % std::size_t(nz));
+            std::uint16_t* out = releasable->channels[std::size_t(l)].voxels.data();
+            for (int y = 0; y < ny; ++y) rows.row(l, y, z, out + volume.index(0, y, z));
+        });
+        voxels_released = false;
+        spdlog::debug("set-up: the loaded voxels filled again from the bricks in {:.0f} ms (cpu {:.0f} ms)",
+                      timer.wallMs(), timer.cpuMs());
     }
 
     // Where the volume does not fit and the frame goes through the brick cache, the level that
@@ -354,7 +422,9 @@ struct OpenClRenderer::State {
                      const RenderSetup& setup) {
         const auto start = std::chrono::steady_clock::now();
         const int channels = int(volume.channels.size());
-        // A new set of levels replaces the old: freed first, so that both are never held.
+        // A new set of levels replaces the old: freed first, so that both are never held (the
+        // loaded voxels are filled again from the old bricks first, where they were given back).
+        restoreVoxels();
         voxels = cl::Buffer();
         voxel_memory = ZeroedHostMemory();
         pyramid.reset();
@@ -462,15 +532,19 @@ struct OpenClRenderer::State {
                       flags_cpu_ms);
         grid = grids[0];
         cells = level_cells[0];
+        levels_built = levels;
+        classified.reset();
+        // Where the loaded voxels are given back as they are bricked, this frame's classification
+        // reads them first: from the bricks it would take twice as long (rows gathered brick by
+        // brick; measured in docs/large-stacks.md).
+        if (releasing()) classify(setup);
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
         brick_tables = upload(brick_tables_host, "the brick tables");
         homogeneous = upload(flags, "the homogeneous-cell flags");
         grid_buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, grids.size() * sizeof(TzGridParams),
                                  grids.data());
-        levels_built = levels;
         reductions_built = reductions;
-        classified.reset();
         if (slots > 0) cache.emplace(volume, *brick_ranges, slots, context, queue);
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
@@ -492,7 +566,7 @@ struct OpenClRenderer::State {
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
             const PhaseTimer occupied_timer;
-            auto level_masks = occupiedCells(v, setup);
+            auto level_masks = occupiedCells(levelRows(level), setup);
             occupied_ms += occupied_timer.wallMs();
             occupied_cpu_ms += occupied_timer.cpuMs();
             const PhaseTimer field_timer;
@@ -755,5 +829,12 @@ void OpenClRenderer::forgetCachedBricks() {
     if (state_->cache) state_->cache->clear();
 }
 const FrameTimes& OpenClRenderer::lastFrame() const { return state_->times; }
+
+void OpenClRenderer::allowReleasingVoxels(Volume& volume) {
+    if (&volume != &state_->volume) throw Error("internal: allowReleasingVoxels was given another volume than the renderer's");
+    state_->releasable = &volume;
+}
+bool OpenClRenderer::voxelsReleased() const { return state_->voxels_released; }
+void OpenClRenderer::restoreVoxels() { state_->restoreVoxels(); }
 
 }  // namespace tinviz

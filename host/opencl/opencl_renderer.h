@@ -79,6 +79,17 @@ public:
     void forgetCachedBricks();
     const FrameTimes& lastFrame() const;
 
+    // One copy of the voxels (docs/large-stacks.md). On a CPU device, where the bricked level 0
+    // lives in host memory, the renderer may give the loaded voxels of `volume` (its own volume,
+    // which its owner passes mutable here) back to the system as it bricks them, leaving the
+    // volume's voxel vectors empty; it reads its bricks wherever it read them since. Elsewhere,
+    // or where level 0 is not uploaded whole, nothing is released.
+    void allowReleasingVoxels(Volume& volume);
+    bool voxelsReleased() const;
+    // Fills the volume's voxel vectors again from the bricks (a rebuild of the levels does this
+    // itself before it frees them). Nothing to do where they were not released.
+    void restoreVoxels();
+
 private:
     struct State;
     std::unique_ptr<State> state_;

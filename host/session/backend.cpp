@@ -67,7 +67,10 @@ public:
 
     RenderResult render(const RenderSetup& setup) override {
         // Bricks, flags and the upload follow the voxels: rebuilt once after they change.
-        if (!renderer_) renderer_ = std::make_unique<OpenClRenderer>(volume_, options());
+        if (!renderer_) {
+            renderer_ = std::make_unique<OpenClRenderer>(volume_, options());
+            if (releasable_) renderer_->allowReleasingVoxels(*releasable_);
+        }
         RenderResult result = renderer_->render(setup);
         last_ms_ = renderer_->lastFrame().frame_ms;
         return result;
@@ -76,9 +79,23 @@ public:
         if (!preprocessor_) preprocessor_ = std::make_unique<OpenClPreprocessor>(device_);
         preprocessor_->apply(volume, channel, pipeline);
     }
-    void volumeChanged() override { renderer_.reset(); }
+    void volumeChanged() override {
+        // The voxels are changed by whoever restored them first: a renderer still holding the
+        // only copy would take it with it.
+        if (voxelsReleased()) throw Error("internal: the volume changed while its voxels were released");
+        renderer_.reset();
+    }
     void forgetHistory() override {
         if (renderer_) renderer_->forgetCachedBricks();
+    }
+    void allowReleasingVoxels(Volume& volume) override {
+        if (&volume != &volume_) throw Error("internal: allowReleasingVoxels was given another volume than the backend's");
+        releasable_ = &volume;
+        if (renderer_) renderer_->allowReleasingVoxels(volume);
+    }
+    bool voxelsReleased() const override { return renderer_ && renderer_->voxelsReleased(); }
+    void restoreVoxels() override {
+        if (renderer_) renderer_->restoreVoxels();
     }
     double lastFrameMs() const override { return last_ms_; }
     std::string describe() const override {
@@ -108,6 +125,7 @@ private:
     }
 
     const Volume& volume_;
+    Volume* releasable_ = nullptr;  // volume_, where its voxels may be released
     std::string device_;
     RayKernel kernel_;
     std::uint64_t budget_bytes_;

@@ -43,10 +43,17 @@ public:
     // is rebuilt before the next frame.
     virtual void volumeChanged() = 0;
     virtual double lastFrameMs() const = 0;
-    virtual std::string describe() const = 0;
+    virtual std::string describe() const = 0;  // backend, device, how the program was obtained
     // The next frame must not depend on the frames before it (an animation's frames, so that a
     // resumed run renders the same pixels): caches that shape the image are emptied.
-    virtual void forgetHistory() {}  // backend, device, how the program was obtained
+    virtual void forgetHistory() {}
+    // One copy of the voxels (SessionOptions::release_voxels): the backend may empty the voxel
+    // vectors of `volume` (the one it was made for, passed mutable by its owner) once it holds
+    // them in a form of its own; restoreVoxels() fills them again. Whoever reads or changes the
+    // voxels restores them first.
+    virtual void allowReleasingVoxels(Volume& volume) { (void)volume; }
+    virtual bool voxelsReleased() const { return false; }
+    virtual void restoreVoxels() {}
 };
 
 // A backend for `volume`, which must outlive it.

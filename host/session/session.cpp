@@ -59,6 +59,7 @@ Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options
     raw_.resize(volume.channels.size());
     // The backend comes first: the pre-processing runs on its device.
     backend_ = makeBackend(volume, options_.backend);
+    if (options_.release_voxels) backend_->allowReleasingVoxels(volume);
     for (int c = 0; c < int(scene.channels.size()); ++c) {
         const Pipeline& pipeline = scene.channels[std::size_t(c)].preprocess;
         if (pipeline.empty()) continue;
@@ -112,6 +113,7 @@ void Session::setScene(Scene scene) {
             throw Error(fmt::format("channels[{}].preprocess: this session did not keep the raw channel, so its "
                                     "pipeline cannot change",
                                     c));
+        backend_->restoreVoxels();  // where released: the channels are read and replaced below
         std::vector<std::uint16_t> voxels =
             raw_[std::size_t(c)] ? *raw_[std::size_t(c)] : volume.channels[std::size_t(c)].voxels;
         if (!after.empty()) preprocessChannel(c, after, voxels);
@@ -153,8 +155,13 @@ Image Session::overview(const RenderSetup& setup) {
     return drawOverview(seen.combined, outside.view, extent, setup.view, double(w) / h, setup.params);
 }
 
-std::vector<Image> Session::histogramPlots(const HistogramPlotOptions& options) const {
-    return plotHistograms(loaded_.volume, scene_, setup_, options);
+std::vector<Image> Session::histogramPlots(const HistogramPlotOptions& options) {
+    return plotHistograms(volumeWithVoxels(), scene_, setup_, options);
+}
+
+const Volume& Session::volumeWithVoxels() {
+    backend_->restoreVoxels();
+    return loaded_.volume;
 }
 
 Image mosaicOf(const RenderResult& result, const RenderSetup& setup, const Image* overview) {

@@ -41,6 +41,11 @@ struct SessionOptions {
     // Keep each pre-processed channel's raw voxels, so that later scenes can change or drop its
     // pipeline ("back to raw"). The viewer needs it; one-shot commands save the memory.
     bool keep_raw = false;
+    // One copy of the voxels (docs/large-stacks.md): on a CPU device the backend gives the
+    // loaded voxels back to the system once it holds them bricked, and the session has them
+    // filled again before it reads them (a change of pre-processing, histogram plots). For
+    // one-shot commands (render, animate): a large stack then takes about half the memory.
+    bool release_voxels = false;
 };
 
 class Session {
@@ -52,7 +57,11 @@ public:
     Session(const Session&) = delete;
     Session& operator=(const Session&) = delete;
 
+    // The volume's size, spacing, sample type and channels; with release_voxels its channels'
+    // voxel vectors may be empty (voxelsReleased): volumeWithVoxels() fills them again.
     const Volume& volume() const { return loaded_.volume; }
+    bool voxelsReleased() const { return backend_->voxelsReleased(); }
+    const Volume& volumeWithVoxels();
     const std::vector<InputDescription>& inputs() const { return loaded_.inputs; }
     const Scene& scene() const { return scene_; }
     const RenderSetup& setup() const { return setup_; }  // the resolved scene
@@ -75,7 +84,7 @@ public:
     Image overview(const RenderSetup& setup);
 
     // Each channel's histogram with its transfer function (host/views/histogram_plot.h).
-    std::vector<Image> histogramPlots(const HistogramPlotOptions& options = {}) const;
+    std::vector<Image> histogramPlots(const HistogramPlotOptions& options = {});
 
 private:
     void preprocessChannel(int channel, const Pipeline& pipeline, std::vector<std::uint16_t>& voxels) const;

@@ -373,6 +373,88 @@ TEST(OccupiedCells, RejectsInconsistentSetups) {
     EXPECT_THROW(occupiedCells(v, setup), Error);
 }
 
+// Level 0 as the OpenCL renderer holds it once the loaded copy is given back: bricked, channels
+// interleaved or in planes, bytes or 16-bit samples.
+struct BrickedCopy {
+    BrickLayout layout;
+    std::vector<std::uint8_t> bytes;
+    std::vector<std::uint16_t> words;
+    std::size_t voxel_stride = 1, channel_stride = 0;
+    VoxelRows rows(const Volume& shape) const {
+        const void* samples = shape.sample_type == SampleType::UInt8 ? static_cast<const void*>(bytes.data())
+                                                                     : static_cast<const void*>(words.data());
+        return VoxelRows(shape, layout, samples, voxel_stride, channel_stride);
+    }
+};
+
+BrickedCopy brickedCopy(const Volume& v, int edge, bool interleave) {
+    BrickedCopy b;
+    b.layout = BrickLayout::make(v.size, edge);
+    const std::size_t channels = v.channels.size(), padded = b.layout.paddedVoxelCount();
+    b.voxel_stride = interleave ? channels : 1;
+    b.channel_stride = interleave ? 1 : padded;
+    // Padding voxels 0, as the renderer's are (VoxelRows::maxValue reads them).
+    if (v.sample_type == SampleType::UInt8) b.bytes.assign(padded * channels, 0);
+    else b.words.assign(padded * channels, 0);
+    for (std::size_t l = 0; l < channels; ++l)
+        for (int z = 0; z < v.size[2]; ++z)
+            for (int y = 0; y < v.size[1]; ++y) {
+                if (v.sample_type == SampleType::UInt8)
+                    brickRow(v, int(l), b.layout, y, z, b.bytes.data() + l * b.channel_stride, b.voxel_stride);
+                else
+                    brickRow(v, int(l), b.layout, y, z, b.words.data() + l * b.channel_stride, b.voxel_stride);
+            }
+    return b;
+}
+
+TEST(VoxelRows, FromBricksGiveTheVolumesRowsMaximaFlagsAndOccupancy) {
+    for (const bool sixteen : {false, true})
+        for (const bool interleave : {true, false})
+            for (const int edge : {4, 8}) {
+                const int max_value = sixteen ? 65535 : 255;
+                const Volume v = smoothVolume({13, 10, 9}, 3, max_value, 7);
+                // The voxel vectors of `shape` are empty: everything must come from the bricks.
+                Volume shape = v;
+                for (Channel& c : shape.channels) c.voxels.clear();
+                const BrickedCopy bricked = brickedCopy(v, edge, interleave);
+                const VoxelRows rows = bricked.rows(shape);
+                const std::string what = std::string(sixteen ? "uint16" : "uint8") +
+                                         (interleave ? " interleaved" : " planes") + " edge " + std::to_string(edge);
+                std::vector<std::uint16_t> scratch(std::size_t(v.size[0]));
+                for (int l = 0; l < 3; ++l) {
+                    for (int z = 0; z < v.size[2]; ++z)
+                        for (int y = 0; y < v.size[1]; ++y) {
+                            const std::uint16_t* row = rows.row(l, y, z, scratch.data());
+                            for (int x = 0; x < v.size[0]; ++x)
+                                ASSERT_EQ(row[x], v.at(l, x, y, z)) << what << " channel " << l << " at " << x << ","
+                                                                    << y << "," << z;
+                        }
+                    EXPECT_EQ(rows.maxValue(l), VoxelRows(v).maxValue(l)) << what;
+                    EXPECT_EQ(rows.maxValue(l), *std::max_element(v.channels[std::size_t(l)].voxels.begin(),
+                                                                  v.channels[std::size_t(l)].voxels.end()))
+                        << what;
+                }
+                EXPECT_EQ(homogeneousCellFlags(rows), homogeneousCellFlags(v)) << what;
+                const float high = float(max_value) + 0.5f;
+                const int n = sixteen ? 4096 : 256;
+                const RenderSetup setup = makeSetup(
+                    v, {{0.5f, high, rampTable(n, n / 3)}, {0.5f, high, stepTable(n, n / 2)}, {0.5f, high, bandTable(n, n / 4, n / 4 + 3)}},
+                    TZ_POST_CLASSIFICATION);
+                const auto from_bricks = occupiedCells(rows, setup), from_volume = occupiedCells(v, setup);
+                EXPECT_EQ(from_bricks, from_volume) << what;
+                // Not a trivial mask: some cells hold some channels, others none.
+                EXPECT_GT(std::count(from_volume.begin(), from_volume.end(), std::uint8_t(0)), 0) << what;
+                EXPECT_GT(std::count(from_volume.begin(), from_volume.end(), std::uint8_t(7)), 0) << what;
+            }
+}
+
+TEST(VoxelRows, RejectsALayoutOfAnotherSize) {
+    const Volume v = smoothVolume({6, 5, 4}, 1, 255, 1);
+    const BrickLayout other = BrickLayout::make({6, 5, 5}, 4);
+    const std::vector<std::uint8_t> samples(other.paddedVoxelCount(), 0);
+    EXPECT_THROW(VoxelRows(v, other, samples.data(), 1, 0), Error);
+}
+
 // ---------------------------------------------------------------------------------------
 // Distance field.
 

@@ -729,6 +729,110 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
     EXPECT_GT(energy, 1.0) << "level of detail over the budget rendered nothing";
 }
 
+// One copy of the voxels (issue 12 part 2): a renderer allowed to give the loaded voxels back
+// does so on a CPU device as it bricks them, renders every frame it rendered before, and fills
+// the voxels again exactly.
+TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExactly) {
+    REQUIRE_OPENCL();
+    struct Variant {
+        int channels;
+        SampleType type;
+        bool interleave;
+        RayKernel kernel;
+    };
+    for (const Variant& variant : {Variant{3, SampleType::UInt16, true, RayKernel::Packet},
+                                   Variant{2, SampleType::UInt8, true, RayKernel::PerRay},
+                                   Variant{3, SampleType::UInt16, false, RayKernel::PerRay},
+                                   Variant{1, SampleType::UInt8, false, RayKernel::Packet}}) {
+        const std::string what = fmt::format("{} channel(s) {} {} {}", variant.channels, sampleTypeName(variant.type),
+                                             variant.interleave ? "interleaved" : "planes", rayKernelName(variant.kernel));
+        const Volume original = blobs(variant.channels, variant.type);
+        Volume released = original;
+        const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
+        Scene scene = rampScene(variant.channels, {0.02 * peak, peak}, 0.4, 45, 31);
+        scene.render.step_um = 0.2;
+        scene.lighting.shading = true;
+        const auto e = original.extentUm();
+        scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
+        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        // The first frame; another classification and mode (read from the bricks); iso
+        // surfaces; level of detail (a rebuild: the voxels filled again, the pyramid built,
+        // level 0 bricked and given back again); the first frame again.
+        std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
+        Scene other = scene;
+        for (ChannelSettings& ch : other.channels) {
+            ch.window = {0.2 * peak, 0.7 * peak};
+            ch.transfer = {0.1, 0.6, 0.8};
+        }
+        other.render.mode = RenderMode::Mip;
+        frames.emplace_back("reclassified mip", resolveScene(other, original));
+        Scene iso = scene;
+        iso.render.mode = RenderMode::Iso;
+        frames.emplace_back("iso", resolveScene(iso, original));
+        Scene lod = scene;
+        lod.render.lod = true;
+        frames.emplace_back("lod", resolveScene(lod, original));
+        frames.emplace_back("first again", frames.front().second);
+
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = variant.kernel;
+        o.interleave_channels = variant.interleave;
+        OpenClRenderer keeping(original, o);
+        OpenClRenderer giving(released, o);
+        giving.allowReleasingVoxels(released);
+        const bool cpu = (giving.device().device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
+        for (const auto& [name, setup] : frames) {
+            const RenderResult expected = keeping.render(setup);
+            const RenderResult result = giving.render(setup);
+            for (int l = 0; l < variant.channels; ++l)
+                EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << ", " << name << ", channel " << l;
+            EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what << ", " << name;
+            EXPECT_GT(*std::max_element(expected.combined.rgb.begin(), expected.combined.rgb.end()), 0.05f)
+                << what << ", " << name << ": a frame with nothing in it";
+            // On a CPU device the bricks are the only copy; elsewhere they live on the device.
+            EXPECT_EQ(giving.voxelsReleased(), cpu) << what << ", " << name;
+            for (const Channel& channel : released.channels)
+                EXPECT_EQ(channel.voxels.size(), cpu ? 0u : original.voxelCount()) << what << ", " << name;
+        }
+        giving.restoreVoxels();
+        EXPECT_FALSE(giving.voxelsReleased()) << what;
+        for (int l = 0; l < variant.channels; ++l)
+            EXPECT_EQ(released.channels[std::size_t(l)].voxels, original.channels[std::size_t(l)].voxels) << what << " " << l;
+        // Filled again, the volume is what the renderer reads once more (until it bricks again).
+        EXPECT_EQ(giving.render(frames[2].second).combined.rgb, keeping.render(frames[2].second).combined.rgb) << what;
+        EXPECT_FALSE(giving.voxelsReleased()) << what;
+        EXPECT_EQ(released.channels[0].voxels, original.channels[0].voxels) << what;
+    }
+}
+
+TEST(OpenClRenderer, TheLoadedVoxelsStayWhereTheBricksAreNotAllOfLevelZero) {
+    REQUIRE_OPENCL();
+    const Volume original = blobs(3, SampleType::UInt16);
+    Scene scene = rampScene(3, {100, 4000}, 0.4, 45, 31);
+    const RenderSetup setup = resolveScene(scene, original);
+    for (const bool cache : {false, true}) {
+        Volume v = original;
+        OpenClOptions o;
+        o.device = testDevice();
+        o.device_budget_bytes = 100 * 1024;  // level 1 fits, level 0 does not (test above)
+        o.brick_cache = cache;
+        OpenClRenderer capped(v, o);
+        capped.allowReleasingVoxels(v);
+        const RenderResult result = capped.render(setup);
+        EXPECT_GT(capped.finestLevel(), 0);
+        EXPECT_FALSE(capped.voxelsReleased()) << "cache " << cache;
+        for (int l = 0; l < 3; ++l)
+            EXPECT_EQ(v.channels[std::size_t(l)].voxels, original.channels[std::size_t(l)].voxels) << "cache " << cache;
+    }
+    Volume v = original;
+    OpenClOptions o;
+    o.device = testDevice();
+    OpenClRenderer r(v, o);
+    const Volume other = original;
+    EXPECT_THROW(r.allowReleasingVoxels(const_cast<Volume&>(other)), Error);
+}
+
 // A volume of whole 16-cell bricks (128×96×48 cells), 3 channels: blobs spread through it, a
 // flat block (homogeneous cells) and empty space (bricks to skip), at 0.3×0.3×0.9 µm.
 Volume brickCacheVolume(int channels = 3, SampleType type = SampleType::UInt16) {

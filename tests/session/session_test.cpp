@@ -8,6 +8,7 @@
 #include "host/error.h"
 #include "host/session/load_progress.h"
 #include "host/session/session.h"
+#include "tests/support/test_opencl.h"
 #include "tests/support/test_volumes.h"
 
 namespace tinviz {
@@ -118,6 +119,49 @@ TEST(Session, RendersEveryChannelAndTheOverview) {
     EXPECT_EQ(overview.width, 32);
     const Image tiles = mosaicOf(frame, session.setup(), &overview);
     EXPECT_EQ(tiles.width, 4 * 32 + 3 * 4);  // four views in a row, 4-pixel gutters
+}
+
+// One copy of the voxels (SessionOptions::release_voxels): the same frames, scenes, histograms
+// and plots as a session that keeps them; the voxels are filled again before anything reads them.
+TEST(Session, ReleasingTheVoxelsChangesNoFrameSceneOrPlot) {
+    if (const std::string why = test::openClUnavailable(); !why.empty()) GTEST_SKIP() << "no OpenCL device: " << why;
+    const Volume raw = stacks().volume;
+    Scene scene = withPipeline(1, {ThresholdStep{120}});
+    scene.render.width = 40;
+    scene.render.height = 30;
+    SessionOptions keep;
+    keep.backend.device = test::testDevice();
+    keep.keep_raw = true;
+    SessionOptions release = keep;
+    release.release_voxels = true;
+    Session kept(stacks(), scene, keep), given(stacks(), scene, release);
+    EXPECT_FALSE(given.voxelsReleased());  // nothing bricked yet
+    const RenderResult first = given.render();
+    EXPECT_EQ(first.combined.rgb, kept.render().combined.rgb);
+    // Given back only on a CPU device, where the bricks are host memory.
+    const bool cpu = (selectDevice(test::testDevice()).device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
+    if (cpu) {
+        EXPECT_TRUE(given.voxelsReleased());
+        EXPECT_TRUE(given.volume().channels[0].voxels.empty());
+        EXPECT_EQ(given.volume().size, raw.size);  // the shape stays
+    }
+    // A change of pre-processing reads the raw and current voxels: filled again first.
+    Scene changed = scene;
+    changed.channels[1].preprocess = {ThresholdStep{60}};
+    given.setScene(changed);
+    kept.setScene(changed);
+    EXPECT_FALSE(given.voxelsReleased());
+    EXPECT_EQ(given.volume().channels[0].voxels, raw.channels[0].voxels);
+    EXPECT_EQ(given.volume().channels[1].voxels, kept.volume().channels[1].voxels);
+    EXPECT_EQ(given.histograms(), kept.histograms());
+    EXPECT_EQ(given.render().combined.rgb, kept.render().combined.rgb);
+    // Rendered again, given back again; the plots and volumeWithVoxels fill them again.
+    EXPECT_EQ(given.voxelsReleased(), cpu);
+    const auto plots = given.histogramPlots(), expected_plots = kept.histogramPlots();
+    ASSERT_EQ(plots.size(), expected_plots.size());
+    for (std::size_t c = 0; c < plots.size(); ++c) EXPECT_EQ(plots[c].rgb, expected_plots[c].rgb) << c;
+    EXPECT_FALSE(given.voxelsReleased());
+    EXPECT_EQ(given.volumeWithVoxels().channels[1].voxels, kept.volume().channels[1].voxels);
 }
 
 TEST(Session, InputsAreCheckedBeforeLoading) {
