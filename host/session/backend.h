@@ -39,8 +39,8 @@ public:
     // identical voxels). `volume` need not be the backend's own: the session pre-processes
     // a copy of one channel and swaps it in only when the whole change succeeds.
     virtual void preprocess(Volume& volume, int channel, const Pipeline& pipeline) = 0;
-    // The voxels of the backend's volume changed: whatever was uploaded or derived from them
-    // is rebuilt before the next frame.
+    // The voxels of the backend's volume changed, or are about to: whatever was uploaded or
+    // derived from them is freed now and rebuilt before the next frame.
     virtual void volumeChanged() = 0;
     virtual double lastFrameMs() const = 0;
     virtual std::string describe() const = 0;  // backend, device, how the program was obtained

@@ -113,7 +113,14 @@ void Session::setScene(Scene scene) {
             throw Error(fmt::format("channels[{}].preprocess: this session did not keep the raw channel, so its "
                                     "pipeline cannot change",
                                     c));
-        backend_->restoreVoxels();  // where released: the channels are read and replaced below
+        if (changed.empty()) {
+            // The first channel to change. Its voxels are read below: filled again where the
+            // backend released them. What the backend derived from them (bricks, encodings), which
+            // the new voxels replace, goes now rather than after, so that it is never held beside
+            // them (a refused change costs the next frame a rebuild, nothing else).
+            backend_->restoreVoxels();
+            backend_->volumeChanged();
+        }
         std::vector<std::uint16_t> voxels =
             raw_[std::size_t(c)] ? *raw_[std::size_t(c)] : volume.channels[std::size_t(c)].voxels;
         if (!after.empty()) preprocessChannel(c, after, voxels);
