@@ -30,9 +30,9 @@ void run(const ViewOptions& o) {
     SessionOptions options;
     options.backend = backendChoice(o.backend);
     options.keep_raw = true;  // the page can change or drop any channel's pre-processing
-    // The viewer reads the session on its one worker thread, and only its histograms and the
-    // volume's shape besides frames: the bricks can be the only copy of the voxels.
-    options.release_voxels = true;
+    // The loaded voxels stay (release_voxels off): a change of classification reads them in half
+    // the time it takes from the bricks, and the page changes classifications all the time
+    // (docs/decisions.md, "One copy of the voxels").
 
     // SIGINT and SIGTERM are blocked in every thread (the server's and the worker's inherit the
     // mask) and taken by one thread with sigwait, which may then stop the server safely.

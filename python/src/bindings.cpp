@@ -207,9 +207,8 @@ public:
         options.backend = choice_;
         // A later scene may change or drop a channel's pipeline.
         options.keep_raw = true;
-        // The session's volume is its own copy (the Volume object keeps the caller's): once
-        // bricked on a CPU device, that copy can go.
-        options.release_voxels = true;
+        // release_voxels stays off, as in the viewer: a notebook changes classifications often
+        // (docs/decisions.md, "One copy of the voxels").
         session_ = std::make_unique<Session>(*volume.loaded, std::move(scene), options);
         serial_ = volume.serial;
         return *session_;

@@ -756,8 +756,9 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
         scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
         // The first frame; another classification and mode (read from the bricks); iso
-        // surfaces; level of detail (a rebuild: the voxels filled again, the pyramid built,
-        // level 0 bricked and given back again); the first frame again.
+        // surfaces; level of detail and then other reductions (rebuilds: the voxels filled again
+        // from the bricks, the pyramid built, level 0 bricked and given back again); the first
+        // frame again.
         std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
         Scene other = scene;
         for (ChannelSettings& ch : other.channels) {
@@ -772,6 +773,9 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         Scene lod = scene;
         lod.render.lod = true;
         frames.emplace_back("lod", resolveScene(lod, original));
+        // Other reductions: another rebuild.
+        lod.render.mode = RenderMode::Mip;
+        frames.emplace_back("lod mip", resolveScene(lod, original));
         frames.emplace_back("first again", frames.front().second);
 
         OpenClOptions o;
@@ -799,10 +803,13 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         EXPECT_FALSE(giving.voxelsReleased()) << what;
         for (int l = 0; l < variant.channels; ++l)
             EXPECT_EQ(released.channels[std::size_t(l)].voxels, original.channels[std::size_t(l)].voxels) << what << " " << l;
-        // Filled again, the volume is what the renderer reads once more (until it bricks again).
+        // Filled again, the volume is what the renderer reads once more, until it bricks again:
+        // a rebuild from the volume (average reductions again) gives them back once more.
         EXPECT_EQ(giving.render(frames[2].second).combined.rgb, keeping.render(frames[2].second).combined.rgb) << what;
         EXPECT_FALSE(giving.voxelsReleased()) << what;
         EXPECT_EQ(released.channels[0].voxels, original.channels[0].voxels) << what;
+        EXPECT_EQ(giving.render(frames[3].second).combined.rgb, keeping.render(frames[3].second).combined.rgb) << what;
+        EXPECT_EQ(giving.voxelsReleased(), cpu) << what;
     }
 }
 
