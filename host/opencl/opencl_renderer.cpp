@@ -350,7 +350,7 @@ struct OpenClRenderer::State {
             // (the peak lies in the classification before, measured); smaller runs cost more barriers.
             constexpr std::size_t kSectionsAtATime = 16;
             const std::size_t level0_sections = std::size_t(volume.size[2]);
-            const std::size_t section_bytes = std::size_t(volume.size[0]) * std::size_t(volume.size[1]) * 2;
+            const std::size_t section_bytes = std::size_t(volume.size[0]) * std::size_t(volume.size[1]) * sizeof(std::uint16_t);
             for (std::size_t z0 = 0; z0 < level0_sections; z0 += kSectionsAtATime) {
                 const std::size_t z1 = std::min(level0_sections, z0 + kSectionsAtATime);
                 brickSections(z0, z1);
@@ -390,39 +390,22 @@ struct OpenClRenderer::State {
                          std::size_t(g.channel_stride));
     }
 
-    // Fills the volume's voxel vectors again from level 0's bricks.
+    // Fills the volume's voxel vectors again from level 0's bricks, row by row through the same
+    // reader the classification uses.
     void restoreVoxels() {
         if (!voxels_released) return;
         const PhaseTimer timer;
+        const VoxelRows rows = levelRows(0);
+        const int ny = volume.size[1], nz = volume.size[2];
         for (Channel& channel : releasable->channels) channel.voxels.resize(volume.voxelCount());
-        if (volume.sample_type == SampleType::UInt8) unbrickLevel0(static_cast<const std::uint8_t*>(voxel_memory.data()));
-        else unbrickLevel0(static_cast<const std::uint16_t*>(voxel_memory.data()));
+        parallelTasks(std::size_t(nz) * releasable->channels.size(), [&](std::size_t task, std::size_t) {
+            const int l = int(task / std::size_t(nz)), z = int(task % std::size_t(nz));
+            std::uint16_t* out = releasable->channels[std::size_t(l)].voxels.data();
+            for (int y = 0; y < ny; ++y) rows.row(l, y, z, out + volume.index(0, y, z));
+        });
         voxels_released = false;
         spdlog::debug("set-up: the loaded voxels filled again from the bricks in {:.0f} ms (cpu {:.0f} ms)",
                       timer.wallMs(), timer.cpuMs());
-    }
-
-    // Section by section, every channel of a voxel together: interleaved channels are read in
-    // one pass over the bricks, not one per channel (0.78 -> 0.67 s for big1024).
-    template <typename Sample>
-    void unbrickLevel0(const Sample* samples) {
-        const BrickLayout& layout = level0_layout;
-        const std::size_t channels = releasable->channels.size();
-        const std::size_t voxel_stride = std::size_t(grids[0].voxel_stride), channel_stride = std::size_t(grids[0].channel_stride);
-        const int nx = volume.size[0], ny = volume.size[1];
-        std::vector<std::uint16_t*> out(channels);
-        for (std::size_t l = 0; l < channels; ++l) out[l] = releasable->channels[l].voxels.data();
-        parallelTasks(std::size_t(volume.size[2]), [&](std::size_t task, std::size_t) {
-            const int z = int(task);
-            for (int y = 0; y < ny; ++y) {
-                const std::uint32_t base = layout.h[std::size_t(y)] + layout.i[std::size_t(z)];
-                const std::size_t row = volume.index(0, y, z);
-                for (int x = 0; x < nx; ++x) {
-                    const Sample* voxel = samples + std::size_t(base + layout.g[std::size_t(x)]) * voxel_stride;
-                    for (std::size_t l = 0; l < channels; ++l) out[l][row + std::size_t(x)] = voxel[l * channel_stride];
-                }
-            }
-        });
     }
 
     // Where the volume does not fit and the frame goes through the brick cache, the level that

@@ -143,7 +143,7 @@ void Session::setScene(Scene scene) {
             current = std::move(voxels);
         }
     }
-    if (!changed.empty()) backend_->volumeChanged();
+    // (The backend was told of the change before the first changed channel was computed.)
     histograms_ = std::move(histograms);
     setup_ = std::move(setup);
     scene_ = std::move(scene);
