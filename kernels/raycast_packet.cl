@@ -56,6 +56,17 @@ inline float tz_channel(TzVoxel v, int l) {
 }
 #endif
 
+#if TZ_CHANNELS <= 4
+/* Up to four channels of a voxel as bits: 8-bit samples in .x, 16-bit ones in .x (channels 0
+ * and 1) and .y (2 and 3). Eight lanes' voxels are moved into lanes as integers, one insert per
+ * lane and word, and each channel is then a shift and a mask away: transposing converted
+ * floats took three inserts per lane and channel (measured: docs/performance.md). */
+inline uint2 tz_voxel_bits(global const TZ_SAMPLE_T* p) {
+    if (sizeof(TZ_SAMPLE_T) == 1) return (uint2)(as_uint(vload4(0, (global const uchar*)p)), 0u);
+    return as_uint2(vload4(0, (global const ushort*)p));
+}
+#endif
+
 /* Channel l of eight voxels (one per lane), moved into lanes in registers: going through a
  * private array instead stalls on store forwarding (measured: a third of the kernel's time). */
 #define TZ_TRANSPOSE(l) (float8)(tz_channel(f0, l), tz_channel(f1, l), tz_channel(f2, l), tz_channel(f3, l), \
@@ -109,7 +120,13 @@ inline float8 tz_lookup8(global const float* table, int size, float8 u) {
     const float8 f = u * (float)(size - 1);
     const int8 i = clamp(convert_int8(f), 0, size - 2);
     const float8 w = f - convert_float8(i);
-    return tz_gather_float(table, i) * (1.0f - w) + tz_gather_float(table, i + 1) * w;
+    /* Entries i and i + 1 of each lane in one read. */
+    const float2 e0 = vload2(0, table + i.s0), e1 = vload2(0, table + i.s1), e2 = vload2(0, table + i.s2),
+                 e3 = vload2(0, table + i.s3), e4 = vload2(0, table + i.s4), e5 = vload2(0, table + i.s5),
+                 e6 = vload2(0, table + i.s6), e7 = vload2(0, table + i.s7);
+    const float8 below = (float8)(e0.x, e1.x, e2.x, e3.x, e4.x, e5.x, e6.x, e7.x);
+    const float8 above = (float8)(e0.y, e1.y, e2.y, e3.y, e4.y, e5.y, e6.y, e7.y);
+    return below * (1.0f - w) + above * w;
 }
 
 /* tz_pow_int for eight lanes: the same multiplications in the same order. */
@@ -267,6 +284,15 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const float level_step = step, unit = grid->distance_unit_um;
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = 0;
+    /* E9's tables G, H, I computed rather than read where the brick edge C is a power of two
+     * (the default, 8): G[x] = (x / C)·C³ + x mod C, H[y] = (y / C)·Bx·C³ + (y mod C)·C,
+     * I[z] = (z / C)·Bx·By·C³ + (z mod C)·C², with Bx, By the bricks per row and per slab.
+     * Six per-lane table reads per cell entry were a fifth of the kernel's instructions. */
+    const int edge = grid->brick_edge;
+    const int brick_shift = edge > 0 && (edge & (edge - 1)) == 0 ? 31 - clz(edge) : -1;
+    const int brick_mask = edge - 1;
+    const int brick_row = (grid->padded_size[0] / edge) << (3 * max(brick_shift, 0));
+    const int brick_slab = brick_row * (grid->padded_size[1] / edge);
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
@@ -398,18 +424,28 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         if (skip_empty) {
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
             /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
-            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
 #if !TZ_LOD
             /* The packet jumps by the smallest of its live lanes' jumps; a lane before its
-             * clipped start takes no sample until then anyway. */
-            int8 leave_out = select((int8)0, 1 + max(jump, (int8)0), free_cells > 0);
-            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
-            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+             * clipped start takes no sample until then anyway. Where every live lane has
+             * started (always, unless clipping moved a start), that is the jump of the smallest
+             * free radius, since the jump grows with the radius: one scalar division instead
+             * of eight. */
+            int advance;
+            if (!any(live & ~started)) {
+                const int smallest = tz_min_lane(select((int8)0x7fffffff, free_cells, live));
+                advance = smallest > 0 ? 1 + max((int)ceil((float)smallest * unit / level_step) - 1, 0) : 0;
+            } else {
+                const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
+                int8 leave_out = select((int8)0, 1 + max(jump, (int8)0), free_cells > 0);
+                leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
+                advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+            }
             if (advance > 0) {
                 k += advance;
                 continue;
             }
 #else
+            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
             if (any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
@@ -445,9 +481,26 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             const int8 cx = select((int8)table_g, table_g + cell[0], entering);
             const int8 cy = select((int8)table_h, table_h + cell[1], entering);
             const int8 cz = select((int8)table_i, table_i + cell[2], entering);
-            const int8 g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
-            const int8 h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
-            const int8 i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
+            int8 g0, g1, h0, h1, i0, i1;
+#if !TZ_LOD
+            if (brick_shift >= 0) {
+                const int8 x0 = select((int8)0, cell[0], entering), y0 = select((int8)0, cell[1], entering),
+                           z0 = select((int8)0, cell[2], entering);
+                const int8 x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
+                const int b = brick_shift;
+                g0 = ((x0 >> b) << (3 * b)) + (x0 & brick_mask);
+                g1 = ((x1 >> b) << (3 * b)) + (x1 & brick_mask);
+                h0 = (y0 >> b) * brick_row + ((y0 & brick_mask) << b);
+                h1 = (y1 >> b) * brick_row + ((y1 & brick_mask) << b);
+                i0 = (z0 >> b) * brick_slab + ((z0 & brick_mask) << (2 * b));
+                i1 = (z1 >> b) * brick_slab + ((z1 & brick_mask) << (2 * b));
+            } else
+#endif
+            {
+                g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
+                h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
+                i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
+            }
             int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
                                g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
             const int8 entered = select((int8)0, index, entering);
@@ -457,6 +510,25 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             cached_cell = select(cached_cell, index, entering);
             const int8 lane_base = select((int8)0, (int8)voxel_offset, entering);
             if (interleaved) {
+#if TZ_CHANNELS <= 4
+                const int bits = 8 * (int)sizeof(TZ_SAMPLE_T);
+                const uint mask = (1u << bits) - 1u;
+                for (int n = 0; n < 8; ++n) {
+                    const int8 base = lane_base + address[n] * voxel_stride;
+                    const uint2 b0 = tz_voxel_bits(voxels + base.s0), b1 = tz_voxel_bits(voxels + base.s1),
+                                b2 = tz_voxel_bits(voxels + base.s2), b3 = tz_voxel_bits(voxels + base.s3),
+                                b4 = tz_voxel_bits(voxels + base.s4), b5 = tz_voxel_bits(voxels + base.s5),
+                                b6 = tz_voxel_bits(voxels + base.s6), b7 = tz_voxel_bits(voxels + base.s7);
+                    const uint8 low = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
+                    const uint8 high = bits * TZ_CHANNELS > 32 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y)
+                                                               : (uint8)0u;
+                    for (int l = 0; l < TZ_CHANNELS; ++l) {
+                        const uint8 word = l * bits < 32 ? low : high;
+                        const float8 fetched = convert_float8((word >> (uint)((l * bits) % 32)) & mask);
+                        values[l][n] = select(values[l][n], fetched, entering);
+                    }
+                }
+#else
                 for (int n = 0; n < 8; ++n) {
                     const int8 base = lane_base + address[n] * voxel_stride;
                     const TzVoxel f0 = TZ_VOXEL_LOAD(voxels + base.s0), f1 = TZ_VOXEL_LOAD(voxels + base.s1),
@@ -465,6 +537,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                                   f6 = TZ_VOXEL_LOAD(voxels + base.s6), f7 = TZ_VOXEL_LOAD(voxels + base.s7);
                     for (int l = 0; l < TZ_CHANNELS; ++l) values[l][n] = select(values[l][n], TZ_TRANSPOSE(l), entering);
                 }
+#endif
             } else {
                 for (int n = 0; n < 8; ++n)
                     for (int l = 0; l < TZ_CHANNELS; ++l) {
