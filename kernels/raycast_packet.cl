@@ -84,6 +84,14 @@ inline int8 tz_gather_uint(global const uint* p, int8 i) {
                   (int)p[i.s6], (int)p[i.s7]);
 }
 
+/* any() of a lane mask without branches: PoCL's any() tests the lanes one by one, each test a
+ * branch that depends on the data (measured: docs/performance.md). */
+inline int tz_any(int8 v) {
+    const int4 a = v.lo | v.hi;
+    const int2 b = a.lo | a.hi;
+    return (b.x | b.y) < 0;
+}
+
 inline int tz_min_lane(int8 v) {
     const int4 a = min(v.lo, v.hi);
     const int2 b = min(a.lo, a.hi);
@@ -312,18 +320,18 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 #endif
     for (;;) {
 #if TZ_LOD
-        if (!any(live)) break;
+        if (!tz_any(live)) break;
         const int k = tz_min_lane(select((int8)0x7fffffff, next, live));
         const float8 t = t_start + (float)k * step;
         const int8 at = live & (next == (int8)k);
         live &= ~(at & (t > t_exit));
         const int8 here = at & live;
-        if (!any(here)) continue;
+        if (!tz_any(here)) continue;
         const int8 located = here;
 #else
         const float8 t = t_start + (float)k * step;
         live &= t <= t_exit;
-        if (!any(live)) break;
+        if (!tz_any(live)) break;
         const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
         const int8 here = live & started;
         const int8 located = live; /* a lane before its start still reads its cell's free radius */
@@ -335,7 +343,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         int8 lev = 0;
         for (int l = 1; l < levels; ++l) lev -= (int8)k >= K8[l];
         const int8 changed = here & (lev != level);
-        if (any(changed)) {
+        if (tz_any(changed)) {
             int changed_l[TZ_LANES], lev_l[TZ_LANES];
             vstore8(changed, 0, changed_l);
             vstore8(lev, 0, lev_l);
@@ -410,6 +418,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         /* tz_locate */
         int8 cell[3];
         float8 frac[3];
+        #pragma unroll
         for (int a = 0; a < 3; ++a) {
             const float8 g = og[a] + t * dg[a];
             cell[a] = clamp(convert_int8(g), (int8)0, (int8)last_cell[a]);
@@ -431,7 +440,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
              * free radius, since the jump grows with the radius: one scalar division instead
              * of eight. */
             int advance;
-            if (!any(live & ~started)) {
+            if (!tz_any(live & ~started)) {
                 const int smallest = tz_min_lane(select((int8)0x7fffffff, free_cells, live));
                 advance = smallest > 0 ? 1 + max((int)ceil((float)smallest * unit / level_step) - 1, 0) : 0;
             } else {
@@ -447,7 +456,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 #else
             const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
-            if (any(jumping)) {
+            if (tz_any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
                 int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max((int8)level, (int8)0));
                 for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), (int8)level + 1 == (int8)l);
@@ -468,7 +477,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         next = select(next, after, here);
 #endif
         const int8 sampling = active != 0;
-        if (!any(sampling)) {
+        if (!tz_any(sampling)) {
 #if !TZ_LOD
             ++k;
 #endif
@@ -477,7 +486,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
         const int8 entering = sampling & (index != cached_cell);
-        if (any(entering)) {
+        if (tz_any(entering)) {
             const int8 cx = select((int8)table_g, table_g + cell[0], entering);
             const int8 cy = select((int8)table_h, table_h + cell[1], entering);
             const int8 cz = select((int8)table_i, table_i + cell[2], entering);
@@ -513,6 +522,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 #if TZ_CHANNELS <= 4
                 const int bits = 8 * (int)sizeof(TZ_SAMPLE_T);
                 const uint mask = (1u << bits) - 1u;
+                #pragma unroll
                 for (int n = 0; n < 8; ++n) {
                     const int8 base = lane_base + address[n] * voxel_stride;
                     const uint2 b0 = tz_voxel_bits(voxels + base.s0), b1 = tz_voxel_bits(voxels + base.s1),
@@ -522,6 +532,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                     const uint8 low = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
                     const uint8 high = bits * TZ_CHANNELS > 32 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y)
                                                                : (uint8)0u;
+                    #pragma unroll
                     for (int l = 0; l < TZ_CHANNELS; ++l) {
                         const uint8 word = l * bits < 32 ? low : high;
                         const float8 fetched = convert_float8((word >> (uint)((l * bits) % 32)) & mask);
@@ -563,10 +574,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             weights[6] = xy * iz;
             weights[7] = xy * z;
         }
-        const int any_homogeneous = any(homogeneous & sampling);
-        const int any_general = any(~homogeneous & sampling);
+        const int any_homogeneous = tz_any(homogeneous & sampling);
+        const int any_general = tz_any(~homogeneous & sampling);
 
         float8 alpha[TZ_CHANNELS], rgb[3 * TZ_CHANNELS];
+        #pragma unroll
         for (int l = 0; l < TZ_CHANNELS; ++l) {
             int8 on = ((active >> l) & 1) != 0;
             alpha[l] = 0.0f;
@@ -577,7 +589,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             if (modes[l] == TZ_MODE_ISO) {
                 on &= tau[l] != 0.0f; /* not yet at its surface */
                 const int8 crossing = on & (tz_interpolate8(v, weights) >= ch->iso_value);
-                if (!any(crossing)) continue;
+                if (!tz_any(crossing)) continue;
                 int crossing_l[TZ_LANES], start_l_k[TZ_LANES];
                 float t_l[TZ_LANES];
                 vstore8(crossing, 0, crossing_l);
@@ -608,7 +620,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             }
             if (modes[l] == TZ_MODE_MIP) {
                 on &= mip_max[l] < 1.0f;
-                if (skip_empty && any(on)) {
+                if (skip_empty && tz_any(on)) {
                     /* A cell whose vertices all lie at or below the running maximum cannot
                      * raise it (trilinear values stay within their vertices'). */
                     float8 top = v[0];
@@ -616,7 +628,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                     on &= tz_window8(top, low, high) > mip_max[l];
                 }
             }
-            if (!any(on)) continue;
+            if (!tz_any(on)) continue;
             global const float* table = tables + ch->lut_offset;
 
             /* Classification, as raycast.cl: homogeneous cells from one vertex, the rest by
@@ -651,7 +663,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 mip_max[l] = select(mip_max[l], fmax(mip_max[l], u), visible);
                 continue;
             }
-            if (!any(visible)) continue;
+            if (!tz_any(visible)) continue;
 
             /* tz_phong, lane by lane; a homogeneous cell has no gradient, hence no normal. */
             float8 factor = 1.0f, spec = 0.0f;
@@ -689,8 +701,9 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         /* tz_composite_sample, lane by lane. */
         float8 alpha_sum = 0.0f;
         for (int l = 0; l < TZ_CHANNELS; ++l) alpha_sum += alpha[l];
-        if (any(alpha_sum > 0.0f)) {
+        if (tz_any(alpha_sum > 0.0f)) {
             const float8 inv_sum = 1.0f / alpha_sum;
+            #pragma unroll
             for (int l = 0; l < TZ_CHANNELS; ++l) {
                 const int8 adds = alpha[l] > 0.0f;
                 const float8 weight = alpha[l] * tau[l];
@@ -705,6 +718,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         }
         /* tz_channel_done for every channel, lane by lane: a lane stops when all are. */
         int8 done = -1;
+        #pragma unroll
         for (int l = 0; l < TZ_CHANNELS; ++l) {
             if (modes[l] == TZ_MODE_COMPOSITE) done &= termination > 0.0f ? tau[l] < termination : (int8)0;
             else if (modes[l] == TZ_MODE_ISO) done &= tau[l] == 0.0f;
