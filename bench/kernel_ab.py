@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""Compare kernel sources frame by frame: one renderer per kernel folder, in one process, the
+cameras of an orbit rendered by each renderer in turn.
+
+On a shared machine, separate `tinviz bench` runs of the same build differ by ±15 % (the host's
+load drifts between them); interleaving the renderers camera by camera lets the drift fall on all
+of them alike, and the median of the per-camera ratios then resolves differences of a few per cent.
+Each folder holds a full set of kernel sources (like kernels/); the first is the yardstick.
+
+    git show HEAD:kernels/raycast_packet.cl > /tmp/base/raycast_packet.cl   # ... and the others
+    PYTHONPATH=build/python /usr/bin/python3 bench/kernel_ab.py STACK --scene SCENE /tmp/base kernels
+
+A folder may be given as FOLDER@SCENE to render it with another scene (e.g. shading off), which
+times a part of the frame's work rather than a kernel. With --check the frames are compared too
+and any difference is printed (kernel changes meant to be exact must show none).
+"""
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+
+import numpy as np
+
+import tinviz
+
+
+def orbit(volume, count, radius_factor):
+    """Eyes on a circle around the volume's centre, 20° above it (as `tinviz bench --orbit`)."""
+    (sx, sy, sz), (nx, ny, nz) = volume.spacing_um, volume.size
+    centre = [(nx - 1) * sx / 2, (ny - 1) * sy / 2, (nz - 1) * sz / 2]
+    radius = radius_factor * max((nx - 1) * sx, (ny - 1) * sy, (nz - 1) * sz)
+    elevation = math.radians(20)
+    eyes = []
+    for i in range(count):
+        theta = 2 * math.pi * i / count
+        eyes.append([centre[0] + radius * math.cos(elevation) * math.sin(theta),
+                     centre[1] - radius * math.sin(elevation),
+                     centre[2] - radius * math.cos(elevation) * math.cos(theta)])
+    return centre, eyes
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("stack", help="a stack tinviz.load reads, files separated by commas (or 'demo' for the phantom)")
+    parser.add_argument("folders", nargs="+", help="kernel folders (FOLDER or FOLDER@SCENE); the first is the yardstick")
+    parser.add_argument("--scene", help="scene file (JSON); its camera's fov is kept, the eye orbits")
+    parser.add_argument("--cameras", type=int, default=12, help="cameras on the orbit")
+    parser.add_argument("--rounds", type=int, default=2, help="times round the orbit")
+    parser.add_argument("--radius", type=float, default=3.1, help="orbit radius in volume extents")
+    parser.add_argument("--check", action="store_true", help="also compare the frames with the first folder's")
+    args = parser.parse_args()
+
+    volume = tinviz.demo() if args.stack == "demo" else tinviz.load(args.stack.split(","))
+    base_scene = json.load(open(args.scene)) if args.scene else {}
+    centre, eyes = orbit(volume, args.cameras, args.radius)
+
+    def scene_at(scene, eye):
+        s = json.loads(json.dumps(scene))
+        s["camera"] = dict(s.get("camera", {}), eye=eye, look_at=centre, up=[0, -1, 0])
+        return s
+
+    # The kernel sources are read when a renderer builds its program, on its first frame.
+    renderers, scenes = [], []
+    for folder in args.folders:
+        path, _, scene_file = folder.partition("@")
+        if not os.path.isfile(os.path.join(path, "raycast_packet.cl")):
+            sys.exit(f"{path}: not a kernel folder (no raycast_packet.cl)")
+        os.environ["TINVIZ_KERNEL_DIR"] = path
+        renderer = tinviz.Renderer()
+        scene = json.load(open(scene_file)) if scene_file else base_scene
+        for _ in range(2):  # build, then one warm frame
+            renderer.render(volume, scene_at(scene, eyes[0]))
+        renderers.append(renderer)
+        scenes.append(scene)
+
+    times = [[] for _ in args.folders]
+    worst = [0.0 for _ in args.folders]
+    for _ in range(args.rounds):
+        for eye in eyes:
+            first = None
+            for k, (renderer, scene) in enumerate(zip(renderers, scenes)):
+                frame = renderer.render(volume, scene_at(scene, eye))
+                times[k].append(frame.frame_ms)
+                if args.check:
+                    images = [*frame.channels, frame.combined]
+                    if first is None:
+                        first = images
+                    else:
+                        worst[k] = max(worst[k], max(float(np.max(np.abs(a - b))) for a, b in zip(images, first)))
+    for k, folder in enumerate(args.folders):
+        ratio = statistics.median(a / b for a, b in zip(times[k], times[0]))
+        line = f"{folder:40s} median {statistics.median(times[k]):7.1f} ms   per-camera ratio to the first {ratio:.3f}"
+        if args.check and k > 0:
+            line += f"   largest difference {worst[k]:g}"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
