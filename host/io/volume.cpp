@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "host/error.h"
+#include "host/parallel_tasks.h"
 
 namespace tinviz {
 
@@ -24,8 +25,25 @@ std::vector<std::uint64_t> histogram(const Volume& volume, int channel) {
 }
 
 std::vector<std::uint64_t> histogram(const std::vector<std::uint16_t>& voxels, SampleType type) {
-    std::vector<std::uint64_t> hist(std::size_t(sampleTypeMax(type)) + 1, 0);
-    for (std::uint16_t v : voxels) ++hist[v];
+    // Chunks of the channel counted on a few threads, each into a histogram of its own, then
+    // summed: the three 16-bit channels of a 1024x1024x100 stack took 0.25 s on one thread,
+    // 0.15 s on two (docs/large-stacks.md). Four interleaved histograms per thread, against
+    // increments of one bin waiting on each other, made no difference there.
+    const std::size_t bins = std::size_t(sampleTypeMax(type)) + 1;
+    constexpr std::size_t kChunk = std::size_t(1) << 22;
+    const std::size_t chunks = (voxels.size() + kChunk - 1) / kChunk;
+    std::vector<std::vector<std::uint64_t>> counts(workerCount(chunks));
+    parallelTasks(chunks, [&](std::size_t chunk, std::size_t worker) {
+        std::vector<std::uint64_t>& c = counts[worker];
+        if (c.empty()) c.assign(bins, 0);
+        const std::uint16_t* v = voxels.data() + chunk * kChunk;
+        const std::size_t n = std::min(kChunk, voxels.size() - chunk * kChunk);
+        for (std::size_t i = 0; i < n; ++i) ++c[v[i]];
+    });
+    std::vector<std::uint64_t> hist(bins, 0);
+    for (const auto& c : counts)
+        if (!c.empty())  // a thread that found no chunk left
+            for (std::size_t k = 0; k < bins; ++k) hist[k] += c[k];
     return hist;
 }
 

@@ -1546,5 +1546,28 @@ TEST(Writer, FailureNamesThePathAndLeavesNothing) {
     EXPECT_TRUE(fs::is_empty(dir)) << "no temporary or partial file may remain";
 }
 
+
+// histogram() counts chunks of a channel on several threads: every voxel once, whichever
+// thread took its chunk, for channels shorter than a chunk, longer than several, and empty.
+TEST(Histogram, CountsEveryVoxelOnceAcrossChunksAndThreads) {
+    for (const std::size_t count : {std::size_t(0), std::size_t(1000), (std::size_t(1) << 22) * 3 + 12345}) {
+        for (const SampleType type : {SampleType::UInt8, SampleType::UInt16}) {
+            std::vector<std::uint16_t> voxels(count);
+            std::uint32_t state = 12345u;  // a fixed linear congruential sequence
+            const std::uint32_t modulus = sampleTypeMax(type) + 1;
+            std::vector<std::uint64_t> expected(modulus, 0);
+            for (auto& v : voxels) {
+                state = state * 1664525u + 1013904223u;
+                // Mostly a few dark values (as noise about a background), now and then any value.
+                v = std::uint16_t((state >> 28) < 12 ? 3 + ((state >> 8) & 7) : (state >> 8) % modulus);
+                ++expected[v];
+            }
+            const auto counted = histogram(voxels, type);
+            ASSERT_EQ(counted.size(), std::size_t(modulus));
+            EXPECT_EQ(counted, expected) << count << " voxels, " << sampleTypeName(type);
+        }
+    }
+}
+
 }  // namespace
 }  // namespace tinviz
