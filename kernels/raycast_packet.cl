@@ -43,34 +43,20 @@
 
 #define TZ_LANES 8
 
-/* The channels of one voxel in one load: 4 samples for up to 4 channels, else 8. */
-#if TZ_CHANNELS <= 4
-typedef float4 TzVoxel;
-#define TZ_VOXEL_LOAD(p) convert_float4(vload4(0, p))
-inline float tz_channel(TzVoxel v, int l) { return l == 0 ? v.s0 : l == 1 ? v.s1 : l == 2 ? v.s2 : v.s3; }
-#else
-typedef float8 TzVoxel;
-#define TZ_VOXEL_LOAD(p) convert_float8(vload8(0, p))
-inline float tz_channel(TzVoxel v, int l) {
-    return l == 0 ? v.s0 : l == 1 ? v.s1 : l == 2 ? v.s2 : l == 3 ? v.s3 : l == 4 ? v.s4 : l == 5 ? v.s5 : l == 6 ? v.s6 : v.s7;
+/* All channels of one voxel in one load, as 32-bit words: 8-bit samples four to a word, 16-bit
+ * ones two (at most 8 channels: 4 words). Eight lanes' voxels are moved into lanes word by word,
+ * one insert per lane, and each channel is then a shift and a mask of its word: converting the
+ * samples to floats first and transposing those took three shuffles per lane and channel
+ * (docs/decisions.md). The host pads the voxel buffer by 8 samples for the last voxel's
+ * over-read. */
+#define TZ_SAMPLE_BITS (8 * (int)sizeof(TZ_SAMPLE_T))
+#define TZ_VOXEL_WORDS ((TZ_CHANNELS * TZ_SAMPLE_BITS + 31) / 32)
+inline uint4 tz_voxel_words(global const TZ_SAMPLE_T* voxel) {
+    global const uchar* p = (global const uchar*)voxel;
+    if (TZ_VOXEL_WORDS == 1) return (uint4)(as_uint(vload4(0, p)), 0u, 0u, 0u);
+    if (TZ_VOXEL_WORDS == 2) return (uint4)(as_uint2(vload8(0, p)), 0u, 0u);
+    return as_uint4(vload16(0, p));
 }
-#endif
-
-#if TZ_CHANNELS <= 4
-/* Up to four channels of a voxel as bits: 8-bit samples in .x, 16-bit ones in .x (channels 0
- * and 1) and .y (2 and 3). Eight lanes' voxels are moved into lanes as integers, one insert per
- * lane and word, and each channel is then a shift and a mask away: transposing converted
- * floats took three inserts per lane and channel (measured: docs/performance.md). */
-inline uint2 tz_voxel_bits(global const TZ_SAMPLE_T* p) {
-    if (sizeof(TZ_SAMPLE_T) == 1) return (uint2)(as_uint(vload4(0, (global const uchar*)p)), 0u);
-    return as_uint2(vload4(0, (global const ushort*)p));
-}
-#endif
-
-/* Channel l of eight voxels (one per lane), moved into lanes in registers: going through a
- * private array instead stalls on store forwarding (measured: a third of the kernel's time). */
-#define TZ_TRANSPOSE(l) (float8)(tz_channel(f0, l), tz_channel(f1, l), tz_channel(f2, l), tz_channel(f3, l), \
-                                 tz_channel(f4, l), tz_channel(f5, l), tz_channel(f6, l), tz_channel(f7, l))
 
 /* Per-lane reads: p[i] for each lane's index. Lanes masked off must pass a valid index (0). */
 inline float8 tz_gather_float(global const float* p, int8 i) {
@@ -519,36 +505,26 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             cached_cell = select(cached_cell, index, entering);
             const int8 lane_base = select((int8)0, (int8)voxel_offset, entering);
             if (interleaved) {
-#if TZ_CHANNELS <= 4
-                const int bits = 8 * (int)sizeof(TZ_SAMPLE_T);
-                const uint mask = (1u << bits) - 1u;
+                const uint mask = (1u << TZ_SAMPLE_BITS) - 1u;
                 #pragma unroll
                 for (int n = 0; n < 8; ++n) {
                     const int8 base = lane_base + address[n] * voxel_stride;
-                    const uint2 b0 = tz_voxel_bits(voxels + base.s0), b1 = tz_voxel_bits(voxels + base.s1),
-                                b2 = tz_voxel_bits(voxels + base.s2), b3 = tz_voxel_bits(voxels + base.s3),
-                                b4 = tz_voxel_bits(voxels + base.s4), b5 = tz_voxel_bits(voxels + base.s5),
-                                b6 = tz_voxel_bits(voxels + base.s6), b7 = tz_voxel_bits(voxels + base.s7);
-                    const uint8 low = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
-                    const uint8 high = bits * TZ_CHANNELS > 32 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y)
-                                                               : (uint8)0u;
+                    const uint4 b0 = tz_voxel_words(voxels + base.s0), b1 = tz_voxel_words(voxels + base.s1),
+                                b2 = tz_voxel_words(voxels + base.s2), b3 = tz_voxel_words(voxels + base.s3),
+                                b4 = tz_voxel_words(voxels + base.s4), b5 = tz_voxel_words(voxels + base.s5),
+                                b6 = tz_voxel_words(voxels + base.s6), b7 = tz_voxel_words(voxels + base.s7);
+                    uint8 words[4];
+                    words[0] = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
+                    words[1] = TZ_VOXEL_WORDS > 1 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y) : (uint8)0u;
+                    words[2] = TZ_VOXEL_WORDS > 2 ? (uint8)(b0.z, b1.z, b2.z, b3.z, b4.z, b5.z, b6.z, b7.z) : (uint8)0u;
+                    words[3] = TZ_VOXEL_WORDS > 3 ? (uint8)(b0.w, b1.w, b2.w, b3.w, b4.w, b5.w, b6.w, b7.w) : (uint8)0u;
                     #pragma unroll
                     for (int l = 0; l < TZ_CHANNELS; ++l) {
-                        const uint8 word = l * bits < 32 ? low : high;
-                        const float8 fetched = convert_float8((word >> (uint)((l * bits) % 32)) & mask);
+                        const int bit = l * TZ_SAMPLE_BITS;
+                        const float8 fetched = convert_float8((words[bit / 32] >> (uint)(bit % 32)) & mask);
                         values[l][n] = select(values[l][n], fetched, entering);
                     }
                 }
-#else
-                for (int n = 0; n < 8; ++n) {
-                    const int8 base = lane_base + address[n] * voxel_stride;
-                    const TzVoxel f0 = TZ_VOXEL_LOAD(voxels + base.s0), f1 = TZ_VOXEL_LOAD(voxels + base.s1),
-                                  f2 = TZ_VOXEL_LOAD(voxels + base.s2), f3 = TZ_VOXEL_LOAD(voxels + base.s3),
-                                  f4 = TZ_VOXEL_LOAD(voxels + base.s4), f5 = TZ_VOXEL_LOAD(voxels + base.s5),
-                                  f6 = TZ_VOXEL_LOAD(voxels + base.s6), f7 = TZ_VOXEL_LOAD(voxels + base.s7);
-                    for (int l = 0; l < TZ_CHANNELS; ++l) values[l][n] = select(values[l][n], TZ_TRANSPOSE(l), entering);
-                }
-#endif
             } else {
                 for (int n = 0; n < 8; ++n)
                     for (int l = 0; l < TZ_CHANNELS; ++l) {

@@ -494,6 +494,37 @@ TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
             }
 }
 
+// The packet kernel reads all of a voxel's channels as one to four 32-bit words (1 to 8
+// channels of 8 or 16 bits): every word count, a full and a partly used last word, against the
+// reference, from inside and from outside the volume.
+TEST(OpenClRenderer, ThePacketKernelReadsVoxelsOfEveryWidth) {
+    REQUIRE_OPENCL();
+    const std::vector<std::pair<int, SampleType>> widths = {
+        {4, SampleType::UInt8}, {5, SampleType::UInt8}, {8, SampleType::UInt8}, {1, SampleType::UInt16},
+        {2, SampleType::UInt16}, {3, SampleType::UInt16}, {5, SampleType::UInt16}, {8, SampleType::UInt16}};
+    for (const auto& [channels, type] : widths) {
+        Specimen s{"blobs", blobs(channels, type), {}};
+        for (int c = 0; c < channels; ++c) {
+            ChannelSettings ch;
+            ch.transfer = {0.05, 1.0, 0.5};
+            s.scene.channels.push_back(ch);
+        }
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = RayKernel::Packet;
+        OpenClRenderer renderer(s.volume, o);
+        for (View view : {View::Outside, View::Inside}) {
+            const RenderSetup setup = setupFor(s, {"blobs", view, Classification::Post, true});
+            const RenderResult reference = renderReference(s.volume, setup);
+            double brightest = 0;
+            for (float v : reference.combined.rgb) brightest = std::max(brightest, double(v));
+            ASSERT_GT(brightest, 0.1) << "the blobs must show";
+            expectConforms(reference, renderer.render(setup),
+                           fmt::format("width_{}x{}_{}", channels, sampleTypeName(type), view == View::Inside ? "inside" : "outside"));
+        }
+    }
+}
+
 TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
     REQUIRE_OPENCL();
     // Auto: packets where the work-items of a group run as a loop on one core (CPU devices),
