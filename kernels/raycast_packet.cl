@@ -281,7 +281,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     /* E9's tables G, H, I computed rather than read where the brick edge C is a power of two
      * (the default, 8): G[x] = (x / C)·C³ + x mod C, H[y] = (y / C)·Bx·C³ + (y mod C)·C,
      * I[z] = (z / C)·Bx·By·C³ + (z mod C)·C², with Bx, By the bricks per row and per slab.
-     * Six per-lane table reads per cell entry were a fifth of the kernel's instructions. */
+     * Six per-lane table reads per cell entry cost 7 % of the frame (docs/performance.md). */
     const int edge = grid->brick_edge;
     const int brick_shift = edge > 0 && (edge & (edge - 1)) == 0 ? 31 - clz(edge) : -1;
     const int brick_mask = edge - 1;
@@ -473,9 +473,6 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
         const int8 entering = sampling & (index != cached_cell);
         if (tz_any(entering)) {
-            const int8 cx = select((int8)table_g, table_g + cell[0], entering);
-            const int8 cy = select((int8)table_h, table_h + cell[1], entering);
-            const int8 cz = select((int8)table_i, table_i + cell[2], entering);
             int8 g0, g1, h0, h1, i0, i1;
 #if !TZ_LOD
             if (brick_shift >= 0) {
@@ -492,6 +489,9 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             } else
 #endif
             {
+                const int8 cx = select((int8)table_g, table_g + cell[0], entering);
+                const int8 cy = select((int8)table_h, table_h + cell[1], entering);
+                const int8 cz = select((int8)table_i, table_i + cell[2], entering);
                 g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
                 h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
                 i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
