@@ -252,13 +252,21 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const int interleaved = grid->channel_stride == 1; /* every level is laid out alike */
     const int all_channels = (1 << TZ_CHANNELS) - 1;
 
+    /* E9's tables G, H, I computed rather than read where the brick edge C is a power of two
+     * (the default, 8, the same on every level): G[x] = (x / C)·C³ + x mod C,
+     * H[y] = (y / C)·Bx·C³ + (y mod C)·C, I[z] = (z / C)·Bx·By·C³ + (z mod C)·C², with Bx·C³ and
+     * Bx·By·C³ (brick_row, brick_slab) the samples of a row and of a slab of bricks. Six per-lane
+     * table reads per cell entry cost 7 % of the frame (docs/performance.md). */
+    const int edge = grid->brick_edge;
+    const int brick_shift = edge > 0 && (edge & (edge - 1)) == 0 ? 31 - clz(edge) : -1;
+    const int brick_mask = edge - 1;
 #if TZ_LOD
     /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
      * level changes, a few times per ray. */
     int8 level = -1;
     int top_level = 0; /* the coarsest level among the lanes: opacity needs that many squarings */
     int8 voxel_offset = 0, voxel_stride = 1, channel_stride = 1, cells_x = 1, cells_y = 1, cell_offset = 0;
-    int8 table_g = 0, table_h = 0, table_i = 0, last_cell[3];
+    int8 table_g = 0, table_h = 0, table_i = 0, brick_row = 0, brick_slab = 0, last_cell[3];
     float8 inv_spacing[3], level_step = step, unit = 1.0f;
     for (int a = 0; a < 3; ++a) {
         last_cell[a] = 0;
@@ -278,15 +286,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const float level_step = step, unit = grid->distance_unit_um;
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = 0;
-    /* E9's tables G, H, I computed rather than read where the brick edge C is a power of two
-     * (the default, 8): G[x] = (x / C)·C³ + x mod C, H[y] = (y / C)·Bx·C³ + (y mod C)·C,
-     * I[z] = (z / C)·Bx·By·C³ + (z mod C)·C², with Bx, By the bricks per row and per slab.
-     * Six per-lane table reads per cell entry cost 7 % of the frame (docs/performance.md). */
-    const int edge = grid->brick_edge;
-    const int brick_shift = edge > 0 && (edge & (edge - 1)) == 0 ? 31 - clz(edge) : -1;
-    const int brick_mask = edge - 1;
-    const int brick_row = (grid->padded_size[0] / edge) << (3 * max(brick_shift, 0));
-    const int brick_slab = brick_row * (grid->padded_size[1] / edge);
+    const int brick_row = (grid->padded_size[0] / grid->brick_edge) << (3 * max(brick_shift, 0));
+    const int brick_slab = brick_row * (grid->padded_size[1] / grid->brick_edge);
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
@@ -334,7 +335,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             vstore8(changed, 0, changed_l);
             vstore8(lev, 0, lev_l);
             int voff_l[TZ_LANES], vs_l[TZ_LANES], cs_l[TZ_LANES], cx_l[TZ_LANES], cy_l[TZ_LANES], coff_l[TZ_LANES];
-            int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], last_l[3][TZ_LANES];
+            int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], row_l[TZ_LANES], slab_l[TZ_LANES], last_l[3][TZ_LANES];
             float inv_l[3][TZ_LANES], step_l[TZ_LANES], unit_l[TZ_LANES];
             vstore8(voxel_offset, 0, voff_l);
             vstore8(voxel_stride, 0, vs_l);
@@ -345,6 +346,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             vstore8(table_g, 0, tg_l);
             vstore8(table_h, 0, th_l);
             vstore8(table_i, 0, ti_l);
+            vstore8(brick_row, 0, row_l);
+            vstore8(brick_slab, 0, slab_l);
             vstore8(level_step, 0, step_l);
             vstore8(unit, 0, unit_l);
             for (int a = 0; a < 3; ++a) {
@@ -364,6 +367,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 tg_l[j] = lg->table_offset[0];
                 th_l[j] = lg->table_offset[1];
                 ti_l[j] = lg->table_offset[2];
+                row_l[j] = (lg->padded_size[0] / edge) << (3 * max(brick_shift, 0));
+                slab_l[j] = row_l[j] * (lg->padded_size[1] / edge);
                 step_l[j] = step * (float)(1 << lev_l[j]);
                 unit_l[j] = lg->distance_unit_um;
                 const float level_spacing[3] = {lg->spacing_um[0], lg->spacing_um[1], lg->spacing_um[2]};
@@ -388,6 +393,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             table_g = vload8(0, tg_l);
             table_h = vload8(0, th_l);
             table_i = vload8(0, ti_l);
+            brick_row = vload8(0, row_l);
+            brick_slab = vload8(0, slab_l);
             level_step = vload8(0, step_l);
             unit = vload8(0, unit_l);
             for (int a = 0; a < 3; ++a) {
@@ -474,7 +481,6 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         const int8 entering = sampling & (index != cached_cell);
         if (tz_any(entering)) {
             int8 g0, g1, h0, h1, i0, i1;
-#if !TZ_LOD
             if (brick_shift >= 0) {
                 const int8 x0 = select((int8)0, cell[0], entering), y0 = select((int8)0, cell[1], entering),
                            z0 = select((int8)0, cell[2], entering);
@@ -482,13 +488,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 const int b = brick_shift;
                 g0 = ((x0 >> b) << (3 * b)) + (x0 & brick_mask);
                 g1 = ((x1 >> b) << (3 * b)) + (x1 & brick_mask);
-                h0 = (y0 >> b) * brick_row + ((y0 & brick_mask) << b);
-                h1 = (y1 >> b) * brick_row + ((y1 & brick_mask) << b);
-                i0 = (z0 >> b) * brick_slab + ((z0 & brick_mask) << (2 * b));
-                i1 = (z1 >> b) * brick_slab + ((z1 & brick_mask) << (2 * b));
-            } else
-#endif
-            {
+                h0 = (y0 >> b) * (int8)brick_row + ((y0 & brick_mask) << b);
+                h1 = (y1 >> b) * (int8)brick_row + ((y1 & brick_mask) << b);
+                i0 = (z0 >> b) * (int8)brick_slab + ((z0 & brick_mask) << (2 * b));
+                i1 = (z1 >> b) * (int8)brick_slab + ((z1 & brick_mask) << (2 * b));
+            } else {
                 const int8 cx = select((int8)table_g, table_g + cell[0], entering);
                 const int8 cy = select((int8)table_h, table_h + cell[1], entering);
                 const int8 cz = select((int8)table_i, table_i + cell[2], entering);
