@@ -34,7 +34,12 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # it hit 4 of 906 tests twice in a row. scripts/lsan_tracer_crashes.py reads every failure's
 # output: if any failure lacks that crash, or shows a memory error, a leak or undefined behaviour,
 # the run fails at once; if all of them are the crash, those tests (and only they) get up to three
-# more tries, one at a time.
+# more tries, one at a time, with LeakSanitizer not scanning dynamic TLS
+# (intercept_tls_get_addr=0). On 2026-12-20 two tests crashed so on every try
+# (`OpenClHost.KernelSourcesAreCompleteAndBuildErrorsCarryTheLog`, `...ProgramCacheIs...`): the
+# tracer read a garbage dynamic-TLS range ("DTLS 8 at 0x91d-0x800001a1f" with
+# LSAN_OPTIONS=verbosity=1), the runtime's misdetection of glibc's TLS block layout
+# (google/sanitizers#1322); without that scan they pass, and leaks are still reported.
 report="$PWD/build-asan/sanitized-junit.xml"
 if ctest --test-dir build-asan --output-on-failure -j2 --output-junit "$report" -E '^viewer_browser_test$' "$@"; then
   exit 0
@@ -43,4 +48,5 @@ if ! python3 scripts/lsan_tracer_crashes.py "$report"; then
   exit 1
 fi
 echo "test-sanitized.sh: the failures above were LeakSanitizer's tracer crash; running those tests again"
-ctest --test-dir build-asan --output-on-failure -j1 --rerun-failed --repeat until-pass:3
+ASAN_OPTIONS="$ASAN_OPTIONS:intercept_tls_get_addr=0" \
+  ctest --test-dir build-asan --output-on-failure -j1 --rerun-failed --repeat until-pass:3
