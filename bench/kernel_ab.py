@@ -27,7 +27,8 @@ import tinviz
 
 
 def orbit(volume, count, radius_factor):
-    """Eyes on a circle around the volume's centre, 20° above it (as `tinviz bench --orbit`)."""
+    """Eyes on a circle around the volume's centre, 20° above it, radius_factor times its largest
+    extent away (`tinviz bench --orbit` takes the scene camera's distance instead)."""
     (sx, sy, sz), (nx, ny, nz) = volume.spacing_um, volume.size
     centre = [(nx - 1) * sx / 2, (ny - 1) * sy / 2, (nz - 1) * sz / 2]
     radius = radius_factor * max((nx - 1) * sx, (ny - 1) * sy, (nz - 1) * sz)

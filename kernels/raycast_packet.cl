@@ -58,6 +58,18 @@ inline uint4 tz_voxel_words(global const TZ_SAMPLE_T* voxel) {
     return as_uint4(vload16(0, p));
 }
 
+/* For E9's addresses computed by shifts (brick edge 2^shift): the voxels of a row of bricks
+ * (Bx·C³) and of a slab of them (Bx·By·C³) on a level. */
+inline int tz_brick_row(constant const TzGridParams* g, int shift) {
+    return (g->padded_size[0] >> shift) << (3 * shift);
+}
+inline int tz_brick_slab(constant const TzGridParams* g, int shift) {
+    return tz_brick_row(g, shift) * (g->padded_size[1] >> shift);
+}
+
+/* raycast.cl's empty-space jump, in samples, for eight lanes' free radii. */
+#define TZ_JUMP8(free_cells, unit, step) (convert_int8(ceil(convert_float8(free_cells) * (unit) / (step))) - 1)
+
 /* Per-lane reads: p[i] for each lane's index. Lanes masked off must pass a valid index (0). */
 inline float8 tz_gather_float(global const float* p, int8 i) {
     return (float8)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7]);
@@ -286,8 +298,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     const float level_step = step, unit = grid->distance_unit_um;
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = 0;
-    const int brick_row = (grid->padded_size[0] / grid->brick_edge) << (3 * max(brick_shift, 0));
-    const int brick_slab = brick_row * (grid->padded_size[1] / grid->brick_edge);
+    const int brick_row = tz_brick_row(grid, max(brick_shift, 0)), brick_slab = tz_brick_slab(grid, max(brick_shift, 0));
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
@@ -367,8 +378,8 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 tg_l[j] = lg->table_offset[0];
                 th_l[j] = lg->table_offset[1];
                 ti_l[j] = lg->table_offset[2];
-                row_l[j] = (lg->padded_size[0] / edge) << (3 * max(brick_shift, 0));
-                slab_l[j] = row_l[j] * (lg->padded_size[1] / edge);
+                row_l[j] = tz_brick_row(lg, max(brick_shift, 0));
+                slab_l[j] = tz_brick_slab(lg, max(brick_shift, 0));
                 step_l[j] = step * (float)(1 << lev_l[j]);
                 unit_l[j] = lg->distance_unit_um;
                 const float level_spacing[3] = {lg->spacing_um[0], lg->spacing_um[1], lg->spacing_um[2]};
@@ -437,7 +448,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 const int smallest = tz_min_lane(select((int8)0x7fffffff, free_cells, live));
                 advance = smallest > 0 ? 1 + max((int)ceil((float)smallest * unit / level_step) - 1, 0) : 0;
             } else {
-                const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
+                const int8 jump = TZ_JUMP8(free_cells, unit, level_step);
                 int8 leave_out = select((int8)0, 1 + max(jump, (int8)0), free_cells > 0);
                 leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
                 advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
@@ -447,7 +458,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                 continue;
             }
 #else
-            const int8 jump = convert_int8(ceil(convert_float8(free_cells) * unit / level_step)) - 1;
+            const int8 jump = TZ_JUMP8(free_cells, unit, level_step);
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
             if (tz_any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
