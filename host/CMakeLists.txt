@@ -42,6 +42,7 @@ add_library(tinviz_host
   scene/clip_settings.cpp
   scene/transfer_function.cpp
   accel/acceleration.cpp
+  accel/reachable_entries.cpp
   accel/pyramid.cpp
   sampling/adaptive_sampling.cpp
   preprocess/preprocess.cpp

@@ -29,7 +29,7 @@ tinviz_add_test(loader_test SOURCES io/loader_test.cpp LIBS tinviz::io TIFF::TIF
 tinviz_add_test(zarr_test SOURCES io/zarr_test.cpp LIBS tinviz::io TIFF::TIFF ZLIB::ZLIB PkgConfig::blosc PkgConfig::zstd
   nlohmann_json::nlohmann_json)
 tinviz_add_test(png_io_test SOURCES io/png_io_test.cpp LIBS tinviz::host PkgConfig::OpenImageIO)
-tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp accel/pyramid_test.cpp LIBS tinviz::host)
+tinviz_add_test(acceleration_test SOURCES accel/acceleration_test.cpp accel/pyramid_test.cpp accel/reachable_entries_test.cpp LIBS tinviz::host)
 tinviz_add_test(histogram_plot_test SOURCES views/histogram_plot_test.cpp LIBS tinviz::host)
 tinviz_add_test(transfer_function_test SOURCES scene/transfer_function_test.cpp LIBS tinviz::host)
 tinviz_add_test(camera_path_test SOURCES scene/camera_path_test.cpp scene/clip_settings_test.cpp LIBS tinviz::host)

@@ -1,12 +1,14 @@
 // The acceleration encodings of METHOD §6: bricked addressing (E9), homogeneous-cell flags,
 // occupancy under the current classification, and the empty-space distance field.
 #include "host/accel/acceleration.h"
+#include "host/accel/reachable_entries.h"
 
 #include <algorithm>
-#include <cfloat>
 #include <cmath>
 #include <atomic>
+#include <cstring>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <optional>
 #include <string>
@@ -80,67 +82,6 @@ void forLayerRanges(const Volume& volume, Fn&& fn) {
         fn(k0, std::min(layers, k0 + per_task));
     });
 }
-
-// For every data value v of one channel, how many non-zero table entries lie before the first
-// entry a sample near v may read (below[v]) and up to the last one (through[v]): a cell with
-// vertex range [vmin, vmax] can classify non-zero iff
-//   max(through[vmin], through[vmax]) − min(below[vmin], below[vmax]) > 0,
-// an O(1) test (the min/max make it hold for inverted windows too, where the smaller value maps
-// to the larger u).
-//
-// tz_lookup reads entries i and i+1 with i = floor(f), f = u·(n−1), so in exact arithmetic the
-// reachable entries are floor(f(vmin)) .. floor(f(vmax)) + 1. The casters evaluate E3 and the
-// window in float, though: a sample in a cell whose vertices are all V may come out a few ulps
-// away from V, and a value whose f is an exact integer in real arithmetic may land just below
-// it (reading the entry before with a tiny weight). Widening by bounds on those rounding errors
-// keeps the test conservative; the margins are far below one entry.
-class ReachableEntries {
-public:
-    ReachableEntries(const TzChannelParams& ch, const float* table, std::uint16_t max_value) {
-        const int n = ch.lut_size;
-        std::vector<int> nonzero(std::size_t(n) + 1, 0);  // non-zero entries among 0 .. e−1
-        for (int e = 0; e < n; ++e) nonzero[e + 1] = nonzero[e] + (table[e] != 0.0f ? 1 : 0);
-        any_ = nonzero.back() > 0;
-
-        // E3 in float: 8 products of 3 factors and 7 sums, each rounding by at most 2^−24
-        // relative to the largest vertex value; 64·FLT_EPSILON is several times that bound
-        // (and leaves room for a GPU's contracted multiply-adds).
-        const double dv = 64.0 * FLT_EPSILON * double(max_value);
-        // The window's subtraction and division and the scaling by n−1 move u by a few ulps.
-        const double du = 16.0 * FLT_EPSILON;
-        const double low = ch.window_low, high = ch.window_high;
-        const auto window = [&](double v) {
-            // tz_window: a zero-width window divides by zero; values above it read 1, the rest
-            // 0 (NaN clamps to 0 through fmax).
-            if (high == low) return v > low ? 1.0 : 0.0;
-            return std::clamp((v - low) / (high - low), 0.0, 1.0);
-        };
-        const double scale = double(n - 1);
-        entries_.resize(std::size_t(max_value) + 1);
-        for (std::size_t v = 0; v < entries_.size(); ++v) {
-            const double ua = window(double(v) - dv), ub = window(double(v) + dv);
-            const double f0 = std::max((std::min(ua, ub) - du) * scale, 0.0);
-            const double f1 = (std::max(ua, ub) + du) * scale;
-            const int first = std::min(int(std::floor(f0)), n - 1);
-            const int last = std::min(int(std::floor(f1)) + 1, n - 1);
-            entries_[v] = {nonzero[first], nonzero[last + 1]};
-        }
-    }
-
-    bool any() const { return any_; }
-    bool reachesNonZero(std::uint16_t vmin, std::uint16_t vmax) const {
-        const Entries a = entries_[vmin], b = entries_[vmax];
-        return std::max(a.through, b.through) - std::min(a.below, b.below) > 0;
-    }
-
-private:
-    // below and through of one value side by side: one cache line read per value, not two.
-    struct Entries {
-        int below, through;
-    };
-    bool any_ = false;
-    std::vector<Entries> entries_;
-};
 
 // The largest value of a channel (0 when empty), on several threads.
 std::uint16_t maxValue(const std::vector<std::uint16_t>& voxels) {
@@ -264,22 +205,35 @@ std::size_t nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellG
         const std::uint8_t* before = j > 0 ? mid - nx : mid;
         const std::uint8_t* after = j + 1 < ny ? mid + nx : mid;
         for (int i = 0; i < nx; ++i) row[std::size_t(i)] = std::uint8_t(mid[i] | before[i] | after[i]);
-        // Distance to the nearest site of the row (not yet dilated along x): forwards, then backwards.
+        // Distance to the nearest site of the row (not yet dilated along x), minus one (the
+        // dilation): 0 at sites, and along each run of non-sites from its ends. Runs are found
+        // with memchr, so a dense row (most rows of a dense stack: a few short runs) costs a
+        // scan at memory speed, not two passes carrying the last site from cell to cell.
+        std::fill(out.begin(), out.end(), std::uint16_t(0));
         constexpr int far = std::numeric_limits<int>::max() / 2;
-        int last = -far;
-        for (int i = 0; i < nx; ++i) {
-            if (row[std::size_t(i)]) last = i;
-            out[std::size_t(i)] = std::uint16_t(std::min(i - last, int(kNoSite)));
+        const std::uint8_t* sites = row.data();
+        const std::size_t n = row.size();  // nx
+        for (std::size_t a = 0; a < n;) {
+            const void* hole = std::memchr(sites + a, 0, n - a);
+            if (hole == nullptr) break;
+            a = std::size_t(static_cast<const std::uint8_t*>(hole) - sites);
+            std::size_t b = a;
+            while (b < n && sites[b] == 0) ++b;  // the run [a, b); sites at a − 1 and b if inside
+            for (std::size_t c = a; c < b; ++c) {
+                const int left = a > 0 ? int(c - a + 1) : far, right = b < n ? int(b - c) : far;
+                const int nearest = std::min(left, right);
+                out[c] = nearest >= int(kNoSite) ? kNoSite : std::uint16_t(std::max(nearest - 1, 0));
+                outside += out[c] != 0;
+            }
+            a = b;
         }
-        last = far;
-        for (int i = nx - 1; i >= 0; --i) {
-            if (row[std::size_t(i)]) last = i;
-            const int nearest = std::min(int(out[std::size_t(i)]), last - i);
-            out[std::size_t(i)] = nearest >= int(kNoSite) ? kNoSite : std::uint16_t(std::max(nearest - 1, 0));
-            outside += out[std::size_t(i)] != 0;
+        // Into the blocks; the last block's columns past nx read "no site".
+        for (int x0 = 0; x0 < nx; x0 += kBlock) {
+            std::uint16_t* to = dx_blocked + blockedIndex(grid, x0, j, k);
+            const int width = std::min(kBlock, nx - x0);
+            std::copy_n(out.data() + x0, width, to);
+            std::fill(to + width, to + kBlock, kNoSite);
         }
-        for (int x0 = 0; x0 < nx; x0 += kBlock)
-            std::copy_n(out.data() + x0, std::min(kBlock, nx - x0), dx_blocked + blockedIndex(grid, x0, j, k));
     }
     return outside;
 }
@@ -288,7 +242,8 @@ std::size_t nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellG
 // tissue fills it): the few cells outside it are computed one by one from the x pass's
 // distances, as min over rows (j', k') of wz·dk·dk + (wy·dj·dj + (wx·dx·dx + 0.0)), the values
 // the y and z passes' envelopes take their minimum of, written in the same order. Rows are
-// searched ring by ring around the cell until no farther row can come nearer. Returns false
+// searched ring by ring around the cell until no farther row can come nearer. `field` arrives
+// all 0 (every cell inside), and only the cells outside are written. Returns false
 // (field untouched) when a cell's search would reach past kMaxRadius rows, or all searches
 // together past a quarter as many rows as the grid has cells: then the separable passes are
 // cheaper.
@@ -352,7 +307,6 @@ bool distanceFieldOfFewOutside(const std::uint16_t* dx, const CellGrid& grid, co
         }
     });
     if (too_far) return false;
-    std::fill(field.begin(), field.end(), std::uint8_t(0));
     for (std::size_t n = 0; n < cells.size(); ++n) field[grid.index(cells[n][0], cells[n][1], cells[n][2])] = values[n];
     return true;
 }
@@ -518,6 +472,19 @@ std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSet
             // counts only the samples the table classifies as visible).
             const ReachableEntries& reach = *entries[std::size_t(l)];
             if (!reach.any()) continue;  // a fully transparent channel occupies nothing
+            if (reach.hasThresholds()) {
+                forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                    // Locals and a restricted pointer: the byte stores could otherwise alias
+                    // everything the loop reads, which keeps it scalar.
+                    const std::uint16_t from = reach.from(), through = reach.through();
+                    const std::uint8_t bit = channel_bit;
+                    const std::size_t n = row;
+                    std::uint8_t* __restrict out = occupied.data() + grid.index(0, j, k);
+                    for (std::size_t c = 0; c < n; ++c)
+                        out[c] = std::uint8_t(out[c] | ((mx[c] >= from) & (mn[c] <= through) ? bit : 0));
+                });
+                continue;
+            }
             forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
                 std::uint8_t* out = occupied.data() + grid.index(0, j, k);
                 for (std::size_t c = 0; c < row; ++c)
@@ -638,7 +605,9 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
     const std::size_t slice = std::size_t(nx) * std::size_t(ny);
     const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
-    std::vector<std::uint16_t> dx(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
+    // Not zeroed here (0.15 s of big1024's set-up on one thread): the x pass writes every
+    // entry, the last block's columns past nx included, on every thread.
+    const std::unique_ptr<std::uint16_t[]> dx(new std::uint16_t[blocks * std::size_t(nz) * std::size_t(ny) * kBlock]);
     std::vector<std::size_t> outside_per_slice(std::size_t(nz), 0);
     {
         struct Scratch {
@@ -651,7 +620,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
             s.across_z.resize(slice);
             s.row.resize(std::size_t(nx));
             s.out.resize(std::size_t(nx));
-            outside_per_slice[k] = nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.data());
+            outside_per_slice[k] = nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.get());
         });
     }
 
@@ -662,7 +631,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     // Nearly every cell inside the dilated set (x distance 0): the few others one by one.
     const std::size_t outside = std::accumulate(outside_per_slice.begin(), outside_per_slice.end(), std::size_t(0));
     if (method == DistanceMethod::Fastest && outside <= count / 64 &&
-        distanceFieldOfFewOutside(dx.data(), grid, {wx, wy, wz}, unit_um, outside_per_slice, field))
+        distanceFieldOfFewOutside(dx.get(), grid, {wx, wy, wz}, unit_um, outside_per_slice, field))
         return field;
     struct Scratch {
         std::vector<double> after_y, in, out, z, h;
@@ -685,7 +654,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
         // distances as in these buffers.
         for (int k = 0; k < nz; ++k) {
             // The x pass's values, w·dp·dp + 0 as its lower envelope writes them.
-            const std::uint16_t* cells = dx.data() + blockedIndex(grid, x0, 0, k);
+            const std::uint16_t* cells = dx.get() + blockedIndex(grid, x0, 0, k);
             for (std::size_t c = 0; c < std::size_t(ny) * kBlock; ++c) {
                 const double d = double(cells[c]);
                 in[c] = cells[c] == kNoSite ? inf : wx * d * d + 0.0;
