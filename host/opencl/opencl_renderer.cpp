@@ -197,6 +197,7 @@ struct OpenClRenderer::State {
     std::size_t list_capacity = 0;         // pixels both hold
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
+    int classified_levels = 0;  // levels 0 .. classified_levels−1 classified; placeholders after them
     FrameTimes times;
 
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
@@ -538,7 +539,7 @@ struct OpenClRenderer::State {
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).
-        if (releasing()) classify(setup);
+        if (releasing()) classify(setup, levels);
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
         brick_tables = upload(brick_tables_host, "the brick tables");
@@ -552,18 +553,35 @@ struct OpenClRenderer::State {
     }
 
     // The channel masks and the distance field of every level, at the levels' cell offsets.
-    void classify(const RenderSetup& setup) {
+    // Classifies levels 0 .. count−1 under the setup's classification: the occupancy (channel
+    // masks) and distance field of each. Levels already classified under it are kept; levels
+    // from `count` on get placeholders that skip nothing (every channel in every cell, no free
+    // space), so that a frame reading them is still exact, only not accelerated there. A frame
+    // classifies the levels it uses: after a change of transfer function, a full frame of one
+    // level does not wait for the five coarser levels the viewer's previews read.
+    void classify(const RenderSetup& setup, int count) {
+        count = std::clamp(count, 1, levels_built);
+        const ClassificationKey key = classificationKey(setup);
+        const int first = classified && *classified == key ? classified_levels : 0;
+        if (first >= count) return;
         const auto start = std::chrono::steady_clock::now();
-        // The previous classification goes first, so that two are never held at once (and a
-        // failure below leaves none, which the next frame redoes).
+        // The previous classification's buffers go first, so that two are never held at once
+        // (and a failure below leaves none, which the next frame redoes).
         classified.reset();
         distance = cl::Buffer();
         channel_masks = cl::Buffer();
+        std::vector<std::uint8_t> all_masks = std::move(masks), all_fields = std::move(fields);
         masks = {};
         fields = {};
-        std::vector<std::uint8_t> all_masks, all_fields;
+        if (first == 0) {
+            all_masks.clear();
+            all_fields.clear();
+        }
+        const TzGridParams& last = grids[std::size_t(levels_built - 1)];
+        const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels_built - 1)].count();
+        const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
-        for (int level = 0; level < levels_built; ++level) {
+        for (int level = first; level < count; ++level) {
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
             const PhaseTimer occupied_timer;
@@ -579,22 +597,27 @@ struct OpenClRenderer::State {
                 all_fields = std::move(field);
                 continue;
             }
-            all_masks.resize(std::size_t(g.cell_offset), 0);
-            all_fields.resize(std::size_t(g.cell_offset), 0);
-            all_masks.insert(all_masks.end(), level_masks.begin(), level_masks.end());
-            all_fields.insert(all_fields.end(), field.begin(), field.end());
+            const std::size_t end = std::size_t(g.cell_offset) + level_masks.size();
+            all_masks.resize(std::max(all_masks.size(), end), every_channel);
+            all_fields.resize(std::max(all_fields.size(), end), 0);
+            std::copy(level_masks.begin(), level_masks.end(), all_masks.begin() + g.cell_offset);
+            std::copy(field.begin(), field.end(), all_fields.begin() + g.cell_offset);
         }
+        all_masks.resize(total, every_channel);  // the placeholders (and the padding between levels)
+        all_fields.resize(total, 0);
         const PhaseTimer upload_timer;
         masks = std::move(all_masks);
         fields = std::move(all_fields);
         distance = uploadInPlace(fields, "the distance field");
         channel_masks = uploadInPlace(masks, "the channel masks");
-        if (cache) cache->classify(setup);
-        classified = classificationKey(setup);
-        times.classify_ms = msSince(start);
+        if (cache && first == 0) cache->classify(setup);
+        classified = key;
+        classified_levels = count;
+        times.classify_ms += msSince(start);
         spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
-                      "(cpu {:.0f} ms), their upload {:.0f} ms ({} level(s))",
-                      occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), levels_built);
+                      "(cpu {:.0f} ms), their upload {:.0f} ms (level(s) {} to {} of {})",
+                      occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), first, count - 1,
+                      levels_built);
     }
 };
 
@@ -669,7 +692,18 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 s.setUpLevels(requested, reductions, false, setup);
         }
         const int levels = std::min(requested, s.levels_built);
-        if (!s.classified || !(*s.classified == classificationKey(setup))) s.classify(setup);
+        // The levels the frame reads are classified first (the brick cache's frames: all, with
+        // its stand-in), unless it may do without (defer_classification): then a classification
+        // of fewer levels is used as it is (placeholders for the rest), and a stale one, or none
+        // for levels just built, is ignored by casting without skipping (the buffers of the
+        // last classification stay bound: valid arguments the kernel then does not read).
+        const bool current = s.classified && *s.classified == classificationKey(setup);
+        const int needed = s.cache || cache_frame ? s.levels_built : levels;
+        const bool buffers = s.distance() != nullptr && s.channel_masks() != nullptr;
+        s.times.classification_deferred = !current && buffers && setup.defer_classification &&
+                                          setup.sampling == Sampling::Exact && !s.cache && !cache_frame;
+        if (!s.times.classification_deferred && !(current && setup.defer_classification)) s.classify(setup, needed);
+        const auto cast_start = std::chrono::steady_clock::now();
         // The image buffers only grow: the viewer alternates previews and full frames, and
         // reallocating them each time cost a few ms a frame. The kernel packs each image at
         // the frame's own size, so a larger buffer holds it at its start.
@@ -717,7 +751,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         kernel.setArg(arg++, s.params);
         kernel.setArg(arg++, s.grid_buffer);
         kernel.setArg(arg++, setup.camera);
-        kernel.setArg(arg++, cl_uint(s.options.accelerations));
+        const unsigned accelerations = s.times.classification_deferred
+                                           ? s.options.accelerations & ~unsigned(TZ_SKIP_EMPTY_SPACE)
+                                           : s.options.accelerations;
+        kernel.setArg(arg++, cl_uint(accelerations));
         kernel.setArg(arg++, s.channel_images);
         kernel.setArg(arg++, s.combined_image);
         const auto kernelMs = [](const cl::Event& event) {
@@ -807,8 +844,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             }
         }
         s.times.frame_ms = msSince(start);
-        spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms, kernel {:.1f} ms, frame {:.1f} ms", w, h,
-                      rayKernelName(cached ? RayKernel::PerRay : s.kernel_kind), s.times.classify_ms, s.times.kernel_ms, s.times.frame_ms);
+        s.times.cast_ms = msSince(cast_start);
+        spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms{}, kernel {:.1f} ms, frame {:.1f} ms", w, h,
+                      rayKernelName(cached ? RayKernel::PerRay : s.kernel_kind), s.times.classify_ms,
+                      s.times.classification_deferred ? " (deferred: cast without empty-space skipping)" : "",
+                      s.times.kernel_ms, s.times.frame_ms);
         return result;
     } catch (const cl::Error& e) {
         throw Error(describeClError(e, "rendering on " + s.device.name));

@@ -50,6 +50,10 @@ struct FrameTimes {
     double kernel_ms = 0;       // the ray casting kernel itself (profiling events)
     double frame_ms = 0;        // parameters up, kernel, images back
     double classify_ms = 0;     // occupancy + distance field + tables, when they were rebuilt
+    // The frame itself, after any set-up of levels and classification before it: what the
+    // frame's size and scene cost once the volume is ready (the viewer sizes previews by it).
+    double cast_ms = 0;
+    bool classification_deferred = false;  // cast without skipping (RenderSetup::defer_classification)
 };
 
 class OpenClRenderer {

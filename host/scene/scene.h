@@ -154,6 +154,15 @@ struct RenderSetup {
     std::vector<std::string> channel_names;
     Sampling sampling = Sampling::Exact;  // host side only: both casters drive the passes
     float adaptive_tolerance = float(kDefaultAdaptiveTolerance);
+    // Where the backend holds another classification than this setup's (occupancy and distance
+    // field, rebuilt when transfer functions, windows or modes change), cast this frame without
+    // empty-space skipping instead of classifying first. The image is the same (skipping only
+    // leaves out samples that classify to nothing); it comes sooner where classifying costs
+    // more than the samples skipping saves: the viewer's small previews while a transfer
+    // function is being changed (big1024 with level of detail: 1.4 s of classification before
+    // a 64² preview). Frames that need the classification itself classify anyway: the first,
+    // adaptive sampling's (its material footprint) and the brick cache's (docs/viewer.md).
+    bool defer_classification = false;
     int channel_count() const { return params.size[3]; }
 };
 

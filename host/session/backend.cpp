@@ -37,8 +37,11 @@ public:
                 pyramid_.emplace(volume_, setup.params.lod_levels, reductions);
             pyramid = &*pyramid_;
         }
+        const auto cast_start = std::chrono::steady_clock::now();
         RenderResult result = renderReference(volume_, setup, pyramid);
-        last_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+        const auto end = std::chrono::steady_clock::now();
+        last_ms_ = std::chrono::duration<double, std::milli>(end - start).count();
+        cast_ms_ = std::chrono::duration<double, std::milli>(end - cast_start).count();
         return result;
     }
     void preprocess(Volume& volume, int channel, const Pipeline& pipeline) override {
@@ -46,12 +49,13 @@ public:
     }
     void volumeChanged() override { pyramid_.reset(); }  // the reference reads the voxels directly
     double lastFrameMs() const override { return last_ms_; }
+    double lastCastMs() const override { return cast_ms_; }
     std::string describe() const override { return "the reference backend"; }
 
 private:
     const Volume& volume_;
     std::optional<LodPyramid> pyramid_;
-    double last_ms_ = 0;
+    double last_ms_ = 0, cast_ms_ = 0;
 };
 
 class OpenClBackend final : public Backend {
@@ -73,6 +77,7 @@ public:
         }
         RenderResult result = renderer_->render(setup);
         last_ms_ = renderer_->lastFrame().frame_ms;
+        cast_ms_ = renderer_->lastFrame().cast_ms;
         return result;
     }
     void preprocess(Volume& volume, int channel, const Pipeline& pipeline) override {
@@ -98,6 +103,7 @@ public:
         if (renderer_) renderer_->restoreVoxels();
     }
     double lastFrameMs() const override { return last_ms_; }
+    double lastCastMs() const override { return cast_ms_; }
     std::string describe() const override {
         if (!renderer_) return "OpenCL";
         const int finest = renderer_->finestLevel();
@@ -132,7 +138,7 @@ private:
     bool brick_cache_;
     std::unique_ptr<OpenClRenderer> renderer_;
     std::unique_ptr<OpenClPreprocessor> preprocessor_;
-    double last_ms_ = 0;
+    double last_ms_ = 0, cast_ms_ = 0;
 };
 
 }  // namespace

@@ -43,6 +43,9 @@ public:
     // derived from them is freed now and rebuilt before the next frame.
     virtual void volumeChanged() = 0;
     virtual double lastFrameMs() const = 0;
+    // The last frame less the set-up before it (levels built, classification): what a frame of
+    // its size costs once the volume is ready.
+    virtual double lastCastMs() const = 0;
     virtual std::string describe() const = 0;  // backend, device, how the program was obtained
     // The next frame must not depend on the frames before it (an animation's frames, so that a
     // resumed run renders the same pixels): caches that shape the image are emptied.

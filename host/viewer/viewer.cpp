@@ -57,6 +57,9 @@ RenderSetup previewSetup(const RenderSetup& full, int divisor) {
     // Level of detail always: the preview's larger pixels reach the coarser levels nearer the
     // eye, so a preview of a large stack costs what its image needs (docs/level-of-detail.md).
     preview.params.lod_levels = lodLevelCount({full.params.size[0], full.params.size[1], full.params.size[2]});
+    // While a transfer function changes, previews come without empty-space skipping rather than
+    // after a classification of every level (docs/viewer.md); the full frame classifies.
+    preview.defer_classification = true;
     return preview;
 }
 
@@ -154,12 +157,15 @@ Viewer::RenderedPtr Viewer::renderOnWorker(bool overview, FrameQuality quality) 
     r->frame_ms = session_.backend().lastFrameMs();
     // What a preview pixel costs, measured: from previews (smoothed, since frames vary with the
     // camera), or before the first one from a full frame, whose pixels take twice the samples.
+    // The cast alone: a frame that first built the pyramid or classified (seconds on a large
+    // stack) says nothing about the next preview, and counting it shrank previews to an eighth.
     const double pixels = double(r->setup.camera.width) * double(r->setup.camera.height);
+    const double cast_ms = session_.backend().lastCastMs();
     if (!overview && quality == FrameQuality::Preview)
-        preview_ms_per_pixel_ = preview_ms_per_pixel_ > 0 ? 0.5 * (preview_ms_per_pixel_ + r->frame_ms / pixels)
-                                                          : r->frame_ms / pixels;
+        preview_ms_per_pixel_ = preview_ms_per_pixel_ > 0 ? 0.5 * (preview_ms_per_pixel_ + cast_ms / pixels)
+                                                          : cast_ms / pixels;
     if (!overview && quality == FrameQuality::Full && preview_ms_per_pixel_ == 0)
-        preview_ms_per_pixel_ = r->frame_ms / (2 * pixels);
+        preview_ms_per_pixel_ = cast_ms / (2 * pixels);
     spdlog::debug("rendered the {} {} of scene {} at {}x{} in {:.1f} ms", quality == FrameQuality::Full ? "full" : "preview",
                   overview ? "overview" : "frame", r->version, r->setup.camera.width, r->setup.camera.height,
                   r->frame_ms);

@@ -613,6 +613,90 @@ TEST(OpenClRenderer, HidingAChannelWithItsCurveFreesItsSpace) {
     EXPECT_EQ(vesicle_light, 0.0) << "the hidden channel's image must be black";
 }
 
+// A classification other than the setup's: channel `l`'s opacity zero below the middle of its table.
+RenderSetup withLowerHalfTransparent(RenderSetup setup, int l) {
+    const TzChannelParams& ch = setup.params.channels[l];
+    for (int e = 0; e < ch.lut_size / 2; ++e) {
+        setup.unit_tables[std::size_t(ch.lut_offset + e)] = 0.0f;
+        setup.tables[std::size_t(ch.lut_offset + e)] = 0.0f;
+    }
+    return setup;
+}
+
+void expectSameFrame(const RenderResult& a, const RenderResult& b, const std::string& what) {
+    ASSERT_EQ(a.channels.size(), b.channels.size()) << what;
+    for (std::size_t l = 0; l < a.channels.size(); ++l) EXPECT_EQ(a.channels[l].rgb, b.channels[l].rgb) << what << " channel " << l;
+    EXPECT_EQ(a.combined.rgb, b.combined.rgb) << what;
+}
+
+// RenderSetup::defer_classification (the viewer's previews): a frame whose classification the
+// renderer does not hold is cast without skipping instead of classifying first, and a frame of
+// more levels than are classified reads placeholders for the others; either way the frame is the
+// one a fully classified renderer casts, bit for bit.
+TEST(OpenClRenderer, FramesThatDeferTheClassificationAreTheSameFrames) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    Case c{"phantom", View::Inside, Classification::Post, true};
+    const RenderSetup b1 = setupFor(*s, c);
+    c.lod = true;
+    c.lod_bias = 2;  // at 61×47 pixels the coarser levels start near enough to be read (the matrix's lod2)
+    const RenderSetup b_lod = setupFor(*s, c);
+    ASSERT_GT(b_lod.params.lod_levels, 1);
+    // a shows less than b: skipping by a's classification would leave out some of b's samples.
+    const RenderSetup a1 = withLowerHalfTransparent(b1, 1), a_lod = withLowerHalfTransparent(b_lod, 1);
+    const auto deferring = [](RenderSetup setup) {
+        setup.defer_classification = true;
+        return setup;
+    };
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+        const std::string k = rayKernelName(kernel);
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = kernel;
+        OpenClRenderer fresh(s->volume, o);  // classifies every frame it is given
+        const RenderResult want_b1 = fresh.render(b1), want_b_lod = fresh.render(b_lod);
+        EXPECT_NE(want_b1.combined.rgb, fresh.render(a1).combined.rgb) << k << ": the two classifications look alike";
+        EXPECT_NE(want_b1.combined.rgb, want_b_lod.combined.rgb) << k << ": no ray reads a coarser level";
+
+        OpenClRenderer r(s->volume, o);
+        // Nothing classified yet: the frame classifies whatever it was told.
+        r.render(deferring(a1));
+        EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
+        EXPECT_FALSE(r.lastFrame().classification_deferred) << k;
+        // Another classification: cast without skipping, the same frame.
+        expectSameFrame(want_b1, r.render(deferring(b1)), k + " deferred");
+        EXPECT_TRUE(r.lastFrame().classification_deferred) << k;
+        EXPECT_EQ(r.lastFrame().classify_ms, 0.0) << k;
+        // Not deferring, it classifies level 0.
+        expectSameFrame(want_b1, r.render(b1), k + " classified");
+        EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
+        // The coarser levels built by a deferring frame: no classification of them yet, cast
+        // without skipping.
+        expectSameFrame(want_b_lod, r.render(deferring(b_lod)), k + " levels just built");
+        EXPECT_TRUE(r.lastFrame().classification_deferred) << k;
+        EXPECT_EQ(r.lastFrame().classify_ms, 0.0) << k;
+        // Classified under a, then b classified for level 0 alone.
+        r.render(a_lod);
+        r.render(b1);
+        EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
+        // A deferring frame of every level reads placeholders for levels 1 on.
+        expectSameFrame(want_b_lod, r.render(deferring(b_lod)), k + " levels 1 on unclassified");
+        EXPECT_EQ(r.lastFrame().classify_ms, 0.0) << k;
+        EXPECT_FALSE(r.lastFrame().classification_deferred) << k;
+        // One that does not defer classifies them, and is the same frame.
+        expectSameFrame(want_b_lod, r.render(b_lod), k + " every level classified");
+        EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
+        r.render(b_lod);
+        EXPECT_EQ(r.lastFrame().classify_ms, 0.0) << k << ": nothing left to classify";
+        // Adaptive sampling needs the classification (its footprint): it classifies.
+        RenderSetup adaptive = deferring(a1);
+        adaptive.sampling = Sampling::Adaptive;
+        r.render(adaptive);
+        EXPECT_FALSE(r.lastFrame().classification_deferred) << k;
+        EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
+    }
+}
+
 TEST(OpenClRenderer, SkippingHelpsAndKeepsTheImage) {
     REQUIRE_OPENCL();
     // A transfer function that hides the vesicles and DNA leaves only the membrane; hiding

@@ -121,6 +121,33 @@ TEST(Session, RendersEveryChannelAndTheOverview) {
     EXPECT_EQ(tiles.width, 4 * 32 + 3 * 4);  // four views in a row, 4-pixel gutters
 }
 
+// Backend::lastCastMs is the frame less what came before its cast: on a first frame with level
+// of detail (the pyramid built, and for OpenCL the levels bricked and classified) less than
+// lastFrameMs.
+TEST(Session, TheCastTimeLeavesOutTheSetUp) {
+    Scene scene;
+    scene.render.width = 32;
+    scene.render.height = 24;
+    scene.render.lod = true;
+    std::vector<SessionOptions> kinds = {reference()};
+    if (test::openClUnavailable().empty()) {
+        SessionOptions opencl;
+        opencl.backend.device = test::testDevice();
+        kinds.push_back(opencl);
+    }
+    for (const SessionOptions& options : kinds) {
+        Session session(stacks(), scene, options);
+        const char* kind = backendKindName(options.backend.kind);
+        session.render();
+        const Backend& backend = session.backend();
+        EXPECT_GT(backend.lastCastMs(), 0.0) << kind;
+        EXPECT_LT(backend.lastCastMs(), backend.lastFrameMs()) << kind;
+        session.render();
+        EXPECT_GT(backend.lastCastMs(), 0.0) << kind;
+        EXPECT_LE(backend.lastCastMs(), backend.lastFrameMs()) << kind;
+    }
+}
+
 // One copy of the voxels (SessionOptions::release_voxels): the same frames, scenes, histograms
 // and plots as a session that keeps them; the voxels are filled again before anything reads them.
 TEST(Session, ReleasingTheVoxelsChangesNoFrameSceneOrPlot) {

@@ -552,6 +552,9 @@ TEST(ViewerPreview, TheDivisorFollowsTheMeasuredCost) {
     // Twice the step: each entry's opacity is that of two full steps.
     EXPECT_FLOAT_EQ(preview.tables[1], tz_correct_opacity(0.5f, 1.0f));
     EXPECT_FLOAT_EQ(preview.tables[2], 1.0f);
+    // Previews do not wait for a classification (RenderSetup::defer_classification); full frames do.
+    EXPECT_TRUE(preview.defer_classification);
+    EXPECT_FALSE(full.defer_classification);
 }
 
 TEST(RenderWorker, InteractiveTasksRunBeforeBackgroundOnes) {
