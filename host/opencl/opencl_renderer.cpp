@@ -552,13 +552,13 @@ struct OpenClRenderer::State {
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
 
-    // The channel masks and the distance field of every level, at the levels' cell offsets.
     // Classifies levels 0 .. count−1 under the setup's classification: the occupancy (channel
-    // masks) and distance field of each. Levels already classified under it are kept; levels
-    // from `count` on get placeholders that skip nothing (every channel in every cell, no free
-    // space), so that a frame reading them is still exact, only not accelerated there. A frame
-    // classifies the levels it uses: after a change of transfer function, a full frame of one
-    // level does not wait for the five coarser levels the viewer's previews read.
+    // masks) and distance field of each, at the levels' cell offsets. Levels already classified
+    // under it are kept; levels from `count` on get placeholders that skip nothing (every
+    // channel in every cell, no free space), so that a frame reading them is still exact, only
+    // not accelerated there. A frame classifies the levels it uses: after a change of transfer
+    // function, a full frame of one level does not wait for the five coarser levels the
+    // viewer's previews read.
     void classify(const RenderSetup& setup, int count) {
         count = std::clamp(count, 1, levels_built);
         const ClassificationKey key = classificationKey(setup);
