@@ -414,20 +414,37 @@ std::vector<std::uint32_t> homogeneousCellFlags(const VoxelRows& voxels) {
     // Start with every cell homogeneous and clear the cells where some channel varies.
     std::vector<std::uint32_t> flags((count + 31) / 32, 0xffffffffu);
     if (count % 32 != 0) flags.back() = (std::uint32_t(1) << (count % 32)) - 1;
+    const std::size_t row = std::size_t(grid.cells[0]);
     forLayerRanges(volume, [&](int k0, int k1) {
+        // A row's cells whose vertices differ (one byte each), then the same as bits in words
+        // aligned to the flags' words: the comparison vectorises, and eight bytes become eight
+        // bits in one multiplication (a branch per cell took twice the occupancy's time).
+        std::vector<std::uint8_t> differs(row);
+        std::vector<std::uint32_t> varies(row / 32 + 2);
         for (int l = 0; l < int(volume.channels.size()); ++l) {
             forEachCellRow(voxels, l, k0, k1, [&](int k, int j, const std::uint16_t* mn, const std::uint16_t* mx) {
+                const std::size_t first = grid.index(0, j, k), n = row, offset = first % 32;
+                std::uint8_t* __restrict d = differs.data();
+                for (std::size_t c = 0; c < n; ++c) d[c] = mn[c] != mx[c];
+                const std::size_t words = (offset + n + 31) / 32;
+                std::fill_n(varies.begin(), words, 0u);
+                const auto setBit = [&](std::size_t c) { varies[(offset + c) / 32] |= std::uint32_t(d[c]) << ((offset + c) % 32); };
+                std::size_t c = 0;
+                for (; c < n && (offset + c) % 8 != 0; ++c) setBit(c);
+                for (; c + 8 <= n; c += 8) {
+                    // Bytes of 0 or 1: byte i's bit lands at bit 56 + i of the product, and no
+                    // two partial products meet (the classic byte-to-bit gather).
+                    std::uint64_t bytes;
+                    std::memcpy(&bytes, d + c, 8);
+                    const std::uint32_t bits = std::uint32_t((bytes * 0x0102040810204080ull) >> 56);
+                    varies[(offset + c) / 32] |= bits << ((offset + c) % 32);
+                }
+                for (; c < n; ++c) setBit(c);
                 // A word at either end of a range of layers is shared with the neighbouring
                 // range's thread: bits are cleared a word at a time, atomically.
-                const std::size_t first = grid.index(0, j, k), row = std::size_t(grid.cells[0]);
-                for (std::size_t c = 0; c < row;) {
-                    const std::size_t cell = first + c;
-                    const std::size_t end = std::min(row, c + (32 - cell % 32));
-                    std::uint32_t varies = 0;
-                    for (; c < end; ++c)
-                        if (mn[c] != mx[c]) varies |= std::uint32_t(1) << ((first + c) % 32);
-                    if (varies) std::atomic_ref<std::uint32_t>(flags[cell / 32]).fetch_and(~varies, std::memory_order_relaxed);
-                }
+                for (std::size_t w = 0; w < words; ++w)
+                    if (varies[w])
+                        std::atomic_ref<std::uint32_t>(flags[first / 32 + w]).fetch_and(~varies[w], std::memory_order_relaxed);
             });
         }
     });
