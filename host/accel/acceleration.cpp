@@ -624,7 +624,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
     // Not zeroed here (0.15 s of big1024's set-up on one thread): the x pass writes every
     // entry, the last block's columns past nx included, on every thread.
-    const std::unique_ptr<std::uint16_t[]> dx(new std::uint16_t[blocks * std::size_t(nz) * std::size_t(ny) * kBlock]);
+    const auto dx = std::make_unique_for_overwrite<std::uint16_t[]>(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
     std::vector<std::size_t> outside_per_slice(std::size_t(nz), 0);
     {
         struct Scratch {

@@ -50,13 +50,13 @@ void ReachableEntries::findThresholds(const float* table, int n, int total) {
         if (from == count && entries_[std::size_t(v)].through > 0) from = v;
         if (entries_[std::size_t(v)].below < total) through = v;
     }
+    if (from == count || through < 0) return;  // no value reaches the run: the general test says so
     // Each condition must hold on one side of its value and fail on the other (an inverted
     // window turns them round; the general test stays for it).
     for (int v = 0; v < count; ++v) {
         const Entries e = entries_[std::size_t(v)];
         if ((e.through > 0) != (v >= from) || (e.below < total) != (v <= through)) return;
     }
-    if (from == count || through < 0) return;  // no value reaches the run: the general test says so
     from_ = std::uint16_t(from);
     through_ = std::uint16_t(through);
     thresholds_ = true;

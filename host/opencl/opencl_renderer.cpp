@@ -570,13 +570,13 @@ struct OpenClRenderer::State {
         classified.reset();
         distance = cl::Buffer();
         channel_masks = cl::Buffer();
-        std::vector<std::uint8_t> all_masks = std::move(masks), all_fields = std::move(fields);
+        std::vector<std::uint8_t> all_masks, all_fields;  // levels 0 .. first−1 kept
+        if (first > 0) {
+            all_masks = std::move(masks);
+            all_fields = std::move(fields);
+        }
         masks = {};
         fields = {};
-        if (first == 0) {
-            all_masks.clear();
-            all_fields.clear();
-        }
         const TzGridParams& last = grids[std::size_t(levels_built - 1)];
         const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels_built - 1)].count();
         const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
