@@ -117,6 +117,9 @@ ChildRun runTinviz(const Args& args, const fs::path& cwd, const fs::path& tmp, c
     if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
     r.out = test::readFile(out_path);
     r.err = test::readFile(err_path);
+    // A sanitizer's report in the child (under ASan its exit code is 1, like a refusal's) goes into
+    // the test's own output, where scripts/lsan_tracer_crashes.py and a reader can see it.
+    if (r.err.find("Sanitizer") != std::string::npos) std::cerr << commandLine(args) << ": stderr:\n" << r.err;
     return r;
 }
 

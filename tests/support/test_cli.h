@@ -2,6 +2,7 @@
 // Running the tinviz command line from tests: scratch folders, the command, its output.
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <string>
 #include <sys/wait.h>
 
@@ -36,6 +37,11 @@ inline CliRun runCli(const std::string& args, const std::filesystem::path& dir, 
     r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
     r.out = readFile(out);
     r.err = readFile(err);
+    // A failed run's stderr goes into the test's own output, where a failed assertion on the exit
+    // code would otherwise show only the code. scripts/lsan_tracer_crashes.py reads that output:
+    // LeakSanitizer's tracer crash in the child (exit 1 under ASan) is then recognised and rerun,
+    // and any other cause is there to read.
+    if (r.exit_code != 0) std::cerr << "tinviz " << args << ": exit " << r.exit_code << ", stderr:\n" << r.err;
     return r;
 }
 
