@@ -40,6 +40,10 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # tracer read a garbage dynamic-TLS range ("DTLS 8 at 0x91d-0x800001a1f" with
 # LSAN_OPTIONS=verbosity=1), the runtime's misdetection of glibc's TLS block layout
 # (google/sanitizers#1322); without that scan they pass, and leaks are still reported.
+# The crash also hits the tinviz processes that tests start (most often those that load the
+# OpenImageIO module: 3 of 6 runs of Animate.ViewsMoviesAndErrors here, none of 6 with
+# intercept_tls_get_addr=0); under ASan such a process exits 1, which the test sees as a failure,
+# so tests print a failed child's stderr (tests/support/test_cli.h), where this script finds it.
 report="$PWD/build-asan/sanitized-junit.xml"
 if ctest --test-dir build-asan --output-on-failure -j2 --output-junit "$report" -E '^viewer_browser_test$' "$@"; then
   exit 0
