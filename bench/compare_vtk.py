@@ -4,8 +4,10 @@
 Renders one synthetic three-channel volume from the same twelve orbiting cameras, with the same
 sample step, opacity ramps, colours and Phong coefficients, through VTK's
 vtkFixedPointVolumeRayCastMapper (two threads) and through tinviz (`tinviz bench --orbit --json`,
-run as a subprocess), and prints both median frame times and their ratio. Also writes one image
-from each renderer at the same camera, side by side.
+run as a subprocess), and prints both median frame times and their ratio. The orbit is run in
+rounds (`--rounds`, default 3), VTK and tinviz taking turns, and the ratio is the median of the
+rounds' ratios, so that a load that drifts between minutes falls on both alike. Also writes one
+image from each renderer at the same camera, side by side.
 
     xvfb-run -a /usr/bin/python3 bench/compare_vtk.py --tinviz build/tinviz \\
         --image docs/images/compare-vtk.png
@@ -136,92 +138,102 @@ def tinviz_image(args, tif, scene, camera, out_dir, shade=True):
     return out_dir / "combined.png"
 
 
-def vtk_render(channels, cameras, image_camera, image_path, threads, shade=True):
-    """Median frame ms over the cameras; writes the frame of camera `image_camera`."""
-    import vtk
-    from vtk.util import numpy_support
+class VtkRenderer:
+    """The workload through VTK's fixed-point ray caster, set up once: `orbit` times a frame per
+    camera, `write_png` saves one camera's frame."""
 
-    vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(threads)
-    data = vtk.vtkImageData()
-    data.SetDimensions(*SIZE)
-    data.SetSpacing(*SPACING)
-    data.SetOrigin(0, 0, 0)  # voxel (i, j, k) at (i·sx, j·sy, k·sz), as in tinviz
-    interleaved = np.stack(channels, axis=-1)  # z, y, x, c: x fastest, components interleaved
-    scalars = numpy_support.numpy_to_vtk(interleaved.reshape(-1, 3), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR)
-    data.GetPointData().SetScalars(scalars)
+    def __init__(self, channels, threads, shade=True):
+        import vtk
+        from vtk.util import numpy_support
 
-    prop = vtk.vtkVolumeProperty()
-    prop.IndependentComponentsOn()
-    prop.SetInterpolationTypeToLinear()
-    for c, colour in enumerate(COLOURS):
-        opacity = vtk.vtkPiecewiseFunction()
-        opacity.AddPoint(0, 0.0)
-        opacity.AddPoint(RAMP_FROM, 0.0)
-        opacity.AddPoint(255, 1.0)
-        ctf = vtk.vtkColorTransferFunction()
-        ctf.AddRGBPoint(0, *colour)
-        ctf.AddRGBPoint(255, *colour)
-        prop.SetScalarOpacity(c, opacity)
-        prop.SetColor(c, ctf)
-        prop.SetScalarOpacityUnitDistance(c, STEP_UM)
-        prop.SetComponentWeight(c, 1.0)
-        prop.SetShade(c, 1 if shade else 0)
-        prop.SetAmbient(c, PHONG["ambient"])
-        prop.SetDiffuse(c, PHONG["diffuse"])
-        prop.SetSpecular(c, PHONG["specular"])
-        prop.SetSpecularPower(c, PHONG["shininess"])
+        vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(threads)
+        data = vtk.vtkImageData()
+        data.SetDimensions(*SIZE)
+        data.SetSpacing(*SPACING)
+        data.SetOrigin(0, 0, 0)  # voxel (i, j, k) at (i·sx, j·sy, k·sz), as in tinviz
+        interleaved = np.stack(channels, axis=-1)  # z, y, x, c: x fastest, components interleaved
+        scalars = numpy_support.numpy_to_vtk(interleaved.reshape(-1, 3), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR)
+        data.GetPointData().SetScalars(scalars)
 
-    mapper = vtk.vtkFixedPointVolumeRayCastMapper()
-    mapper.SetInputData(data)
-    mapper.SetNumberOfThreads(threads)
-    mapper.AutoAdjustSampleDistancesOff()  # else VTK coarsens the step to meet a frame rate
-    mapper.LockSampleDistanceToInputSpacingOff()
-    mapper.SetSampleDistance(STEP_UM)
-    mapper.SetImageSampleDistance(1.0)  # one ray per pixel
-    volume = vtk.vtkVolume()
-    volume.SetMapper(mapper)
-    volume.SetProperty(prop)
+        prop = vtk.vtkVolumeProperty()
+        prop.IndependentComponentsOn()
+        prop.SetInterpolationTypeToLinear()
+        for c, colour in enumerate(COLOURS):
+            opacity = vtk.vtkPiecewiseFunction()
+            opacity.AddPoint(0, 0.0)
+            opacity.AddPoint(RAMP_FROM, 0.0)
+            opacity.AddPoint(255, 1.0)
+            ctf = vtk.vtkColorTransferFunction()
+            ctf.AddRGBPoint(0, *colour)
+            ctf.AddRGBPoint(255, *colour)
+            prop.SetScalarOpacity(c, opacity)
+            prop.SetColor(c, ctf)
+            prop.SetScalarOpacityUnitDistance(c, STEP_UM)
+            prop.SetComponentWeight(c, 1.0)
+            prop.SetShade(c, 1 if shade else 0)
+            prop.SetAmbient(c, PHONG["ambient"])
+            prop.SetDiffuse(c, PHONG["diffuse"])
+            prop.SetSpecular(c, PHONG["specular"])
+            prop.SetSpecularPower(c, PHONG["shininess"])
 
-    renderer = vtk.vtkRenderer()
-    renderer.SetBackground(0, 0, 0)
-    renderer.AddVolume(volume)
-    window = vtk.vtkRenderWindow()
-    window.SetSize(512, 512)
-    window.AddRenderer(renderer)
-    # The default light: one white headlight at the camera (created on the first render), the
-    # "light at the eye" of tinviz.
+        mapper = vtk.vtkFixedPointVolumeRayCastMapper()
+        mapper.SetInputData(data)
+        mapper.SetNumberOfThreads(threads)
+        mapper.AutoAdjustSampleDistancesOff()  # else VTK coarsens the step to meet a frame rate
+        mapper.LockSampleDistanceToInputSpacingOff()
+        mapper.SetSampleDistance(STEP_UM)
+        mapper.SetImageSampleDistance(1.0)  # one ray per pixel
+        volume = vtk.vtkVolume()
+        volume.SetMapper(mapper)
+        volume.SetProperty(prop)
 
-    vtk_camera = renderer.GetActiveCamera()
+        renderer = vtk.vtkRenderer()
+        renderer.SetBackground(0, 0, 0)
+        renderer.AddVolume(volume)
+        window = vtk.vtkRenderWindow()
+        window.SetSize(512, 512)
+        window.AddRenderer(renderer)
+        # The default light: one white headlight at the camera (created on the first render), the
+        # "light at the eye" of tinviz.
+        self.vtk, self.renderer, self.window, self.warm = vtk, renderer, window, False
 
-    def set_camera(c):
-        vtk_camera.SetPosition(*c["eye"])
-        vtk_camera.SetFocalPoint(*c["look_at"])
-        vtk_camera.SetViewUp(*c["up"])
-        vtk_camera.OrthogonalizeViewUp()
-        vtk_camera.SetViewAngle(c["fov_deg"])  # vertical, as tinviz's
-        renderer.ResetCameraClippingRange()
+    def set_camera(self, c):
+        camera = self.renderer.GetActiveCamera()
+        camera.SetPosition(*c["eye"])
+        camera.SetFocalPoint(*c["look_at"])
+        camera.SetViewUp(*c["up"])
+        camera.OrthogonalizeViewUp()
+        camera.SetViewAngle(c["fov_deg"])  # vertical, as tinviz's
+        self.renderer.ResetCameraClippingRange()
 
-    for c in cameras[:2]:  # warm-up: gradients, encoded normals, shading tables
-        set_camera(c)
-        window.Render()
-    ms = []
-    for c in cameras:
-        set_camera(c)
-        start = time.perf_counter()
-        window.Render()
-        ms.append((time.perf_counter() - start) * 1e3)
+    def orbit(self, cameras):
+        """Frame ms, one per camera; the first call warms up on two cameras first (gradients,
+        encoded normals, shading tables)."""
+        if not self.warm:
+            for c in cameras[:2]:
+                self.set_camera(c)
+                self.window.Render()
+            self.warm = True
+        ms = []
+        for c in cameras:
+            self.set_camera(c)
+            start = time.perf_counter()
+            self.window.Render()
+            ms.append((time.perf_counter() - start) * 1e3)
+        return ms
 
-    set_camera(cameras[image_camera])
-    window.Render()
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(window)
-    grab.ReadFrontBufferOff()
-    grab.Update()
-    writer = vtk.vtkPNGWriter()
-    writer.SetFileName(str(image_path))
-    writer.SetInputConnection(grab.GetOutputPort())
-    writer.Write()
-    return ms
+    def write_png(self, camera, image_path):
+        vtk = self.vtk
+        self.set_camera(camera)
+        self.window.Render()
+        grab = vtk.vtkWindowToImageFilter()
+        grab.SetInput(self.window)
+        grab.ReadFrontBufferOff()
+        grab.Update()
+        writer = vtk.vtkPNGWriter()
+        writer.SetFileName(str(image_path))
+        writer.SetInputConnection(grab.GetOutputPort())
+        writer.Write()
 
 
 def side_by_side(rows, out_png, tile):
@@ -251,49 +263,78 @@ def main():
                         help="add a second row to the image: both renderers with shading off")
     parser.add_argument("--tile", type=int, default=256, help="side of each image in the side-by-side PNG")
     parser.add_argument("--work", type=Path, default=Path("build/compare-vtk"), help="scratch folder")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="times round the orbit, VTK and tinviz taking turns (the ratio is each round's)")
     parser.add_argument("--json", action="store_true", help="also print all figures as JSON")
     args = parser.parse_args()
     if args.cameras < 1 or not 0 <= args.image_camera < args.cameras:
         parser.error("--cameras must be at least 1 and --image-camera one of them")
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     args.work.mkdir(parents=True, exist_ok=True)
 
     load_before = os.getloadavg()
     channels = make_volume()
     tif, scene = write_inputs(channels, args.work)
-    bench = run_tinviz(args, tif, scene)
+    # On a shared machine the load drifts between minutes: VTK's median moved 451 -> 695 ms
+    # between runs an hour apart (2026-12-23), more than the gap to the target. Each round pairs
+    # a VTK orbit with a tinviz orbit run right beside it (which goes first alternates), and the
+    # ratio reported is the median of the rounds' ratios.
+    vtk_renderer = VtkRenderer(channels, args.threads)
+    rounds = []
+    for r in range(args.rounds):
+        if r % 2 == 0:
+            bench = run_tinviz(args, tif, scene)
+            vtk_ms = vtk_renderer.orbit(bench["specimens"][0]["cameras"])
+        else:
+            vtk_ms = vtk_renderer.orbit(rounds[0][0]["specimens"][0]["cameras"])
+            bench = run_tinviz(args, tif, scene)
+        rounds.append((bench, vtk_ms))
+    load_after = os.getloadavg()
+    bench = rounds[0][0]
     specimen = bench["specimens"][0]
     cameras = specimen["cameras"]
-    vtk_ms = vtk_render(channels, cameras, args.image_camera, args.work / "vtk.png", args.threads)
-    load_after = os.getloadavg()
 
     if args.image:
         camera = cameras[args.image_camera]
+        vtk_renderer.write_png(camera, args.work / "vtk.png")
         rows = [(args.work / "vtk.png", tinviz_image(args, tif, scene, camera, args.work / "tinviz"), "shaded")]
         if args.unshaded_row:
-            vtk_render(channels, [camera], 0, args.work / "vtk-unshaded.png", args.threads, shade=False)
+            VtkRenderer(channels, args.threads, shade=False).write_png(camera, args.work / "vtk-unshaded.png")
             rows.append((args.work / "vtk-unshaded.png",
                          tinviz_image(args, tif, scene, camera, args.work / "tinviz-unshaded", shade=False), "unshaded"))
         side_by_side(rows, args.image, args.tile)
 
-    vtk_median = statistics.median(vtk_ms)
-    rows = [("VTK vtkFixedPointVolumeRayCastMapper", f"{args.threads} threads", vtk_median, vtk_ms)]
-    for key, label in (("opencl", "tinviz exact"), ("adaptive", "tinviz adaptive")):
-        r = specimen["results"].get(key)
-        if r:
-            rows.append((label, bench["device"]["name"], r["median_ms"], r["frame_ms"]))
+    # Per round: VTK's median and each tinviz configuration's; the ratio of the two.
+    configurations = (("opencl", "tinviz exact"), ("adaptive", "tinviz adaptive"))
+    per_round = []
+    for bench_r, vtk_r in rounds:
+        results = bench_r["specimens"][0]["results"]
+        per_round.append({"vtk_median_ms": statistics.median(vtk_r),
+                          **{key: results[key]["median_ms"] for key, _ in configurations if key in results}})
+    all_vtk = [ms for _, vtk_r in rounds for ms in vtk_r]
+    rows = [("VTK vtkFixedPointVolumeRayCastMapper", f"{args.threads} threads", all_vtk, None)]
+    for key, label in configurations:
+        if key in specimen["results"]:
+            frames = [ms for bench_r, _ in rounds for ms in bench_r["specimens"][0]["results"][key]["frame_ms"]]
+            ratios = [p["vtk_median_ms"] / p[key] for p in per_round]
+            rows.append((label, bench["device"]["name"], frames, ratios))
     print(f"{SIZE[0]}x{SIZE[1]}x{SIZE[2]}x3 uint8, spacing {SPACING} µm, 512x512, step {STEP_UM} µm, shaded, "
-          f"{args.cameras} orbit cameras; load average {load_before[0]:.2f} before, {load_after[0]:.2f} after")
-    print(f"{'renderer':<38} {'where':<28} {'median ms':>10} {'min–max ms':>16} {'VTK / it':>9}")
-    for label, where, med, frames in rows:
-        print(f"{label:<38} {where[:28]:<28} {med:>10.1f} {min(frames):>7.1f}–{max(frames):<8.1f} "
-              f"{vtk_median / med:>8.2f}x")
+          f"{args.cameras} orbit cameras, {args.rounds} rounds; "
+          f"load average {load_before[0]:.2f} before, {load_after[0]:.2f} after")
+    print(f"{'renderer':<38} {'where':<28} {'median ms':>10} {'min–max ms':>16} {'VTK / it':>9}  rounds' ratios")
+    for label, where, frames, ratios in rows:
+        ratio = f"{statistics.median(ratios):>8.2f}x" if ratios else f"{1:>8.2f}x"
+        spread = "  " + " ".join(f"{x:.2f}" for x in ratios) if ratios else ""
+        print(f"{label:<38} {where[:28]:<28} {statistics.median(frames):>10.1f} "
+              f"{min(frames):>7.1f}–{max(frames):<8.1f} {ratio}{spread}")
     if "adaptive" in specimen["results"]:
         print(f"tinviz adaptive: {specimen['results']['adaptive']['median_rays_per_pixel']:.3f} rays per pixel")
     if args.image:
         print(f"side by side (camera {args.image_camera}, VTK left, tinviz right): {args.image}")
     if args.json:
-        print(json.dumps({"vtk_frame_ms": vtk_ms, "vtk_median_ms": vtk_median, "tinviz": bench,
-                          "load_average": [load_before, load_after]}))
+        print(json.dumps({"rounds": [{"vtk_frame_ms": vtk_r, "tinviz": bench_r} for bench_r, vtk_r in rounds],
+                          "per_round": per_round, "load_average": [load_before, load_after]}))
     return 0
 
 
