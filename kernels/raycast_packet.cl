@@ -24,7 +24,10 @@
  * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
  *
  * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl; TZ_LOD 0 when the frame
- * uses level 0 alone (level of detail off), 1 (the default) when rays may use coarser levels.
+ * uses level 0 alone (level of detail off), 1 (the default) when rays may use coarser levels;
+ * TZ_BRICK_CACHE 1 (with TZ_LOD 0): level 0 is read from the brick cache as raycast.cl reads it,
+ * each lane from its brick's slot where the brick is resident and from the kernels' level 0
+ * (the stand-in) where not.
  * With TZ_LOD 0, what depends on a lane's level is the same for every lane and stays scalar:
  * the per-lane level state costs some twenty vector registers in the sample loop, where the
  * 24 registers of trilinear vertex values already live (measured: docs/performance.md).
@@ -37,6 +40,12 @@
 #endif
 #ifndef TZ_LOD
 #define TZ_LOD 1
+#endif
+#ifndef TZ_BRICK_CACHE
+#define TZ_BRICK_CACHE 0
+#endif
+#if TZ_BRICK_CACHE && TZ_LOD
+#error "the brick cache serves frames of one level (TZ_LOD 0)"
 #endif
 
 #include "tinviz_shared.h"
@@ -56,6 +65,27 @@ inline uint4 tz_voxel_words(global const TZ_SAMPLE_T* voxel) {
     if (TZ_VOXEL_WORDS == 1) return (uint4)(as_uint(vload4(0, p)), 0u, 0u, 0u);
     if (TZ_VOXEL_WORDS == 2) return (uint4)(as_uint2(vload8(0, p)), 0u, 0u);
     return as_uint4(vload16(0, p));
+}
+
+/* One vertex of eight lanes, all channels, from channel-interleaved voxels: `at` is each lane's
+ * voxel in samples from p; where `take`, values[l][n] becomes channel l's sample. */
+inline void tz_read_vertex8(global const TZ_SAMPLE_T* p, uint8 at, int8 take, int n,
+                            float8 values[TZ_CHANNELS][8]) {
+    const uint4 b0 = tz_voxel_words(p + at.s0), b1 = tz_voxel_words(p + at.s1), b2 = tz_voxel_words(p + at.s2),
+                b3 = tz_voxel_words(p + at.s3), b4 = tz_voxel_words(p + at.s4), b5 = tz_voxel_words(p + at.s5),
+                b6 = tz_voxel_words(p + at.s6), b7 = tz_voxel_words(p + at.s7);
+    uint8 words[4];
+    words[0] = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
+    words[1] = TZ_VOXEL_WORDS > 1 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y) : (uint8)0u;
+    words[2] = TZ_VOXEL_WORDS > 2 ? (uint8)(b0.z, b1.z, b2.z, b3.z, b4.z, b5.z, b6.z, b7.z) : (uint8)0u;
+    words[3] = TZ_VOXEL_WORDS > 3 ? (uint8)(b0.w, b1.w, b2.w, b3.w, b4.w, b5.w, b6.w, b7.w) : (uint8)0u;
+    const uint mask = (1u << TZ_SAMPLE_BITS) - 1u;
+    #pragma unroll
+    for (int l = 0; l < TZ_CHANNELS; ++l) {
+        const int bit = l * TZ_SAMPLE_BITS;
+        const float8 fetched = convert_float8((words[bit / 32] >> (uint)(bit % 32)) & mask);
+        values[l][n] = select(values[l][n], fetched, take);
+    }
 }
 
 /* For E9's addresses computed by shifts (brick edge 2^shift): the voxels of a row of bricks
@@ -156,7 +186,13 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
                               constant TzGridParams* grid, const TzCamera camera,
                               const uint accelerations, global float* channel_images,
                               global float* combined_image, global const uint* pixel_list,
-                              const int pixel_count, global float* opacity_image) {
+                              const int pixel_count, global float* opacity_image
+#if TZ_BRICK_CACHE
+                              , global const TZ_SAMPLE_T* cache_voxels, global const uint* page_table,
+                              global const uchar* brick_masks, global uchar* wanted_bricks,
+                              constant TzBrickCacheParams* cache
+#endif
+                              ) {
     const int first = (int)get_global_id(0) * TZ_LANES;
     int out[TZ_LANES]; /* where each lane's results go; -1: no pixel (past the row or the list) */
     int plane;
@@ -181,6 +217,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
     int live_l[TZ_LANES], first_l[TZ_LANES];
+#if TZ_BRICK_CACHE
+    /* Level 0 at full resolution (the cache's grid), as raycast.cl. */
+    const float spacing0[3] = {cache->spacing_um[0], cache->spacing_um[1], cache->spacing_um[2]};
+    float og0_l[3][TZ_LANES], dg0_l[3][TZ_LANES];
+#endif
     /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
     const int levels = TZ_LOD && params->lod_levels > 1 ? params->lod_levels : 1;
     const float theta = tz_pixel_angle(&camera);
@@ -220,6 +261,13 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             dg_l[a][j] = g[a];
         }
 #endif
+#if TZ_BRICK_CACHE
+        tz_grid_ray(origin, d, spacing0, o, g);
+        for (int a = 0; a < 3; ++a) {
+            og0_l[a][j] = o[a];
+            dg0_l[a][j] = g[a];
+        }
+#endif
     }
     plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
 
@@ -239,6 +287,20 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 #endif
         dir[a] = vload8(0, dir_l[a]);
     }
+#if TZ_BRICK_CACHE
+    float8 og0[3], dg0[3];
+    int last_cell0[3];
+    float inv_spacing0[3];
+    for (int a = 0; a < 3; ++a) {
+        og0[a] = vload8(0, og0_l[a]);
+        dg0[a] = vload8(0, dg0_l[a]);
+        last_cell0[a] = cache->cells[a] - 1;
+        inv_spacing0[a] = 1.0f / spacing0[a];
+    }
+    const int E = TZ_CACHE_BRICK_EDGE, A = TZ_CACHE_SLOT_EDGE;
+    /* Per lane: the brick last entered, the channels that may show in it, its slot. */
+    int8 cached_brick = -1, brick_channels = 0, brick_slot = (int8)(int)TZ_NOT_RESIDENT;
+#endif
     float8 tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         tau[l] = 1.0f;
@@ -419,6 +481,58 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         /* (Casts to int8 below: a no-op for TZ_LOD's per-lane values, a splat of the scalars.) */
         const int8 stride = (int8)1 << max((int8)level, (int8)0);
 
+#if TZ_BRICK_CACHE
+        /* raycast.cl's brick step, lane by lane: level 0's cell and brick; the brick's channels
+         * and slot when the lane enters it, and a mark that the frame wanted it. */
+        int8 cell0[3];
+        float8 frac0[3];
+        #pragma unroll
+        for (int a = 0; a < 3; ++a) {
+            const float8 g = og0[a] + t * dg0[a];
+            cell0[a] = clamp(convert_int8(g), (int8)0, (int8)last_cell0[a]);
+            frac0[a] = fmin(fmax(g - convert_float8(cell0[a]), 0.0f), 1.0f);
+        }
+        const int8 brick_x = cell0[0] / E, brick_y = cell0[1] / E, brick_z = cell0[2] / E;
+        const int8 brick = (brick_z * cache->bricks[1] + brick_y) * cache->bricks[0] + brick_x;
+        const int8 new_brick = here & (brick != cached_brick);
+        if (tz_any(new_brick)) {
+            const int8 safe_brick = select((int8)0, brick, new_brick);
+            brick_channels = select(brick_channels, tz_gather_uchar(brick_masks, safe_brick), new_brick);
+            brick_slot = select(brick_slot, tz_gather_uint(page_table, safe_brick), new_brick);
+            cached_brick = select(cached_brick, brick, new_brick);
+            /* What the frame touched: the host makes these resident for the next pass. */
+            int mark_l[TZ_LANES], brick_l[TZ_LANES];
+            vstore8(new_brick & (brick_channels != 0), 0, mark_l);
+            vstore8(brick, 0, brick_l);
+            for (int j = 0; j < TZ_LANES; ++j)
+                if (mark_l[j]) wanted_bricks[brick_l[j]] = (uchar)1;
+        }
+        const int8 empty_brick = here & (brick_channels == 0);
+        if (skip_empty && tz_any(empty_brick)) {
+            /* A lane in a brick no channel shows in goes on to the brick's far side, as
+             * raycast.cl (the last sample before the exit, less one); the packet advances by the
+             * smallest step of its live lanes, a lane that samples here taking none. */
+            float8 exit = 1e30f;
+            const int8 b[3] = {brick_x, brick_y, brick_z};
+            #pragma unroll
+            for (int a = 0; a < 3; ++a) {
+                exit = select(exit, fmin(exit, (convert_float8((b[a] + 1) * E) - og0[a]) / dg0[a]), dg0[a] > 0.0f);
+                exit = select(exit, fmin(exit, (convert_float8(b[a] * E) - og0[a]) / dg0[a]), dg0[a] < 0.0f);
+            }
+            const int8 before_exit = convert_int8(ceil((exit - t_start) / step)) - 2;
+            int8 leave_out = select((int8)0, max(before_exit - (int8)k, (int8)0) + 1, empty_brick);
+            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
+            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+            if (advance > 0) {
+                k += advance;
+                continue;
+            }
+        }
+        /* Lanes whose brick shows: from its slot where resident, else from the stand-in. */
+        const int8 resident = here & (brick_channels != 0) & (brick_slot != (int8)(int)TZ_NOT_RESIDENT);
+        const int8 standin = here & (brick_channels != 0) & ~resident;
+#endif
+
         /* tz_locate */
         int8 cell[3];
         float8 frac[3];
@@ -430,10 +544,26 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         }
         /* Cells are numbered across the levels (cell_offset), as raycast.cl. */
         const int8 index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
+#if TZ_BRICK_CACHE
+        for (int a = 0; a < 3; ++a) frac[a] = select(frac[a], frac0[a], resident);
+        /* The stand-in's distance field says nothing of level 0's bricks within its radius: no
+         * jump, only the sample is left out (raycast.cl). */
+        const int8 safe_index = select((int8)0, index, standin);
+#else
         const int8 safe_index = select((int8)0, index, located); /* valid for idle lanes too */
+#endif
 
         int8 active; /* channels that may contribute at each lane's sample */
         int8 after = (int8)k + stride; /* each lane's next sample after this one */
+#if TZ_BRICK_CACHE
+        if (skip_empty) {
+            const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
+            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), standin & (free_cells == 0));
+        } else {
+            active = select((int8)0, (int8)all_channels, standin);
+        }
+        active = select(active, brick_channels, resident);
+#else
         if (skip_empty) {
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
             /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
@@ -477,6 +607,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         } else {
             active = select((int8)0, (int8)all_channels, here);
         }
+#endif
 #if TZ_LOD
         next = select(next, after, here);
 #endif
@@ -489,66 +620,82 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         }
 
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
+#if TZ_BRICK_CACHE
+        /* A lane's cell: the stand-in's index, or for a resident lane (negative) level 0's. */
+        const int8 index0 = (cell0[2] * cache->cells[1] + cell0[1]) * cache->cells[0] + cell0[0];
+        const int8 cell_key = select(index, -2 - index0, resident);
+        const int8 entering = sampling & (cell_key != cached_cell);
+        const int8 from_grid = entering & ~resident;
+#else
+        const int8 cell_key = index;
         const int8 entering = sampling & (index != cached_cell);
+        const int8 from_grid = entering;
+#endif
         if (tz_any(entering)) {
-            int8 g0, g1, h0, h1, i0, i1;
-            if (brick_shift >= 0) {
-                const int8 x0 = select((int8)0, cell[0], entering), y0 = select((int8)0, cell[1], entering),
-                           z0 = select((int8)0, cell[2], entering);
-                const int8 x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
-                const int b = brick_shift;
-                g0 = ((x0 >> b) << (3 * b)) + (x0 & brick_mask);
-                g1 = ((x1 >> b) << (3 * b)) + (x1 & brick_mask);
-                h0 = (y0 >> b) * (int8)brick_row + ((y0 & brick_mask) << b);
-                h1 = (y1 >> b) * (int8)brick_row + ((y1 & brick_mask) << b);
-                i0 = (z0 >> b) * (int8)brick_slab + ((z0 & brick_mask) << (2 * b));
-                i1 = (z1 >> b) * (int8)brick_slab + ((z1 & brick_mask) << (2 * b));
-            } else {
-                const int8 cx = select((int8)table_g, table_g + cell[0], entering);
-                const int8 cy = select((int8)table_h, table_h + cell[1], entering);
-                const int8 cz = select((int8)table_i, table_i + cell[2], entering);
-                g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
-                h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
-                i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
-            }
-            int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
-                               g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
-            const int8 entered = select((int8)0, index, entering);
-            const int8 flags = tz_gather_uint(homogeneous_flags, entered >> 5);
-            homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
-                                 entering);
-            cached_cell = select(cached_cell, index, entering);
-            const int8 lane_base = select((int8)0, (int8)voxel_offset, entering);
-            if (interleaved) {
-                const uint mask = (1u << TZ_SAMPLE_BITS) - 1u;
-                #pragma unroll
-                for (int n = 0; n < 8; ++n) {
-                    const int8 base = lane_base + address[n] * voxel_stride;
-                    const uint4 b0 = tz_voxel_words(voxels + base.s0), b1 = tz_voxel_words(voxels + base.s1),
-                                b2 = tz_voxel_words(voxels + base.s2), b3 = tz_voxel_words(voxels + base.s3),
-                                b4 = tz_voxel_words(voxels + base.s4), b5 = tz_voxel_words(voxels + base.s5),
-                                b6 = tz_voxel_words(voxels + base.s6), b7 = tz_voxel_words(voxels + base.s7);
-                    uint8 words[4];
-                    words[0] = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
-                    words[1] = TZ_VOXEL_WORDS > 1 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y) : (uint8)0u;
-                    words[2] = TZ_VOXEL_WORDS > 2 ? (uint8)(b0.z, b1.z, b2.z, b3.z, b4.z, b5.z, b6.z, b7.z) : (uint8)0u;
-                    words[3] = TZ_VOXEL_WORDS > 3 ? (uint8)(b0.w, b1.w, b2.w, b3.w, b4.w, b5.w, b6.w, b7.w) : (uint8)0u;
-                    #pragma unroll
-                    for (int l = 0; l < TZ_CHANNELS; ++l) {
-                        const int bit = l * TZ_SAMPLE_BITS;
-                        const float8 fetched = convert_float8((words[bit / 32] >> (uint)(bit % 32)) & mask);
-                        values[l][n] = select(values[l][n], fetched, entering);
-                    }
+            cached_cell = select(cached_cell, cell_key, entering);
+            if (tz_any(from_grid)) {
+                int8 g0, g1, h0, h1, i0, i1;
+                if (brick_shift >= 0) {
+                    const int8 x0 = select((int8)0, cell[0], from_grid), y0 = select((int8)0, cell[1], from_grid),
+                               z0 = select((int8)0, cell[2], from_grid);
+                    const int8 x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
+                    const int b = brick_shift;
+                    g0 = ((x0 >> b) << (3 * b)) + (x0 & brick_mask);
+                    g1 = ((x1 >> b) << (3 * b)) + (x1 & brick_mask);
+                    h0 = (y0 >> b) * (int8)brick_row + ((y0 & brick_mask) << b);
+                    h1 = (y1 >> b) * (int8)brick_row + ((y1 & brick_mask) << b);
+                    i0 = (z0 >> b) * (int8)brick_slab + ((z0 & brick_mask) << (2 * b));
+                    i1 = (z1 >> b) * (int8)brick_slab + ((z1 & brick_mask) << (2 * b));
+                } else {
+                    const int8 cx = select((int8)table_g, table_g + cell[0], from_grid);
+                    const int8 cy = select((int8)table_h, table_h + cell[1], from_grid);
+                    const int8 cz = select((int8)table_i, table_i + cell[2], from_grid);
+                    g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
+                    h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
+                    i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
                 }
-            } else {
-                for (int n = 0; n < 8; ++n)
-                    for (int l = 0; l < TZ_CHANNELS; ++l) {
-                        const int8 i = lane_base + address[n] * voxel_stride + l * channel_stride;
-                        const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
-                                                        voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
-                        values[l][n] = select(values[l][n], fetched, entering);
-                    }
+                int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                                   g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+                const int8 entered = select((int8)0, index, from_grid);
+                const int8 flags = tz_gather_uint(homogeneous_flags, entered >> 5);
+                homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
+                                     from_grid);
+                const int8 lane_base = select((int8)0, (int8)voxel_offset, from_grid);
+                if (interleaved) {
+                    #pragma unroll
+                    for (int n = 0; n < 8; ++n)
+                        tz_read_vertex8(voxels, as_uint8(lane_base + address[n] * voxel_stride), from_grid, n, values);
+                } else {
+                    for (int n = 0; n < 8; ++n)
+                        for (int l = 0; l < TZ_CHANNELS; ++l) {
+                            const int8 i = lane_base + address[n] * voxel_stride + l * channel_stride;
+                            const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
+                                                            voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
+                            values[l][n] = select(values[l][n], fetched, from_grid);
+                        }
+                }
             }
+#if TZ_BRICK_CACHE
+            const int8 from_slot = entering & resident;
+            if (tz_any(from_slot)) {
+                /* raycast.cl's read of a resident cell: its eight vertices in the brick's slot, all
+                 * channels; homogeneous where they agree in every channel (the flags' definition),
+                 * so that a frame with every brick resident is the uncapped frame bit for bit. */
+                const int C = TZ_CHANNELS, dx = C, dy = A * C, dz = A * A * C;
+                const int offsets[8] = {0, dx, dy, dz, dx + dz, dy + dz, dx + dy, dx + dy + dz};
+                const int8 in_brick =
+                    (((cell0[2] - brick_z * E) * A + cell0[1] - brick_y * E) * A + cell0[0] - brick_x * E) * C;
+                /* Unsigned: the slots may hold more than 2^31 samples (their offsets are 32-bit). */
+                const uint8 slot_base =
+                    select((uint8)0u, as_uint8(brick_slot) * (uint)cache->slot_samples + as_uint8(in_brick), from_slot);
+                #pragma unroll
+                for (int n = 0; n < 8; ++n) tz_read_vertex8(cache_voxels, slot_base + (uint)offsets[n], from_slot, n, values);
+                int8 equal = -1;
+                for (int l = 0; l < TZ_CHANNELS; ++l)
+                    for (int n = 1; n < 8; ++n) equal &= values[l][n] == values[l][0];
+                homogeneous = select(homogeneous, use_homogeneous ? equal : (int8)0, from_slot);
+            }
+#endif
         }
 
         float8 weights[8]; /* tz_trilinear_weights, shared by all channels */
@@ -564,6 +711,14 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             weights[5] = ixy * z;
             weights[6] = xy * iz;
             weights[7] = xy * z;
+        }
+        /* The gradient's cells per µm: the lane's grid's (tz_physical_gradient). */
+        float8 gradient_scale[3];
+        for (int a = 0; a < 3; ++a) {
+            gradient_scale[a] = inv_spacing[a];
+#if TZ_BRICK_CACHE
+            gradient_scale[a] = select(gradient_scale[a], (float8)inv_spacing0[a], resident);
+#endif
         }
         const int any_homogeneous = tz_any(homogeneous & sampling);
         const int any_general = tz_any(~homogeneous & sampling);
@@ -661,7 +816,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
             if (params->shading && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
                 float8 grad[3];
                 tz_gradient8(v, frac[0], frac[1], frac[2], grad);
-                for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * inv_spacing[a], (float8)0.0f, homogeneous);
+                for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * gradient_scale[a], (float8)0.0f, homogeneous);
                 const float8 len2 = grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2];
                 const int8 has_normal = len2 > 1e-20f;
                 const float8 inv_len = 1.0f / sqrt(select((float8)1.0f, len2, has_normal));

@@ -15,6 +15,10 @@ namespace {
 
 std::size_t sampleBytes(const Volume& volume) { return volume.sample_type == SampleType::UInt8 ? 1 : 2; }
 
+// The packet kernel reads a vertex's channels as whole 32-bit words (tz_voxel_words), past the
+// last slot's last vertex by up to 15 bytes (5 channels of 16 bits: 10 bytes read as 16).
+constexpr std::uint64_t kOverReadBytes = 16;
+
 std::size_t slotSamples(const Volume& volume) {
     const std::size_t a = BrickCache::kBrickEdge + 1;
     return a * a * a * volume.channels.size();
@@ -26,9 +30,9 @@ std::uint64_t BrickCache::slotBytes(const Volume& volume) { return slotSamples(v
 
 std::size_t BrickCache::slotsFitting(const Volume& volume, std::uint64_t bytes, std::uint64_t buffer_limit) {
     const std::uint64_t bricks = CellBricks::of(volume.size, kBrickEdge).count();
-    const std::uint64_t fixed = bricks * kBytesPerBrick + sizeof(TzBrickCacheParams);
+    const std::uint64_t fixed = bricks * kBytesPerBrick + sizeof(TzBrickCacheParams) + kOverReadBytes;
     const std::uint64_t n = bytes > fixed ? (bytes - fixed) / slotBytes(volume) : 0;
-    return std::size_t(std::min<std::uint64_t>({n, bricks, buffer_limit / slotBytes(volume), 0xffffffffull / slotSamples(volume)}));
+    return std::size_t(std::min<std::uint64_t>({n, bricks, (buffer_limit > kOverReadBytes ? buffer_limit - kOverReadBytes : 0) / slotBytes(volume), 0xffffffffull / slotSamples(volume)}));
 }
 
 BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
@@ -53,7 +57,7 @@ BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::siz
     wanted_.assign(bricks, 0);
     stats_.bricks = bricks;
     stats_.slots = slots_;
-    voxels_ = cl::Buffer(context, CL_MEM_READ_ONLY, slots_ * slotBytes(volume));
+    voxels_ = cl::Buffer(context, CL_MEM_READ_ONLY, slots_ * slotBytes(volume) + kOverReadBytes);
     page_table_buffer_ = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bricks * sizeof(std::uint32_t),
                                     page_table_.data());
     masks_ = cl::Buffer(context, CL_MEM_READ_ONLY, bricks);
@@ -62,7 +66,7 @@ BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::siz
 }
 
 std::uint64_t BrickCache::deviceBytes() const {
-    return std::uint64_t(slots_) * slotBytes(volume_) + stats_.bricks * kBytesPerBrick + sizeof(params_);
+    return std::uint64_t(slots_) * slotBytes(volume_) + kOverReadBytes + stats_.bricks * kBytesPerBrick + sizeof(params_);
 }
 
 void BrickCache::clear() {

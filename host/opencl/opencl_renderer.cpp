@@ -134,7 +134,7 @@ struct OpenClRenderer::State {
         cl::Kernel kernel;
     };
     std::optional<RayProgram> single_level, multi_level;
-    std::optional<RayProgram> cached;  // raycast.cl with TZ_BRICK_CACHE, for frames through the brick cache
+    std::optional<RayProgram> cached;  // the kernel with TZ_BRICK_CACHE, for frames through the brick cache
     double build_ms = 0;     // all builds so far
     bool from_cache = true;  // all of them loaded from the cache
 
@@ -142,11 +142,13 @@ struct OpenClRenderer::State {
         const bool lod = levels > 1 && kernel_kind == RayKernel::Packet;
         std::optional<RayProgram>& slot = through_cache ? cached : lod ? multi_level : single_level;
         if (!slot) {
-            const bool packet = kernel_kind == RayKernel::Packet && !through_cache;
+            // Frames through the cache have one level (the host sees to it): TZ_LOD=0.
+            const bool packet = kernel_kind == RayKernel::Packet;
+            const std::string cache_option = through_cache ? " -DTZ_BRICK_CACHE=1" : "";
             const std::string program_options =
-                through_cache ? build_options + " -DTZ_BRICK_CACHE=1"
-                : packet      ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}", build_options, lanes, lod ? 1 : 0)
-                              : build_options;
+                packet ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}{}", build_options, lanes, lod && !through_cache ? 1 : 0,
+                                     cache_option)
+                       : build_options + cache_option;
             RayProgram built;
             built.program = buildProgram(context, device, packet ? "raycast_packet.cl" : "raycast.cl", program_options);
             built.kernel = cl::Kernel(built.program.program, packet ? "tz_raycast_packet" : "tz_raycast");
@@ -739,7 +741,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         const bool cached = s.cache && cache_frame;
         s.last_frame_cached = cached;
         cl::Kernel& kernel = s.kernelFor(levels, cached);
-        const int lanes = cached ? 1 : s.lanes;  // rays per work-item of the kernel in use
+        const int lanes = s.lanes;  // rays per work-item of the kernel in use
         int arg = 0;
         kernel.setArg(arg++, s.voxels);
         kernel.setArg(arg++, s.brick_tables);
@@ -846,7 +848,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         s.times.frame_ms = msSince(start);
         s.times.cast_ms = msSince(cast_start);
         spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms{}, kernel {:.1f} ms, frame {:.1f} ms", w, h,
-                      rayKernelName(cached ? RayKernel::PerRay : s.kernel_kind), s.times.classify_ms,
+                      rayKernelName(s.kernel_kind), s.times.classify_ms,
                       s.times.classification_deferred ? " (deferred: cast without empty-space skipping)" : "",
                       s.times.kernel_ms, s.times.frame_ms);
         return result;
@@ -857,9 +859,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
-RayKernel OpenClRenderer::kernel() const {
-    return state_->last_frame_cached ? RayKernel::PerRay : state_->kernel_kind;
-}
+RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
 double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
 int OpenClRenderer::finestLevel() const { return state_->first_level; }

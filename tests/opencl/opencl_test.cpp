@@ -999,11 +999,12 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
     };
     const Viewpoint views[] = {{"inside", {0.3 * e[0], 0.4 * e[1], 0.5 * e[2]}, {0.9 * e[0], 0.7 * e[1], 0.6 * e[2]}},
                           {"outside", {0.5 * e[0], -1.2 * e[1], 1.5 * e[2]}, {0.5 * e[0], 0.5 * e[1], 0.5 * e[2]}}};
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
     for (const Viewpoint& view : views)
         for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive})
             for (unsigned accelerations : {0xffu, 0u}) {
-                const std::string what =
-                    fmt::format("{}, {}, accelerations {}", view.name, renderModeName(mode), accelerations ? "on" : "off");
+                const std::string what = fmt::format("{} kernel, {}, {}, accelerations {}", rayKernelName(kernel),
+                                                     view.name, renderModeName(mode), accelerations ? "on" : "off");
                 scene.camera.eye = view.eye;
                 scene.camera.look_at = view.look_at;
                 scene.camera.fov_deg = 70;
@@ -1011,7 +1012,7 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                 const RenderSetup setup = resolveScene(scene, v);
                 OpenClOptions o;
                 o.device = testDevice();
-                o.kernel = RayKernel::PerRay;
+                o.kernel = kernel;
                 OpenClRenderer uncapped(v, o);
                 uncapped.setAccelerations(accelerations ? o.accelerations : 0u);
                 const RenderResult full = uncapped.render(setup);
@@ -1019,13 +1020,12 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                 // The volume needs about 6.0 MB with its masks and field: 5.6 MB leave level 0
                 // off the device but hold all 144 bricks' slots (4.2 MB) beside level 2.
                 o.device_budget_bytes = 5600 * 1000;
-                o.kernel = RayKernel::Auto;  // the cache runs one ray per work-item regardless
                 OpenClRenderer capped(v, o);
                 capped.setAccelerations(accelerations ? o.accelerations : 0u);
                 const RenderResult result = capped.render(setup);
                 const BrickCacheStats* stats = capped.brickCache();
                 ASSERT_NE(stats, nullptr) << what;
-                EXPECT_EQ(capped.kernel(), RayKernel::PerRay) << what;
+                EXPECT_EQ(capped.kernel(), kernel) << what;
                 EXPECT_EQ(stats->bricks, 144u) << what;
                 EXPECT_GE(stats->slots, 144u) << what;
                 EXPECT_GT(capped.finestLevel(), 0) << what;
@@ -1057,6 +1057,7 @@ TEST(OpenClRenderer, TheBrickCacheIsExactForEightBitSamplesAndChannelPlanes) {
         bool interleave;
         std::uint64_t budget;  // under the volume's need, over the stand-in and every slot
     };
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
     for (const Variant& variant : {Variant{1, true, 1900 * 1000}, Variant{2, false, 2600 * 1000}}) {
         const Volume v = brickCacheVolume(variant.channels, SampleType::UInt8);
         Scene scene = rampScene(variant.channels, {20, 250}, 0.5, 40, 32);
@@ -1068,13 +1069,14 @@ TEST(OpenClRenderer, TheBrickCacheIsExactForEightBitSamplesAndChannelPlanes) {
         scene.camera.look_at = Vec3{0.9 * e[0], 0.7 * e[1], 0.6 * e[2]};
         scene.camera.fov_deg = 70;
         for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip}) {
-            const std::string what = fmt::format("{} channel(s), {}, {}", variant.channels,
-                                                 variant.interleave ? "interleaved" : "planes", renderModeName(mode));
+            const std::string what = fmt::format("{} kernel, {} channel(s), {}, {}", rayKernelName(kernel),
+                                                 variant.channels, variant.interleave ? "interleaved" : "planes",
+                                                 renderModeName(mode));
             scene.render.mode = mode;
             const RenderSetup setup = resolveScene(scene, v);
             OpenClOptions o;
             o.device = testDevice();
-            o.kernel = RayKernel::PerRay;
+            o.kernel = kernel;
             o.interleave_channels = variant.interleave;
             const RenderResult full = OpenClRenderer(v, o).render(setup);
             o.device_budget_bytes = variant.budget;
