@@ -2,6 +2,7 @@
 #include "host/accel/pyramid.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "host/parallel_tasks.h"
 
@@ -99,6 +100,25 @@ int lodLevelCount(const std::array<int, 3>& size) {
         ++levels;
     }
     return levels;
+}
+
+int lodLevelsReached(const TzRenderParams& params, const TzCamera& camera, int levels) {
+    double farthest = 0;
+    for (int corner = 0; corner < 8; ++corner) {
+        double d2 = 0;
+        for (int a = 0; a < 3; ++a) {
+            const double at = (corner >> a & 1) ? double(params.size[a] - 1) * double(params.spacing_um[a]) : 0.0;
+            d2 += (at - double(camera.eye[a])) * (at - double(camera.eye[a]));
+        }
+        farthest = std::max(farthest, std::sqrt(d2));
+    }
+    // The kernels round in float: a sample's t and a level's start may each be off by a few
+    // units in the last place, and a ray's last sample may lie a step past its exit.
+    const double reach = farthest * (1 + 1e-4) + 2.0 * double(params.step_um);
+    const double theta = double(tz_pixel_angle(&camera));
+    int reached = 1;
+    while (reached < levels && double(params.lod_scale_um) * double(1 << reached) / theta <= reach) ++reached;
+    return reached;
 }
 
 Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions) {

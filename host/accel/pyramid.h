@@ -23,6 +23,13 @@ enum class LodReduction { Average, Max };
 // would have fewer than 4 voxels along x or y.
 int lodLevelCount(const std::array<int, 3>& size);
 
+// How many of a frame's `levels` its rays can reach: level l starts where a pixel's footprint
+// reaches lod_scale_um · 2^l (tz_lod_starts, with the camera's pixel angle), and no sample lies
+// farther from the eye than the volume box's farthest corner. Conservative: a level counts
+// unless its start lies beyond that corner by a margin for rounding. Where it is 1, the frame
+// takes every sample index on level 0, as a frame with level of detail off does.
+int lodLevelsReached(const TzRenderParams& params, const TzCamera& camera, int levels);
+
 // Level l+1's size and spacing from level l's.
 std::array<int, 3> coarserSize(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
 std::array<double, 3> coarserSpacing(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);

@@ -694,13 +694,25 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 s.setUpLevels(requested, reductions, false, setup);
         }
         const int levels = std::min(requested, s.levels_built);
+        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
+        // times farther (the footprint they follow is the full-resolution one's).
+        const float lod_scale_um = setup.params.lod_scale_um * float(1 << s.first_level);
+        // Where no ray reaches level 1, every sample index is on level 0, as with level of
+        // detail off: only level 0 is classified, and the packet kernel's single-level variant
+        // casts the same samples without the lanes' level bookkeeping (docs/level-of-detail.md,
+        // "Frames that stay on level 0").
+        {
+            TzRenderParams reach = setup.params;
+            reach.lod_scale_um = lod_scale_um;
+            s.times.levels_reached = levels > 1 ? lodLevelsReached(reach, setup.camera, levels) : 1;
+        }
         // The levels the frame reads are classified first (the brick cache's frames: all, with
         // its stand-in), unless it may do without (defer_classification): then a classification
         // of fewer levels is used as it is (placeholders for the rest), and a stale one, or none
         // for levels just built, is ignored by casting without skipping (the buffers of the
         // last classification stay bound: valid arguments the kernel then does not read).
         const bool current = s.classified && *s.classified == classificationKey(setup);
-        const int needed = s.cache || cache_frame ? s.levels_built : levels;
+        const int needed = s.cache || cache_frame ? s.levels_built : s.times.levels_reached;
         const bool buffers = s.distance() != nullptr && s.channel_masks() != nullptr;
         s.times.classification_deferred = !current && buffers && setup.defer_classification &&
                                           setup.sampling == Sampling::Exact && !s.cache && !cache_frame;
@@ -715,11 +727,9 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.combined_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float));
             s.image_capacity = pixels;
         }
-        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
-        // times farther (the footprint they follow is the full-resolution one's).
         s.frame_params = setup.params;
         s.frame_params.lod_levels = levels;
-        s.frame_params.lod_scale_um = setup.params.lod_scale_um * float(1 << s.first_level);
+        s.frame_params.lod_scale_um = lod_scale_um;
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &s.frame_params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
         const std::size_t table_bytes = setup.tables.size() * sizeof(float);
@@ -740,7 +750,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
         const bool cached = s.cache && cache_frame;
         s.last_frame_cached = cached;
-        cl::Kernel& kernel = s.kernelFor(levels, cached);
+        cl::Kernel& kernel = s.kernelFor(s.times.levels_reached, cached);
         const int lanes = s.lanes;  // rays per work-item of the kernel in use
         int arg = 0;
         kernel.setArg(arg++, s.voxels);

@@ -54,6 +54,9 @@ struct FrameTimes {
     // frame's size and scene cost once the volume is ready (the viewer sizes previews by it).
     double cast_ms = 0;
     bool classification_deferred = false;  // cast without skipping (RenderSetup::defer_classification)
+    // The pyramid levels the frame's rays could reach (lodLevelsReached; 1 with level of detail
+    // off): where 1, the packet kernel's single-level variant cast it.
+    int levels_reached = 1;
 };
 
 class OpenClRenderer {

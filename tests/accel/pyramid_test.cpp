@@ -4,6 +4,7 @@
 #include <algorithm>
 
 #include "host/accel/pyramid.h"
+#include "host/scene/scene.h"
 
 namespace tinviz {
 namespace {
@@ -168,6 +169,62 @@ TEST(LodPyramid, BothReductionsAreTheirDefinitionOnEveryShape) {
         EXPECT_EQ(fast.spacing_um, slow.spacing_um) << what;
         for (int l = 0; l < 2; ++l) EXPECT_EQ(fast.channels[l].voxels, slow.channels[l].voxels) << what << " channel " << l;
     }
+}
+
+// The deepest level any sample of any ray reaches, ray by ray as the casters step (jitter
+// included): the box's entry and exit, every index k from the first, tz_lod_starts' K.
+int deepestLevelCast(const RenderSetup& setup) {
+    const TzRenderParams& p = setup.params;
+    const TzCamera& camera = setup.camera;
+    const float box_max[3] = {float(p.size[0] - 1) * p.spacing_um[0], float(p.size[1] - 1) * p.spacing_um[1],
+                              float(p.size[2] - 1) * p.spacing_um[2]};
+    const float origin[3] = {camera.eye[0], camera.eye[1], camera.eye[2]};
+    const float theta = tz_pixel_angle(&camera);
+    int deepest = -1;
+    for (int y = 0; y < camera.height; ++y)
+        for (int x = 0; x < camera.width; ++x) {
+            float dir[3];
+            tz_ray_direction(&camera, float(x) + 0.5f, float(y) + 0.5f, dir);
+            float t_enter = 0, t_exit = 0;
+            if (!tz_intersect_box(origin, dir, box_max, &t_enter, &t_exit) || t_exit < 0) continue;
+            const float t_start = std::max(t_enter, 0.0f) + (p.jitter ? tz_jitter(x, y) * p.step_um : 0.0f);
+            int K[TZ_MAX_LOD_LEVELS];
+            tz_lod_starts(p.lod_levels, p.lod_scale_um, theta, t_start, p.step_um, 0, K);
+            for (int k = 0; t_start + float(k) * p.step_um <= t_exit; ++k)
+                deepest = std::max(deepest, int(tz_lod_level(K, p.lod_levels, k)));
+        }
+    return deepest;
+}
+
+// lodLevelsReached decides whether a frame may take the single-level kernel: it must count
+// every level a sample reaches, from inside the volume, just outside and far away, at several
+// biases, and say 1 where the rays stay on level 0 (else it would never help).
+TEST(LodLevelsReached, CountsEveryLevelASampleReaches) {
+    const Volume v = pointVolume({96, 80, 24}, {0.2, 0.2, 0.5}, 100, {40, 40, 12}, 4000);
+    const auto e = v.extentUm();
+    int single = 0, several = 0;
+    for (double bias : {-1.0, 0.0, 1.0})
+        for (double distance : {0.3, 0.8, 1.5, 3.0, 8.0, 30.0}) {
+            Scene scene;
+            scene.channels.resize(1);
+            scene.render.width = 64;
+            scene.render.height = 48;
+            scene.render.lod = true;
+            scene.render.lod_bias = bias;
+            scene.camera.eye = Vec3{0.6 * e[0], 0.45 * e[1], 0.5 * e[2] - distance * e[0]};
+            scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+            const RenderSetup setup = resolveScene(scene, v);
+            ASSERT_GT(setup.params.lod_levels, 2);
+            const int deepest = deepestLevelCast(setup);
+            ASSERT_GE(deepest, 0) << "no ray met the volume";
+            const int reached = lodLevelsReached(setup.params, setup.camera, setup.params.lod_levels);
+            EXPECT_GE(reached, deepest + 1) << "bias " << bias << ", distance " << distance;
+            EXPECT_LE(reached, deepest + 2) << "bias " << bias << ", distance " << distance << ": too cautious";
+            single += reached == 1;
+            several += deepest >= 2;
+        }
+    EXPECT_GT(single, 0) << "no camera stayed on level 0";
+    EXPECT_GT(several, 0) << "no camera reached level 2";
 }
 
 }  // namespace

@@ -473,6 +473,54 @@ TEST(OpenClRenderer, LevelOfDetailOffIgnoresTheUploadedPyramid) {
     }
 }
 
+// A level-of-detail frame whose rays all stay on level 0 (lodLevelsReached) is the frame with
+// level of detail off, bit for bit, also where the packet kernel's single-level variant casts
+// it and only level 0 is classified; one whose rays reach coarser levels is not.
+TEST(OpenClRenderer, LevelOfDetailFramesThatStayOnLevelZeroAreTheFramesWithoutIt) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    const auto e = s->volume.extentUm();
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = kernel;
+        OpenClRenderer renderer(s->volume, o);
+        struct Viewpoint {
+            const char* name;
+            Vec3 eye;
+            int width;
+            bool stays_on_level_0;
+        };
+        for (const Viewpoint& view : {Viewpoint{"inside", Vec3{0.45 * e[0], 0.4 * e[1], 0.5 * e[2]}, 320, true},
+                                 Viewpoint{"outside", Vec3{0.5 * e[0], 0.5 * e[1], -2.5 * e[0]}, 61, false}}) {
+            const std::string what = fmt::format("{} kernel, {}", rayKernelName(kernel), view.name);
+            Scene scene = s->scene;
+            scene.render.width = view.width;
+            scene.render.height = view.width * 3 / 4;
+            scene.camera.eye = view.eye;
+            scene.camera.look_at = Vec3{0.6 * e[0], 0.55 * e[1], 0.5 * e[2]};
+            scene.camera.fov_deg = 50;
+            const RenderSetup off = resolveScene(scene, s->volume);
+            scene.render.lod = true;
+            const RenderSetup on = resolveScene(scene, s->volume);
+            ASSERT_GT(on.params.lod_levels, 1) << what;
+            const RenderResult without = renderer.render(off);
+            const RenderResult with = renderer.render(on);
+            EXPECT_EQ(renderer.lastFrame().levels_reached == 1, view.stays_on_level_0) << what;
+            if (view.stays_on_level_0) {
+                EXPECT_EQ(with.combined.rgb, without.combined.rgb) << what;
+                for (std::size_t l = 0; l < with.channels.size(); ++l)
+                    EXPECT_EQ(with.channels[l].rgb, without.channels[l].rgb) << what << " channel " << l;
+            } else {
+                EXPECT_NE(with.combined.rgb, without.combined.rgb) << what << ": no ray reached a coarser level";
+            }
+            double energy = 0;
+            for (float x : without.combined.rgb) energy += x;
+            EXPECT_GT(energy, 1.0) << what << ": an empty frame proves nothing";
+        }
+    }
+}
+
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
     REQUIRE_OPENCL();
     // Brick edges that do and do not divide the volume, channels interleaved or in planes.
