@@ -132,6 +132,17 @@ inline int tz_max_lane(int8 v) {
     return max(b.x, b.y);
 }
 
+/* tz_locate for eight lanes: each lane's cell (clamped to the grid's last) and place in it. */
+inline void tz_locate8(const float8 og[3], const float8 dg[3], float8 t, const int8 last_cell[3], int8 cell[3],
+                       float8 frac[3]) {
+    #pragma unroll
+    for (int a = 0; a < 3; ++a) {
+        const float8 g = og[a] + t * dg[a];
+        cell[a] = clamp(convert_int8(g), (int8)0, last_cell[a]);
+        frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
+    }
+}
+
 /* E3 and E4 for eight lanes (tz_interpolate, tz_trilinear_gradient). */
 inline float8 tz_interpolate8(const float8 v[8], const float8 w[8]) {
     return v[0] * w[0] + v[1] * w[1] + v[2] * w[2] + v[3] * w[3] + v[4] * w[4] + v[5] * w[5] +
@@ -289,7 +300,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
     }
 #if TZ_BRICK_CACHE
     float8 og0[3], dg0[3];
-    int last_cell0[3];
+    int8 last_cell0[3];
     float inv_spacing0[3];
     for (int a = 0; a < 3; ++a) {
         og0[a] = vload8(0, og0_l[a]);
@@ -486,12 +497,7 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
          * and slot when the lane enters it, and a mark that the frame wanted it. */
         int8 cell0[3];
         float8 frac0[3];
-        #pragma unroll
-        for (int a = 0; a < 3; ++a) {
-            const float8 g = og0[a] + t * dg0[a];
-            cell0[a] = clamp(convert_int8(g), (int8)0, (int8)last_cell0[a]);
-            frac0[a] = fmin(fmax(g - convert_float8(cell0[a]), 0.0f), 1.0f);
-        }
+        tz_locate8(og0, dg0, t, last_cell0, cell0, frac0);
         const int8 brick_x = cell0[0] / E, brick_y = cell0[1] / E, brick_z = cell0[2] / E;
         const int8 brick = (brick_z * cache->bricks[1] + brick_y) * cache->bricks[0] + brick_x;
         const int8 new_brick = here & (brick != cached_brick);
@@ -533,14 +539,11 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
         const int8 standin = here & (brick_channels != 0) & ~resident;
 #endif
 
-        /* tz_locate */
         int8 cell[3];
         float8 frac[3];
-        #pragma unroll
-        for (int a = 0; a < 3; ++a) {
-            const float8 g = og[a] + t * dg[a];
-            cell[a] = clamp(convert_int8(g), (int8)0, (int8)last_cell[a]);
-            frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
+        {
+            const int8 last[3] = {(int8)last_cell[0], (int8)last_cell[1], (int8)last_cell[2]};
+            tz_locate8(og, dg, t, last, cell, frac);
         }
         /* Cells are numbered across the levels (cell_offset), as raycast.cl. */
         const int8 index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
