@@ -728,7 +728,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.image_capacity = pixels;
         }
         s.frame_params = setup.params;
-        s.frame_params.lod_levels = levels;
+        // Only the levels the rays can reach: the kernels' per-sample level search and jump
+        // landing loop over the levels (big1024 lod frames 0.81x with 3 or 4 of 6; the levels
+        // beyond start past every ray's exit, so the frame is the same).
+        s.frame_params.lod_levels = s.times.levels_reached;
         s.frame_params.lod_scale_um = lod_scale_um;
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &s.frame_params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
@@ -857,8 +860,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         }
         s.times.frame_ms = msSince(start);
         s.times.cast_ms = msSince(cast_start);
-        spdlog::debug("frame {}x{}, {} kernel: classify {:.1f} ms{}, kernel {:.1f} ms, frame {:.1f} ms", w, h,
-                      rayKernelName(s.kernel_kind), s.times.classify_ms,
+        spdlog::debug("frame {}x{}, {} kernel, {} level(s) reached: classify {:.1f} ms{}, kernel {:.1f} ms, frame {:.1f} ms",
+                      w, h, rayKernelName(s.kernel_kind), s.times.levels_reached, s.times.classify_ms,
                       s.times.classification_deferred ? " (deferred: cast without empty-space skipping)" : "",
                       s.times.kernel_ms, s.times.frame_ms);
         return result;
