@@ -421,9 +421,9 @@ struct OpenClRenderer::State {
 
     // Uploads `levels` levels of the volume (built with `reductions`) and their encodings, and
     // with `through_cache` (one level) the brick cache where level 0 does not fit and a cache
-    // would hold enough of what `setup` shows.
+    // would hold enough of what `setup` shows; `setup`'s frame reads the first `frame_levels`.
     void setUpLevels(int levels, const std::vector<LodReduction>& reductions, bool through_cache,
-                     const RenderSetup& setup) {
+                     const RenderSetup& setup, int frame_levels) {
         const auto start = std::chrono::steady_clock::now();
         const int channels = int(volume.channels.size());
         // A new set of levels replaces the old: freed first, so that both are never held (the
@@ -541,7 +541,7 @@ struct OpenClRenderer::State {
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).
-        if (releasing()) classify(setup, levels);
+        if (releasing()) classify(setup, std::min(levels, frame_levels));
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
         brick_tables = upload(brick_tables_host, "the brick tables");
@@ -676,6 +676,14 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
+        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
+        // times farther (the footprint they follow is the full-resolution one's).
+        const auto lodScaleUm = [&] { return setup.params.lod_scale_um * float(1 << s.first_level); };
+        const auto levelsReached = [&](int levels) {
+            TzRenderParams reach = setup.params;
+            reach.lod_scale_um = lodScaleUm();
+            return levels > 1 ? lodLevelsReached(reach, setup.camera, levels) : 1;
+        };
         const bool nothing_built = s.levels_requested == 0;
         // Through the brick cache: frames with one level, where level 0 does not fit. Iso
         // channels bisect through the levels' own tables, which the cache lacks.
@@ -687,25 +695,18 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             // Once the cache is set up, a frame it cannot serve renders from its stand-in level
             // alone, without a rebuild: the viewer's level-of-detail previews between full frames.
             const auto reductions = lodReductions(setup);
-            if (!s.cache || reductions != s.reductions_built) s.setUpLevels(1, reductions, true, setup);
+            if (!s.cache || reductions != s.reductions_built) s.setUpLevels(1, reductions, true, setup, 1);
         } else if (nothing_built || requested > 1 || s.first_level > 0) {
             const auto reductions = lodReductions(setup);
             if (nothing_built || requested > s.levels_requested || reductions != s.reductions_built)
-                s.setUpLevels(requested, reductions, false, setup);
+                s.setUpLevels(requested, reductions, false, setup, levelsReached(requested));
         }
         const int levels = std::min(requested, s.levels_built);
-        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
-        // times farther (the footprint they follow is the full-resolution one's).
-        const float lod_scale_um = setup.params.lod_scale_um * float(1 << s.first_level);
         // Where no ray reaches level 1, every sample index is on level 0, as with level of
         // detail off: only level 0 is classified, and the packet kernel's single-level variant
         // casts the same samples without the lanes' level bookkeeping (docs/level-of-detail.md,
         // "Frames that stay on level 0").
-        {
-            TzRenderParams reach = setup.params;
-            reach.lod_scale_um = lod_scale_um;
-            s.times.levels_reached = levels > 1 ? lodLevelsReached(reach, setup.camera, levels) : 1;
-        }
+        s.times.levels_reached = levelsReached(levels);
         // The levels the frame reads are classified first (the brick cache's frames: all, with
         // its stand-in), unless it may do without (defer_classification): then a classification
         // of fewer levels is used as it is (placeholders for the rest), and a stale one, or none
@@ -732,7 +733,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // landing loop over the levels (big1024 lod frames 0.81x with 3 or 4 of 6; the levels
         // beyond start past every ray's exit, so the frame is the same).
         s.frame_params.lod_levels = s.times.levels_reached;
-        s.frame_params.lod_scale_um = lod_scale_um;
+        s.frame_params.lod_scale_um = lodScaleUm();
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &s.frame_params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
         const std::size_t table_bytes = setup.tables.size() * sizeof(float);
