@@ -730,7 +730,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         }
         s.frame_params = setup.params;
         // Only the levels the rays can reach: the kernels' per-sample level search and jump
-        // landing loop over the levels (big1024 lod frames 0.81x with 3 or 4 of 6; the levels
+        // landing loop over the levels (big1024 lod frames 0.81x with 2 or 3 of 6; the levels
         // beyond start past every ray's exit, so the frame is the same).
         s.frame_params.lod_levels = s.times.levels_reached;
         s.frame_params.lod_scale_um = lodScaleUm();
