@@ -27,18 +27,9 @@
 
 /* Voxels are bricked (E9); channels interleaved per voxel (the default: one address serves all
  * channels) or kept in planes, as TzGridParams' strides say. */
-kernel void tz_raycast(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
-                       global const float* tables, global const float* color_tables,
-                       global const uchar* distance_field,
-                       global const uchar* channel_masks, global const uint* homogeneous_flags, constant TzRenderParams* params,
-                       constant TzGridParams* grid, const TzCamera camera,
-                       const uint accelerations, global float* channel_images,
-                       global float* combined_image, global const uint* pixel_list,
-                       const int pixel_count, global float* opacity_image
+kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
 #if TZ_BRICK_CACHE
-                       , global const TZ_SAMPLE_T* cache_voxels, global const uint* page_table,
-                       global const uchar* brick_masks, global uchar* wanted_bricks,
-                       constant TzBrickCacheParams* cache
+                       , TZ_BRICK_CACHE_ARGUMENTS
 #endif
                        ) {
     /* pixel_count == 0: one work-item per pixel of the frame (2-D range), images at frame

@@ -187,21 +187,12 @@ inline float8 tz_pow_int8(float8 x, int n) {
     return result;
 }
 
-/* The arguments are raycast.cl's, so the host drives both kernels alike. Work-item (gx, gy)
- * casts pixels x = 8·gx + j of row gy (frame mode), or entries 8·gx + j of the pixel list
- * (adaptive sampling's passes). */
-kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uint* brick_tables,
-                              global const float* tables, global const float* color_tables,
-                              global const uchar* distance_field, global const uchar* channel_masks,
-                              global const uint* homogeneous_flags, constant TzRenderParams* params,
-                              constant TzGridParams* grid, const TzCamera camera,
-                              const uint accelerations, global float* channel_images,
-                              global float* combined_image, global const uint* pixel_list,
-                              const int pixel_count, global float* opacity_image
+/* The arguments are raycast.cl's (TZ_RAYCAST_ARGUMENTS), so the host drives both kernels alike.
+ * Work-item (gx, gy) casts pixels x = 8·gx + j of row gy (frame mode), or entries 8·gx + j of
+ * the pixel list (adaptive sampling's passes). */
+kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
 #if TZ_BRICK_CACHE
-                              , global const TZ_SAMPLE_T* cache_voxels, global const uint* page_table,
-                              global const uchar* brick_masks, global uchar* wanted_bricks,
-                              constant TzBrickCacheParams* cache
+                              , TZ_BRICK_CACHE_ARGUMENTS
 #endif
                               ) {
     const int first = (int)get_global_id(0) * TZ_LANES;
@@ -636,7 +627,10 @@ kernel void tz_raycast_packet(global const TZ_SAMPLE_T* voxels, global const uin
 #endif
         if (tz_any(entering)) {
             cached_cell = select(cached_cell, cell_key, entering);
-            if (tz_any(from_grid)) {
+#if TZ_BRICK_CACHE
+            if (tz_any(from_grid)) /* else every entering lane is resident */
+#endif
+            {
                 int8 g0, g1, h0, h1, i0, i1;
                 if (brick_shift >= 0) {
                     const int8 x0 = select((int8)0, cell[0], from_grid), y0 = select((int8)0, cell[1], from_grid),

@@ -191,6 +191,22 @@ typedef struct TzBrickCacheParams {
     tz_int32 pad2;
 } TzBrickCacheParams;
 
+#if defined(__OPENCL_C_VERSION__)
+/* The ray casting kernels' arguments, the same for both (raycast.cl, raycast_packet.cl) so that
+ * the host drives them alike; the brick cache's follow where a kernel is built with
+ * TZ_BRICK_CACHE. TZ_SAMPLE_T is the including kernel's. */
+#define TZ_RAYCAST_ARGUMENTS                                                                         \
+    global const TZ_SAMPLE_T *voxels, global const uint *brick_tables, global const float *tables,   \
+        global const float *color_tables, global const uchar *distance_field,                        \
+        global const uchar *channel_masks, global const uint *homogeneous_flags,                     \
+        constant TzRenderParams *params, constant TzGridParams *grid, const TzCamera camera,          \
+        const uint accelerations, global float *channel_images, global float *combined_image,        \
+        global const uint *pixel_list, const int pixel_count, global float *opacity_image
+#define TZ_BRICK_CACHE_ARGUMENTS                                                                     \
+    global const TZ_SAMPLE_T *cache_voxels, global const uint *page_table, global const uchar *brick_masks, \
+        global uchar *wanted_bricks, constant TzBrickCacheParams *cache
+#endif
+
 /* Accelerations, each switchable for testing (the kernels' `accelerations` argument). */
 #define TZ_SKIP_EMPTY_SPACE 1u     /* jump the distance field's free radius; skip channels
                                       * that are transparent in the whole cell */
