@@ -55,21 +55,27 @@ RenderSetup atCamera(RenderSetup setup, const CameraRecord& c) {
     return setup;
 }
 
-OpenClOptions rendererOptions(const FrameBenchmarkOptions& o, RayKernel kernel) {
+OpenClOptions rendererOptions(const FrameBenchmarkOptions& o, RayKernel kernel, bool single_level_frames = true) {
     OpenClOptions cl;
     cl.device = o.device;
     cl.kernel = kernel;
+    cl.single_level_frames = single_level_frames;
     return cl;
 }
 
 // The renderer of one specimen, its first frame rendered (the caller times both); and, made
-// when a configuration asks for a kernel the first one does not run, one per other kernel.
+// when a configuration asks for a kernel the first one does not run or for the multi-level
+// kernel's frames, one per other kernel and choice.
 struct WarmRenderer {
     const Volume& volume;
     const FrameBenchmarkOptions& options;
     RenderSetup first_frame;
     OpenClRenderer renderer;
-    std::vector<std::unique_ptr<OpenClRenderer>> others;
+    struct Other {
+        bool single_level_frames;
+        std::unique_ptr<OpenClRenderer> renderer;
+    };
+    std::vector<Other> others;
 
     WarmRenderer(const Volume& v, const FrameBenchmarkOptions& o, const RenderSetup& first, BenchmarkResult& result)
         : volume(v), options(o), first_frame(first), renderer(v, rendererOptions(o, o.kernel)) {
@@ -81,13 +87,15 @@ struct WarmRenderer {
         renderer.render(first);
     }
 
-    OpenClRenderer& forKernel(std::optional<RayKernel> kernel) {
-        if (!kernel || *kernel == RayKernel::Auto || *kernel == renderer.kernel()) return renderer;
-        for (auto& r : others)
-            if (r->kernel() == *kernel) return *r;
-        others.push_back(std::make_unique<OpenClRenderer>(volume, rendererOptions(options, *kernel)));
-        others.back()->render(first_frame);
-        return *others.back();
+    OpenClRenderer& forConfiguration(const Configuration& c) {
+        const RayKernel kernel = !c.kernel || *c.kernel == RayKernel::Auto ? renderer.kernel() : *c.kernel;
+        if (kernel == renderer.kernel() && c.single_level_frames) return renderer;
+        for (Other& r : others)
+            if (r.renderer->kernel() == kernel && r.single_level_frames == c.single_level_frames) return *r.renderer;
+        others.push_back({c.single_level_frames, std::make_unique<OpenClRenderer>(
+                                                     volume, rendererOptions(options, kernel, c.single_level_frames))});
+        others.back().renderer->render(first_frame);
+        return *others.back().renderer;
     }
 };
 
@@ -125,7 +133,7 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
                    std::vector<ConfigurationResult>& results, SpecimenResult& specimen) {
     const double pixels = double(base.camera.width) * base.camera.height;
     const auto render = [&](const Configuration& c, ConfigurationResult& r, const CameraRecord& camera) {
-        OpenClRenderer& renderer = warm.forKernel(c.kernel);
+        OpenClRenderer& renderer = warm.forConfiguration(c);
         r.kernel = renderer.kernel();
         r.sampling = samplingOf(c, o);
         RenderSetup setup = atCamera(base, camera);
@@ -162,7 +170,8 @@ std::vector<const Configuration*> chosenConfigurations(const FrameBenchmarkOptio
     if (o.configurations.empty()) {
         if (orbit) chosen.push_back(findConfiguration("opencl"));
         else
-            for (const Configuration& c : kConfigurations) chosen.push_back(&c);
+            for (const Configuration& c : kConfigurations)
+                if (c.in_default_table) chosen.push_back(&c);
         return chosen;
     }
     // In kConfigurations order, whatever order the flag gave.
@@ -440,7 +449,9 @@ void printTableNotes(const BenchmarkResult& r) {
                "adaptive ms: OpenCL with adaptive sampling at tolerance {}; rays/px its median rays cast per pixel, "
                "kernel ms the\n"
                "kernel time of its passes (the rest: host decisions, footprint, transfers).\n"
-               "lod ms: OpenCL with level of detail on (docs/level-of-detail.md).\n",
+               "lod ms: OpenCL with level of detail on (docs/level-of-detail.md); lod multi-level (only with "
+               "--configurations):\n"
+               "the same, frames on one coarser level through the multi-level kernel.\n",
                r.adaptive_tolerance);
 }
 
@@ -471,6 +482,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
             j["early_termination"] = (c->accelerations & TZ_EARLY_TERMINATION) != 0;
             j["kernel"] = rayKernelName(c->kernel.value_or(RayKernel::Auto));  // auto: --kernel, else the device's
             j["lod"] = c->lod ? json(*c->lod) : json(nullptr);  // null: --lod, else the scene's
+            j["single_level_frames"] = c->single_level_frames;
         }
         j["sampling"] = c->sampling ? json(samplingName(*c->sampling)) : json(r.sampling);
         configs.push_back(j);

@@ -37,6 +37,10 @@ struct Configuration {
     std::optional<Sampling> sampling;  // nullopt: the bench's --sampling
     std::optional<RayKernel> kernel;   // nullopt: the bench's --kernel (default: the device's)
     std::optional<bool> lod = std::nullopt;  // nullopt: the bench's --lod (default: the scene's)
+    // OpenClOptions::single_level_frames: off casts frames on one coarser level through the
+    // multi-level kernel (what the single-level kernel saves there).
+    bool single_level_frames = true;
+    bool in_default_table = true;  // else only where --configurations names it
 };
 
 inline constexpr Configuration kConfigurations[] = {
@@ -52,6 +56,8 @@ inline constexpr Configuration kConfigurations[] = {
      std::nullopt, std::nullopt},
     {"adaptive", "adaptive ms", Caster::OpenCl, kAllAccelerations, Sampling::Adaptive, std::nullopt},
     {"lod", "lod ms", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt, true},
+    {"lod_multi_level", "lod multi-level", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt, true, false,
+     false},
 };
 
 // The configuration named `key`, or nullptr.

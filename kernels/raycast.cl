@@ -130,7 +130,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
         uint brick_channels = 0u, brick_slot = TZ_NOT_RESIDENT;
 #endif
 
-        for (int k = k_first;; k += 1 << level) {
+        for (int k = K[0];; k += 1 << level) { /* K[0]: k_first, or where a coarser level begins */
             const float t = t_start + (float)k * step;
             if (t > t_end) break;
             const int lev = tz_lod_level(K, levels, k);
@@ -303,7 +303,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                      * against the iso value must not depend on rounding. */
                     if (!(tz_interpolate(v, weights) >= ch->iso_value)) continue;
                     iso_depth[l] = tz_iso_surface(level_voxels, G, H, I, (int)voxel_stride, (int)channel_stride, l,
-                                                  params, color_tables, og, dg, dir, t, k > k_first,
+                                                  params, color_tables, og, dg, dir, t, k > K[0],
                                                   tz_lod_step_before(K, levels, k, step), last_cell, inv_spacing,
                                                   composite + 3 * l);
                     tau[l] = 0.0f;

@@ -212,9 +212,17 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     for (int i = 0; i < 4 * params->clip_plane_count; ++i) planes[i] = params->clip_planes[i / 4][i % 4];
 
 #if !TZ_LOD
-    /* Rays run in the grid of level 0 as uploaded: the volume's, or a coarser level of its
-     * pyramid where the volume is too large for the device (the box stays the volume's). */
-    const float grid_spacing[3] = {grid->spacing_um[0], grid->spacing_um[1], grid->spacing_um[2]};
+    /* One level for the whole frame: level 0 as uploaded (the volume's, or a coarser level of
+     * its pyramid where the volume is too large for the device; the box stays the volume's), or
+     * the coarser level every sample of the frame lies on (TzRenderParams.frame_level), whose
+     * samples are every 2^level-th index: k counts them. Rays run in that level's grid. */
+#if TZ_BRICK_CACHE
+    const int level = 0;
+#else
+    const int level = params->frame_level;
+#endif
+    constant const TzGridParams* level_grid = grid + level;
+    const float grid_spacing[3] = {level_grid->spacing_um[0], level_grid->spacing_um[1], level_grid->spacing_um[2]};
 #endif
     /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
     float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
@@ -253,6 +261,10 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         first_l[j] = live_l[j] ? tz_first_sample(start_l[j], t_low, step) : 0x7fffffff;
         int K[TZ_MAX_LOD_LEVELS];
         tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, live_l[j] ? first_l[j] : 0, K);
+#if !TZ_LOD
+        /* In the level's samples: the ray begins on it at k_first rounded up (tz_lod_starts). */
+        if (live_l[j]) first_l[j] = (first_l[j] + (1 << level) - 1) >> level;
+#endif
         for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
         for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
 #if !TZ_LOD
@@ -275,7 +287,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
 
     const float8 t_start = vload8(0, start_l), t_exit = vload8(0, exit_l);
     int8 live = vload8(0, live_l); /* -1: still sampling (inside the volume, not terminated) */
-    const int8 k_first = vload8(0, first_l); /* each lane's first sample (clipping) */
+    const int8 k_first = vload8(0, first_l); /* each lane's first sample (clipping; !TZ_LOD: in the level's) */
     int8 K8[TZ_MAX_LOD_LEVELS];
     for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K8[l] = vload8(0, K_l[l]);
     float8 og[3], dg[3], dir[3];
@@ -351,18 +363,20 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = -1;
 #else
-    /* Level 0 alone: the same for every lane. */
-    const int level = 0, top_level = 0;
-    const int voxel_offset = grid->voxel_offset, voxel_stride = grid->voxel_stride;
-    const int channel_stride = grid->channel_stride;
-    const int cells_x = grid->cells[0], cells_y = grid->cells[1], cell_offset = grid->cell_offset;
-    const int table_g = grid->table_offset[0], table_h = grid->table_offset[1], table_i = grid->table_offset[2];
-    const int last_cell[3] = {grid->cells[0] - 1, grid->cells[1] - 1, grid->cells[2] - 1};
-    const float inv_spacing[3] = {1.0f / grid->spacing_um[0], 1.0f / grid->spacing_um[1], 1.0f / grid->spacing_um[2]};
-    const float level_step = step, unit = grid->distance_unit_um;
+    /* One level: the same for every lane. A coarser level's sample spans 2^level steps: as
+     * many squarings of the transmittance as the multi-level kernel's (top_level). */
+    const int top_level = level;
+    constant const TzGridParams* lg = level_grid;
+    const int voxel_offset = lg->voxel_offset, voxel_stride = lg->voxel_stride;
+    const int channel_stride = lg->channel_stride;
+    const int cells_x = lg->cells[0], cells_y = lg->cells[1], cell_offset = lg->cell_offset;
+    const int table_g = lg->table_offset[0], table_h = lg->table_offset[1], table_i = lg->table_offset[2];
+    const int last_cell[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
+    const float inv_spacing[3] = {1.0f / lg->spacing_um[0], 1.0f / lg->spacing_um[1], 1.0f / lg->spacing_um[2]};
+    const float level_step = step * (float)(1 << level), unit = lg->distance_unit_um;
     int level_of_l[TZ_LANES];
-    for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = 0;
-    const int brick_row = tz_brick_row(grid, max(brick_shift, 0)), brick_slab = tz_brick_slab(grid, max(brick_shift, 0));
+    for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = level;
+    const int brick_row = tz_brick_row(lg, max(brick_shift, 0)), brick_slab = tz_brick_slab(lg, max(brick_shift, 0));
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
@@ -375,9 +389,10 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     /* Each lane's next sample index (an element of its set S, tz_lod_next); the packet
      * visits the smallest over its live lanes, and the lanes whose next sample it is take it. */
 #if TZ_LOD
-    int8 next = k_first;
+    int8 next = K8[0]; /* k_first, or where the lane begins on a coarser level */
 #else
-    /* Level 0 alone: S is every sample index, and the lanes step together (one k). */
+    /* One level: S is every 2^level-th sample index, and the lanes step together (one k, in
+     * the level's samples). */
     int k = tz_min_lane(k_first);
 #endif
     for (;;) {
@@ -391,7 +406,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         if (!tz_any(here)) continue;
         const int8 located = here;
 #else
-        const float8 t = t_start + (float)k * step;
+        const float8 t = t_start + (float)(k << level) * step; /* the multi-level kernel's t, bit for bit */
         live &= t <= t_exit;
         if (!tz_any(live)) break;
         const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
@@ -736,7 +751,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 int crossing_l[TZ_LANES], start_l_k[TZ_LANES];
                 float t_l[TZ_LANES];
                 vstore8(crossing, 0, crossing_l);
+#if TZ_LOD
+                vstore8(K8[0], 0, start_l_k);
+#else
                 vstore8(k_first, 0, start_l_k);
+#endif
                 vstore8(t, 0, t_l);
                 for (int j = 0; j < TZ_LANES; ++j) {
                     if (!crossing_l[j]) continue;
@@ -755,7 +774,12 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                         voxels + lg->voxel_offset, brick_tables + lg->table_offset[0], brick_tables + lg->table_offset[1],
                         brick_tables + lg->table_offset[2], lg->voxel_stride, lg->channel_stride, l, params,
                         color_tables, lane_og, lane_dg, lane_dir, t_l[j], k > start_l_k[j],
-                        tz_lod_step_before(K, levels, k, step), lane_last, lane_inv, surface);
+#if TZ_LOD
+                        tz_lod_step_before(K, levels, k, step),
+#else
+                        level_step, /* one level: every sample's distance to the one before */
+#endif
+                        lane_last, lane_inv, surface);
                     for (int c = 0; c < 3; ++c) iso_rgb_l[l][c][j] = surface[c];
                 }
                 tau[l] = select(tau[l], (float8)0.0f, crossing);

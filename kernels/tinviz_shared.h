@@ -143,7 +143,11 @@ typedef struct TzRenderParams {
     /* Level of detail: level l starts where a pixel's footprint reaches 2^l · lod_scale_um,
      * lod_scale_um being the finest voxel spacing · 2^−bias (tz_lod_starts). */
     float lod_scale_um;
-    tz_int32 pad3;
+    /* The single-level kernels' level (raycast_packet.cl built with TZ_LOD=0): 0, or where
+     * every sample of the frame lies on one coarser level L (its rays begin beyond L's start and
+     * end before L + 1's, tz_lod_starts), L: the frame is cast from L's grid, every 2^L-th
+     * sample index, with lod_levels = L + 1 for what the multi-level casters would do. */
+    tz_int32 frame_level;
     tz_int32 pad4;
     tz_int32 pad5;
 } TzRenderParams;
@@ -441,9 +445,13 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
  * Level l (voxel spacing 2^l × level 0's along x, y) is used from where the footprint reaches
  * 2^l · lod_scale_um, with 2^l × level 0's step. Samples keep level 0's positions
  * t_start + k·step: level l takes the k that are multiples of 2^l, from K[l], the first such k
- * at or beyond its distance and at or after K[l−1]. So each sample stands for exactly the
- * distance to the next, and a ray's samples (the set S) depend on the ray alone, not on what
- * a caster skips. */
+ * at or beyond its distance and at or after K[l−1]. A ray whose first sample k_first already
+ * lies at or beyond the start of levels 1..L begins on level L: K[0] = … = K[L] = k_first
+ * rounded up to a multiple of 2^L (at most one level-L step later), so that a frame whose rays
+ * all begin beyond level L's start and never reach level L + 1 is level L's samples alone (the
+ * single-level kernel casts it, TzRenderParams.frame_level). Casters start at K[0]. So each
+ * sample stands for exactly the distance to the next, and a ray's samples (the set S) depend on
+ * the ray alone, not on what a caster skips. */
 TZ_INLINE float tz_pixel_angle(const TzCamera* camera) {
     const float up2 = camera->up[0] * camera->up[0] + camera->up[1] * camera->up[1] + camera->up[2] * camera->up[2];
     return 2.0f * tz_sqrt(up2) / (float)camera->height;
@@ -452,6 +460,7 @@ TZ_INLINE float tz_pixel_angle(const TzCamera* camera) {
 TZ_INLINE void tz_lod_starts(tz_int32 levels, float lod_scale_um, float theta, float t_start, float step,
                              tz_int32 k_first, tz_int32 K[TZ_MAX_LOD_LEVELS]) {
     K[0] = k_first;
+    tz_int32 first_level = 0; /* the coarsest level starting at or before k_first */
     for (tz_int32 l = 1; l < TZ_MAX_LOD_LEVELS; ++l) {
         if (l >= levels || K[l - 1] >= TZ_LOD_NEVER) {
             K[l] = TZ_LOD_NEVER;
@@ -460,11 +469,17 @@ TZ_INLINE void tz_lod_starts(tz_int32 levels, float lod_scale_um, float theta, f
         const float t_l = lod_scale_um * (float)(1 << l) / theta;
         const float n = tz_ceil((t_l - t_start) / step);
         tz_int32 k = K[l - 1];
-        if (!(n < 1e9f)) k = TZ_LOD_NEVER; /* also NaN */
-        else if (n > (float)k) k = (tz_int32)n;
+        if (!(n < 1e9f)) {
+            k = TZ_LOD_NEVER; /* also NaN */
+        } else {
+            if (n > (float)k) k = (tz_int32)n;
+            if (first_level == l - 1 && n <= (float)k_first) first_level = l;
+        }
         if (k < TZ_LOD_NEVER) k = (k + (1 << l) - 1) & ~((1 << l) - 1);
         K[l] = k;
     }
+    /* The ray begins on its first level: the finer levels it starts beyond take no sample. */
+    for (tz_int32 l = 0; l < first_level; ++l) K[l] = K[first_level];
 }
 
 /* The level of sample index k (an element of S). */

@@ -87,8 +87,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
-        // step) keeps the positions exact on long rays. Level l takes every 2^l-th k.
-        for (int k = k_first;; k += 1 << level) {
+        // step) keeps the positions exact on long rays. Level l takes every 2^l-th k, from K[0]:
+        // k_first, or later where the ray begins on a coarser level (tz_lod_starts).
+        for (int k = K[0];; k += 1 << level) {
             const float t = t_start + float(k) * p.step_um;
             if (t > t_end) break;
             ++ray.samples;
@@ -129,7 +130,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     // The surface lies between the sample before (below the value) and this
                     // one: halve that step. The first sample has no sample before it.
                     float lo = t - tz_lod_step_before(K, levels, k, p.step_um), hi = t, hv[8], hfrac[3];
-                    if (k > k_first)
+                    if (k > K[0])
                         for (int i = 0; i < TZ_ISO_BISECTIONS; ++i) {
                             const float mid = 0.5f * (lo + hi);
                             (valueAt(*data, l, og, dg, mid, last_cell, hv, hfrac) >= ch.iso_value ? hi : lo) = mid;

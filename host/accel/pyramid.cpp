@@ -121,6 +121,24 @@ int lodLevelsReached(const TzRenderParams& params, const TzCamera& camera, int l
     return reached;
 }
 
+int lodFirstLevel(const TzRenderParams& params, const TzCamera& camera, int levels) {
+    double d2 = 0;
+    for (int a = 0; a < 3; ++a) {
+        const double high = double(params.size[a] - 1) * double(params.spacing_um[a]);
+        const double nearest = std::clamp(double(camera.eye[a]), 0.0, high);
+        d2 += (nearest - double(camera.eye[a])) * (nearest - double(camera.eye[a]));
+    }
+    // Rays begin at the box's entry (later with jitter or clipping), found in float: a level
+    // counts as begun when its start, also rounded in float, lies a step and a relative 1e-4
+    // nearer than the nearest point.
+    const double nearest = std::sqrt(d2) * (1 - 1e-4) - double(params.step_um);
+    const double theta = double(tz_pixel_angle(&camera));
+    int first = 0;
+    while (first + 1 < levels && double(params.lod_scale_um) * double(1 << (first + 1)) / theta * (1 + 1e-4) <= nearest)
+        ++first;
+    return first;
+}
+
 Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions) {
     Volume out;
     out.size = coarserSize(volume.size, volume.spacing_um);

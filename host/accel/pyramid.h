@@ -30,6 +30,12 @@ int lodLevelCount(const std::array<int, 3>& size);
 // takes every sample index on level 0, as a frame with level of detail off does.
 int lodLevelsReached(const TzRenderParams& params, const TzCamera& camera, int levels);
 
+// The finest of a frame's `levels` its samples can lie on: the coarsest level l whose start
+// lies nearer the eye than the volume box's nearest point, by a margin for rounding (every
+// ray then begins on level l or coarser, tz_lod_starts); 0 for an eye in or near the box.
+// Where it is lodLevelsReached − 1, every sample of the frame lies on that one level.
+int lodFirstLevel(const TzRenderParams& params, const TzCamera& camera, int levels);
+
 // Level l+1's size and spacing from level l's.
 std::array<int, 3> coarserSize(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
 std::array<double, 3> coarserSpacing(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);

@@ -132,7 +132,7 @@ void addBenchCommand(CLI::App& app) {
                             ->capture_default_str();
     o->data_flag = cmd->add_option("--data", b.data_dir, "Folder with the real stacks")->capture_default_str();
     cmd->add_option("--configurations", b.configurations,
-                    fmt::format("What to measure, comma-separated, of: {} (default: all; with input files: opencl)",
+                    fmt::format("What to measure, comma-separated, of: {} (default: all but lod_multi_level; with input files: opencl)",
                                 fmt::join(configurationKeys(), ", ")))
         ->delimiter(',')
         ->allow_extra_args(false)

@@ -639,6 +639,9 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         // Developers' switch: extra build options (e.g. -D flags for experiments).
         if (const char* extra = std::getenv("TINVIZ_KERNEL_OPTIONS"); extra && *extra)
             s.build_options = fmt::format("{} {}", s.build_options, extra);
+        // And one to compare frames on one coarser level through the multi-level kernel.
+        if (const char* single = std::getenv("TINVIZ_SINGLE_LEVEL_FRAMES"); single && std::string(single) == "0")
+            s.options.single_level_frames = false;
         s.device_is_cpu = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
         s.kernel_kind = options.kernel;
         if (s.kernel_kind == RayKernel::Auto)
@@ -684,6 +687,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             reach.lod_scale_um = lodScaleUm();
             return levels > 1 ? lodLevelsReached(reach, setup.camera, levels) : 1;
         };
+        const auto firstLevel = [&](int levels) {
+            TzRenderParams reach = setup.params;
+            reach.lod_scale_um = lodScaleUm();
+            return levels > 1 ? lodFirstLevel(reach, setup.camera, levels) : 0;
+        };
         const bool nothing_built = s.levels_requested == 0;
         // Through the brick cache: frames with one level, where level 0 does not fit. Iso
         // channels bisect through the levels' own tables, which the cache lacks.
@@ -707,6 +715,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // casts the same samples without the lanes' level bookkeeping (docs/level-of-detail.md,
         // "Frames that stay on level 0").
         s.times.levels_reached = levelsReached(levels);
+        s.times.first_level = firstLevel(s.times.levels_reached);
         // The levels the frame reads are classified first (the brick cache's frames: all, with
         // its stand-in), unless it may do without (defer_classification): then a classification
         // of fewer levels is used as it is (placeholders for the rest), and a stale one, or none
@@ -728,7 +737,17 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.combined_image = cl::Buffer(s.context, CL_MEM_WRITE_ONLY, pixels * 3 * sizeof(float));
             s.image_capacity = pixels;
         }
+        const bool cached = s.cache && cache_frame;
+        s.last_frame_cached = cached;
+        // Where every sample lies on one coarser level L (the whole specimen seen from afar),
+        // the packet kernel's single-level variant casts the frame from L's grid: the same
+        // samples without the lanes' level bookkeeping (docs/level-of-detail.md, "Frames on one
+        // level"). The one-ray kernel takes every level at the same cost per sample.
+        const bool one_level = s.options.single_level_frames && s.kernel_kind == RayKernel::Packet && !cached &&
+                               s.times.levels_reached > 1 &&
+                               s.times.first_level == s.times.levels_reached - 1;
         s.frame_params = setup.params;
+        s.frame_params.frame_level = one_level ? s.times.first_level : 0;
         // Only the levels the rays can reach: the kernels' per-sample level search and jump
         // landing loop over the levels (big1024 lod frames 0.81x with 2 or 3 of 6; the levels
         // beyond start past every ray's exit, so the frame is the same).
@@ -752,9 +771,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
             s.queue.enqueueWriteBuffer(s.color_tables, CL_FALSE, 0, setup.color_tables.size() * sizeof(float),
                                        setup.color_tables.data());
 
-        const bool cached = s.cache && cache_frame;
-        s.last_frame_cached = cached;
-        cl::Kernel& kernel = s.kernelFor(s.times.levels_reached, cached);
+        cl::Kernel& kernel = s.kernelFor(one_level ? 1 : s.times.levels_reached, cached);
         const int lanes = s.lanes;  // rays per work-item of the kernel in use
         int arg = 0;
         kernel.setArg(arg++, s.voxels);
@@ -861,8 +878,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         }
         s.times.frame_ms = msSince(start);
         s.times.cast_ms = msSince(cast_start);
-        spdlog::debug("frame {}x{}, {} kernel, {} level(s) reached: classify {:.1f} ms{}, kernel {:.1f} ms, frame {:.1f} ms",
-                      w, h, rayKernelName(s.kernel_kind), s.times.levels_reached, s.times.classify_ms,
+        spdlog::debug("frame {}x{}, {} kernel, levels {} to {} reached{}: classify {:.1f} ms{}, kernel {:.1f} ms, "
+                      "frame {:.1f} ms",
+                      w, h, rayKernelName(s.kernel_kind), s.times.first_level, s.times.levels_reached - 1,
+                      s.frame_params.frame_level > 0 ? " (cast as one level)" : "", s.times.classify_ms,
                       s.times.classification_deferred ? " (deferred: cast without empty-space skipping)" : "",
                       s.times.kernel_ms, s.times.frame_ms);
         return result;

@@ -42,6 +42,10 @@ struct OpenClOptions {
     // loading what the one before missed (1: one pass; the next frame is finer).
     bool brick_cache = true;
     int brick_cache_passes = 4;
+    // Level-of-detail frames whose samples all lie on one coarser level are cast from it by the
+    // packet kernel's single-level variant (FrameTimes::first_level); off: by the multi-level
+    // one, the same frame bit for bit (for tests and kernel comparisons).
+    bool single_level_frames = true;
 };
 
 struct BrickCacheStats;
@@ -57,6 +61,9 @@ struct FrameTimes {
     // The pyramid levels the frame's rays could reach (lodLevelsReached; 1 with level of detail
     // off): where 1, the packet kernel's single-level variant cast it.
     int levels_reached = 1;
+    // The finest level a sample of the frame can lie on (lodFirstLevel): where it is
+    // levels_reached − 1, the packet kernel's single-level variant cast the frame from it.
+    int first_level = 0;
 };
 
 class OpenClRenderer {

@@ -2,6 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <string>
+
+#include <fmt/format.h>
 
 #include "host/accel/pyramid.h"
 #include "host/scene/scene.h"
@@ -171,16 +174,20 @@ TEST(LodPyramid, BothReductionsAreTheirDefinitionOnEveryShape) {
     }
 }
 
-// The deepest level any sample of any ray reaches, ray by ray as the casters step (jitter
-// included): the box's entry and exit, every index k from the first, tz_lod_starts' K.
-int deepestLevelCast(const RenderSetup& setup) {
+// The finest and the deepest level any sample of any ray lies on, ray by ray as the casters
+// step (jitter included): the box's entry and exit, tz_lod_starts' K, from K[0] by each level's
+// 2^l.
+struct LevelsCast {
+    int finest = 1 << 20, deepest = -1;
+};
+LevelsCast levelsCast(const RenderSetup& setup) {
     const TzRenderParams& p = setup.params;
     const TzCamera& camera = setup.camera;
     const float box_max[3] = {float(p.size[0] - 1) * p.spacing_um[0], float(p.size[1] - 1) * p.spacing_um[1],
                               float(p.size[2] - 1) * p.spacing_um[2]};
     const float origin[3] = {camera.eye[0], camera.eye[1], camera.eye[2]};
     const float theta = tz_pixel_angle(&camera);
-    int deepest = -1;
+    LevelsCast cast;
     for (int y = 0; y < camera.height; ++y)
         for (int x = 0; x < camera.width; ++x) {
             float dir[3];
@@ -190,21 +197,26 @@ int deepestLevelCast(const RenderSetup& setup) {
             const float t_start = std::max(t_enter, 0.0f) + (p.jitter ? tz_jitter(x, y) * p.step_um : 0.0f);
             int K[TZ_MAX_LOD_LEVELS];
             tz_lod_starts(p.lod_levels, p.lod_scale_um, theta, t_start, p.step_um, 0, K);
-            for (int k = 0; t_start + float(k) * p.step_um <= t_exit; ++k)
-                deepest = std::max(deepest, int(tz_lod_level(K, p.lod_levels, k)));
+            for (int k = K[0]; t_start + float(k) * p.step_um <= t_exit;) {
+                const int level = tz_lod_level(K, p.lod_levels, k);
+                cast.finest = std::min(cast.finest, level);
+                cast.deepest = std::max(cast.deepest, level);
+                k += 1 << level;
+            }
         }
-    return deepest;
+    return cast;
 }
 
-// lodLevelsReached decides whether a frame may take the single-level kernel: it must count
-// every level a sample reaches, from inside the volume, just outside and far away, at several
-// biases, and say 1 where the rays stay on level 0 (else it would never help).
+// lodLevelsReached and lodFirstLevel decide whether a frame may take the single-level kernel:
+// the levels they give must hold every level a sample lies on, from inside the volume, just
+// outside and far away, at several biases, and be 1 level (0, or a coarser one) where the
+// samples are (else the single-level kernel would never help).
 TEST(LodLevelsReached, CountsEveryLevelASampleReaches) {
     const Volume v = pointVolume({96, 80, 24}, {0.2, 0.2, 0.5}, 100, {40, 40, 12}, 4000);
     const auto e = v.extentUm();
-    int single = 0, several = 0;
+    int single = 0, several = 0, one_coarser = 0, first_above_0 = 0;
     for (double bias : {-1.0, 0.0, 1.0})
-        for (double distance : {0.3, 0.8, 1.5, 3.0, 8.0, 30.0}) {
+        for (double distance : {0.3, 0.8, 1.5, 3.0, 8.0, 12.0, 30.0}) {
             Scene scene;
             scene.channels.resize(1);
             scene.render.width = 64;
@@ -215,16 +227,24 @@ TEST(LodLevelsReached, CountsEveryLevelASampleReaches) {
             scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
             const RenderSetup setup = resolveScene(scene, v);
             ASSERT_GT(setup.params.lod_levels, 2);
-            const int deepest = deepestLevelCast(setup);
+            const auto [finest, deepest] = levelsCast(setup);
             ASSERT_GE(deepest, 0) << "no ray met the volume";
+            const std::string what = fmt::format("bias {}, distance {}", bias, distance);
             const int reached = lodLevelsReached(setup.params, setup.camera, setup.params.lod_levels);
-            EXPECT_GE(reached, deepest + 1) << "bias " << bias << ", distance " << distance;
-            EXPECT_LE(reached, deepest + 2) << "bias " << bias << ", distance " << distance << ": too cautious";
+            EXPECT_GE(reached, deepest + 1) << what;
+            EXPECT_LE(reached, deepest + 2) << what << ": too cautious";
+            const int first = lodFirstLevel(setup.params, setup.camera, setup.params.lod_levels);
+            EXPECT_LE(first, finest) << what;
+            EXPECT_GE(first, finest - 1) << what << ": too cautious";
             single += reached == 1;
             several += deepest >= 2;
+            one_coarser += first > 0 && first == reached - 1;
+            first_above_0 += first > 0;
         }
     EXPECT_GT(single, 0) << "no camera stayed on level 0";
     EXPECT_GT(several, 0) << "no camera reached level 2";
+    EXPECT_GT(first_above_0, 0) << "no camera began beyond level 0";
+    EXPECT_GT(one_coarser, 0) << "no camera's samples all lay on one coarser level";
 }
 
 }  // namespace

@@ -218,10 +218,30 @@ TEST(LevelOfDetail, AnEyeInsideStartsAtTheFinestLevelAndAClippedStartSkipsLevels
     tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 0, K);
     EXPECT_EQ(K[1], 400);
     EXPECT_EQ(K[2], 800);
-    // The first sample (clipping) beyond level 2's start: the levels before begin there too.
+    // The first sample (clipping) beyond level 2's start: the ray begins on level 2, at the
+    // first multiple of 4 from there; the finer levels take no sample.
     tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 1001, K);
-    EXPECT_EQ(K[1], 1002);
+    EXPECT_EQ(K[0], 1004);
+    EXPECT_EQ(K[1], 1004);
     EXPECT_EQ(K[2], 1004);
+    EXPECT_EQ(tz_lod_level(K, 3, K[0]), 2);
+    // Between level 1's start (k = 400) and level 2's (k = 800): it begins on level 1.
+    tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 401, K);
+    EXPECT_EQ(K[0], 402);
+    EXPECT_EQ(K[1], 402);
+    EXPECT_EQ(K[2], 800);
+    EXPECT_EQ(tz_lod_level(K, 3, 402), 1);
+    EXPECT_EQ(tz_lod_level(K, 3, 800), 2);
+    // Exactly at level 1's start: level 1 from there, nothing finer.
+    tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 400, K);
+    EXPECT_EQ(K[0], 400);
+    EXPECT_EQ(tz_lod_level(K, 3, 400), 1);
+    // A ray entering the volume beyond level 1's start (t_start 50 µm, level 1 at 40): the same,
+    // from its own first sample; level 2 (80 µm) from k = 300.
+    tz_lod_starts(3, 0.2f, 0.01f, 50.0f, 0.1f, 3, K);
+    EXPECT_EQ(K[0], 4);
+    EXPECT_EQ(K[1], 4);
+    EXPECT_EQ(K[2], 300);
 }
 
 TEST(LevelOfDetail, NextAndStepBeforeFollowTheSampleSet) {

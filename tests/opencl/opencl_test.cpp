@@ -132,7 +132,9 @@ OpenClRenderer& rendererFor(const std::string& name, const Volume& volume, RayKe
     return *r;
 }
 
-enum class View { Outside, Grazing, Inside };
+// Far: far enough, with level of detail, that every sample lies on one coarser level (the
+// packet kernel's single-level variant casts it; eyeOnOneLevel).
+enum class View { Outside, Grazing, Inside, Far };
 
 struct Case {
     std::string specimen;
@@ -153,13 +155,31 @@ std::string caseName(const Case& c);
 void PrintTo(const Case& c, std::ostream* os) { *os << caseName(c); }
 
 std::string caseName(const Case& c) {
-    const char* views[] = {"outside", "grazing", "inside"};
+    const char* views[] = {"outside", "grazing", "inside", "far"};
     return fmt::format("{}_{}_{}_{}{}{}{}{}{}", c.specimen, views[int(c.view)],
                        c.classification == Classification::Post ? "post" : "pre", c.shading ? "shaded" : "flat",
                        c.mode == RenderMode::Composite ? "" : std::string("_") + renderModeName(c.mode),
                        c.clipped ? "_clipped" : "", c.sampling == Sampling::Adaptive ? "_adaptive" : "",
                        c.lod ? (c.lod_bias != 0 ? fmt::format("_lod{:g}", c.lod_bias) : std::string("_lod")) : "",
                        c.kernel == RayKernel::Packet ? "_packet" : "");
+}
+
+// An eye from which every sample of the setup's frame lies on one level L ≥ 1 of its pyramid:
+// the box's nearest point 1.2 × L's start away (tz_lod_starts: t_L = lod_scale · 2^L / θ), its
+// farthest corner before L + 1's; L the finest level for which the box fits between the two.
+// Looks at the box's centre from in front of its z = 0 face; 0 levels where none fits.
+struct OneLevelView {
+    Vec3 eye;
+    int level = 0;
+};
+OneLevelView eyeOnOneLevel(const RenderSetup& setup, const Volume& volume) {
+    const auto e = volume.extentUm();
+    const double theta = tz_pixel_angle(&setup.camera), diagonal = std::hypot(e[0], e[1], e[2]);
+    for (int level = 1; level + 1 < setup.params.lod_levels; ++level) {
+        const double start = setup.params.lod_scale_um * double(1 << level) / theta;
+        if (1.2 * start + diagonal < 1.9 * start) return {Vec3{0.6 * e[0], 0.45 * e[1], -1.2 * start}, level};
+    }
+    return {};
 }
 
 RenderSetup setupFor(const Specimen& s, const Case& c) {
@@ -190,6 +210,10 @@ RenderSetup setupFor(const Specimen& s, const Case& c) {
         scene.camera.eye = Vec3{0.45 * e[0], 0.4 * e[1], 0.5 * e[2]};
         scene.camera.look_at = Vec3{0.9 * e[0], 0.8 * e[1], 0.6 * e[2]};
         scene.camera.fov_deg = 75;
+    } else if (c.view == View::Far) {
+        scene.camera.fov_deg = 8;
+        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        scene.camera.eye = eyeOnOneLevel(resolveScene(scene, s.volume), s.volume).eye;
     }
     return resolveScene(scene, s.volume);
 }
@@ -234,6 +258,12 @@ TEST_P(Conformance, OpenClMatchesTheReference) {
     renderer.setAccelerations(kAll);
     const RenderResult accelerated = renderer.render(setup);
     expectConforms(reference, accelerated, caseName(c));
+    if (c.view == View::Far) {  // the case is there for frames on one coarser level
+        const FrameTimes& frame = renderer.lastFrame();
+        ASSERT_GT(eyeOnOneLevel(setup, s->volume).level, 0) << "no level fits the box";
+        EXPECT_GT(frame.first_level, 0);
+        EXPECT_EQ(frame.first_level, frame.levels_reached - 1) << "the samples lie on more than one level";
+    }
     // Adaptive sampling: the same refinement (host/sampling) on both casts' results.
     if (c.sampling == Sampling::Adaptive) {
         EXPECT_LT(accelerated.rays_cast, reference.rays_cast + reference.rays_cast / 20)
@@ -294,6 +324,13 @@ std::vector<Case> matrix() {
                         v == View::Inside && mode == RenderMode::Mip ? kMaxLodBias : 2);
             lod(View::Outside, post, true, Sampling::Exact, RenderMode::Composite, true);
             lod(View::Outside, post, true, Sampling::Adaptive, RenderMode::Composite, false);
+            // From far away every sample lies on one coarser level: every mode, clipped,
+            // pre-classified, adaptive (bias 0: the levels where they start by default).
+            for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
+                lod(View::Far, post, true, Sampling::Exact, mode, false, 0);
+            lod(View::Far, post, true, Sampling::Exact, RenderMode::Composite, true, 0);
+            lod(View::Far, Classification::Pre, false, Sampling::Exact, RenderMode::Composite, false, 0);
+            lod(View::Far, post, true, Sampling::Adaptive, RenderMode::Composite, false, 0);
             // The bias the others use: 0 where it reaches the coarser levels here, else 3 (coloc's
             // sparse puncta, averaged at bias 3, fall below its transfer function: 1).
             const std::string name = s;
@@ -519,6 +556,76 @@ TEST(OpenClRenderer, LevelOfDetailFramesThatStayOnLevelZeroAreTheFramesWithoutIt
             EXPECT_GT(energy, 1.0) << what << ": an empty frame proves nothing";
         }
     }
+}
+
+// A level-of-detail frame whose samples all lie on one coarser level (lodFirstLevel ==
+// lodLevelsReached − 1) is cast by the packet kernel's single-level variant from that level's
+// grid: the multi-level variant's frame bit for bit, in every mode, clipped, jittered, with
+// and without the accelerations. A view whose samples span two levels keeps the multi-level
+// variant.
+TEST(OpenClRenderer, LevelOfDetailFramesOnOneCoarserLevelAreTheMultiLevelKernelsFrames) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    const auto e = s->volume.extentUm();
+    OpenClOptions o;
+    o.device = testDevice();
+    o.kernel = RayKernel::Packet;
+    OpenClRenderer one_level(s->volume, o);
+    o.single_level_frames = false;
+    OpenClRenderer multi_level(s->volume, o);
+    Scene scene = s->scene;
+    scene.render.width = 96;
+    scene.render.height = 72;
+    scene.render.lod = true;
+    scene.camera.fov_deg = 8;
+    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+    const OneLevelView far = eyeOnOneLevel(resolveScene(scene, s->volume), s->volume);
+    ASSERT_GT(far.level, 0) << "no level of the phantom fits between two levels' starts";
+    struct Variant {
+        const char* name;
+        RenderMode mode;
+        bool clipped, jitter;
+        unsigned accelerations;
+    };
+    constexpr unsigned kAll = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
+    for (const Variant& v : {Variant{"composite", RenderMode::Composite, false, false, kAll},
+                             Variant{"composite, jittered", RenderMode::Composite, false, true, kAll},
+                             Variant{"composite, no accelerations", RenderMode::Composite, false, true, 0u},
+                             Variant{"MIP", RenderMode::Mip, false, true, kAll},
+                             Variant{"additive", RenderMode::Additive, false, false, kAll},
+                             Variant{"iso", RenderMode::Iso, false, true, kAll},
+                             Variant{"composite, clipped", RenderMode::Composite, true, true, kAll}}) {
+        Scene view = scene;
+        view.camera.eye = far.eye;
+        view.render.mode = v.mode;
+        view.render.jitter = v.jitter;
+        if (v.clipped) {
+            view.render.crop = std::array<double, 6>{0.1 * e[0], 0.05 * e[1], 0.2 * e[2], 0.95 * e[0], 0.9 * e[1], 0.85 * e[2]};
+            view.render.clip_planes = {{Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]}, Vec3{1, 0.3, -0.2}}};
+        }
+        const RenderSetup setup = resolveScene(view, s->volume);
+        one_level.setAccelerations(v.accelerations);
+        multi_level.setAccelerations(v.accelerations);
+        const RenderResult single = one_level.render(setup);
+        const FrameTimes frame = one_level.lastFrame();
+        const RenderResult multi = multi_level.render(setup);
+        EXPECT_EQ(frame.first_level, far.level) << v.name;
+        EXPECT_EQ(frame.levels_reached, far.level + 1) << v.name;
+        EXPECT_EQ(single.combined.rgb, multi.combined.rgb) << v.name;
+        for (std::size_t l = 0; l < single.channels.size(); ++l)
+            EXPECT_EQ(single.channels[l].rgb, multi.channels[l].rgb) << v.name << " channel " << l;
+        double energy = 0;
+        for (float x : single.combined.rgb) energy += x;
+        EXPECT_GT(energy, 1.0) << v.name << ": an empty frame proves nothing";
+    }
+    // Nearer, the box spans two levels' starts: the multi-level variant casts it.
+    Scene nearer = scene;
+    const double start = -far.eye[2] / 1.2;  // level L's start
+    nearer.camera.eye = Vec3{0.6 * e[0], 0.45 * e[1], -(start - 0.5 * e[2])};  // L starts mid-box
+    one_level.setAccelerations(kAll);
+    one_level.render(resolveScene(nearer, s->volume));
+    EXPECT_EQ(one_level.lastFrame().first_level, far.level - 1);
+    EXPECT_EQ(one_level.lastFrame().levels_reached, far.level + 1);
 }
 
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
