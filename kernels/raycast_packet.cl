@@ -132,6 +132,48 @@ inline int tz_max_lane(int8 v) {
     return max(b.x, b.y);
 }
 
+/* tz_intersect_slabs' step for one axis, eight rays from one origin: narrows [t0, t1] to the
+ * slab [lo, hi]; a ray parallel to it stays as it is, or misses (hit cleared) outside it. */
+inline void tz_slab8(float origin, float8 dir, float lo, float hi, float8* t0, float8* t1, int8* hit) {
+    const int8 parallel = dir == 0.0f;
+    if (origin < lo || origin > hi) *hit &= ~parallel;
+    const float8 inv = 1.0f / dir;
+    const float8 ta = (lo - origin) * inv, tb = (hi - origin) * inv;
+    const int8 swap = ta > tb;
+    *t0 = select(fmax(*t0, select(ta, tb, swap)), *t0, parallel);
+    *t1 = select(fmin(*t1, select(tb, ta, swap)), *t1, parallel);
+}
+
+/* Eight lanes' RGB into an image of RGB triples, lane j at pixel at[j] (none where negative). */
+inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r, float8 g, float8 b) {
+    if (at[0] >= 0 && at[TZ_LANES - 1] == at[0] + TZ_LANES - 1) {
+        /* Eight neighbours of a row (a frame's packet inside the image): 24 floats in a row. */
+        const float16 rg = (float16)(r, g), bb = (float16)(b, b);
+        global float* p = image + 3 * at[0];
+        vstore8(shuffle2(rg, bb, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
+        vstore8(shuffle2(rg, bb, (uint8)(18, 3, 11, 19, 4, 12, 20, 5)), 1, p);
+        vstore8(shuffle2(rg, bb, (uint8)(13, 21, 6, 14, 22, 7, 15, 23)), 2, p);
+        return;
+    }
+    float r_l[TZ_LANES], g_l[TZ_LANES], b_l[TZ_LANES];
+    vstore8(r, 0, r_l);
+    vstore8(g, 0, g_l);
+    vstore8(b, 0, b_l);
+    for (int j = 0; j < TZ_LANES; ++j)
+        if (at[j] >= 0) vstore3((float3)(r_l[j], g_l[j], b_l[j]), at[j], image);
+}
+
+/* tz_jitter for eight pixels: the same integer hash, lane by lane. */
+inline float8 tz_jitter8(int8 x, int8 y) {
+    uint8 h = as_uint8(x) * 0x8da6b343u + as_uint8(y) * 0xd8163841u + 0x9e3779b9u;
+    h ^= h >> 16;
+    h *= 0x7feb352du;
+    h ^= h >> 15;
+    h *= 0x846ca68bu;
+    h ^= h >> 16;
+    return convert_float8(h >> 8) * (1.0f / 16777216.0f);
+}
+
 /* tz_locate for eight lanes: each lane's cell (clamped to the grid's last) and place in it. */
 inline void tz_locate8(const float8 og[3], const float8 dg[3], float8 t, const int8 last_cell[3], int8 cell[3],
                        float8 frac[3]) {
@@ -224,90 +266,112 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     constant const TzGridParams* level_grid = grid + level;
     const float grid_spacing[3] = {level_grid->spacing_um[0], level_grid->spacing_um[1], level_grid->spacing_um[2]};
 #endif
-    /* Ray set-up, lane by lane (once per ray: scalar code is fine here). */
-    float start_l[TZ_LANES], exit_l[TZ_LANES], og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
-    int live_l[TZ_LANES], first_l[TZ_LANES];
-#if TZ_BRICK_CACHE
-    /* Level 0 at full resolution (the cache's grid), as raycast.cl. */
-    const float spacing0[3] = {cache->spacing_um[0], cache->spacing_um[1], cache->spacing_um[2]};
-    float og0_l[3][TZ_LANES], dg0_l[3][TZ_LANES];
-#endif
-    /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
-    const int levels = TZ_LOD && params->lod_levels > 1 ? params->lod_levels : 1;
-    const float theta = tz_pixel_angle(&camera);
-    int K_l[TZ_MAX_LOD_LEVELS][TZ_LANES];
-    for (int j = 0; j < TZ_LANES; ++j) {
-        int x, y;
-        if (pixel_count > 0) {
+    /* Ray set-up, the eight lanes at once: done lane by lane it took 14 % of a coloc frame
+     * (docs/performance.md). The shared scalar functions' formulas (tz_ray_direction,
+     * tz_intersect_slabs, tz_clip_interval, tz_jitter, tz_first_sample, tz_grid_ray), operation
+     * for operation, so the rays are the same. */
+    int8 px, py, out8;
+    if (pixel_count > 0) {
+        int x_l[TZ_LANES], y_l[TZ_LANES], o_l[TZ_LANES];
+        for (int j = 0; j < TZ_LANES; ++j) {
             const int i = first + j;
             const uint packed = i < pixel_count ? pixel_list[i] : 0u;
-            x = (int)(packed & 0xffffu);
-            y = (int)(packed >> 16);
-            out[j] = i < pixel_count ? i : -1;
-        } else {
-            x = first + j;
-            y = (int)get_global_id(1);
-            out[j] = (x < camera.width && y < camera.height) ? y * camera.width + x : -1;
+            x_l[j] = (int)(packed & 0xffffu);
+            y_l[j] = (int)(packed >> 16);
+            o_l[j] = i < pixel_count ? i : -1;
         }
-        float d[3];
-        tz_ray_direction(&camera, (float)x + 0.5f, (float)y + 0.5f, d);
-        float t_enter = 0.0f, t_exit = 0.0f;
-        const int hit = tz_intersect_box(origin, d, box_max, &t_enter, &t_exit) && t_exit >= 0.0f;
-        float t_low = 0.0f, t_high = 0.0f;
-        const int kept = tz_clip_interval(origin, d, crop_min, crop_max, planes, params->clip_plane_count, &t_low, &t_high);
-        live_l[j] = hit && kept && out[j] >= 0 ? -1 : 0;
-        start_l[j] = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter(x, y) * step : 0.0f);
-        exit_l[j] = fmin(t_exit, t_high);
-        first_l[j] = live_l[j] ? tz_first_sample(start_l[j], t_low, step) : 0x7fffffff;
-        int K[TZ_MAX_LOD_LEVELS];
-        tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, live_l[j] ? first_l[j] : 0, K);
-#if !TZ_LOD
-        /* In the level's samples: the ray begins on it at k_first rounded up (tz_lod_starts). */
-        if (live_l[j]) first_l[j] = (first_l[j] + (1 << level) - 1) >> level;
-#endif
-        for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
-        for (int a = 0; a < 3; ++a) dir_l[a][j] = d[a];
-#if !TZ_LOD
-        float o[3], g[3];
-        tz_grid_ray(origin, d, grid_spacing, o, g);
-        for (int a = 0; a < 3; ++a) {
-            og_l[a][j] = o[a];
-            dg_l[a][j] = g[a];
-        }
-#endif
-#if TZ_BRICK_CACHE
-        tz_grid_ray(origin, d, spacing0, o, g);
-        for (int a = 0; a < 3; ++a) {
-            og0_l[a][j] = o[a];
-            dg0_l[a][j] = g[a];
-        }
-#endif
+        px = vload8(0, x_l);
+        py = vload8(0, y_l);
+        out8 = vload8(0, o_l);
+    } else {
+        px = first + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+        py = (int8)(int)get_global_id(1);
+        out8 = select((int8)-1, py * camera.width + px, (px < camera.width) & (py < camera.height));
     }
+    vstore8(out8, 0, out);
     plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
-
-    const float8 t_start = vload8(0, start_l), t_exit = vload8(0, exit_l);
-    int8 live = vload8(0, live_l); /* -1: still sampling (inside the volume, not terminated) */
-    const int8 k_first = vload8(0, first_l); /* each lane's first sample (clipping; !TZ_LOD: in the level's) */
+    float8 dir[3];
+    {
+        const float8 sx = 2.0f * (convert_float8(px) + 0.5f) / (float)camera.width - 1.0f;
+        const float8 sy = 1.0f - 2.0f * (convert_float8(py) + 0.5f) / (float)camera.height;
+        float8 len2 = 0.0f;
+        for (int a = 0; a < 3; ++a) {
+            dir[a] = camera.forward[a] + sx * camera.right[a] + sy * camera.up[a];
+            len2 += dir[a] * dir[a];
+        }
+        const float8 inv_len = 1.0f / sqrt(len2);
+        for (int a = 0; a < 3; ++a) dir[a] *= inv_len;
+    }
+    float8 t_enter = -1e30f, t_box_exit = 1e30f, t_low = -1e30f, t_high = 1e30f;
+    int8 hit = -1, kept = -1;
+    for (int a = 0; a < 3; ++a) {
+        tz_slab8(origin[a], dir[a], 0.0f, box_max[a], &t_enter, &t_box_exit, &hit);
+        tz_slab8(origin[a], dir[a], crop_min[a], crop_max[a], &t_low, &t_high, &kept);
+    }
+    hit &= (t_enter <= t_box_exit) & (t_box_exit >= 0.0f);
+    kept &= t_low <= t_high;
+    for (int i = 0; i < params->clip_plane_count; ++i) {
+        const float* q = planes + 4 * i;
+        const float at_origin = q[0] * origin[0] + q[1] * origin[1] + q[2] * origin[2] + q[3];
+        const float8 rate = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
+        if (at_origin < 0.0f) kept &= rate != 0.0f; /* parallel, on the removed side */
+        const float8 t_plane = -at_origin / rate;
+        t_low = select(t_low, fmax(t_low, t_plane), rate > 0.0f);
+        t_high = select(t_high, fmin(t_high, t_plane), rate < 0.0f);
+    }
+    kept &= t_low <= t_high;
+    int8 live = hit & kept & (out8 >= 0); /* -1: still sampling (inside the volume, not terminated) */
+    const float8 t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter8(px, py) * step : (float8)0.0f);
+    const float8 t_exit = fmin(t_box_exit, t_high);
+    int8 first_k = select((int8)0, convert_int8(ceil((t_low - t_start) / step)), t_low > t_start);
+#if !TZ_LOD
+    /* In the level's samples: the ray begins on it at k_first rounded up (tz_lod_starts). */
+    first_k = (first_k + (1 << level) - 1) >> level;
+#endif
+    const int8 k_first = select((int8)0x7fffffff, first_k, live); /* each lane's first sample (clipping) */
+    float og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
+    for (int a = 0; a < 3; ++a) vstore8(dir[a], 0, dir_l[a]);
+#if TZ_LOD
+    /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
+    const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
+    const float theta = tz_pixel_angle(&camera);
+    int K_l[TZ_MAX_LOD_LEVELS][TZ_LANES];
+    {
+        float start_l[TZ_LANES];
+        int first_l[TZ_LANES];
+        vstore8(t_start, 0, start_l);
+        vstore8(select((int8)0, k_first, live), 0, first_l);
+        for (int j = 0; j < TZ_LANES; ++j) {
+            int K[TZ_MAX_LOD_LEVELS];
+            tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, first_l[j], K);
+            for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
+        }
+    }
     int8 K8[TZ_MAX_LOD_LEVELS];
     for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K8[l] = vload8(0, K_l[l]);
-    float8 og[3], dg[3], dir[3];
+#endif
+    float8 og[3], dg[3];
     for (int a = 0; a < 3; ++a) {
 #if TZ_LOD
         og[a] = 0.0f; /* set per lane with its level */
         dg[a] = 0.0f;
 #else
-        og[a] = vload8(0, og_l[a]);
-        dg[a] = vload8(0, dg_l[a]);
+        /* Rays in the level's grid (tz_grid_ray); the per-lane copies are the iso surfaces'. */
+        og[a] = origin[a] / grid_spacing[a];
+        dg[a] = dir[a] / grid_spacing[a];
+        vstore8(og[a], 0, og_l[a]);
+        vstore8(dg[a], 0, dg_l[a]);
 #endif
-        dir[a] = vload8(0, dir_l[a]);
     }
 #if TZ_BRICK_CACHE
+    /* Level 0 at full resolution (the cache's grid), as raycast.cl. */
+    const float spacing0[3] = {cache->spacing_um[0], cache->spacing_um[1], cache->spacing_um[2]};
     float8 og0[3], dg0[3];
     int8 last_cell0[3];
     float inv_spacing0[3];
     for (int a = 0; a < 3; ++a) {
-        og0[a] = vload8(0, og0_l[a]);
-        dg0[a] = vload8(0, dg0_l[a]);
+        og0[a] = origin[a] / spacing0[a];
+        dg0[a] = dir[a] / spacing0[a];
         last_cell0[a] = cache->cells[a] - 1;
         inv_spacing0[a] = 1.0f / spacing0[a];
     }
@@ -767,8 +831,10 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                     const int lane_last[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
                     const float lane_inv[3] = {1.0f / lg->spacing_um[0], 1.0f / lg->spacing_um[1],
                                                1.0f / lg->spacing_um[2]};
+#if TZ_LOD
                     int K[TZ_MAX_LOD_LEVELS];
                     for (int m = 0; m < TZ_MAX_LOD_LEVELS; ++m) K[m] = K_l[m][j];
+#endif
                     float surface[3];
                     iso_depth_l[l][j] = tz_iso_surface(
                         voxels + lg->voxel_offset, brick_tables + lg->table_offset[0], brick_tables + lg->table_offset[1],
@@ -898,8 +964,29 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
 #endif
     }
 
-    /* tz_composite_background and the stores, lane by lane. */
     const float background[3] = {params->background[0], params->background[1], params->background[2]};
+    if (!any_other_mode) {
+        /* Composite channels alone: tz_ray_coverage and tz_composite_background for the eight
+         * lanes at once, then the stores (lane by lane, this tail took 11 % of a coloc frame). */
+        float8 coverage = 0.0f, min_tau = 1.0f;
+        for (int l = 0; l < TZ_CHANNELS; ++l) {
+            coverage = fmax(coverage, 1.0f - tau[l]);
+            min_tau = fmin(min_tau, tau[l]);
+            for (int c = 0; c < 3; ++c) composite[3 * l + c] += background[c] * tau[l];
+        }
+        for (int c = 0; c < 3; ++c) combined[c] += background[c] * min_tau;
+        for (int l = 0; l < TZ_CHANNELS; ++l)
+            tz_store_rgb8(channel_images + 3 * l * plane, out, composite[3 * l], composite[3 * l + 1], composite[3 * l + 2]);
+        tz_store_rgb8(combined_image, out, combined[0], combined[1], combined[2]);
+        if (pixel_count > 0) {
+            float coverage_l[TZ_LANES];
+            vstore8(coverage, 0, coverage_l);
+            for (int j = 0; j < TZ_LANES; ++j)
+                if (out[j] >= 0) opacity_image[out[j]] = coverage_l[j];
+        }
+        return;
+    }
+    /* The other modes: tz_combine_modes, tz_ray_coverage and tz_composite_background lane by lane. */
     float tau_l[TZ_CHANNELS][TZ_LANES], composite_l[3 * TZ_CHANNELS][TZ_LANES], combined_l[3][TZ_LANES];
     float mip_l[TZ_CHANNELS][TZ_LANES];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
