@@ -199,7 +199,7 @@ struct OpenClRenderer::State {
     std::size_t list_capacity = 0;         // pixels both hold
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
-    int classified_levels = 0;  // levels 0 .. classified_levels−1 classified; placeholders after them
+    std::uint32_t classified_levels = 0;  // bit l: level l classified under `classified`; placeholders elsewhere
     FrameTimes times;
 
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
@@ -541,7 +541,7 @@ struct OpenClRenderer::State {
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).
-        if (releasing()) classify(setup, std::min(levels, frame_levels));
+        if (releasing()) classify(setup, 0, std::min(levels, frame_levels));
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
         brick_tables = upload(brick_tables_host, "the brick tables");
@@ -554,26 +554,29 @@ struct OpenClRenderer::State {
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
 
-    // Classifies levels 0 .. count−1 under the setup's classification: the occupancy (channel
+    // Classifies levels lo .. hi−1 under the setup's classification: the occupancy (channel
     // masks) and distance field of each, at the levels' cell offsets. Levels already classified
-    // under it are kept; levels from `count` on get placeholders that skip nothing (every
-    // channel in every cell, no free space), so that a frame reading them is still exact, only
-    // not accelerated there. A frame classifies the levels it uses: after a change of transfer
-    // function, a full frame of one level does not wait for the five coarser levels the
-    // viewer's previews read.
-    void classify(const RenderSetup& setup, int count) {
-        count = std::clamp(count, 1, levels_built);
+    // under it are kept; the others get placeholders that skip nothing (every channel in every
+    // cell, no free space), so that a frame reading them is still exact, only not accelerated
+    // there. A frame classifies the levels it uses: after a change of transfer function, a full
+    // frame of one level does not wait for the five coarser levels the viewer's previews read,
+    // nor a view from afar (levels 1 and up) for level 0, the largest (big1024: 0.6 of 0.9 s).
+    void classify(const RenderSetup& setup, int lo, int hi) {
+        hi = std::clamp(hi, 1, levels_built);
+        lo = std::clamp(lo, 0, hi - 1);
         const ClassificationKey key = classificationKey(setup);
-        const int first = classified && *classified == key ? classified_levels : 0;
-        if (first >= count) return;
+        const std::uint32_t kept = classified && *classified == key ? classified_levels : 0u;
+        std::uint32_t wanted = 0;
+        for (int level = lo; level < hi; ++level) wanted |= 1u << level;
+        if ((wanted & ~kept) == 0) return;
         const auto start = std::chrono::steady_clock::now();
         // The previous classification's buffers go first, so that two are never held at once
         // (and a failure below leaves none, which the next frame redoes).
         classified.reset();
         distance = cl::Buffer();
         channel_masks = cl::Buffer();
-        std::vector<std::uint8_t> all_masks, all_fields;  // levels 0 .. first−1 kept
-        if (first > 0) {
+        std::vector<std::uint8_t> all_masks, all_fields;  // the levels in `kept`, and placeholders
+        if (kept != 0) {
             all_masks = std::move(masks);
             all_fields = std::move(fields);
         }
@@ -583,7 +586,8 @@ struct OpenClRenderer::State {
         const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels_built - 1)].count();
         const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
-        for (int level = first; level < count; ++level) {
+        for (int level = lo; level < hi; ++level) {
+            if (kept & (1u << level)) continue;
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
             const PhaseTimer occupied_timer;
@@ -594,7 +598,7 @@ struct OpenClRenderer::State {
             auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
-            if (level == 0) {  // at cell offset 0: taken as they are, not copied
+            if (level == 0 && all_masks.empty()) {  // at cell offset 0: taken as they are, not copied
                 all_masks = std::move(level_masks);
                 all_fields = std::move(field);
                 continue;
@@ -612,13 +616,15 @@ struct OpenClRenderer::State {
         fields = std::move(all_fields);
         distance = uploadInPlace(fields, "the distance field");
         channel_masks = uploadInPlace(masks, "the channel masks");
-        if (cache && first == 0) cache->classify(setup);
+        const std::uint32_t computed = wanted & ~kept;
+        if (cache && (computed & 1u)) cache->classify(setup);
         classified = key;
-        classified_levels = count;
+        classified_levels = kept | wanted;
+        times.levels_classified |= computed;
         times.classify_ms += msSince(start);
         spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
-                      "(cpu {:.0f} ms), their upload {:.0f} ms (level(s) {} to {} of {})",
-                      occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), first, count - 1,
+                      "(cpu {:.0f} ms), their upload {:.0f} ms (levels {:#x} of {})",
+                      occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), computed,
                       levels_built);
     }
 };
@@ -676,6 +682,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         throw Error("internal: the render setup's channel count differs from the uploaded volume's");
     try {
         s.times.classify_ms = 0;
+        s.times.levels_classified = 0;
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
@@ -723,10 +730,16 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // last classification stay bound: valid arguments the kernel then does not read).
         const bool current = s.classified && *s.classified == classificationKey(setup);
         const int needed = s.cache || cache_frame ? s.levels_built : s.times.levels_reached;
+        // From the finest level a sample can lie on (lodFirstLevel): a view from afar does not
+        // classify level 0. Adaptive sampling's refinement reads level 0's occupancy, the cache
+        // level 0's bricks.
+        const int needed_from =
+            s.cache || cache_frame || setup.sampling == Sampling::Adaptive ? 0 : s.times.first_level;
         const bool buffers = s.distance() != nullptr && s.channel_masks() != nullptr;
         s.times.classification_deferred = !current && buffers && setup.defer_classification &&
                                           setup.sampling == Sampling::Exact && !s.cache && !cache_frame;
-        if (!s.times.classification_deferred && !(current && setup.defer_classification)) s.classify(setup, needed);
+        if (!s.times.classification_deferred && !(current && setup.defer_classification))
+            s.classify(setup, needed_from, needed);
         const auto cast_start = std::chrono::steady_clock::now();
         // The image buffers only grow: the viewer alternates previews and full frames, and
         // reallocating them each time cost a few ms a frame. The kernel packs each image at

@@ -64,6 +64,9 @@ struct FrameTimes {
     // The finest level a sample of the frame can lie on (lodFirstLevel): where it is
     // levels_reached − 1, the packet kernel's single-level variant cast the frame from it.
     int first_level = 0;
+    // The levels this frame classified (bit l: level l), at set-up or after a change of
+    // classification; levels below first_level are left for the frames that read them.
+    std::uint32_t levels_classified = 0;
 };
 
 class OpenClRenderer {

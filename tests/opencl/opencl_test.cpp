@@ -628,6 +628,54 @@ TEST(OpenClRenderer, LevelOfDetailFramesOnOneCoarserLevelAreTheMultiLevelKernels
     EXPECT_EQ(one_level.lastFrame().levels_reached, far.level + 1);
 }
 
+// After a change of transfer function a frame classifies the levels its samples can lie on,
+// from lodFirstLevel up: a view from afar leaves level 0 (the largest) alone, and its frame is
+// the frame of a renderer that classified every level. A nearer view classifies the finer
+// level it then reads; adaptive sampling always level 0 (its refinement reads level 0).
+TEST(OpenClRenderer, AViewFromAfarClassifiesOnlyTheLevelsItReads) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    const auto e = s->volume.extentUm();
+    OpenClOptions o;
+    o.device = testDevice();
+    o.kernel = RayKernel::Packet;
+    OpenClRenderer renderer(s->volume, o);
+    Scene scene = s->scene;
+    scene.render.width = 96;
+    scene.render.height = 72;
+    scene.render.lod = true;
+    scene.camera.fov_deg = 8;
+    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+    const OneLevelView far = eyeOnOneLevel(resolveScene(scene, s->volume), s->volume);
+    ASSERT_GT(far.level, 0);
+    scene.camera.eye = far.eye;
+    renderer.render(resolveScene(scene, s->volume));
+    // Another transfer function: the far frame classifies level L alone.
+    for (auto& channel : scene.channels) channel.transfer.max_opacity = 0.8;
+    const RenderSetup changed = resolveScene(scene, s->volume);
+    const RenderResult frame = renderer.render(changed);
+    EXPECT_EQ(renderer.lastFrame().levels_classified, 1u << far.level);
+    OpenClRenderer fresh(s->volume, o);
+    const RenderResult all = fresh.render(changed);
+    EXPECT_EQ(frame.combined.rgb, all.combined.rgb);
+    for (std::size_t l = 0; l < frame.channels.size(); ++l) EXPECT_EQ(frame.channels[l].rgb, all.channels[l].rgb) << l;
+    // Nearer, where level L starts mid-box: level L − 1 too, L kept.
+    const double start = -far.eye[2] / 1.2;
+    Scene nearer = scene;
+    nearer.camera.eye = Vec3{0.6 * e[0], 0.45 * e[1], -(start - 0.5 * e[2])};
+    renderer.render(resolveScene(nearer, s->volume));
+    EXPECT_EQ(renderer.lastFrame().first_level, far.level - 1);
+    EXPECT_EQ(renderer.lastFrame().levels_classified, 1u << (far.level - 1));
+    // The same classification again: nothing to classify.
+    renderer.render(changed);
+    EXPECT_EQ(renderer.lastFrame().levels_classified, 0u);
+    // Adaptive sampling from afar: level 0 as well.
+    scene.render.sampling = Sampling::Adaptive;
+    for (auto& channel : scene.channels) channel.transfer.max_opacity = 0.7;
+    renderer.render(resolveScene(scene, s->volume));
+    EXPECT_TRUE(renderer.lastFrame().levels_classified & 1u);
+}
+
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
     REQUIRE_OPENCL();
     // Brick edges that do and do not divide the volume, channels interleaved or in planes.
