@@ -558,6 +558,29 @@ TEST(OpenClRenderer, LevelOfDetailFramesThatStayOnLevelZeroAreTheFramesWithoutIt
     }
 }
 
+// A specimen at 96×72 with level of detail on, looking at its centre through a narrow field of
+// view: the scene, the eye from which every sample lies on one coarser level L
+// (eyeOnOneLevel), and a nearer eye from which level L starts mid-box.
+struct FarLodView {
+    Scene scene;
+    OneLevelView far;
+    Vec3 nearer;
+};
+FarLodView farLodView(const Specimen& s) {
+    const auto e = s.volume.extentUm();
+    FarLodView v;
+    v.scene = s.scene;
+    v.scene.render.width = 96;
+    v.scene.render.height = 72;
+    v.scene.render.lod = true;
+    v.scene.camera.fov_deg = 8;
+    v.scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+    v.far = eyeOnOneLevel(resolveScene(v.scene, s.volume), s.volume);
+    const double start = -v.far.eye[2] / 1.2;  // level L's start
+    v.nearer = Vec3{0.6 * e[0], 0.45 * e[1], -(start - 0.5 * e[2])};
+    return v;
+}
+
 // A level-of-detail frame whose samples all lie on one coarser level (lodFirstLevel ==
 // lodLevelsReached − 1) is cast by the packet kernel's single-level variant from that level's
 // grid: the multi-level variant's frame bit for bit, in every mode, clipped, jittered, with
@@ -573,13 +596,9 @@ TEST(OpenClRenderer, LevelOfDetailFramesOnOneCoarserLevelAreTheMultiLevelKernels
     OpenClRenderer one_level(s->volume, o);
     o.single_level_frames = false;
     OpenClRenderer multi_level(s->volume, o);
-    Scene scene = s->scene;
-    scene.render.width = 96;
-    scene.render.height = 72;
-    scene.render.lod = true;
-    scene.camera.fov_deg = 8;
-    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
-    const OneLevelView far = eyeOnOneLevel(resolveScene(scene, s->volume), s->volume);
+    const FarLodView views = farLodView(*s);
+    const Scene& scene = views.scene;
+    const OneLevelView& far = views.far;
     ASSERT_GT(far.level, 0) << "no level of the phantom fits between two levels' starts";
     struct Variant {
         const char* name;
@@ -620,8 +639,7 @@ TEST(OpenClRenderer, LevelOfDetailFramesOnOneCoarserLevelAreTheMultiLevelKernels
     }
     // Nearer, the box spans two levels' starts: the multi-level variant casts it.
     Scene nearer = scene;
-    const double start = -far.eye[2] / 1.2;  // level L's start
-    nearer.camera.eye = Vec3{0.6 * e[0], 0.45 * e[1], -(start - 0.5 * e[2])};  // L starts mid-box
+    nearer.camera.eye = views.nearer;
     one_level.setAccelerations(kAll);
     one_level.render(resolveScene(nearer, s->volume));
     EXPECT_EQ(one_level.lastFrame().first_level, far.level - 1);
@@ -635,18 +653,13 @@ TEST(OpenClRenderer, LevelOfDetailFramesOnOneCoarserLevelAreTheMultiLevelKernels
 TEST(OpenClRenderer, AViewFromAfarClassifiesOnlyTheLevelsItReads) {
     REQUIRE_OPENCL();
     const Specimen* s = specimen("phantom");
-    const auto e = s->volume.extentUm();
     OpenClOptions o;
     o.device = testDevice();
     o.kernel = RayKernel::Packet;
     OpenClRenderer renderer(s->volume, o);
-    Scene scene = s->scene;
-    scene.render.width = 96;
-    scene.render.height = 72;
-    scene.render.lod = true;
-    scene.camera.fov_deg = 8;
-    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
-    const OneLevelView far = eyeOnOneLevel(resolveScene(scene, s->volume), s->volume);
+    const FarLodView view = farLodView(*s);
+    Scene scene = view.scene;
+    const OneLevelView& far = view.far;
     ASSERT_GT(far.level, 0);
     scene.camera.eye = far.eye;
     renderer.render(resolveScene(scene, s->volume));
@@ -660,9 +673,8 @@ TEST(OpenClRenderer, AViewFromAfarClassifiesOnlyTheLevelsItReads) {
     EXPECT_EQ(frame.combined.rgb, all.combined.rgb);
     for (std::size_t l = 0; l < frame.channels.size(); ++l) EXPECT_EQ(frame.channels[l].rgb, all.channels[l].rgb) << l;
     // Nearer, where level L starts mid-box: level L − 1 too, L kept.
-    const double start = -far.eye[2] / 1.2;
     Scene nearer = scene;
-    nearer.camera.eye = Vec3{0.6 * e[0], 0.45 * e[1], -(start - 0.5 * e[2])};
+    nearer.camera.eye = view.nearer;
     renderer.render(resolveScene(nearer, s->volume));
     EXPECT_EQ(renderer.lastFrame().first_level, far.level - 1);
     EXPECT_EQ(renderer.lastFrame().levels_classified, 1u << (far.level - 1));
