@@ -24,7 +24,8 @@
  * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
  *
  * Compile-time parameters: TZ_CHANNELS and TZ_SAMPLE_T, as raycast.cl; TZ_LOD 0 when the frame
- * uses level 0 alone (level of detail off), 1 (the default) when rays may use coarser levels;
+ * uses one level (level 0, or the one coarser level all its samples lie on:
+ * TzRenderParams.frame_level), 1 (the default) when rays may use several levels;
  * TZ_BRICK_CACHE 1 (with TZ_LOD 0): level 0 is read from the brick cache as raycast.cl reads it,
  * each lane from its brick's slot where the brick is resident and from the kernels' level 0
  * (the stand-in) where not.
