@@ -566,8 +566,7 @@ struct OpenClRenderer::State {
         lo = std::clamp(lo, 0, hi - 1);
         const ClassificationKey key = classificationKey(setup);
         const std::uint32_t kept = classified && *classified == key ? classified_levels : 0u;
-        std::uint32_t wanted = 0;
-        for (int level = lo; level < hi; ++level) wanted |= 1u << level;
+        const std::uint32_t wanted = ((1u << hi) - 1u) & ~((1u << lo) - 1u);  // levels lo .. hi−1
         if ((wanted & ~kept) == 0) return;
         const auto start = std::chrono::steady_clock::now();
         // The previous classification's buffers go first, so that two are never held at once
@@ -686,18 +685,16 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
-        // The kernels' level 0 is the pyramid's first_level: its levels start 2^first_level
+        // The parameters as the kernels see them: their level 0 is the pyramid's first_level
+        // (set up below, where the volume exceeds the device), whose levels start 2^first_level
         // times farther (the footprint they follow is the full-resolution one's).
-        const auto lodScaleUm = [&] { return setup.params.lod_scale_um * float(1 << s.first_level); };
-        const auto levelsReached = [&](int levels) {
-            TzRenderParams reach = setup.params;
-            reach.lod_scale_um = lodScaleUm();
-            return levels > 1 ? lodLevelsReached(reach, setup.camera, levels) : 1;
+        const auto kernelParams = [&] {
+            TzRenderParams p = setup.params;
+            p.lod_scale_um = setup.params.lod_scale_um * float(1 << s.first_level);
+            return p;
         };
-        const auto firstLevel = [&](int levels) {
-            TzRenderParams reach = setup.params;
-            reach.lod_scale_um = lodScaleUm();
-            return levels > 1 ? lodFirstLevel(reach, setup.camera, levels) : 0;
+        const auto levelsReached = [&](int levels) {
+            return levels > 1 ? lodLevelsReached(kernelParams(), setup.camera, levels) : 1;
         };
         const bool nothing_built = s.levels_requested == 0;
         // Through the brick cache: frames with one level, where level 0 does not fit. Iso
@@ -722,7 +719,8 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // casts the same samples without the lanes' level bookkeeping (docs/level-of-detail.md,
         // "Frames that stay on level 0").
         s.times.levels_reached = levelsReached(levels);
-        s.times.first_level = firstLevel(s.times.levels_reached);
+        s.times.first_level =
+            s.times.levels_reached > 1 ? lodFirstLevel(kernelParams(), setup.camera, s.times.levels_reached) : 0;
         // The levels the frame reads are classified first (the brick cache's frames: all, with
         // its stand-in), unless it may do without (defer_classification): then a classification
         // of fewer levels is used as it is (placeholders for the rest), and a stale one, or none
@@ -765,7 +763,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         // landing loop over the levels (big1024 lod frames 0.81x with 2 or 3 of 6; the levels
         // beyond start past every ray's exit, so the frame is the same).
         s.frame_params.lod_levels = s.times.levels_reached;
-        s.frame_params.lod_scale_um = lodScaleUm();
+        s.frame_params.lod_scale_um = kernelParams().lod_scale_um;
         s.queue.enqueueWriteBuffer(s.params, CL_FALSE, 0, sizeof(TzRenderParams), &s.frame_params);
         // The step-corrected tables are small (kilobytes) and follow the step: sent every frame.
         const std::size_t table_bytes = setup.tables.size() * sizeof(float);
