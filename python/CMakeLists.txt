@@ -17,7 +17,7 @@ set(TINVIZ_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/tinviz)
 # NO_EXTRAS: no link-time optimisation, which only slowed the link here (the libraries it
 # links are not LTO objects) on a 2-core machine.
 pybind11_add_module(tinviz_python_core NO_EXTRAS src/bindings.cpp)
-target_link_libraries(tinviz_python_core PRIVATE tinviz::session tinviz::warnings)
+target_link_libraries(tinviz_python_core PRIVATE tinviz::session tinviz::warnings spdlog::spdlog)
 target_include_directories(tinviz_python_core PRIVATE ${CMAKE_SOURCE_DIR})
 set_target_properties(tinviz_python_core PROPERTIES OUTPUT_NAME _core
   LIBRARY_OUTPUT_DIRECTORY ${TINVIZ_PYTHON_PACKAGE_DIR})

@@ -31,22 +31,29 @@ double msSince(std::chrono::steady_clock::time_point start) {
 
 std::string mib(std::uint64_t bytes) { return fmt::format("{:.1f} MiB", double(bytes) / (1 << 20)); }
 
-// What decides emptiness: if none of it changed, the distance field is still valid. (The
-// step-corrected tables are zero exactly where the unit tables are, so a new step alone
-// re-uploads the tables but keeps the field.)
+// What decides emptiness: if none of it changed, the channel masks and the distance field are
+// still valid. The occupancy test reads a table only as zero or not (ReachableEntries), so the
+// key holds where the tables are zero, not their values: a change of opacity that keeps the
+// transparent entries transparent (a transfer function's height, its curve above zero) keeps
+// the masks and the field, and the frame pays only for the new tables (big1024 seen from afar:
+// 1.2 s to 0.11 s). The step-corrected tables are zero exactly where the unit tables are, so a
+// new step alone keeps them too.
 struct ClassificationKey {
-    std::vector<float> unit_tables;
+    std::vector<bool> visible_entries;  // unit_tables[i] != 0, all channels' tables back to back
     std::vector<std::array<float, 2>> windows;
+    std::vector<std::array<int, 2>> tables;    // each channel's table: offset and size
     std::vector<std::pair<int, float>> modes;  // mode and iso value per channel (iso: emptiness follows the value)
     bool operator==(const ClassificationKey&) const = default;
 };
 
 ClassificationKey classificationKey(const RenderSetup& setup) {
-    ClassificationKey key{setup.unit_tables, {}, {}};
-    for (int l = 0; l < setup.channel_count(); ++l)
-    {
+    ClassificationKey key;
+    key.visible_entries.reserve(setup.unit_tables.size());
+    for (float entry : setup.unit_tables) key.visible_entries.push_back(entry != 0.0f);
+    for (int l = 0; l < setup.channel_count(); ++l) {
         const TzChannelParams& ch = setup.params.channels[l];
         key.windows.push_back({ch.window_low, ch.window_high});
+        key.tables.push_back({ch.lut_offset, ch.lut_size});
         key.modes.emplace_back(ch.mode, ch.iso_value);
     }
     return key;
@@ -200,6 +207,10 @@ struct OpenClRenderer::State {
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     std::uint32_t classified_levels = 0;  // bit l: level l classified under `classified`; placeholders elsewhere
+    // Bit l: level l's region of `masks` and `fields` holds a classification (possibly an older
+    // one), not placeholders; kEveryLevel after the levels are rebuilt (regions unknown).
+    static constexpr std::uint32_t kEveryLevel = ~0u;
+    std::uint32_t filled_levels = 0;
     FrameTimes times;
 
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
@@ -538,6 +549,7 @@ struct OpenClRenderer::State {
         cells = level_cells[0];
         levels_built = levels;
         classified.reset();
+        filled_levels = kEveryLevel;
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).
@@ -569,21 +581,37 @@ struct OpenClRenderer::State {
         const std::uint32_t wanted = ((1u << hi) - 1u) & ~((1u << lo) - 1u);  // levels lo .. hi−1
         if ((wanted & ~kept) == 0) return;
         const auto start = std::chrono::steady_clock::now();
-        // The previous classification's buffers go first, so that two are never held at once
-        // (and a failure below leaves none, which the next frame redoes).
+        // The buffers are released first and their memory is reused: freeing it and allocating
+        // it again, every level's cells twice over, cost page faults of 0.45 s per change of
+        // transfer function on big1024 seen from afar (where level 0 holds only placeholders).
+        // The regions a level held under another classification get placeholders again. A
+        // failure below leaves no classification, which the next frame redoes.
         classified.reset();
         distance = cl::Buffer();
         channel_masks = cl::Buffer();
-        std::vector<std::uint8_t> all_masks, all_fields;  // the levels in `kept`, and placeholders
-        if (kept != 0) {
-            all_masks = std::move(masks);
-            all_fields = std::move(fields);
-        }
+        std::vector<std::uint8_t> all_masks = std::move(masks), all_fields = std::move(fields);
         masks = {};
         fields = {};
         const TzGridParams& last = grids[std::size_t(levels_built - 1)];
         const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels_built - 1)].count();
         const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
+        const auto levelRange = [&](int level) {
+            const std::size_t first = std::size_t(grids[std::size_t(level)].cell_offset);
+            return std::pair{first, first + level_cells[std::size_t(level)].count()};
+        };
+        if (levels_built > 1 && (all_masks.size() != total || all_fields.size() != total || filled_levels == kEveryLevel)) {
+            all_masks.assign(total, every_channel);  // placeholders everywhere, the padding between levels too
+            all_fields.assign(total, 0);
+            filled_levels = 0;
+        }
+        for (int level = 0; level < levels_built; ++level) {
+            const std::uint32_t bit = 1u << level;
+            if (!(filled_levels & bit) || (kept & bit) || (wanted & bit)) continue;
+            const auto [first, end] = levelRange(level);
+            std::fill(all_masks.begin() + std::ptrdiff_t(first), all_masks.begin() + std::ptrdiff_t(end), every_channel);
+            std::fill(all_fields.begin() + std::ptrdiff_t(first), all_fields.begin() + std::ptrdiff_t(end), std::uint8_t(0));
+            filled_levels &= ~bit;
+        }
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
         for (int level = lo; level < hi; ++level) {
             if (kept & (1u << level)) continue;
@@ -597,19 +625,16 @@ struct OpenClRenderer::State {
             auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
-            if (level == 0 && all_masks.empty()) {  // at cell offset 0: taken as they are, not copied
+            filled_levels |= 1u << level;
+            if (levels_built == 1) {  // the level's cells are the buffers: taken as they are, not copied
                 all_masks = std::move(level_masks);
                 all_fields = std::move(field);
                 continue;
             }
-            const std::size_t end = std::size_t(g.cell_offset) + level_masks.size();
-            all_masks.resize(std::max(all_masks.size(), end), every_channel);
-            all_fields.resize(std::max(all_fields.size(), end), 0);
-            std::copy(level_masks.begin(), level_masks.end(), all_masks.begin() + g.cell_offset);
-            std::copy(field.begin(), field.end(), all_fields.begin() + g.cell_offset);
+            const std::ptrdiff_t first = std::ptrdiff_t(levelRange(level).first);
+            std::copy(level_masks.begin(), level_masks.end(), all_masks.begin() + first);
+            std::copy(field.begin(), field.end(), all_fields.begin() + first);
         }
-        all_masks.resize(total, every_channel);  // the placeholders (and the padding between levels)
-        all_fields.resize(total, 0);
         const PhaseTimer upload_timer;
         masks = std::move(all_masks);
         fields = std::move(all_fields);

@@ -558,6 +558,12 @@ TEST(OpenClRenderer, LevelOfDetailFramesThatStayOnLevelZeroAreTheFramesWithoutIt
     }
 }
 
+void expectSameFrame(const RenderResult& a, const RenderResult& b, const std::string& what) {
+    ASSERT_EQ(a.channels.size(), b.channels.size()) << what;
+    for (std::size_t l = 0; l < a.channels.size(); ++l) EXPECT_EQ(a.channels[l].rgb, b.channels[l].rgb) << what << " channel " << l;
+    EXPECT_EQ(a.combined.rgb, b.combined.rgb) << what;
+}
+
 // A specimen at 96×72 with level of detail on, looking at its centre through a narrow field of
 // view: the scene, the eye from which every sample lies on one coarser level L
 // (eyeOnOneLevel), and a nearer eye from which level L starts mid-box.
@@ -663,8 +669,8 @@ TEST(OpenClRenderer, AViewFromAfarClassifiesOnlyTheLevelsItReads) {
     ASSERT_GT(far.level, 0);
     scene.camera.eye = far.eye;
     renderer.render(resolveScene(scene, s->volume));
-    // Another transfer function: the far frame classifies level L alone.
-    for (auto& channel : scene.channels) channel.transfer.max_opacity = 0.8;
+    // Another transfer function (other entries transparent): the far frame classifies level L alone.
+    for (auto& channel : scene.channels) channel.transfer.from = 0.35;
     const RenderSetup changed = resolveScene(scene, s->volume);
     const RenderResult frame = renderer.render(changed);
     EXPECT_EQ(renderer.lastFrame().levels_classified, 1u << far.level);
@@ -683,9 +689,48 @@ TEST(OpenClRenderer, AViewFromAfarClassifiesOnlyTheLevelsItReads) {
     EXPECT_EQ(renderer.lastFrame().levels_classified, 0u);
     // Adaptive sampling from afar: level 0 as well.
     scene.render.sampling = Sampling::Adaptive;
-    for (auto& channel : scene.channels) channel.transfer.max_opacity = 0.7;
+    for (auto& channel : scene.channels) channel.transfer.from = 0.25;
     renderer.render(resolveScene(scene, s->volume));
     EXPECT_TRUE(renderer.lastFrame().levels_classified & 1u);
+}
+
+// The channel masks and the distance field depend on where the opacity tables are zero, not
+// on their values: a change of opacity that keeps the transparent entries transparent keeps
+// them (nothing classified, the frame a fresh renderer's bit for bit); one that makes other
+// entries transparent, or moves the window, classifies again.
+TEST(OpenClRenderer, AChangeOfOpacityThatKeepsTheTransparentEntriesKeepsTheClassification) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("phantom");
+    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet}) {
+        const std::string k = rayKernelName(kernel);
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = kernel;
+        OpenClRenderer renderer(s->volume, o);
+        Scene scene = s->scene;
+        scene.render.width = 96;
+        scene.render.height = 72;
+        const RenderResult first = renderer.render(resolveScene(scene, s->volume));
+        EXPECT_EQ(renderer.lastFrame().levels_classified, 1u) << k;
+        const auto expectFreshFrame = [&](const Scene& changed, std::uint32_t classified, const std::string& what) {
+            const RenderSetup setup = resolveScene(changed, s->volume);
+            const RenderResult frame = renderer.render(setup);
+            EXPECT_EQ(renderer.lastFrame().levels_classified, classified) << k << " " << what;
+            OpenClRenderer fresh(s->volume, o);
+            expectSameFrame(fresh.render(setup), frame, k + " " + what);
+            return frame;
+        };
+        Scene higher = scene;
+        for (auto& channel : higher.channels) channel.transfer.max_opacity = 0.9;
+        const RenderResult opaque = expectFreshFrame(higher, 0u, "max_opacity 0.9");
+        EXPECT_NE(opaque.combined.rgb, first.combined.rgb) << k << ": the opacity made no difference";
+        Scene later = higher;
+        for (auto& channel : later.channels) channel.transfer.from = 0.6;
+        expectFreshFrame(later, 1u, "from 0.6");
+        Scene windowed = later;
+        windowed.channels[0].window = std::array<double, 2>{10, 9000};
+        expectFreshFrame(windowed, 1u, "another window");
+    }
 }
 
 TEST(OpenClRenderer, EveryVolumeLayoutGivesTheSameImage) {
@@ -836,12 +881,6 @@ RenderSetup withLowerHalfTransparent(RenderSetup setup, int l) {
         setup.tables[std::size_t(ch.lut_offset + e)] = 0.0f;
     }
     return setup;
-}
-
-void expectSameFrame(const RenderResult& a, const RenderResult& b, const std::string& what) {
-    ASSERT_EQ(a.channels.size(), b.channels.size()) << what;
-    for (std::size_t l = 0; l < a.channels.size(); ++l) EXPECT_EQ(a.channels[l].rgb, b.channels[l].rgb) << what << " channel " << l;
-    EXPECT_EQ(a.combined.rgb, b.combined.rgb) << what;
 }
 
 // RenderSetup::defer_classification (the viewer's previews): a frame whose classification the

@@ -1,5 +1,9 @@
 """Frames from Python equal the CLI's; numpy volumes equal the same stack from a TIFF; the GIL
 is free while a frame renders."""
+import os
+import re
+import subprocess
+import sys
 import threading
 import time
 
@@ -161,3 +165,22 @@ def test_a_device_budget_renders_from_the_level_that_fits_as_the_cli_does(tmp_pa
             tinviz.Renderer("opencl", device_budget_mib=bad)
     with pytest.raises(ValueError, match=r"^brick_cache 'yes': expected True or False$"):
         tinviz.Renderer("opencl", brick_cache="yes")
+
+
+def test_the_librarys_messages_go_to_stderr_as_the_cli_writes_them():
+    # A warning (the demo over a 4 MiB budget) on stderr, "tinviz: warning: ...", nothing on
+    # stdout but the script's own line; with SPDLOG_LEVEL=debug the set-up and frame times too.
+    script = ("import tinviz\n"
+              "frame = tinviz.Renderer('opencl', device_budget_mib=4).render(tinviz.demo(), "
+              "{'render': {'width': 32, 'height': 24}})\n"
+              "print('rendered', frame.combined.shape[1])\n")
+    env = dict(os.environ, SPDLOG_LEVEL="debug")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "rendered 32\n"
+    assert re.search(r"^tinviz: warning: the volume does not fit .* at full resolution", done.stderr, re.M), done.stderr
+    assert re.search(r"^tinviz: debug: frame 32x24, \w+ kernel, .* kernel [0-9.]+ ms", done.stderr, re.M), done.stderr
+    quiet = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           env={k: v for k, v in os.environ.items() if k != "SPDLOG_LEVEL"})
+    assert quiet.returncode == 0, quiet.stderr
+    assert "tinviz: warning:" in quiet.stderr and "debug" not in quiet.stderr
