@@ -10,6 +10,7 @@
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <span>
 #include <optional>
 #include <string>
 
@@ -190,7 +191,7 @@ std::size_t blockedIndex(const CellGrid& grid, int i, int j, int k) {
 }
 
 // Returns how many of the slice's cells lie outside the dilated set (a distance above 0).
-std::size_t nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellGrid& grid, int k,
+std::size_t nearestAlongX(std::span<const std::uint8_t> occupied, const CellGrid& grid, int k,
                           std::vector<std::uint8_t>& across_z, std::vector<std::uint8_t>& row,
                           std::vector<std::uint16_t>& out, std::uint16_t* dx_blocked) {
     std::size_t outside = 0;
@@ -250,7 +251,7 @@ std::size_t nearestAlongX(const std::vector<std::uint8_t>& occupied, const CellG
 constexpr int kMaxRadius = 64;
 bool distanceFieldOfFewOutside(const std::uint16_t* dx, const CellGrid& grid, const std::array<double, 3>& w,
                                double unit_um, const std::vector<std::size_t>& outside_per_slice,
-                               std::vector<std::uint8_t>& field) {
+                               std::span<std::uint8_t> field) {
     const int nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
     // The cells outside, slice by slice in parallel, each slice at its place in the list.
     std::vector<std::size_t> first(std::size_t(nz) + 1, 0);
@@ -456,10 +457,19 @@ std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup&
 }
 
 std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSetup& setup) {
+    std::vector<std::uint8_t> occupied(cellGridOf(voxels.shape()).count());
+    occupiedCells(voxels, setup, occupied);
+    return occupied;
+}
+
+void occupiedCells(const VoxelRows& voxels, const RenderSetup& setup, std::span<std::uint8_t> occupied) {
     const Volume& volume = voxels.shape();
     checkSetup(volume, setup);
     const CellGrid grid = cellGridOf(volume);
-    std::vector<std::uint8_t> occupied(grid.count(), 0);
+    if (occupied.size() != grid.count())
+        throw Error("occupiedCells: " + std::to_string(occupied.size()) + " entries for " +
+                    std::to_string(grid.count()) + " cells");
+    std::fill(occupied.begin(), occupied.end(), std::uint8_t(0));
     const std::size_t row = std::size_t(grid.cells[0]);
     // Per channel what decides a cell: the iso value, or the reachable table entries.
     std::vector<std::optional<ReachableEntries>> entries(std::size_t(setup.channel_count()));
@@ -509,7 +519,6 @@ std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSet
             });
         }
     });
-    return occupied;
 }
 
 CellBricks CellBricks::of(const std::array<int, 3>& volume_size, int edge) {
@@ -596,6 +605,13 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
 
 std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
                                         const std::array<double, 3>& spacing_um, double unit_um, DistanceMethod method) {
+    std::vector<std::uint8_t> field(occupied.size());
+    distanceField(occupied, grid, spacing_um, unit_um, field, nullptr, method);
+    return field;
+}
+
+void distanceField(std::span<const std::uint8_t> occupied, const CellGrid& grid, const std::array<double, 3>& spacing_um,
+                   double unit_um, std::span<std::uint8_t> field, DistanceFieldScratch* kept_scratch, DistanceMethod method) {
     const std::size_t count = grid.count();
     if (occupied.size() != count)
         throw Error("distanceField: " + std::to_string(occupied.size()) + " occupancy entries for " +
@@ -603,11 +619,16 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     if (!(unit_um > 0)) throw Error("distanceField: the distance unit must be positive");
     for (double s : spacing_um)
         if (!(s > 0)) throw Error("distanceField: voxel spacings must be positive");
+    if (field.size() != count)
+        throw Error("distanceField: " + std::to_string(field.size()) + " field entries for " + std::to_string(count) +
+                    " cells");
     if (grid.cells[0] >= int(kNoSite))
         throw Error("distanceField: " + std::to_string(grid.cells[0]) + " cells along x; at most 65534");
-    if (count == 0) return {};
-    if (std::all_of(occupied.begin(), occupied.end(), [](std::uint8_t o) { return o == 0; }))
-        return std::vector<std::uint8_t>(count, 255);
+    if (count == 0) return;
+    if (std::all_of(occupied.begin(), occupied.end(), [](std::uint8_t o) { return o == 0; })) {
+        std::fill(field.begin(), field.end(), std::uint8_t(255));
+        return;
+    }
 
     // Centre-to-centre distances to the dilated set equal box-to-box gaps to the original set:
     // along each axis the gap between cells a and b is max(0, |a − b| − 1) cells, which is the
@@ -624,7 +645,15 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
     const std::size_t blocks = (std::size_t(nx) + kBlock - 1) / kBlock;
     // Not zeroed here (0.15 s of big1024's set-up on one thread): the x pass writes every
     // entry, the last block's columns past nx included, on every thread.
-    const auto dx = std::make_unique_for_overwrite<std::uint16_t[]>(blocks * std::size_t(nz) * std::size_t(ny) * kBlock);
+    const std::size_t dx_count = blocks * std::size_t(nz) * std::size_t(ny) * kBlock;
+    DistanceFieldScratch local;
+    DistanceFieldScratch& kept = kept_scratch ? *kept_scratch : local;
+    if (kept.capacity < dx_count) {
+        kept.x_distances.reset();  // the old block first: never both
+        kept.x_distances = std::make_unique_for_overwrite<std::uint16_t[]>(dx_count);
+        kept.capacity = dx_count;
+    }
+    std::uint16_t* const dx = kept.x_distances.get();
     std::vector<std::size_t> outside_per_slice(std::size_t(nz), 0);
     {
         struct Scratch {
@@ -637,19 +666,20 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
             s.across_z.resize(slice);
             s.row.resize(std::size_t(nx));
             s.out.resize(std::size_t(nx));
-            outside_per_slice[k] = nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx.get());
+            outside_per_slice[k] = nearestAlongX(occupied, grid, int(k), s.across_z, s.row, s.out, dx);
         });
     }
 
     constexpr double inf = std::numeric_limits<double>::infinity();
     const double wx = spacing_um[0] * spacing_um[0], wy = spacing_um[1] * spacing_um[1];
     const double wz = spacing_um[2] * spacing_um[2];
-    std::vector<std::uint8_t> field(count);
-    // Nearly every cell inside the dilated set (x distance 0): the few others one by one.
+    // Nearly every cell inside the dilated set (x distance 0): the few others one by one, into
+    // a field of zeros.
     const std::size_t outside = std::accumulate(outside_per_slice.begin(), outside_per_slice.end(), std::size_t(0));
-    if (method == DistanceMethod::Fastest && outside <= count / 64 &&
-        distanceFieldOfFewOutside(dx.get(), grid, {wx, wy, wz}, unit_um, outside_per_slice, field))
-        return field;
+    if (method == DistanceMethod::Fastest && outside <= count / 64) {
+        std::fill(field.begin(), field.end(), std::uint8_t(0));
+        if (distanceFieldOfFewOutside(dx, grid, {wx, wy, wz}, unit_um, outside_per_slice, field)) return;
+    }
     struct Scratch {
         std::vector<double> after_y, in, out, z, h;
         std::vector<int> v;
@@ -671,7 +701,7 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
         // distances as in these buffers.
         for (int k = 0; k < nz; ++k) {
             // The x pass's values, w·dp·dp + 0 as its lower envelope writes them.
-            const std::uint16_t* cells = dx.get() + blockedIndex(grid, x0, 0, k);
+            const std::uint16_t* cells = dx + blockedIndex(grid, x0, 0, k);
             for (std::size_t c = 0; c < std::size_t(ny) * kBlock; ++c) {
                 const double d = double(cells[c]);
                 in[c] = cells[c] == kNoSite ? inf : wx * d * d + 0.0;
@@ -700,7 +730,6 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
             }
         }
     });
-    return field;
 }
 
 }  // namespace tinviz

@@ -8,6 +8,8 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
+#include <span>
 #include <vector>
 
 #include "host/scene/scene.h"
@@ -86,6 +88,10 @@ std::vector<std::uint32_t> homogeneousCellFlags(const VoxelRows& voxels);
 // can reach is 0, so a caster may skip that channel there without changing the image.
 std::vector<std::uint8_t> occupiedCells(const Volume& volume, const RenderSetup& setup);
 std::vector<std::uint8_t> occupiedCells(const VoxelRows& voxels, const RenderSetup& setup);
+// The same into `occupied`, one entry per cell (its previous contents are overwritten): a
+// renderer classifying again reuses its buffers, whose pages are already mapped (first touching
+// fresh memory costs about 1 ms per MB on this machine, rewriting it 0.06 ms).
+void occupiedCells(const VoxelRows& voxels, const RenderSetup& setup, std::span<std::uint8_t> occupied);
 
 // The brick cache's unit (docs/large-stacks.md): bricks of `edge`^3 cells, brick (bx, by, bz)
 // holding cells bx·edge .. bx·edge + edge − 1 along x (and so on), whose vertices are
@@ -123,5 +129,15 @@ std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupie
 enum class DistanceMethod { Fastest, Separable };
 std::vector<std::uint8_t> distanceField(const std::vector<std::uint8_t>& occupied, const CellGrid& grid,
                                         const std::array<double, 3>& spacing_um, double unit_um, DistanceMethod method);
+// The transform's x distances (2 bytes a cell), kept between fields by a caller that computes
+// them again and again, so that their memory is not first touched anew each time.
+struct DistanceFieldScratch {
+    std::unique_ptr<std::uint16_t[]> x_distances;
+    std::size_t capacity = 0;
+};
+// The same into `field`, one entry per cell (overwritten); `kept_scratch` may be null.
+void distanceField(std::span<const std::uint8_t> occupied, const CellGrid& grid, const std::array<double, 3>& spacing_um,
+                   double unit_um, std::span<std::uint8_t> field, DistanceFieldScratch* kept_scratch,
+                   DistanceMethod method = DistanceMethod::Fastest);
 
 }  // namespace tinviz

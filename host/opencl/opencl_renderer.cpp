@@ -211,6 +211,9 @@ struct OpenClRenderer::State {
     // one), not placeholders; kEveryLevel after the levels are rebuilt (regions unknown).
     static constexpr std::uint32_t kEveryLevel = ~0u;
     std::uint32_t filled_levels = 0;
+    // The distance transform's x distances, kept between classifications where the session
+    // classifies again and again (not where it gives the voxels back: a single frame).
+    DistanceFieldScratch field_scratch;
     FrameTimes times;
 
     State(const Volume& v, const OpenClOptions& o) : volume(v), options(o) {}
@@ -599,8 +602,10 @@ struct OpenClRenderer::State {
             const std::size_t first = std::size_t(grids[std::size_t(level)].cell_offset);
             return std::pair{first, first + level_cells[std::size_t(level)].count()};
         };
-        if (levels_built > 1 && (all_masks.size() != total || all_fields.size() != total || filled_levels == kEveryLevel)) {
-            all_masks.assign(total, every_channel);  // placeholders everywhere, the padding between levels too
+        if (all_masks.size() != total || all_fields.size() != total || filled_levels == kEveryLevel) {
+            // Placeholders everywhere, the padding between levels too; a single level's are all
+            // overwritten below.
+            all_masks.assign(total, every_channel);
             all_fields.assign(total, 0);
             filled_levels = 0;
         }
@@ -613,27 +618,24 @@ struct OpenClRenderer::State {
             filled_levels &= ~bit;
         }
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
+        DistanceFieldScratch released_scratch;  // where no scratch is kept
         for (int level = lo; level < hi; ++level) {
             if (kept & (1u << level)) continue;
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
+            const auto [first, end] = levelRange(level);
+            const std::span<std::uint8_t> level_masks(all_masks.data() + first, end - first),
+                level_field(all_fields.data() + first, end - first);
+            filled_levels |= 1u << level;
             const PhaseTimer occupied_timer;
-            auto level_masks = occupiedCells(levelRows(level), setup);
+            occupiedCells(levelRows(level), setup, level_masks);
             occupied_ms += occupied_timer.wallMs();
             occupied_cpu_ms += occupied_timer.cpuMs();
             const PhaseTimer field_timer;
-            auto field = distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um);
+            distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um, level_field,
+                          releasing() ? &released_scratch : &field_scratch);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
-            filled_levels |= 1u << level;
-            if (levels_built == 1) {  // the level's cells are the buffers: taken as they are, not copied
-                all_masks = std::move(level_masks);
-                all_fields = std::move(field);
-                continue;
-            }
-            const std::ptrdiff_t first = std::ptrdiff_t(levelRange(level).first);
-            std::copy(level_masks.begin(), level_masks.end(), all_masks.begin() + first);
-            std::copy(field.begin(), field.end(), all_fields.begin() + first);
         }
         const PhaseTimer upload_timer;
         masks = std::move(all_masks);
