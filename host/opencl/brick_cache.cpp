@@ -36,8 +36,9 @@ std::size_t BrickCache::slotsFitting(const Volume& volume, std::uint64_t bytes, 
 }
 
 BrickCache::BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
-                       cl::CommandQueue& queue)
-    : volume_(volume), queue_(queue), ranges_(ranges), slots_(slots), sample_bytes_(sampleBytes(volume)) {
+                       cl::CommandQueue& queue, bool slots_in_host_memory)
+    : volume_(volume), queue_(queue), ranges_(ranges), slots_(slots), sample_bytes_(sampleBytes(volume)),
+      slots_in_host_memory_(slots_in_host_memory) {
     if (ranges_.bricks.edge != kBrickEdge || ranges_.channels != int(volume.channels.size()))
         throw Error("internal: the brick cache's ranges were computed for other bricks");
     const std::size_t bricks = ranges_.bricks.count();
@@ -187,24 +188,47 @@ std::size_t BrickCache::loadNearest(const std::vector<std::uint32_t>& missing, c
         page_table_[brick] = slot;
         load_slot[n] = slot;
     }
-    // A batch at a time (so that staging stays small beside the cache), filled in parallel and
-    // written run by run of consecutive slots.
+    // A batch at a time, run by run of consecutive slots. Where the slots are host memory (a
+    // CPU device), each run is mapped and its slots are filled in place, in parallel: writing
+    // them from a staging area was a second copy, and PoCL's one thread first touching the
+    // slots' fresh pages (about 1 ms per MB here) took most of the time (big1024 at 830 MiB:
+    // 27575 bricks in 1.34 s). Elsewhere (a GPU) they are filled into a staging area, so that it
+    // stays small beside the cache, and written.
     const std::size_t slot_bytes = slotBytes(volume_);
     constexpr std::size_t kBatch = 1024;
-    std::vector<std::uint8_t> staging(std::min(loads, kBatch) * slot_bytes);
+    std::vector<std::uint8_t> staging(slots_in_host_memory_ ? 0 : std::min(loads, kBatch) * slot_bytes);
+    std::vector<std::uint8_t*> to(std::min(loads, kBatch));
+    std::vector<void*> mapped;
     for (std::size_t first = 0; first < loads; first += kBatch) {
         const std::size_t count = std::min(kBatch, loads - first);
-        parallelTasks(count, [&](std::size_t n, std::size_t) {
-            fillSlot(chosen[first + n], staging.data() + n * slot_bytes);
-        });
-        for (std::size_t n = 0; n < count;) {
-            std::size_t run = 1;
-            while (n + run < count && load_slot[first + n + run] == load_slot[first + n] + run) ++run;
-            queue_.enqueueWriteBuffer(voxels_, CL_FALSE, std::size_t(load_slot[first + n]) * slot_bytes, run * slot_bytes,
-                                      staging.data() + n * slot_bytes);
-            n += run;
+        const auto forEachRun = [&](auto&& f) {
+            for (std::size_t n = 0; n < count;) {
+                std::size_t run = 1;
+                while (n + run < count && load_slot[first + n + run] == load_slot[first + n] + run) ++run;
+                f(n, run, std::size_t(load_slot[first + n]) * slot_bytes);
+                n += run;
+            }
+        };
+        if (slots_in_host_memory_) {
+            mapped.clear();
+            forEachRun([&](std::size_t n, std::size_t run, std::size_t offset) {
+                auto* p = static_cast<std::uint8_t*>(queue_.enqueueMapBuffer(
+                    voxels_, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, offset, run * slot_bytes));
+                mapped.push_back(p);
+                for (std::size_t i = 0; i < run; ++i) to[n + i] = p + i * slot_bytes;
+            });
+        } else {
+            for (std::size_t n = 0; n < count; ++n) to[n] = staging.data() + n * slot_bytes;
         }
-        queue_.finish();  // before the staging area is refilled
+        parallelTasks(count, [&](std::size_t n, std::size_t) { fillSlot(chosen[first + n], to[n]); });
+        if (slots_in_host_memory_) {
+            for (void* p : mapped) queue_.enqueueUnmapMemObject(voxels_, p);
+        } else {
+            forEachRun([&](std::size_t n, std::size_t run, std::size_t offset) {
+                queue_.enqueueWriteBuffer(voxels_, CL_FALSE, offset, run * slot_bytes, staging.data() + n * slot_bytes);
+            });
+        }
+        queue_.finish();  // before the staging area is refilled, or the next runs mapped
     }
     queue_.enqueueWriteBuffer(page_table_buffer_, CL_TRUE, 0, page_table_.size() * sizeof(std::uint32_t),
                               page_table_.data());

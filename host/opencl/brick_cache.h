@@ -38,9 +38,11 @@ public:
     // one per brick, within one buffer of `buffer_limit` and the kernel's 32-bit slot offsets.
     static std::size_t slotsFitting(const Volume& volume, std::uint64_t bytes, std::uint64_t buffer_limit);
 
-    // `ranges`: brickRanges(volume, kBrickEdge), which must outlive the cache.
+    // `ranges`: brickRanges(volume, kBrickEdge), which must outlive the cache. `slots_in_host_memory`:
+    // the device reads host memory (a CPU), so slots are filled in place, mapped, not written
+    // from a staging area.
     BrickCache(const Volume& volume, const BrickRanges& ranges, std::size_t slots, const cl::Context& context,
-               cl::CommandQueue& queue);
+               cl::CommandQueue& queue, bool slots_in_host_memory);
 
     // The channels each brick may show under the setup's classification (when it changed).
     void classify(const RenderSetup& setup);
@@ -72,6 +74,7 @@ private:
     const BrickRanges& ranges_;
     TzBrickCacheParams params_{};
     std::size_t slots_ = 0, sample_bytes_ = 1;
+    bool slots_in_host_memory_ = false;
     std::vector<std::uint32_t> page_table_;  // brick -> slot, or TZ_NOT_RESIDENT
     std::vector<std::uint32_t> slot_brick_;  // slot -> brick (only the first `resident` are used)
     std::vector<std::uint64_t> slot_used_;   // slot -> the last pass that wanted its brick

@@ -564,7 +564,8 @@ struct OpenClRenderer::State {
         grid_buffer = cl::Buffer(context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, grids.size() * sizeof(TzGridParams),
                                  grids.data());
         reductions_built = reductions;
-        if (slots > 0) cache.emplace(volume, *brick_ranges, slots, context, queue);
+        if (slots > 0)
+            cache.emplace(volume, *brick_ranges, slots, context, queue, options.brick_cache_fill_in_place && device_is_cpu);
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }

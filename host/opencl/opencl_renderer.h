@@ -42,6 +42,9 @@ struct OpenClOptions {
     // loading what the one before missed (1: one pass; the next frame is finer).
     bool brick_cache = true;
     int brick_cache_passes = 4;
+    // On a CPU device the cache's slots are filled in place (mapped); off: through a staging
+    // area and writes, as on a GPU (for tests: the GPU's path, run here).
+    bool brick_cache_fill_in_place = true;
     // Level-of-detail frames whose samples all lie on one coarser level are cast from it by the
     // packet kernel's single-level variant (FrameTimes::first_level); off: by the multi-level
     // one, the same frame bit for bit (for tests and kernel comparisons).

@@ -1289,6 +1289,13 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                 EXPECT_EQ(stats->missed, 0u) << what;
                 for (int l = 0; l < 3; ++l) EXPECT_EQ(result.channels[l].rgb, full.channels[l].rgb) << what << " " << l;
                 EXPECT_EQ(result.combined.rgb, full.combined.rgb) << what;
+                // Slots filled through a staging area (a GPU's way) instead of in place: the same.
+                if (accelerations && mode == RenderMode::Composite) {
+                    OpenClOptions staged = o;
+                    staged.brick_cache_fill_in_place = false;
+                    OpenClRenderer through_staging(v, staged);
+                    EXPECT_EQ(through_staging.render(setup).combined.rgb, full.combined.rgb) << what << ", staged";
+                }
                 // The same view again: everything it wants is there.
                 const RenderResult again = capped.render(setup);
                 EXPECT_EQ(stats->passes, 1) << what;
