@@ -92,29 +92,37 @@ void BrickCache::prepareFrame(cl::Kernel& kernel, int arg) {
     kernel.setArg(arg++, params_buffer_);
 }
 
-void BrickCache::fillSlot(std::size_t brick, void* out) const {
+void BrickCache::fillRowOfSlots(const std::uint32_t* bricks, std::uint8_t* const* out, std::size_t count) const {
     const int e = kBrickEdge, a = kBrickEdge + 1;
     const auto& b = ranges_.bricks.bricks;
-    const int bx = int(brick % std::size_t(b[0])), by = int(brick / std::size_t(b[0]) % std::size_t(b[1]));
-    const int bz = int(brick / (std::size_t(b[0]) * std::size_t(b[1])));
+    const int by = int(bricks[0] / std::uint32_t(b[0]) % std::uint32_t(b[1]));
+    const int bz = int(bricks[0] / (std::uint32_t(b[0]) * std::uint32_t(b[1])));
     const std::size_t channels = volume_.channels.size();
     // Vertices past the volume's far faces are never read (the cells stop there): zero.
-    const int nx = std::min(a, volume_.size[0] - bx * e), ny = std::min(a, volume_.size[1] - by * e),
-              nz = std::min(a, volume_.size[2] - bz * e);
-    const auto fill = [&](auto* samples) {
-        using Sample = std::remove_pointer_t<decltype(samples)>;
-        std::fill_n(samples, slotSamples(volume_), Sample(0));
+    const int ny = std::min(a, volume_.size[1] - by * e), nz = std::min(a, volume_.size[2] - bz * e);
+    const auto fill = [&](auto sample) {
+        using Sample = decltype(sample);
+        for (std::size_t i = 0; i < count; ++i) {
+            const int bx = int(bricks[i] % std::uint32_t(b[0]));
+            if (std::min(a, volume_.size[0] - bx * e) < a || ny < a || nz < a)
+                std::fill_n(reinterpret_cast<Sample*>(out[i]), slotSamples(volume_), Sample(0));
+        }
         for (int z = 0; z < nz; ++z)
             for (int y = 0; y < ny; ++y)
                 for (std::size_t l = 0; l < channels; ++l) {
-                    const std::uint16_t* row =
-                        volume_.channels[l].voxels.data() + volume_.index(bx * e, by * e + y, bz * e + z);
-                    Sample* to = samples + (std::size_t(z * a + y) * std::size_t(a)) * channels + l;
-                    for (int x = 0; x < nx; ++x) to[std::size_t(x) * channels] = Sample(row[x]);
+                    const std::uint16_t* row = volume_.channels[l].voxels.data() + volume_.index(0, by * e + y, bz * e + z);
+                    const std::size_t at = (std::size_t(z * a + y) * std::size_t(a)) * channels + l;
+                    for (std::size_t i = 0; i < count; ++i) {
+                        const int bx = int(bricks[i] % std::uint32_t(b[0]));
+                        const int nx = std::min(a, volume_.size[0] - bx * e);
+                        const std::uint16_t* from = row + bx * e;
+                        Sample* to = reinterpret_cast<Sample*>(out[i]) + at;
+                        for (int x = 0; x < nx; ++x) to[std::size_t(x) * channels] = Sample(from[x]);
+                    }
                 }
     };
-    if (sample_bytes_ == 1) fill(static_cast<std::uint8_t*>(out));
-    else fill(static_cast<std::uint16_t*>(out));
+    if (sample_bytes_ == 1) fill(std::uint8_t(0));
+    else fill(std::uint16_t(0));
 }
 
 std::size_t BrickCache::update(const std::array<float, 3>& eye_um) {
@@ -195,6 +203,7 @@ std::size_t BrickCache::loadNearest(const std::vector<std::uint32_t>& missing, c
     // 27575 bricks in 1.34 s). Elsewhere (a GPU) they are filled into a staging area, so that it
     // stays small beside the cache, and written.
     const std::size_t slot_bytes = slotBytes(volume_);
+    const std::uint32_t bricks_per_row = std::uint32_t(b[0]);
     constexpr std::size_t kBatch = 1024;
     std::vector<std::uint8_t> staging(slots_in_host_memory_ ? 0 : std::min(loads, kBatch) * slot_bytes);
     std::vector<std::uint8_t*> to(std::min(loads, kBatch));
@@ -220,7 +229,17 @@ std::size_t BrickCache::loadNearest(const std::vector<std::uint32_t>& missing, c
         } else {
             for (std::size_t n = 0; n < count; ++n) to[n] = staging.data() + n * slot_bytes;
         }
-        parallelTasks(count, [&](std::size_t n, std::size_t) { fillSlot(chosen[first + n], to[n]); });
+        // By rows of bricks (the chosen are in the volume's order): each row of voxels is read
+        // once, along its length, for all the row's bricks, instead of 17 voxels at a time for
+        // one brick after another (867 rows per slot, each on another page: 21 s of CPU for the
+        // 4 GiB stack's 180224 slots).
+        std::vector<std::size_t> rows{0};
+        for (std::size_t n = 1; n < count; ++n)
+            if (chosen[first + n] / bricks_per_row != chosen[first + n - 1] / bricks_per_row) rows.push_back(n);
+        rows.push_back(count);
+        parallelTasks(rows.size() - 1, [&](std::size_t r, std::size_t) {
+            fillRowOfSlots(chosen.data() + first + rows[r], to.data() + rows[r], rows[r + 1] - rows[r]);
+        });
         if (slots_in_host_memory_) {
             for (void* p : mapped) queue_.enqueueUnmapMemObject(voxels_, p);
         } else {

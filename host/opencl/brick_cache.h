@@ -64,7 +64,9 @@ public:
     std::uint64_t deviceBytes() const;
 
 private:
-    void fillSlot(std::size_t brick, void* out) const;
+    // Fills the slots at `out` with `count` bricks of one row of bricks (the same y and z), in
+    // increasing x.
+    void fillRowOfSlots(const std::uint32_t* bricks, std::uint8_t* const* out, std::size_t count) const;
     // Loads `missing` into free slots, then into those of bricks the current pass did not want
     // (least recently wanted first), nearest `eye_um` first. Returns the number loaded.
     std::size_t loadNearest(const std::vector<std::uint32_t>& missing, const std::array<float, 3>& eye_um);

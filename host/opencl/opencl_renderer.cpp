@@ -207,6 +207,10 @@ struct OpenClRenderer::State {
     std::size_t tables_bytes = 0, color_bytes = 0;
     std::optional<ClassificationKey> classified;
     std::uint32_t classified_levels = 0;  // bit l: level l classified under `classified`; placeholders elsewhere
+    // Bit l: level l's distance field computed under `classified` (of the classified levels, the
+    // others' fields are zeros: no free space). Frames through the brick cache do not jump by the
+    // stand-in's field, so they leave it out (the 4 GiB stack's: 3.8 s of its 21 s frame).
+    std::uint32_t fielded_levels = 0;
     // Bit l: level l's region of `masks` and `fields` holds a classification (possibly an older
     // one), not placeholders; kEveryLevel after the levels are rebuilt (regions unknown).
     static constexpr std::uint32_t kEveryLevel = ~0u;
@@ -556,7 +560,7 @@ struct OpenClRenderer::State {
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).
-        if (releasing()) classify(setup, 0, std::min(levels, frame_levels));
+        if (releasing()) classify(setup, 0, std::min(levels, frame_levels), true);  // (never with a cache: level 0 is whole)
         voxels = volume.sample_type == SampleType::UInt8 ? uploadVoxels<std::uint8_t>(layouts)
                                                          : uploadVoxels<std::uint16_t>(layouts);
         brick_tables = upload(brick_tables_host, "the brick tables");
@@ -577,13 +581,15 @@ struct OpenClRenderer::State {
     // there. A frame classifies the levels it uses: after a change of transfer function, a full
     // frame of one level does not wait for the five coarser levels the viewer's previews read,
     // nor a view from afar (levels 1 and up) for level 0, the largest (big1024: 0.6 of 0.9 s).
-    void classify(const RenderSetup& setup, int lo, int hi) {
+    void classify(const RenderSetup& setup, int lo, int hi, bool with_fields) {
         hi = std::clamp(hi, 1, levels_built);
         lo = std::clamp(lo, 0, hi - 1);
         const ClassificationKey key = classificationKey(setup);
-        const std::uint32_t kept = classified && *classified == key ? classified_levels : 0u;
+        const bool same = classified && *classified == key;
+        const std::uint32_t kept = same ? classified_levels : 0u, kept_fields = same ? fielded_levels : 0u;
         const std::uint32_t wanted = ((1u << hi) - 1u) & ~((1u << lo) - 1u);  // levels lo .. hi−1
-        if ((wanted & ~kept) == 0) return;
+        const std::uint32_t fields_wanted = with_fields ? wanted : 0u;
+        if ((wanted & ~kept) == 0 && (fields_wanted & ~kept_fields) == 0) return;
         const auto start = std::chrono::steady_clock::now();
         // The buffers are released first and their memory is reused: freeing it and allocating
         // it again, every level's cells twice over, cost page faults of 0.45 s per change of
@@ -620,23 +626,33 @@ struct OpenClRenderer::State {
         }
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
         DistanceFieldScratch released_scratch;  // where no scratch is kept
+        std::uint32_t fields_computed = 0;
         for (int level = lo; level < hi; ++level) {
-            if (kept & (1u << level)) continue;
+            const std::uint32_t bit = 1u << level;
+            const bool new_masks = !(kept & bit), new_field = (fields_wanted & bit) && !(kept_fields & bit);
+            if (!new_masks && !new_field) continue;
             const Volume& v = levelVolume(level);
             const TzGridParams& g = grids[std::size_t(level)];
             const auto [first, end] = levelRange(level);
             const std::span<std::uint8_t> level_masks(all_masks.data() + first, end - first),
                 level_field(all_fields.data() + first, end - first);
-            filled_levels |= 1u << level;
-            const PhaseTimer occupied_timer;
-            occupiedCells(levelRows(level), setup, level_masks);
-            occupied_ms += occupied_timer.wallMs();
-            occupied_cpu_ms += occupied_timer.cpuMs();
+            filled_levels |= bit;
+            if (new_masks) {
+                const PhaseTimer occupied_timer;
+                occupiedCells(levelRows(level), setup, level_masks);
+                occupied_ms += occupied_timer.wallMs();
+                occupied_cpu_ms += occupied_timer.cpuMs();
+            }
+            if (!new_field) {  // no field yet: no free space (the region may hold an older field)
+                std::fill(level_field.begin(), level_field.end(), std::uint8_t(0));
+                continue;
+            }
             const PhaseTimer field_timer;
             distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um, level_field,
                           releasing() ? &released_scratch : &field_scratch);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
+            fields_computed |= bit;
         }
         const PhaseTimer upload_timer;
         masks = std::move(all_masks);
@@ -647,12 +663,14 @@ struct OpenClRenderer::State {
         if (cache && (computed & 1u)) cache->classify(setup);
         classified = key;
         classified_levels = kept | wanted;
+        fielded_levels = kept_fields | fields_computed;
         times.levels_classified |= computed;
+        times.distance_fields_computed |= fields_computed;
         times.classify_ms += msSince(start);
         spdlog::debug("set-up: occupied cells and channel masks {:.0f} ms (cpu {:.0f} ms), distance field {:.0f} ms "
-                      "(cpu {:.0f} ms), their upload {:.0f} ms (levels {:#x} of {})",
+                      "(cpu {:.0f} ms), their upload {:.0f} ms (levels {:#x} of {}, fields {:#x})",
                       occupied_ms, occupied_cpu_ms, field_ms, field_cpu_ms, upload_timer.wallMs(), computed,
-                      levels_built);
+                      levels_built, fields_computed);
     }
 };
 
@@ -710,6 +728,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
     try {
         s.times.classify_ms = 0;
         s.times.levels_classified = 0;
+        s.times.distance_fields_computed = 0;
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
@@ -764,8 +783,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         const bool buffers = s.distance() != nullptr && s.channel_masks() != nullptr;
         s.times.classification_deferred = !current && buffers && setup.defer_classification &&
                                           setup.sampling == Sampling::Exact && !s.cache && !cache_frame;
+        // Frames through the brick cache read the stand-in's masks, not its distance field (no
+        // jumps there: its free radius says nothing of level 0's bricks): they leave it out, and
+        // the first frame that jumps by it computes it. A deferring frame uses what is there.
         if (!s.times.classification_deferred && !(current && setup.defer_classification))
-            s.classify(setup, needed_from, needed);
+            s.classify(setup, needed_from, needed, !(s.cache && cache_frame));
         const auto cast_start = std::chrono::steady_clock::now();
         // The image buffers only grow: the viewer alternates previews and full frames, and
         // reallocating them each time cost a few ms a frame. The kernel packs each image at

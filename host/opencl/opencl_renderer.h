@@ -70,6 +70,9 @@ struct FrameTimes {
     // The levels this frame classified (bit l: level l), at set-up or after a change of
     // classification; levels below first_level are left for the frames that read them.
     std::uint32_t levels_classified = 0;
+    // The levels whose distance fields this frame computed (frames through the brick cache
+    // leave the stand-in's out; the next frame that jumps by it computes it).
+    std::uint32_t distance_fields_computed = 0;
 };
 
 class OpenClRenderer {

@@ -1422,6 +1422,9 @@ TEST(OpenClRenderer, ABrickCacheTooSmallForTheFrameIsFullWhereItCanBe) {
     o.device_budget_bytes = 1500 * 1000;
     OpenClRenderer capped(v, o);
     const RenderResult result = capped.render(setup);
+    // Its stand-in's masks, not its distance field (cached frames do not jump by it).
+    EXPECT_EQ(capped.lastFrame().levels_classified, 1u);
+    EXPECT_EQ(capped.lastFrame().distance_fields_computed, 0u);
     const BrickCacheStats* stats = capped.brickCache();
     ASSERT_NE(stats, nullptr);
     EXPECT_LT(stats->slots, stats->wanted);
@@ -1451,8 +1454,44 @@ TEST(OpenClRenderer, ABrickCacheTooSmallForTheFrameIsFullWhereItCanBe) {
     const RenderResult lod = capped.render(resolveScene(preview, v));
     EXPECT_EQ(capped.brickCache(), nullptr);
     EXPECT_GT(meanDifference(lod.combined, full.combined), 0.0);
+    // It jumps by the stand-in's field: computed now, under the same classification.
+    EXPECT_EQ(capped.lastFrame().levels_classified, 0u);
+    EXPECT_EQ(capped.lastFrame().distance_fields_computed, 1u);
+    // The cached frame with the field there is the frame without it.
     EXPECT_EQ(capped.render(setup).combined.rgb, result.combined.rgb);
     EXPECT_NE(capped.brickCache(), nullptr);
+    EXPECT_EQ(capped.lastFrame().distance_fields_computed, 0u);
+    // The level-of-detail frame again: nothing to compute, and the same frame.
+    EXPECT_EQ(capped.render(resolveScene(preview, v)).combined.rgb, lod.combined.rgb);
+    EXPECT_EQ(capped.lastFrame().distance_fields_computed, 0u);
+    // A stand-in's field computed under a classification that shows only the blobs' cores, then
+    // one that shows more, seen from a corner: the cached frame reads none of the field that
+    // said those cells were free space, and is a fresh renderer's frame (a stale field there
+    // changes it, checked).
+    Scene across = scene;
+    across.camera.eye = Vec3{-0.3 * e[0], -0.3 * e[1], 1.3 * e[2]};
+    across.camera.look_at = Vec3{0.9 * e[0], 0.85 * e[1], 0.2 * e[2]};
+    for (ChannelSettings& ch : across.channels) ch.transfer.from = 0.1;  // (from 0, every cell may show)
+    Scene cores = across;
+    for (ChannelSettings& ch : cores.channels) ch.window = std::array<double, 2>{2500, 4000};
+    Scene cores_preview = cores;
+    cores_preview.render.lod = true;
+    OpenClOptions cached_options = o;
+    cached_options.brick_cache = true;
+    cached_options.device_budget_bytes = 1500 * 1000;
+    OpenClRenderer r(v, cached_options);
+    r.render(resolveScene(cores, v));
+    r.render(resolveScene(cores_preview, v));
+    EXPECT_EQ(r.lastFrame().distance_fields_computed, 1u);
+    r.forgetCachedBricks();
+    const RenderSetup across_setup = resolveScene(across, v);
+    const RenderResult across_frame = r.render(across_setup);
+    EXPECT_EQ(r.lastFrame().levels_classified, 1u);
+    ASSERT_NE(r.brickCache(), nullptr);
+    EXPECT_GT(r.brickCache()->missed, 0u);
+    OpenClRenderer fresh(v, cached_options);
+    const RenderResult fresh_frame = fresh.render(across_setup);
+    EXPECT_EQ(across_frame.combined.rgb, fresh_frame.combined.rgb);
     // A budget whose slots would hold under a third of the bricks that show: no cache, the
     // level that fits the whole budget, as with the cache off.
     o.brick_cache = true;
