@@ -171,7 +171,24 @@ Viewer::RenderedPtr Viewer::renderOnWorker(bool overview, FrameQuality quality) 
                   r->frame_ms);
     ++renders_;
     cached = r;
+    // After the first full frame, while the user looks at it, a preview is cast in the
+    // background (when no request waits): it builds what previews read, the level-of-detail
+    // pyramid and its encodings, which the first move would otherwise wait for (big1024:
+    // 1.4 s; the 4 GiB stack: seconds more).
+    if (!overview && quality == FrameQuality::Full && !previews_prepared_) {
+        previews_prepared_ = true;
+        worker_.post([this] { preparePreviewsOnWorker(); }, TaskPriority::Background);
+    }
     return r;
+}
+
+void Viewer::preparePreviewsOnWorker() {
+    // Not a render that serves a request: neither counted nor cached, and its time says
+    // nothing of a preview's (it includes the set-up).
+    const RenderSetup& full = session_.setup();
+    session_.render(previewSetup(full, previewDivisor(full.camera.width, full.camera.height, preview_ms_per_pixel_)));
+    previews_prepared_done_ = true;
+    spdlog::debug("prepared the previews' levels in the background");
 }
 
 Viewer::RenderedPtr Viewer::rendered(bool overview, FrameQuality quality) {

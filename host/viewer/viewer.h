@@ -86,6 +86,8 @@ public:
     int channelCount() const { return channel_count_; }
     // Ray casts done so far (frames and overviews): what coalescing and the cache save.
     std::uint64_t renderCount() const { return renders_; }
+    // Whether the background preview after the first full frame has been cast (not counted above).
+    bool previewsPrepared() const { return previews_prepared_done_; }
 
     void stop();  // the worker stops; calls after this fail
 
@@ -102,6 +104,7 @@ private:
     static int slot(bool overview, FrameQuality quality) { return (overview ? 2 : 0) + int(quality); }
     RenderedPtr rendered(bool overview, FrameQuality quality);
     RenderedPtr renderOnWorker(bool overview, FrameQuality quality);  // runs on the worker
+    void preparePreviewsOnWorker();
     nlohmann::json sceneJsonOnWorker() const;
     nlohmann::json pathJsonOnWorker() const;
 
@@ -116,9 +119,11 @@ private:
     // Worker-thread state.
     std::uint64_t version_ = 1;
     double preview_ms_per_pixel_ = 0;  // measured; sizes the previews (0: nothing rendered yet)
+    bool previews_prepared_ = false;   // a preview was cast in the background after the first full frame
     std::array<RenderedPtr, 4> cache_;
     std::vector<nlohmann::json> keyframes_;
     std::atomic<std::uint64_t> renders_{0};
+    std::atomic<bool> previews_prepared_done_{false};
 };
 
 }  // namespace tinviz

@@ -238,6 +238,24 @@ TEST_F(ViewerServerTest, OneRenderServesEveryViewOfAScene) {
     EXPECT_EQ(viewer_->renderCount(), before + 1);
 }
 
+// After the first full frame the worker casts a preview in the background, so that the levels
+// previews read are built before the user's first move; it serves no request and is not counted.
+TEST_F(ViewerServerTest, TheFirstFullFramePreparesThePreviewsInTheBackground) {
+    EXPECT_FALSE(viewer_->previewsPrepared());
+    const auto before = viewer_->renderCount();
+    frame("view=combined");
+    EXPECT_EQ(viewer_->renderCount(), before + 1);
+    for (int i = 0; i < 600 && !viewer_->previewsPrepared(); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    EXPECT_TRUE(viewer_->previewsPrepared());
+    EXPECT_EQ(viewer_->renderCount(), before + 1);
+    // The previews themselves are still rendered, counted and served as before.
+    const Image preview = frame("view=combined&quality=preview");
+    EXPECT_EQ(viewer_->renderCount(), before + 2);
+    EXPECT_LT(preview.width, 96);
+    EXPECT_GT(meanValue(preview), 0.01);
+}
+
 TEST_F(ViewerServerTest, ConcurrentRequestsAreCoalesced) {
     frame("view=combined&quality=preview");
     // Twelve clients at once for each of three scenes: each burst must cost at most two renders
