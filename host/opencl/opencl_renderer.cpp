@@ -452,6 +452,12 @@ struct OpenClRenderer::State {
         pyramid.reset();
         cache.reset();
         LevelPlan plan = planLevels(levels);
+        // Level 0 on the device is the volume itself in the old set of levels and the new one:
+        // its classification outlives the rebuild (the viewer's first preview builds the
+        // levels after the first full frame; big1024's level 0 took 0.6 s to classify again).
+        const bool keep_level0 = classified && (classified_levels & 1u) && first_level == 0 && plan.first == 0 &&
+                                 levels_built > 0 && masks.size() >= level_cells[0].count() &&
+                                 fields.size() >= level_cells[0].count();
         std::size_t slots = 0;
         std::string declined;  // why there is no cache, when one was asked for
         const std::uint64_t level0_cells =
@@ -555,8 +561,28 @@ struct OpenClRenderer::State {
         grid = grids[0];
         cells = level_cells[0];
         levels_built = levels;
-        classified.reset();
-        filled_levels = kEveryLevel;
+        if (keep_level0 && slots == 0) {
+            // Level 0's region first in the new layout, placeholders after it; the buffers are
+            // released before their memory moves.
+            distance = cl::Buffer();
+            channel_masks = cl::Buffer();
+            const std::size_t count0 = level_cells[0].count();
+            const TzGridParams& last = grids[std::size_t(levels - 1)];
+            const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels - 1)].count();
+            const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
+            masks.resize(count0);
+            fields.resize(count0);
+            masks.resize(total, every_channel);
+            fields.resize(total, 0);
+            distance = uploadInPlace(fields, "the distance field");
+            channel_masks = uploadInPlace(masks, "the channel masks");
+            classified_levels = 1u;
+            fielded_levels &= 1u;
+            filled_levels = 1u;
+        } else {
+            classified.reset();
+            filled_levels = kEveryLevel;
+        }
         // Where the loaded voxels are given back as they are bricked, this frame's classification
         // reads them first: from the bricks it would take twice as long (rows gathered brick by
         // brick; measured in docs/large-stacks.md).

@@ -184,9 +184,12 @@ Viewer::RenderedPtr Viewer::renderOnWorker(bool overview, FrameQuality quality) 
 
 void Viewer::preparePreviewsOnWorker() {
     // Not a render that serves a request: neither counted nor cached, and its time says
-    // nothing of a preview's (it includes the set-up).
+    // nothing of a preview's (it includes the set-up). It classifies the levels it reads
+    // (previews defer that), so that the previews after it skip empty space.
     const RenderSetup& full = session_.setup();
-    session_.render(previewSetup(full, previewDivisor(full.camera.width, full.camera.height, preview_ms_per_pixel_)));
+    RenderSetup preview = previewSetup(full, previewDivisor(full.camera.width, full.camera.height, preview_ms_per_pixel_));
+    preview.defer_classification = false;
+    session_.render(preview);
     previews_prepared_done_ = true;
     spdlog::debug("prepared the previews' levels in the background");
 }

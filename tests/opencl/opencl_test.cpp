@@ -924,11 +924,14 @@ TEST(OpenClRenderer, FramesThatDeferTheClassificationAreTheSameFrames) {
         // Not deferring, it classifies level 0.
         expectSameFrame(want_b1, r.render(b1), k + " classified");
         EXPECT_GT(r.lastFrame().classify_ms, 0.0) << k;
-        // The coarser levels built by a deferring frame: no classification of them yet, cast
-        // without skipping.
+        // The coarser levels built by a deferring frame: level 0's classification outlives the
+        // rebuild (level 0 is the volume in both), the new levels read placeholders.
         expectSameFrame(want_b_lod, r.render(deferring(b_lod)), k + " levels just built");
-        EXPECT_TRUE(r.lastFrame().classification_deferred) << k;
+        EXPECT_FALSE(r.lastFrame().classification_deferred) << k;
         EXPECT_EQ(r.lastFrame().classify_ms, 0.0) << k;
+        // ... so that level 0's frame needs no classification after it.
+        expectSameFrame(want_b1, r.render(b1), k + " level 0 kept through the rebuild");
+        EXPECT_EQ(r.lastFrame().levels_classified, 0u) << k;
         // Classified under a, then b classified for level 0 alone.
         r.render(a_lod);
         r.render(b1);
