@@ -36,7 +36,7 @@ std::string mib(std::uint64_t bytes) { return fmt::format("{:.1f} MiB", double(b
 // key holds where the tables are zero, not their values: a change of opacity that keeps the
 // transparent entries transparent (a transfer function's height, its curve above zero) keeps
 // the masks and the field, and the frame pays only for the new tables (big1024 seen from afar:
-// 1.2 s to 0.11 s). The step-corrected tables are zero exactly where the unit tables are, so a
+// 1.2 s to 0.08 s). The step-corrected tables are zero exactly where the unit tables are, so a
 // new step alone keeps them too.
 struct ClassificationKey {
     std::vector<bool> visible_entries;  // unit_tables[i] != 0, all channels' tables back to back
