@@ -10,12 +10,10 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/cfg/env.h>
-#include <spdlog/spdlog.h>
 
 #include "host/cli/commands.h"
 #include "host/error.h"
+#include "host/stderr_log.h"
 #include "host/session/load_progress.h"
 
 namespace tinviz::cli {
@@ -188,10 +186,7 @@ void applySamplingOptions(const SamplingOptions& options, Scene& scene) {
 }  // namespace tinviz::cli
 
 int main(int argc, char** argv) {
-    auto logger = spdlog::stderr_color_mt("tinviz");
-    logger->set_pattern("tinviz: %l: %v");
-    spdlog::set_default_logger(logger);
-    spdlog::cfg::load_env_levels();  // SPDLOG_LEVEL=debug: e.g. every viewer request with its time
+    tinviz::logToStderr();  // SPDLOG_LEVEL=debug: e.g. every viewer request with its time
 
     CLI::App app{"tinviz: multicolour laser-confocal stacks in 3-D, all channels at once"};
     app.require_subcommand(1);

@@ -567,13 +567,10 @@ struct OpenClRenderer::State {
             distance = cl::Buffer();
             channel_masks = cl::Buffer();
             const std::size_t count0 = level_cells[0].count();
-            const TzGridParams& last = grids[std::size_t(levels - 1)];
-            const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels - 1)].count();
-            const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
             masks.resize(count0);
             fields.resize(count0);
-            masks.resize(total, every_channel);
-            fields.resize(total, 0);
+            masks.resize(cellsOfEveryLevel(), everyChannel());
+            fields.resize(cellsOfEveryLevel(), 0);
             distance = uploadInPlace(fields, "the distance field");
             channel_masks = uploadInPlace(masks, "the channel masks");
             classified_levels = 1u;
@@ -599,6 +596,14 @@ struct OpenClRenderer::State {
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
+
+    // The cells of the levels built, numbered across them (the masks' and fields' length), and
+    // the placeholder mask: every channel may show.
+    std::size_t cellsOfEveryLevel() const {
+        return std::size_t(grids[std::size_t(levels_built - 1)].cell_offset) +
+               level_cells[std::size_t(levels_built - 1)].count();
+    }
+    std::uint8_t everyChannel() const { return std::uint8_t((1u << volume.channels.size()) - 1u); }
 
     // Classifies levels lo .. hi−1 under the setup's classification: the occupancy (channel
     // masks) and distance field of each, at the levels' cell offsets. Levels already classified
@@ -628,9 +633,8 @@ struct OpenClRenderer::State {
         std::vector<std::uint8_t> all_masks = std::move(masks), all_fields = std::move(fields);
         masks = {};
         fields = {};
-        const TzGridParams& last = grids[std::size_t(levels_built - 1)];
-        const std::size_t total = std::size_t(last.cell_offset) + level_cells[std::size_t(levels_built - 1)].count();
-        const std::uint8_t every_channel = std::uint8_t((1u << volume.channels.size()) - 1u);
+        const std::size_t total = cellsOfEveryLevel();
+        const std::uint8_t every_channel = everyChannel();
         const auto levelRange = [&](int level) {
             const std::size_t first = std::size_t(grids[std::size_t(level)].cell_offset);
             return std::pair{first, first + level_cells[std::size_t(level)].count()};
@@ -651,7 +655,6 @@ struct OpenClRenderer::State {
             filled_levels &= ~bit;
         }
         double occupied_ms = 0, occupied_cpu_ms = 0, field_ms = 0, field_cpu_ms = 0;
-        DistanceFieldScratch released_scratch;  // where no scratch is kept
         std::uint32_t fields_computed = 0;
         for (int level = lo; level < hi; ++level) {
             const std::uint32_t bit = 1u << level;
@@ -675,7 +678,7 @@ struct OpenClRenderer::State {
             }
             const PhaseTimer field_timer;
             distanceField(level_masks, level_cells[std::size_t(level)], v.spacing_um, g.distance_unit_um, level_field,
-                          releasing() ? &released_scratch : &field_scratch);
+                          releasing() ? nullptr : &field_scratch);
             field_ms += field_timer.wallMs();
             field_cpu_ms += field_timer.cpuMs();
             fields_computed |= bit;

@@ -18,9 +18,6 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
-#include <spdlog/cfg/env.h>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 
 #include "host/error.h"
 #include "host/io/image_io.h"
@@ -34,6 +31,7 @@
 #include "host/session/movie.h"
 #include "host/session/session.h"
 #include "host/session/volume_info.h"
+#include "host/stderr_log.h"
 
 namespace py = pybind11;
 
@@ -296,15 +294,8 @@ PYBIND11_MODULE(_core, m) {
     using namespace tinviz;
     using namespace tinviz::python;
     m.doc() = "tinviz's C++ library; use the package tinviz, which wraps this module.";
-    // The library's warnings on stderr as the CLI writes them ("tinviz: warning: ..."), not
-    // on stdout, where they would mix with a script's output; SPDLOG_LEVEL=debug shows the
-    // set-up phases and each frame's times, as with the CLI.
-    if (!spdlog::get("tinviz")) {
-        auto logger = spdlog::stderr_color_mt("tinviz");
-        logger->set_pattern("tinviz: %l: %v");
-        spdlog::set_default_logger(logger);
-    }
-    spdlog::cfg::load_env_levels();
+    // The library's messages on stderr as the CLI writes them (host/stderr_log.h).
+    logToStderr();
     // Every tinviz::Error (bad input, failed I/O) arrives as tinviz.Error, a ValueError, with
     // the library's one-line message.
     py::register_exception<Error>(m, "Error", PyExc_ValueError);
