@@ -93,7 +93,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
         const int use_homogeneous = (accelerations & TZ_HOMOGENEOUS_CELLS) != 0u;
         const float termination =
             (accelerations & TZ_EARLY_TERMINATION) != 0u ? params->termination_tau : 0.0f;
-        /* Level of detail (tz_lod_starts): level l from sample index K[l], every 2^l-th k. */
+        /* Level of detail (tz_lod_starts): level l from sample index K[l], every 2^tz_lod_shift(l)-th k. */
         const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
         int K[TZ_MAX_LOD_LEVELS];
         tz_lod_starts(levels, params->lod_scale_um, tz_pixel_angle(&camera), t_start, step, k_first, K);
@@ -130,7 +130,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
         uint brick_channels = 0u, brick_slot = TZ_NOT_RESIDENT;
 #endif
 
-        for (int k = K[0];; k += 1 << level) { /* K[0]: k_first, or where a coarser level begins */
+        for (int k = K[0];; k += 1 << tz_lod_shift(level)) { /* K[0]: k_first, or where a coarser level begins */
             const float t = t_start + (float)k * step;
             if (t > t_end) break;
             const int lev = tz_lod_level(K, levels, k);
@@ -153,7 +153,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                     inv_spacing[a] = 1.0f / level_spacing[a];
                     last_cell[a] = lg->cells[a] - 1;
                 }
-                level_step = step * (float)(1 << level);
+                level_step = step * (float)(1 << tz_lod_shift(level));
             }
 
             int cell[3];
@@ -248,7 +248,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                         const int jump = (int)ceil(free_um / level_step) - 1;
                         /* To the first sample of the ray's set past the jump (tz_lod_next);
                          * the loop's increment follows. */
-                        if (jump > 0) k = tz_lod_jump(K, levels, level, k, jump) - (1 << level);
+                        if (jump > 0) k = tz_lod_jump(K, levels, level, k, jump) - (1 << tz_lod_shift(level));
                         continue;
                     }
                     /* Channels transparent everywhere in the cell are left out. */
@@ -327,7 +327,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                     u = tz_window(tz_interpolate(v, weights), ch->window_low, ch->window_high);
                     step_alpha = tz_lookup(table, ch->lut_size, u);
                 }
-                step_alpha = tz_lod_alpha(step_alpha, level); /* a coarser level's sample spans 2^level steps */
+                step_alpha = tz_lod_alpha(step_alpha, level); /* a coarser level's sample spans 2^tz_lod_shift(level) steps */
                 if (modes[l] == TZ_MODE_MIP) {
                     if (step_alpha > 0.0f) mip_max[l] = fmax(mip_max[l], u);
                     continue;

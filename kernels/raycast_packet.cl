@@ -258,12 +258,14 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     /* One level for the whole frame: level 0 as uploaded (the volume's, or a coarser level of
      * its pyramid where the volume is too large for the device; the box stays the volume's), or
      * the coarser level every sample of the frame lies on (TzRenderParams.frame_level), whose
-     * samples are every 2^level-th index: k counts them. Rays run in that level's grid. */
+     * samples are every 2^shift-th index (shift = tz_lod_shift(level)): k counts them. Rays run
+     * in that level's grid. */
 #if TZ_BRICK_CACHE
     const int level = 0;
 #else
     const int level = params->frame_level;
 #endif
+    const int shift = tz_lod_shift(level);
     constant const TzGridParams* level_grid = grid + level;
     const float grid_spacing[3] = {level_grid->spacing_um[0], level_grid->spacing_um[1], level_grid->spacing_um[2]};
 #endif
@@ -327,7 +329,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     int8 first_k = select((int8)0, convert_int8(ceil((t_low - t_start) / step)), t_low > t_start);
 #if !TZ_LOD
     /* In the level's samples: the ray begins on it at k_first rounded up (tz_lod_starts). */
-    first_k = (first_k + (1 << level) - 1) >> level;
+    first_k = (first_k + (1 << shift) - 1) >> shift;
 #endif
     const int8 k_first = select((int8)0x7fffffff, first_k, live); /* each lane's first sample (clipping) */
     float og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
@@ -417,7 +419,8 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
      * level changes, a few times per ray. */
     int8 level = -1;
-    int top_level = 0; /* the coarsest level among the lanes: opacity needs that many squarings */
+    int8 shift = 0;    /* each lane's tz_lod_shift(level): its samples are every 2^shift-th index */
+    int top_shift = 0; /* the largest shift among the lanes: opacity needs that many squarings */
     int8 voxel_offset = 0, voxel_stride = 1, channel_stride = 1, cells_x = 1, cells_y = 1, cell_offset = 0;
     int8 table_g = 0, table_h = 0, table_i = 0, brick_row = 0, brick_slab = 0, last_cell[3];
     float8 inv_spacing[3], level_step = step, unit = 1.0f;
@@ -428,9 +431,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = -1;
 #else
-    /* One level: the same for every lane. A coarser level's sample spans 2^level steps: as
-     * many squarings of the transmittance as the multi-level kernel's (top_level). */
-    const int top_level = level;
+    /* One level: the same for every lane. A coarser level's sample spans 2^shift steps: as
+     * many squarings of the transmittance as the multi-level kernel's (top_shift). */
+    const int top_shift = shift;
     constant const TzGridParams* lg = level_grid;
     const int voxel_offset = lg->voxel_offset, voxel_stride = lg->voxel_stride;
     const int channel_stride = lg->channel_stride;
@@ -438,7 +441,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     const int table_g = lg->table_offset[0], table_h = lg->table_offset[1], table_i = lg->table_offset[2];
     const int last_cell[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
     const float inv_spacing[3] = {1.0f / lg->spacing_um[0], 1.0f / lg->spacing_um[1], 1.0f / lg->spacing_um[2]};
-    const float level_step = step * (float)(1 << level), unit = lg->distance_unit_um;
+    const float level_step = step * (float)(1 << shift), unit = lg->distance_unit_um;
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = level;
     const int brick_row = tz_brick_row(lg, max(brick_shift, 0)), brick_slab = tz_brick_slab(lg, max(brick_shift, 0));
@@ -456,7 +459,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
 #if TZ_LOD
     int8 next = K8[0]; /* k_first, or where the lane begins on a coarser level */
 #else
-    /* One level: S is every 2^level-th sample index, and the lanes step together (one k, in
+    /* One level: S is every 2^shift-th sample index, and the lanes step together (one k, in
      * the level's samples). */
     int k = tz_min_lane(k_first);
 #endif
@@ -471,7 +474,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         if (!tz_any(here)) continue;
         const int8 located = here;
 #else
-        const float8 t = t_start + (float)(k << level) * step; /* the multi-level kernel's t, bit for bit */
+        const float8 t = t_start + (float)(k << shift) * step; /* the multi-level kernel's t, bit for bit */
         live &= t <= t_exit;
         if (!tz_any(live)) break;
         const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
@@ -524,7 +527,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 ti_l[j] = lg->table_offset[2];
                 row_l[j] = tz_brick_row(lg, max(brick_shift, 0));
                 slab_l[j] = tz_brick_slab(lg, max(brick_shift, 0));
-                step_l[j] = step * (float)(1 << lev_l[j]);
+                step_l[j] = step * (float)(1 << tz_lod_shift(lev_l[j]));
                 unit_l[j] = lg->distance_unit_um;
                 const float level_spacing[3] = {lg->spacing_um[0], lg->spacing_um[1], lg->spacing_um[2]};
                 const float d[3] = {dir_l[0][j], dir_l[1][j], dir_l[2][j]};
@@ -538,7 +541,8 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 }
             }
             level = select(level, lev, changed);
-            top_level = tz_max_lane(level);
+            shift = select((int8)0, level + 1, level > 0); /* tz_lod_shift */
+            top_shift = tz_max_lane(shift);
             voxel_offset = vload8(0, voff_l);
             voxel_stride = vload8(0, vs_l);
             channel_stride = vload8(0, cs_l);
@@ -561,7 +565,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         }
 #endif
         /* (Casts to int8 below: a no-op for TZ_LOD's per-lane values, a splat of the scalars.) */
-        const int8 stride = (int8)1 << max((int8)level, (int8)0);
+        const int8 stride = (int8)1 << (int8)shift;
 
 #if TZ_BRICK_CACHE
         /* raycast.cl's brick step, lane by lane: level 0's cell and brick; the brick's channels
@@ -666,12 +670,12 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
             const int8 jumping = here & (free_cells > 0) & (jump > 0);
             if (tz_any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
-                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << max((int8)level, (int8)0));
+                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << shift);
                 for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), (int8)level + 1 == (int8)l);
                 for (int i = 0; i < levels; ++i) {
                     int8 l8 = 0;
                     for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
-                    const int8 m = ((int8)1 << l8) - 1;
+                    const int8 m = ((int8)1 << select((int8)0, l8 + 1, l8 > 0)) - 1; /* tz_lod_shift */
                     landed = (landed + m) & ~m;
                 }
                 after = select(after, landed, jumping);
@@ -885,11 +889,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
             }
             step_alpha = select((float8)0.0f, step_alpha, on);
-            if (top_level > 0) {
+            if (top_shift > 0) {
                 /* tz_lod_alpha, lane by lane: the same squarings. */
                 float8 transmit = 1.0f - step_alpha;
-                for (int i = 0; i < top_level; ++i) transmit = select(transmit, transmit * transmit, (int8)i < (int8)level);
-                step_alpha = select(step_alpha, 1.0f - transmit, (int8)level > 0);
+                for (int i = 0; i < top_shift; ++i) transmit = select(transmit, transmit * transmit, (int8)i < (int8)shift);
+                step_alpha = select(step_alpha, 1.0f - transmit, (int8)shift > 0);
             }
             const int8 visible = step_alpha > 0.0f;
             if (modes[l] == TZ_MODE_MIP) {

@@ -145,8 +145,9 @@ typedef struct TzRenderParams {
     float lod_scale_um;
     /* The single-level kernels' level (raycast_packet.cl built with TZ_LOD=0): 0, or where
      * every sample of the frame lies on one coarser level L (its rays begin beyond L's start and
-     * end before L + 1's, tz_lod_starts), L: the frame is cast from L's grid, every 2^L-th
-     * sample index, with lod_levels = L + 1 for what the multi-level casters would do. */
+     * end before L + 1's, tz_lod_starts), L: the frame is cast from L's grid, every
+     * 2^tz_lod_shift(L)-th sample index, with lod_levels = L + 1 for what the multi-level casters
+     * would do. */
     tz_int32 frame_level;
     tz_int32 pad4;
     tz_int32 pad5;
@@ -443,15 +444,28 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
 /* Level of detail (docs/level-of-detail.md). A pixel's footprint at distance t along its ray is
  * t·θ, θ the angular size of a pixel (at the image centre, from the camera's field of view).
  * Level l (voxel spacing 2^l × level 0's along x, y) is used from where the footprint reaches
- * 2^l · lod_scale_um, with 2^l × level 0's step. Samples keep level 0's positions
- * t_start + k·step: level l takes the k that are multiples of 2^l, from K[l], the first such k
- * at or beyond its distance and at or after K[l−1]. A ray whose first sample k_first already
- * lies at or beyond the start of levels 1..L begins on level L: K[0] = … = K[L] = k_first
- * rounded up to a multiple of 2^L (at most one level-L step later), so that a frame whose rays
- * all begin beyond level L's start and never reach level L + 1 is level L's samples alone (the
- * single-level kernel casts it, TzRenderParams.frame_level). Casters start at K[0]. So each
- * sample stands for exactly the distance to the next, and a ray's samples (the set S) depend on
- * the ray alone, not on what a caster skips. */
+ * 2^l · lod_scale_um, with 2^s × level 0's step, s = tz_lod_shift(l). Samples keep level 0's
+ * positions t_start + k·step: level l takes the k that are multiples of 2^s, from K[l], the
+ * first such k at or beyond its distance and at or after K[l−1]. A ray whose first sample
+ * k_first already lies at or beyond the start of levels 1..L begins on level L: K[0] = … = K[L]
+ * = k_first rounded up to a multiple of 2^tz_lod_shift(L) (at most one level-L step later), so
+ * that a frame whose rays all begin beyond level L's start and never reach level L + 1 is level
+ * L's samples alone (the single-level kernel casts it, TzRenderParams.frame_level). Casters
+ * start at K[0]. So each sample stands for exactly the distance to the next, and a ray's
+ * samples (the set S) depend on the ray alone, not on what a caster skips. */
+/* The stride of level l's samples, as a power of two of level 0's step. Level 0 is sampled at
+ * the scene's step (half the finest spacing by default: the data's own rate, where a pixel is
+ * smaller than a voxel). A coarser level is used only where a pixel's footprint is at least the
+ * level's voxel (at bias 0), so it is sampled at its own voxel spacing, 2^(l+1) steps: as many
+ * samples along the ray per footprint (1 to 2) as the image has across it, half of what half
+ * the level's spacing took. Measured against a 4×4-supersampled frame on the 1024²×100 phantom
+ * at 512², this costs 0.3 of 255 in mean error for 0.62× the frame (docs/level-of-detail.md).
+ * Strides grow with the level, so every level's samples are samples of the finer levels' rate:
+ * a ray moving to a coarser level lands on its first sample. */
+TZ_INLINE tz_int32 tz_lod_shift(tz_int32 level) {
+    return level > 0 ? level + 1 : 0;
+}
+
 TZ_INLINE float tz_pixel_angle(const TzCamera* camera) {
     const float up2 = camera->up[0] * camera->up[0] + camera->up[1] * camera->up[1] + camera->up[2] * camera->up[2];
     return 2.0f * tz_sqrt(up2) / (float)camera->height;
@@ -475,7 +489,8 @@ TZ_INLINE void tz_lod_starts(tz_int32 levels, float lod_scale_um, float theta, f
             if (n > (float)k) k = (tz_int32)n;
             if (first_level == l - 1 && n <= (float)k_first) first_level = l;
         }
-        if (k < TZ_LOD_NEVER) k = (k + (1 << l) - 1) & ~((1 << l) - 1);
+        const tz_int32 stride = 1 << tz_lod_shift(l);
+        if (k < TZ_LOD_NEVER) k = (k + stride - 1) & ~(stride - 1);
         K[l] = k;
     }
     /* The ray begins on its first level: the finer levels it starts beyond take no sample. */
@@ -493,7 +508,7 @@ TZ_INLINE tz_int32 tz_lod_level(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 le
 TZ_INLINE tz_int32 tz_lod_next(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k) {
     tz_int32 l = tz_lod_level(K, levels, k);
     for (;;) {
-        const tz_int32 m = (1 << l) - 1;
+        const tz_int32 m = (1 << tz_lod_shift(l)) - 1;
         k = (k + m) & ~m;
         if (l + 1 < levels && k >= K[l + 1]) ++l;
         else return k;
@@ -506,7 +521,7 @@ TZ_INLINE tz_int32 tz_lod_next(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 lev
  * vouches for its own samples only. */
 TZ_INLINE tz_int32 tz_lod_jump(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 level, tz_int32 k,
                                tz_int32 jump) {
-    tz_int32 landing = k + ((1 + jump) << level);
+    tz_int32 landing = k + ((1 + jump) << tz_lod_shift(level));
     if (level + 1 < levels && landing > K[level + 1]) landing = K[level + 1];
     return tz_lod_next(K, levels, landing);
 }
@@ -516,15 +531,16 @@ TZ_INLINE tz_int32 tz_lod_jump(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 lev
 TZ_INLINE float tz_lod_step_before(const tz_int32 K[TZ_MAX_LOD_LEVELS], tz_int32 levels, tz_int32 k, float step) {
     tz_int32 l = tz_lod_level(K, levels, k);
     while (l > 0 && K[l] >= k) --l;
-    return step * (float)(1 << l);
+    return step * (float)(1 << tz_lod_shift(l));
 }
 
-/* Opacity for a sample standing for 2^level steps, from the table's per-step opacity a:
- * 1 − (1 − a)^(2^level), by repeated squaring. */
+/* Opacity for a sample of level `level`, standing for 2^s steps (s = tz_lod_shift(level)), from
+ * the table's per-step opacity a: 1 − (1 − a)^(2^s), by s squarings. */
 TZ_INLINE float tz_lod_alpha(float a, tz_int32 level) {
-    if (level == 0) return a;
+    const tz_int32 squarings = tz_lod_shift(level);
+    if (squarings == 0) return a;
     float transmit = 1.0f - a;
-    for (tz_int32 i = 0; i < level; ++i) transmit *= transmit;
+    for (tz_int32 i = 0; i < squarings; ++i) transmit *= transmit;
     return 1.0f - transmit;
 }
 

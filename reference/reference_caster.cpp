@@ -87,9 +87,9 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
         float alpha[TZ_MAX_CHANNELS];
         float rgb[3 * TZ_MAX_CHANNELS];
         // Sample k sits at t_start + k·step: computing it from k (not by accumulating the
-        // step) keeps the positions exact on long rays. Level l takes every 2^l-th k, from K[0]:
+        // step) keeps the positions exact on long rays. Level l takes every 2^tz_lod_shift(l)-th k, from K[0]:
         // k_first, or later where the ray begins on a coarser level (tz_lod_starts).
-        for (int k = K[0];; k += 1 << level) {
+        for (int k = K[0];; k += 1 << tz_lod_shift(level)) {
             const float t = t_start + float(k) * p.step_um;
             if (t > t_end) break;
             ++ray.samples;
@@ -164,7 +164,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 } else {
                     step_alpha = tz_lookup(table, ch.lut_size, u);
                 }
-                step_alpha = tz_lod_alpha(step_alpha, level);  // a coarser level's sample spans 2^level steps
+                step_alpha = tz_lod_alpha(step_alpha, level);  // a coarser level's sample spans 2^tz_lod_shift(level) steps
                 if (modes[l] == TZ_MODE_MIP) {
                     // The opacity table gates which samples count: what it makes transparent
                     // (background, noise) never becomes the maximum.

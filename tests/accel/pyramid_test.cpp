@@ -176,7 +176,7 @@ TEST(LodPyramid, BothReductionsAreTheirDefinitionOnEveryShape) {
 
 // The finest and the deepest level any sample of any ray lies on, ray by ray as the casters
 // step (jitter included): the box's entry and exit, tz_lod_starts' K, from K[0] by each level's
-// 2^l.
+// 2^tz_lod_shift(l).
 struct LevelsCast {
     int finest = 1 << 20, deepest = -1;
 };
@@ -201,7 +201,7 @@ LevelsCast levelsCast(const RenderSetup& setup) {
                 const int level = tz_lod_level(K, p.lod_levels, k);
                 cast.finest = std::min(cast.finest, level);
                 cast.deepest = std::max(cast.deepest, level);
-                k += 1 << level;
+                k += 1 << tz_lod_shift(level);
             }
         }
     return cast;

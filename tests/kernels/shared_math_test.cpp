@@ -189,20 +189,29 @@ TEST(LevelOfDetail, PixelAngleIsTheFieldOfViewOverTheRows) {
     EXPECT_FLOAT_EQ(tz_pixel_angle(&c), 0.01f);
 }
 
+TEST(LevelOfDetail, CoarserLevelsAreSampledAtTheirOwnVoxelSpacing) {
+    // Level 0 at the scene's step (half its spacing); level l ≥ 1 at its spacing, 2^(l+1) steps.
+    EXPECT_EQ(tz_lod_shift(0), 0);
+    EXPECT_EQ(tz_lod_shift(1), 2);
+    EXPECT_EQ(tz_lod_shift(2), 3);
+    EXPECT_EQ(tz_lod_shift(5), 6);
+}
+
 TEST(LevelOfDetail, LevelsStartWhereTheFootprintDoublesOnTheirGrid) {
     // Footprint t · 0.01 reaches 2^l · 0.2 µm at t = 40, 80, 160 µm; the step is 0.1 µm and the
-    // ray starts at 5 µm: level 1 from k = 350 (t = 40), level 2 from k = 752 (k = 750 rounded up to a multiple of 4),
-    // level 3 from k = 1552 (t = 160.2: the first multiple of 8 at or beyond k = 1550).
+    // ray starts at 5 µm: level 1 (every 4th k) from k = 352 (k = 350 is t = 40, rounded up to a
+    // multiple of 4), level 2 (every 8th) from k = 752 (750 rounded up), level 3 (every 16th)
+    // from k = 1552 (1550 rounded up).
     tz_int32 K[TZ_MAX_LOD_LEVELS];
     tz_lod_starts(4, 0.2f, 0.01f, 5.0f, 0.1f, 0, K);
     EXPECT_EQ(K[0], 0);
-    EXPECT_EQ(K[1], 350);
-    EXPECT_EQ(K[2], 752);  // k = 750 is t = 80, but level 2 takes multiples of 4
+    EXPECT_EQ(K[1], 352);
+    EXPECT_EQ(K[2], 752);
     EXPECT_EQ(K[3], 1552);
     EXPECT_EQ(K[4], TZ_LOD_NEVER);  // only 4 levels
-    for (int l = 1; l < 4; ++l) EXPECT_EQ(K[l] % (1 << l), 0) << "level " << l;
-    EXPECT_EQ(tz_lod_level(K, 4, 349), 0);
-    EXPECT_EQ(tz_lod_level(K, 4, 350), 1);
+    for (int l = 1; l < 4; ++l) EXPECT_EQ(K[l] % (1 << tz_lod_shift(l)), 0) << "level " << l;
+    EXPECT_EQ(tz_lod_level(K, 4, 351), 0);
+    EXPECT_EQ(tz_lod_level(K, 4, 352), 1);
     EXPECT_EQ(tz_lod_level(K, 4, 5000), 3);
     // One level: level of detail off, every k at level 0.
     tz_int32 off[TZ_MAX_LOD_LEVELS];
@@ -219,62 +228,65 @@ TEST(LevelOfDetail, AnEyeInsideStartsAtTheFinestLevelAndAClippedStartSkipsLevels
     EXPECT_EQ(K[1], 400);
     EXPECT_EQ(K[2], 800);
     // The first sample (clipping) beyond level 2's start: the ray begins on level 2, at the
-    // first multiple of 4 from there; the finer levels take no sample.
+    // first multiple of 8 from there; the finer levels take no sample.
     tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 1001, K);
-    EXPECT_EQ(K[0], 1004);
-    EXPECT_EQ(K[1], 1004);
-    EXPECT_EQ(K[2], 1004);
+    EXPECT_EQ(K[0], 1008);
+    EXPECT_EQ(K[1], 1008);
+    EXPECT_EQ(K[2], 1008);
     EXPECT_EQ(tz_lod_level(K, 3, K[0]), 2);
-    // Between level 1's start (k = 400) and level 2's (k = 800): it begins on level 1.
+    // Between level 1's start (k = 400) and level 2's (k = 800): it begins on level 1, at the
+    // first multiple of 4.
     tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 401, K);
-    EXPECT_EQ(K[0], 402);
-    EXPECT_EQ(K[1], 402);
+    EXPECT_EQ(K[0], 404);
+    EXPECT_EQ(K[1], 404);
     EXPECT_EQ(K[2], 800);
-    EXPECT_EQ(tz_lod_level(K, 3, 402), 1);
+    EXPECT_EQ(tz_lod_level(K, 3, 404), 1);
     EXPECT_EQ(tz_lod_level(K, 3, 800), 2);
     // Exactly at level 1's start: level 1 from there, nothing finer.
     tz_lod_starts(3, 0.2f, 0.01f, 0.0f, 0.1f, 400, K);
     EXPECT_EQ(K[0], 400);
     EXPECT_EQ(tz_lod_level(K, 3, 400), 1);
     // A ray entering the volume beyond level 1's start (t_start 50 µm, level 1 at 40): the same,
-    // from its own first sample; level 2 (80 µm) from k = 300.
+    // from its own first sample; level 2 (80 µm) from k = 304 (300 rounded up to a multiple of 8).
     tz_lod_starts(3, 0.2f, 0.01f, 50.0f, 0.1f, 3, K);
     EXPECT_EQ(K[0], 4);
     EXPECT_EQ(K[1], 4);
-    EXPECT_EQ(K[2], 300);
+    EXPECT_EQ(K[2], 304);
 }
 
 TEST(LevelOfDetail, NextAndStepBeforeFollowTheSampleSet) {
-    tz_int32 K[TZ_MAX_LOD_LEVELS] = {3, 10, 20, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
-    // The set: 3..9 by 1, 10..18 by 2, 20, 24, ... by 4.
+    tz_int32 K[TZ_MAX_LOD_LEVELS] = {3, 12, 24, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
+    // The set: 3..11 by 1, 12..20 by 4, 24, 32, ... by 8.
     EXPECT_EQ(tz_lod_next(K, 3, 5), 5);
-    EXPECT_EQ(tz_lod_next(K, 3, 11), 12);
-    EXPECT_EQ(tz_lod_next(K, 3, 19), 20);
+    EXPECT_EQ(tz_lod_next(K, 3, 13), 16);
     EXPECT_EQ(tz_lod_next(K, 3, 21), 24);
+    EXPECT_EQ(tz_lod_next(K, 3, 25), 32);
     // Walking the set by each element's step visits exactly what tz_lod_next finds.
     int k = K[0];
     for (int i = 0; i < 20; ++i) {
-        const int next = k + (1 << tz_lod_level(K, 3, k));
+        const int next = k + (1 << tz_lod_shift(tz_lod_level(K, 3, k)));
         EXPECT_EQ(tz_lod_next(K, 3, k + 1), next) << "after " << k;
         EXPECT_FLOAT_EQ(tz_lod_step_before(K, 3, next, 0.5f), 0.5f * float(next - k)) << "before " << next;
         k = next;
     }
+    EXPECT_EQ(k, 24 + 8 * 8);  // 9 steps on level 0, 3 on level 1, then 8 of 8 on level 2
 }
 
 TEST(LevelOfDetail, AJumpStopsAtTheNextLevelsStart) {
-    tz_int32 K[TZ_MAX_LOD_LEVELS] = {0, 10, 20, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
+    tz_int32 K[TZ_MAX_LOD_LEVELS] = {0, 12, 24, TZ_LOD_NEVER, TZ_LOD_NEVER, TZ_LOD_NEVER};
     EXPECT_EQ(tz_lod_jump(K, 3, 0, 2, 3), 6);    // within level 0: 3 samples left out
-    EXPECT_EQ(tz_lod_jump(K, 3, 0, 2, 30), 10);  // not past level 1's start
-    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 2), 18);
-    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 9), 20);
-    EXPECT_EQ(tz_lod_jump(K, 3, 2, 20, 9), 60);  // the last level goes on
-    EXPECT_EQ(tz_lod_jump(K, 1, 0, 2, 30), 33);  // one level: as before level of detail
+    EXPECT_EQ(tz_lod_jump(K, 3, 0, 2, 30), 12);  // not past level 1's start
+    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 1), 20);  // level 1: one sample (4 steps) left out
+    EXPECT_EQ(tz_lod_jump(K, 3, 1, 12, 9), 24);
+    EXPECT_EQ(tz_lod_jump(K, 3, 2, 24, 9), 104);  // the last level goes on, 8 steps a sample
+    EXPECT_EQ(tz_lod_jump(K, 1, 0, 2, 30), 33);   // one level: as before level of detail
 }
 
 TEST(LevelOfDetail, OpacityOfALongerStepIsTheStepCorrection) {
+    const int steps_per_sample[] = {1, 4, 8, 16};  // levels 0 to 3
     for (float a : {0.0f, 0.01f, 0.3f, 0.9f, 1.0f})
         for (int level = 0; level < 4; ++level) {
-            const float expected = 1.0f - std::pow(1.0f - a, float(1 << level));
+            const float expected = 1.0f - std::pow(1.0f - a, float(steps_per_sample[level]));
             EXPECT_NEAR(tz_lod_alpha(a, level), expected, 1e-6f) << "a " << a << " level " << level;
         }
     EXPECT_EQ(tz_lod_alpha(0.37f, 0), 0.37f);  // level 0 leaves the table's value alone
