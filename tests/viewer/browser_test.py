@@ -464,6 +464,41 @@ def run(args):
         check(stats['mean'] > 0.25, f'the adaptive combined image is black (mean {stats["mean"]:.2f})')
         log(f'render settings: sampling "adaptive" reached the scene; combined mean {stats["mean"]:.2f}')
 
+        # Level of detail from the render panel. The demo's voxels are no larger than a pixel at
+        # 512², so on at bias 0 is the same image; bias 2 starts the coarser levels 4× nearer
+        # and changes it; off again is the image of before, exactly.
+        lod_box = driver.find_element(By.ID, 'r-lod')
+        lod_bias = driver.find_element(By.ID, 'r-lod-bias')
+        scroll_into_view(driver, lod_box)
+        image_stats(driver, 'combined', 'before-lod')
+        v = scene_version(driver)
+        lod_box.click()
+        settle_after(driver, v, 'the level-of-detail frame')
+        check(get_json(url + 'api/scene')['render'].get('lod') == 'on', 'the detail checkbox did not set render.lod')
+        d = image_diff(driver, 'combined', 'before-lod')
+        check(d['maxDiff'] == 0, f'level of detail at bias 0 changed the demo at 512² (max |diff| {d["maxDiff"]})')
+        v = scene_version(driver)
+        driver.execute_script('const e = arguments[0]; e.value = "2"; e.dispatchEvent(new Event("change"));', lod_bias)
+        settle_after(driver, v, 'the frame at bias 2')
+        check(get_json(url + 'api/scene')['render'].get('lod_bias') == 2, 'the bias field did not set render.lod_bias')
+        d_bias = image_diff(driver, 'combined', 'before-lod')
+        check(d_bias['meanAbsDiff'] > 0.1 and d_bias['changedFraction'] > 0.01,
+              f'bias 2 did not change the image (mean |diff| {d_bias["meanAbsDiff"]:.3f})')
+        check(image_stats(driver, 'combined')['mean'] > 0.25, 'the combined image at bias 2 is black')
+        v = scene_version(driver)
+        driver.execute_script('const e = arguments[0]; e.value = ""; e.dispatchEvent(new Event("change"));', lod_bias)
+        settle_after(driver, v, 'the frame at the default bias')
+        v = scene_version(driver)
+        lod_box.click()
+        settle_after(driver, v, 'the frame with level of detail off')
+        r = get_json(url + 'api/scene')['render']
+        check(r.get('lod') == 'off' and r.get('lod_bias') == 0,
+              f'the detail fields did not go back: lod {r.get("lod")!r}, bias {r.get("lod_bias")!r}')
+        d = image_diff(driver, 'combined', 'before-lod')
+        check(d['maxDiff'] == 0, f'level of detail off again is not the image of before (max |diff| {d["maxDiff"]})')
+        log(f'render settings: level of detail on (the same image at bias 0), bias 2 (mean |diff| '
+            f'{d_bias["meanAbsDiff"]:.2f}, {100 * d_bias["changedFraction"]:.1f} % of pixels), off (the image of before)')
+
         # (g) render mode: MIP from the render panel's select.
         mode = driver.find_element(By.ID, 'r-mode')
         scroll_into_view(driver, mode)

@@ -1351,7 +1351,7 @@ const R = {
   width: $('#r-width'), height: $('#r-height'), step: $('#r-step'), classification: $('#r-classification'),
   early: $('#r-early'), shading: $('#l-shading'), ambient: $('#l-ambient'), diffuse: $('#l-diffuse'),
   specular: $('#l-specular'), shininess: $('#l-shininess'), background: $('#bg-color'),
-  sampling: $('#r-sampling'), jitter: $('#r-jitter'),
+  sampling: $('#r-sampling'), jitter: $('#r-jitter'), lod: $('#r-lod'), lodBias: $('#r-lod-bias'),
 };
 const DEFAULTS = { width: 512, height: 512, ambient: 0.3, diffuse: 0.7, specular: 0.25, shininess: 20, early: 1 / 512 };
 
@@ -1378,6 +1378,8 @@ function applySceneToRenderFields(scene) {
   set(R.classification, r.classification || 'post');
   set(R.sampling, r.sampling || 'exact');
   R.jitter.checked = r.jitter === true;
+  R.lod.checked = r.lod === true || r.lod === 'on';
+  set(R.lodBias, r.lod_bias ?? '');
   set(R.early, fmtNum(r.early_termination ?? DEFAULTS.early, 6));
   R.shading.checked = l.shading === undefined ? true : l.shading === true || l.shading === 'on';
   set(R.ambient, l.ambient ?? DEFAULTS.ambient);
@@ -1409,6 +1411,7 @@ bindRender(R.width, 'render', 'width', { integer: true });
 bindRender(R.height, 'render', 'height', { integer: true });
 bindRender(R.step, 'render', 'step_um');
 bindRender(R.early, 'render', 'early_termination');
+bindRender(R.lodBias, 'render', 'lod_bias');
 bindRender(R.ambient, 'lighting', 'ambient');
 bindRender(R.diffuse, 'lighting', 'diffuse');
 bindRender(R.specular, 'lighting', 'specular');
@@ -1416,6 +1419,7 @@ bindRender(R.shininess, 'lighting', 'shininess');
 R.classification.addEventListener('change', () => patchScene({ render: { classification: R.classification.value } }));
 R.sampling.addEventListener('change', () => patchScene({ render: { sampling: R.sampling.value } }));
 R.jitter.addEventListener('change', () => patchScene({ render: { jitter: R.jitter.checked } }));
+R.lod.addEventListener('change', () => patchScene({ render: { lod: R.lod.checked ? 'on' : 'off' } }));
 R.shading.addEventListener('change', () => patchScene({ lighting: { shading: R.shading.checked } }));
 R.background.addEventListener('input', () => { noteInput(); patchScene({ background: fromHex(R.background.value) }); });
 
