@@ -5,6 +5,9 @@ cameras of an orbit rendered by each renderer in turn.
 On a shared machine, separate `tinviz bench` runs of the same build differ by ±15 % (the host's
 load drifts between them); interleaving the renderers camera by camera lets the drift fall on all
 of them alike, and the median of the per-camera ratios then resolves differences of a few per cent.
+Which renderer goes first rotates camera by camera: a frame cast right after another renderer's
+is slower (the same kernels twice in a fixed order: 1.063-1.111x for the second; rotated: 1.010x),
+so a fixed order flatters the first folder.
 Each folder holds a full set of kernel sources (like kernels/); the first is the yardstick.
 
     git show HEAD:kernels/raycast_packet.cl > /tmp/base/raycast_packet.cl   # ... and the others
@@ -79,20 +82,26 @@ def main():
     times = [[] for _ in args.folders]
     worst = [0.0 for _ in args.folders]
     for _ in range(args.rounds):
-        for eye in eyes:
-            first = None
-            for k, (renderer, scene) in enumerate(zip(renderers, scenes)):
-                frame = renderer.render(volume, scene_at(scene, eye))
+        for c, eye in enumerate(eyes):
+            frames = [None] * len(renderers)
+            # The renderers take turns in an order that rotates camera by camera: in a fixed
+            # order the second renderer's frames measured 1.07x the first's with the same kernels
+            # (2026-12-24), rotated 1.01x.
+            order = [(c + i) % len(renderers) for i in range(len(renderers))]
+            for k in order:
+                frame = renderers[k].render(volume, scene_at(scenes[k], eye))
                 times[k].append(frame.frame_ms)
-                if args.check:
-                    images = [*frame.channels, frame.combined]
-                    if first is None:
-                        first = images
-                    else:
-                        worst[k] = max(worst[k], max(float(np.max(np.abs(a - b))) for a, b in zip(images, first)))
+                frames[k] = [*frame.channels, frame.combined] if args.check else None
+            if args.check:
+                for k in range(1, len(renderers)):
+                    worst[k] = max(worst[k], max(float(np.max(np.abs(a - b))) for a, b in zip(frames[k], frames[0])))
     for k, folder in enumerate(args.folders):
-        ratio = statistics.median(a / b for a, b in zip(times[k], times[0]))
-        line = f"{folder:40s} median {statistics.median(times[k]):7.1f} ms   per-camera ratio to the first {ratio:.3f}"
+        ratios = [a / b for a, b in zip(times[k], times[0])]
+        # With the order rotating, a renderer's ratios alternate between its turns first and
+        # second: their geometric mean is the estimate, their median only bounds it.
+        mean = math.exp(statistics.fmean(math.log(r) for r in ratios))
+        line = (f"{folder:40s} median {statistics.median(times[k]):7.1f} ms   per-camera ratio to the first: "
+                f"geometric mean {mean:.3f}, median {statistics.median(ratios):.3f}")
         if args.check and k > 0:
             line += f"   largest difference {worst[k]:g}"
         print(line)
