@@ -19,7 +19,7 @@
  *  - Each lane's sample reads all channels of a vertex in one load (channels interleaved per
  *    voxel, TzGridParams.channel_stride == 1; the host pads the voxel buffer for the last
  *    voxel's over-read). Planar channels are read one by one.
- * Rays of a packet are neighbours in a row, so they mostly agree on cells and jumps.
+ * Rays of a packet are neighbours, 4 × 2 pixels, so they mostly agree on cells and jumps.
  *
  * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
  *
@@ -52,6 +52,17 @@
 #include "tinviz_shared.h"
 
 #define TZ_LANES 8
+/* A packet's pixels: TZ_PACKET_COLUMNS × (TZ_LANES / TZ_PACKET_COLUMNS), lane j at column
+ * j % TZ_PACKET_COLUMNS of row j / TZ_PACKET_COLUMNS. Two rows of four agree more on cells, jumps
+ * and stops than eight in a row: 0.93–0.95× the frame, the same pixels (docs/performance.md). The
+ * host sizes the work to match and passes the same value. */
+#ifndef TZ_PACKET_COLUMNS
+#define TZ_PACKET_COLUMNS 4
+#endif
+#if TZ_LANES % TZ_PACKET_COLUMNS != 0
+#error "a packet's lanes fill whole rows"
+#endif
+#define TZ_PACKET_ROWS (TZ_LANES / TZ_PACKET_COLUMNS)
 
 /* All channels of one voxel in one load, as 32-bit words: 8-bit samples four to a word, 16-bit
  * ones two (at most 8 channels: 4 words). Eight lanes' voxels are moved into lanes word by word,
@@ -147,15 +158,27 @@ inline void tz_slab8(float origin, float8 dir, float lo, float hi, float8* t0, f
 
 /* Eight lanes' RGB into an image of RGB triples, lane j at pixel at[j] (none where negative). */
 inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r, float8 g, float8 b) {
+    const float16 rg = (float16)(r, g), bb = (float16)(b, b); /* lane j's r, g, b: j, 8 + j, 16 + j */
     if (at[0] >= 0 && at[TZ_LANES - 1] == at[0] + TZ_LANES - 1) {
-        /* Eight neighbours of a row (a frame's packet inside the image): 24 floats in a row. */
-        const float16 rg = (float16)(r, g), bb = (float16)(b, b);
+        /* Eight consecutive pixels (an adaptive pass's list): 24 floats in a row. */
         global float* p = image + 3 * at[0];
         vstore8(shuffle2(rg, bb, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
         vstore8(shuffle2(rg, bb, (uint8)(18, 3, 11, 19, 4, 12, 20, 5)), 1, p);
         vstore8(shuffle2(rg, bb, (uint8)(13, 21, 6, 14, 22, 7, 15, 23)), 2, p);
         return;
     }
+#if TZ_PACKET_COLUMNS == 4 && TZ_LANES == 8
+    if (at[0] >= 0 && at[3] == at[0] + 3 && at[4] >= 0 && at[7] == at[4] + 3) {
+        /* A frame's packet inside the image: two rows of four pixels, 12 floats each. */
+        global float* p = image + 3 * at[0];
+        vstore8(shuffle2(rg, bb, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
+        vstore4(shuffle2(rg, bb, (uint4)(18, 3, 11, 19)), 2, p);
+        global float* q = image + 3 * at[4];
+        vstore8(shuffle2(rg, bb, (uint8)(4, 12, 20, 5, 13, 21, 6, 14)), 0, q);
+        vstore4(shuffle2(rg, bb, (uint4)(22, 7, 15, 23)), 2, q);
+        return;
+    }
+#endif
     float r_l[TZ_LANES], g_l[TZ_LANES], b_l[TZ_LANES];
     vstore8(r, 0, r_l);
     vstore8(g, 0, g_l);
@@ -287,8 +310,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         py = vload8(0, y_l);
         out8 = vload8(0, o_l);
     } else {
-        px = first + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
-        py = (int8)(int)get_global_id(1);
+        const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+        px = TZ_PACKET_COLUMNS * (int)get_global_id(0) + lane % TZ_PACKET_COLUMNS;
+        py = TZ_PACKET_ROWS * (int)get_global_id(1) + lane / TZ_PACKET_COLUMNS;
         out8 = select((int8)-1, py * camera.width + px, (px < camera.width) & (py < camera.height));
     }
     vstore8(out8, 0, out);

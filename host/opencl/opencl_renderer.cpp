@@ -124,6 +124,11 @@ RayKernel parseRayKernel(const std::string& name) {
 // The kernels address the bricked samples of all levels with 32-bit signed offsets.
 constexpr std::uint64_t kMaxSamples = 0x7fffffff;
 
+// The packet kernel's work-item: 8 rays in float8 lanes (TZ_LANES), 4 × 2 pixels of the image
+// (TZ_PACKET_COLUMNS): two rows of four agree more on cells and jumps than eight in a row,
+// 0.93–0.95× the frame (docs/performance.md).
+constexpr int kPacketLanes = 8, kPacketColumns = 4;
+
 struct OpenClRenderer::State {
     const Volume& volume;
     OpenClOptions options;
@@ -153,8 +158,8 @@ struct OpenClRenderer::State {
             const bool packet = kernel_kind == RayKernel::Packet;
             const std::string cache_option = through_cache ? " -DTZ_BRICK_CACHE=1" : "";
             const std::string program_options =
-                packet ? fmt::format("{} -DTZ_LANES={} -DTZ_LOD={}{}", build_options, lanes, lod && !through_cache ? 1 : 0,
-                                     cache_option)
+                packet ? fmt::format("{} -DTZ_LANES={} -DTZ_PACKET_COLUMNS={} -DTZ_LOD={}{}", build_options, lanes,
+                                     kPacketColumns, lod && !through_cache ? 1 : 0, cache_option)
                        : build_options + cache_option;
             RayProgram built;
             built.program = buildProgram(context, device, packet ? "raycast_packet.cl" : "raycast.cl", program_options);
@@ -727,9 +732,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         if (s.kernel_kind == RayKernel::Auto)
             s.kernel_kind = s.device_is_cpu ? RayKernel::Packet : RayKernel::PerRay;
         if (s.kernel_kind == RayKernel::Packet) {
-            if (options.packet_lanes < 1 || options.packet_lanes > 64)
-                throw Error(fmt::format("packet lanes must be 1 to 64, not {}", options.packet_lanes));
-            s.lanes = options.packet_lanes;
+            s.lanes = kPacketLanes;
         }
         s.kernelFor(1, false);
 
@@ -927,10 +930,11 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         kernel.setArg(arg + 1, cl_int(0));
         kernel.setArg(arg + 2, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
-        // A packet work-item covers `lanes` pixels of a row: the same pixels per group.
-        const int lx = std::max(1, s.options.local_size[0] / lanes), ly = s.options.local_size[1];
-        const int items_x = (w + lanes - 1) / lanes;
-        const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((h + ly - 1) / ly * ly));
+        // A packet work-item covers kPacketColumns × its rows of pixels: the same pixels per group.
+        const int columns = lanes == 1 ? 1 : kPacketColumns, rows = lanes / columns;
+        const int lx = std::max(1, s.options.local_size[0] / columns), ly = std::max(1, s.options.local_size[1] / rows);
+        const int items_x = (w + columns - 1) / columns, items_y = (h + rows - 1) / rows;
+        const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((items_y + ly - 1) / ly * ly));
         cl::Event event;
         s.queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, cl::NDRange(std::size_t(lx), std::size_t(ly)),
                                      nullptr, &event);

@@ -29,7 +29,6 @@ struct OpenClOptions {
     bool interleave_channels = true;  // one bricked address serves all channels (else planes)
     unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
     RayKernel kernel = RayKernel::Auto;
-    int packet_lanes = 8;      // rays per work-item of the packet kernel (TZ_LANES)
     std::array<int, 2> local_size{8, 8};  // pixels per work-group (the packet kernel's too)
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
     // Device memory the volume's levels, masks and distance field may take (0: the device's

@@ -785,6 +785,26 @@ TEST(OpenClRenderer, ThePacketKernelReadsVoxelsOfEveryWidth) {
     }
 }
 
+// A packet is 4 × 2 pixels: images whose sizes are not multiples of it (or of a work-group)
+// still get every pixel, once. One renderer, the largest image first, so that a pixel left out
+// of a smaller frame would keep the larger frame's value (image buffers only grow).
+TEST(OpenClRenderer, ThePacketKernelCastsEveryPixelOfImagesOfAnySize) {
+    REQUIRE_OPENCL();
+    const Specimen* s = specimen("blobs1");
+    OpenClRenderer& renderer = rendererFor("blobs1", s->volume, RayKernel::Packet);
+    for (const auto& [w, h] : std::vector<std::pair<int, int>>{{61, 47}, {17, 9}, {9, 17}, {5, 3}, {3, 2}, {1, 1}}) {
+        Scene scene = s->scene;
+        scene.render.width = w;
+        scene.render.height = h;
+        const auto e = s->volume.extentUm();
+        scene.camera.eye = Vec3{0.3 * e[0] + w, 0.4 * e[1] - h, -2.5 * e[2]};  // a camera per size
+        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        scene.render.background = {0.01f * float(w), 0.2f, 0.01f * float(h)};  // and a background
+        const RenderSetup setup = resolveScene(scene, s->volume);
+        expectConforms(renderReference(s->volume, setup), renderer.render(setup), fmt::format("packet_{}x{}", w, h));
+    }
+}
+
 TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
     REQUIRE_OPENCL();
     // Auto: packets where the work-items of a group run as a loop on one core (CPU devices),
