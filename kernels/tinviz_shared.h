@@ -458,8 +458,8 @@ TZ_INLINE float tz_correct_opacity(float a, float step_over_unit) {
  * smaller than a voxel). A coarser level is used only where a pixel's footprint is at least the
  * level's voxel (at bias 0), so it is sampled at its own voxel spacing, 2^(l+1) steps: as many
  * samples along the ray per footprint (1 to 2) as the image has across it, half of what half
- * the level's spacing took. Measured against a 4×4-supersampled frame on the 1024²×100 phantom
- * at 512², this costs 0.3 of 255 in mean error for 0.62× the frame (docs/level-of-detail.md).
+ * the level's spacing took. Measured against a 4×4-supersampled frame of the 1024²×100 phantom
+ * at 512², this costs 0.6 of 255 in mean error for 0.42–0.48× the frame (docs/level-of-detail.md).
  * Strides grow with the level, so every level's samples are samples of the finer levels' rate:
  * a ray moving to a coarser level lands on its first sample. */
 TZ_INLINE tz_int32 tz_lod_shift(tz_int32 level) {
