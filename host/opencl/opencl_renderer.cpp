@@ -930,9 +930,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         kernel.setArg(arg + 1, cl_int(0));
         kernel.setArg(arg + 2, s.opacity_image);
         // The global size is rounded up to whole work-groups; the kernel ignores the excess.
-        // A packet work-item covers kPacketColumns × its rows of pixels: the same pixels per group.
+        // A packet work-item covers kPacketColumns × its rows of pixels.
         const int columns = lanes == 1 ? 1 : kPacketColumns, rows = lanes / columns;
-        const int lx = std::max(1, s.options.local_size[0] / columns), ly = std::max(1, s.options.local_size[1] / rows);
+        const std::array<int, 2>& group = lanes == 1 ? s.options.local_size : s.options.packet_local_size;
+        const int lx = std::max(1, group[0] / columns), ly = std::max(1, group[1] / rows);
         const int items_x = (w + columns - 1) / columns, items_y = (h + rows - 1) / rows;
         const cl::NDRange global(std::size_t((items_x + lx - 1) / lx * lx), std::size_t((items_y + ly - 1) / ly * ly));
         cl::Event event;

@@ -29,7 +29,10 @@ struct OpenClOptions {
     bool interleave_channels = true;  // one bricked address serves all channels (else planes)
     unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
     RayKernel kernel = RayKernel::Auto;
-    std::array<int, 2> local_size{8, 8};  // pixels per work-group (the packet kernel's too)
+    std::array<int, 2> local_size{8, 8};  // pixels per work-group of the per-ray kernel
+    // Pixels per work-group of the packet kernel (32 packets of 4 × 2): 0.93–0.98× the frame of
+    // 8 × 8 on four stacks (docs/performance.md).
+    std::array<int, 2> packet_local_size{16, 16};
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
     // Device memory the volume's levels, masks and distance field may take (0: the device's
     // global memory). Where the volume does not fit, the finest pyramid level that does is
