@@ -187,6 +187,11 @@ inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r,
         if (at[j] >= 0) vstore3((float3)(r_l[j], g_l[j], b_l[j]), at[j], image);
 }
 
+/* tz_lod_shift for eight lanes' levels (a lane not yet on a level, -1, counts as level 0). */
+inline int8 tz_lod_shift8(int8 level) {
+    return select((int8)0, level + 1, level > 0);
+}
+
 /* tz_jitter for eight pixels: the same integer hash, lane by lane. */
 inline float8 tz_jitter8(int8 x, int8 y) {
     uint8 h = as_uint8(x) * 0x8da6b343u + as_uint8(y) * 0xd8163841u + 0x9e3779b9u;
@@ -565,7 +570,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 }
             }
             level = select(level, lev, changed);
-            shift = select((int8)0, level + 1, level > 0); /* tz_lod_shift */
+            shift = tz_lod_shift8(level);
             top_shift = tz_max_lane(shift);
             voxel_offset = vload8(0, voff_l);
             voxel_stride = vload8(0, vs_l);
@@ -699,7 +704,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 for (int i = 0; i < levels; ++i) {
                     int8 l8 = 0;
                     for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
-                    const int8 m = ((int8)1 << select((int8)0, l8 + 1, l8 > 0)) - 1; /* tz_lod_shift */
+                    const int8 m = ((int8)1 << tz_lod_shift8(l8)) - 1;
                     landed = (landed + m) & ~m;
                 }
                 after = select(after, landed, jumping);
