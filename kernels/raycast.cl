@@ -342,7 +342,7 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                     if (!homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
 #endif
                     tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
-                             params->shininess, &factor, &spec);
+                             params->shininess, params->specular_floor, &factor, &spec);
                 }
                 float color[3];
                 tz_channel_color(ch, color_tables, u, color);

@@ -252,8 +252,8 @@ inline float8 tz_pow_int8(float8 x, int n) {
     float8 result = 1.0f;
     while (n > 0) {
         if (n & 1) result *= x;
-        x *= x;
         n >>= 1;
+        if (n > 0) x *= x;
     }
     return result;
 }
@@ -945,7 +945,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                     fmin(fabs((grad[0] * dir[0] + grad[1] * dir[1] + grad[2] * dir[2]) * inv_len), 1.0f);
                 factor = select((float8)(params->ambient + params->diffuse), params->ambient + params->diffuse * cos_theta,
                                 has_normal);
-                spec = select((float8)0.0f, params->specular * tz_pow_int8(cos_theta, params->shininess), has_normal);
+                /* Lanes below the floor (tz_phong) take 0, and their power is taken of 0: a
+                 * subnormal in any lane would cost the whole instruction an assist. */
+                const int8 highlight = has_normal & (cos_theta >= params->specular_floor);
+                const float8 power = tz_pow_int8(select((float8)0.0f, cos_theta, highlight), params->shininess);
+                spec = select((float8)0.0f, params->specular * power, highlight);
             }
             float8 color[3] = {ch->color[0], ch->color[1], ch->color[2]};
             if (ch->color_ramp) {

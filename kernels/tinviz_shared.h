@@ -149,7 +149,10 @@ typedef struct TzRenderParams {
      * 2^tz_lod_shift(L)-th sample index, with lod_levels = L + 1 for what the multi-level casters
      * would do. */
     tz_int32 frame_level;
-    tz_int32 pad4;
+    /* cos θ below which the specular term is 0 (tz_phong): below it, specular · cos θ^shininess
+     * is under the smallest normal float. Subnormal floats cost x86 a microcode assist per
+     * instruction (2.5 % of the issue's frame); the term is invisible in any image. 0: none. */
+    float specular_floor;
     tz_int32 pad5;
 } TzRenderParams;
 
@@ -552,18 +555,19 @@ TZ_INLINE float tz_lod_alpha(float a, tz_int32 level) {
  * highlight, which belongs to surfaces.
  * Returns the factor applied to the channel colour, and the additive white specular term. */
 TZ_INLINE float tz_pow_int(float x, tz_int32 n) {
-    /* x^n by repeated squaring: exact to a few ulp, and far cheaper than pow() per sample. */
+    /* x^n by repeated squaring: exact to a few ulp, and far cheaper than pow() per sample. The
+     * square after the last bit is not taken: unused, it could only underflow. */
     float result = 1.0f;
     while (n > 0) {
         if (n & 1) result *= x;
-        x *= x;
         n >>= 1;
+        if (n > 0) x *= x;
     }
     return result;
 }
 
 TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambient, float diffuse,
-                        float specular, tz_int32 shininess, float* colour_factor,
+                        float specular, tz_int32 shininess, float specular_floor, float* colour_factor,
                         float* specular_term) {
     const float len2 = grad_um[0] * grad_um[0] + grad_um[1] * grad_um[1] + grad_um[2] * grad_um[2];
     if (!(len2 > 1e-20f)) {
@@ -576,7 +580,8 @@ TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambien
         tz_fabs((grad_um[0] * dir[0] + grad_um[1] * dir[1] + grad_um[2] * dir[2]) * inv_len);
     cos_theta = tz_fmin(cos_theta, 1.0f);
     *colour_factor = ambient + diffuse * cos_theta;
-    *specular_term = specular * tz_pow_int(cos_theta, shininess);
+    /* Below the floor the term would be subnormal (TzRenderParams.specular_floor). */
+    *specular_term = cos_theta < specular_floor ? 0.0f : specular * tz_pow_int(cos_theta, shininess);
 }
 
 /* Per-sample compositing of all channels (E5, E6), front to back.
@@ -708,7 +713,8 @@ inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint*
     if (params->shading) {
         float g[3];
         tz_physical_gradient(v, frac, inv_spacing, g);
-        tz_phong(g, dir, params->ambient, params->diffuse, params->specular, params->shininess, &factor, &spec);
+        tz_phong(g, dir, params->ambient, params->diffuse, params->specular, params->shininess, params->specular_floor,
+                 &factor, &spec);
     }
     float color[3];
     tz_channel_color(ch, color_tables, tz_window(ch->iso_value, ch->window_low, ch->window_high), color);
@@ -718,7 +724,32 @@ inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint*
 #endif
 
 #ifdef __cplusplus
+#include <bit>
 #include <cstddef>
+#include <limits>
+/* TzRenderParams.specular_floor for a scene's Phong coefficients: the smallest cos θ in [0, 1]
+ * whose specular · tz_pow_int(cos θ, shininess), and tz_pow_int itself, are normal floats (at
+ * least FLT_MIN); 2 where none is (no highlight is ever that bright: specular 0). Both grow
+ * with cos θ (each rounded product of factors in [0, 1] does), so a bisection over the floats'
+ * bit patterns finds it, and above it no product of tz_pow_int is subnormal (each is at least
+ * the final one; the unused square after the last bit is not taken). */
+inline float tz_specular_floor(float specular, tz_int32 shininess) {
+    const auto normal = [&](float x) {
+        const float power = tz_pow_int(x, shininess);
+        const float smallest = std::numeric_limits<float>::min();
+        return power >= smallest && specular * power >= smallest;
+    };
+    if (!normal(1.0f)) return 2.0f;
+    std::uint32_t lo = 0, hi = std::bit_cast<std::uint32_t>(1.0f);  // normal(hi); lo: below or at the floor
+    if (normal(0.0f)) return 0.0f;
+    while (hi - lo > 1) {
+        const std::uint32_t mid = lo + (hi - lo) / 2;
+        if (normal(std::bit_cast<float>(mid))) hi = mid;
+        else lo = mid;
+    }
+    return std::bit_cast<float>(hi);
+}
+
 static_assert(sizeof(TzCamera) == 80, "TzCamera layout must match the OpenCL side");
 static_assert(sizeof(TzChannelParams) == 48, "TzChannelParams layout must match");
 static_assert(offsetof(TzChannelParams, mode) == 32, "TzChannelParams layout must match");

@@ -140,7 +140,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                     if (p.shading) {
                         float g[3];
                         tz_physical_gradient(hv, hfrac, inv_spacing, g);
-                        tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
+                        tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, p.specular_floor, &factor, &spec);
                     }
                     float color[3];
                     tz_channel_color(&ch, setup.color_tables.data(), tz_window(ch.iso_value, ch.window_low, ch.window_high),
@@ -177,7 +177,7 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 if (p.shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) {
                     float g[3];
                     tz_physical_gradient(v, frac, inv_spacing, g);
-                    tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, &factor, &spec);
+                    tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, p.specular_floor, &factor, &spec);
                 }
                 float color[3];
                 tz_channel_color(&ch, setup.color_tables.data(), u, color);

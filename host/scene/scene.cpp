@@ -431,6 +431,7 @@ RenderSetup resolveScene(const Scene& scene, const Volume& volume, const Channel
     p.diffuse = float(l.diffuse);
     p.specular = float(l.specular);
     p.shininess = l.shininess;
+    p.specular_floor = tz_specular_floor(p.specular, p.shininess);
 
     const int entries = tableEntries(volume.sample_type);
     for (int c = 0; c < channel_count; ++c) {

@@ -2,7 +2,12 @@
 // share: a bug here would be invisible to a kernel-versus-reference comparison.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cfenv>
 #include <cmath>
+#include <limits>
+#include <utility>
+#include <vector>
 
 #include "tinviz_shared.h"
 
@@ -109,19 +114,19 @@ TEST(Shading, LightAtTheEye) {
     const float dir[3] = {0, 0, 1};
     float factor, spec;
     const float facing[3] = {0, 0, -5};  // gradient along the ray: surface faces the lamp
-    tz_phong(facing, dir, 0.2f, 0.7f, 0.4f, 10, &factor, &spec);
+    tz_phong(facing, dir, 0.2f, 0.7f, 0.4f, 10, 0.0f, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.9f);
     EXPECT_FLOAT_EQ(spec, 0.4f);
     const float grazing[3] = {3, 0, 0};  // surface seen edge-on
-    tz_phong(grazing, dir, 0.2f, 0.7f, 0.4f, 10, &factor, &spec);
+    tz_phong(grazing, dir, 0.2f, 0.7f, 0.4f, 10, 0.0f, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.2f);
     EXPECT_FLOAT_EQ(spec, 0.0f);
     const float oblique[3] = {1, 0, 1};  // 45°
-    tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2, &factor, &spec);
+    tz_phong(oblique, dir, 0.2f, 0.7f, 0.4f, 2, 0.0f, &factor, &spec);
     EXPECT_NEAR(factor, 0.2f + 0.7f / std::sqrt(2.0f), 1e-6f);
     EXPECT_NEAR(spec, 0.4f * 0.5f, 1e-6f);
     const float none[3] = {0, 0, 0};  // homogeneous: full diffuse, no highlight
-    tz_phong(none, dir, 0.2f, 0.7f, 0.4f, 2, &factor, &spec);
+    tz_phong(none, dir, 0.2f, 0.7f, 0.4f, 2, 0.0f, &factor, &spec);
     EXPECT_FLOAT_EQ(factor, 0.9f);
     EXPECT_FLOAT_EQ(spec, 0.0f);
 }
@@ -130,6 +135,49 @@ TEST(Shading, IntegerPowerBySquaring) {
     for (int n : {0, 1, 2, 5, 20, 64, 255})
         for (float x : {0.0f, 0.3f, 0.9f, 1.0f})
             EXPECT_NEAR(tz_pow_int(x, n), std::pow(x, float(n)), 1e-6f * (1 + std::pow(x, float(n)))) << x << "^" << n;
+}
+
+// Below TzRenderParams.specular_floor the highlight is 0; from it up, tz_pow_int and the term
+// never pass through a subnormal float (the floating-point underflow flag stays clear), and
+// the floor is the first cos θ where that holds.
+TEST(Shading, TheSpecularFloorIsWhereTheHighlightIsANormalFloat) {
+    const float smallest = std::numeric_limits<float>::min();
+    for (const auto& [specular, n] : std::vector<std::pair<float, int>>{
+             {0.25f, 20}, {0.4f, 10}, {1.0f, 1}, {1.0f, 255}, {0.01f, 64}, {3.0f, 30}, {0.5f, 3}}) {
+        SCOPED_TRACE(testing::Message() << "specular " << specular << ", shininess " << n);
+        const float floor = tz_specular_floor(specular, n);
+        ASSERT_GT(floor, 0.0f);
+        ASSERT_LT(floor, 1.0f);
+        EXPECT_GE(tz_pow_int(floor, n), smallest);
+        EXPECT_GE(specular * tz_pow_int(floor, n), smallest);
+        const float below = std::nextafter(floor, 0.0f);
+        EXPECT_TRUE(tz_pow_int(below, n) < smallest || specular * tz_pow_int(below, n) < smallest);
+        for (int i = 0; i <= 2000; ++i) {
+            volatile float x = i == 0 ? floor : floor + (1.0f - floor) * float(i) / 2000.0f;
+            std::feclearexcept(FE_ALL_EXCEPT);
+            volatile float term = specular * tz_pow_int(x, n);
+            const bool underflow = std::fetestexcept(FE_UNDERFLOW) != 0;
+            EXPECT_FALSE(underflow) << "x " << float(x) << ", term " << float(term);
+            if (underflow) break;
+        }
+        // Gradients at cos θ just under and just over the floor (1 % off: tz_phong's cos θ is
+        // rounded on the way).
+        const float dir[3] = {0, 0, 1};
+        const float under = 0.99f * floor, over = std::min(1.0f, 1.01f * floor);
+        const float grazing[3] = {std::sqrt(1 - under * under), 0, -under};
+        const float lit[3] = {std::sqrt(1 - over * over), 0, -over};
+        float factor, spec;
+        tz_phong(grazing, dir, 0.3f, 0.7f, specular, n, floor, &factor, &spec);
+        EXPECT_EQ(spec, 0.0f);
+        EXPECT_NEAR(factor, 0.3f + 0.7f * under, 1e-6f);  // the diffuse term is not floored
+        tz_phong(lit, dir, 0.3f, 0.7f, specular, n, 0.0f, &factor, &spec);
+        const float unfloored = spec;
+        tz_phong(lit, dir, 0.3f, 0.7f, specular, n, floor, &factor, &spec);
+        EXPECT_GE(spec, smallest);
+        EXPECT_EQ(spec, unfloored);  // above the floor: the term as without one
+    }
+    EXPECT_EQ(tz_specular_floor(0.0f, 20), 2.0f);  // no highlight at all
+    EXPECT_EQ(tz_specular_floor(0.25f, 0), 0.0f);  // cos θ^0 = 1 everywhere
 }
 
 TEST(Compositing, OneChannelCombinedEqualsChannel) {
