@@ -151,7 +151,7 @@ typedef struct TzRenderParams {
     tz_int32 frame_level;
     /* cos θ below which the specular term is 0 (tz_phong): below it, specular · cos θ^shininess
      * is under the smallest normal float. Subnormal floats cost x86 a microcode assist per
-     * instruction (2.5 % of the issue's frame); the term is invisible in any image. 0: none. */
+     * instruction (2–2.5 % of the issue's frame); the term is invisible in any image. 0: none. */
     float specular_floor;
     tz_int32 pad5;
 } TzRenderParams;
@@ -740,8 +740,8 @@ inline float tz_specular_floor(float specular, tz_int32 shininess) {
         return power >= smallest && specular * power >= smallest;
     };
     if (!normal(1.0f)) return 2.0f;
-    std::uint32_t lo = 0, hi = std::bit_cast<std::uint32_t>(1.0f);  // normal(hi); lo: below or at the floor
     if (normal(0.0f)) return 0.0f;
+    std::uint32_t lo = 0, hi = std::bit_cast<std::uint32_t>(1.0f);  // lo is not normal, hi is
     while (hi - lo > 1) {
         const std::uint32_t mid = lo + (hi - lo) / 2;
         if (normal(std::bit_cast<float>(mid))) hi = mid;
