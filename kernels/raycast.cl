@@ -333,20 +333,14 @@ kernel void tz_raycast(TZ_RAYCAST_ARGUMENTS
                     continue;
                 }
 
-                float factor = 1.0f, spec = 0.0f;
-                if (params->shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
-                    float grad[3] = {0.0f, 0.0f, 0.0f}; /* a homogeneous cell has none */
+                const int shaded = params->shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE; /* additive: unshaded */
+                float grad[3] = {0.0f, 0.0f, 0.0f}; /* a homogeneous cell has none */
 #if TZ_BRICK_CACHE
-                    if (!homogeneous) tz_physical_gradient(v, frac, resident ? inv_spacing0 : inv_spacing, grad);
+                if (shaded && !homogeneous) tz_physical_gradient(v, frac, resident ? inv_spacing0 : inv_spacing, grad);
 #else
-                    if (!homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
+                if (shaded && !homogeneous) tz_physical_gradient(v, frac, inv_spacing, grad);
 #endif
-                    tz_phong(grad, dir, params->ambient, params->diffuse, params->specular,
-                             params->shininess, params->specular_floor, &factor, &spec);
-                }
-                float color[3];
-                tz_channel_color(ch, color_tables, u, color);
-                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+                tz_sample_rgb(params, ch, color_tables, u, shaded ? grad : 0, dir, rgb + 3 * l);
                 if (modes[l] == TZ_MODE_ADDITIVE) {
                     for (int c = 0; c < 3; ++c) composite[3 * l + c] += rgb[3 * l + c] * step_alpha;
                     continue;

@@ -584,6 +584,21 @@ TZ_INLINE void tz_phong(const float grad_um[3], const float dir[3], float ambien
     *specular_term = cos_theta < specular_floor ? 0.0f : specular * tz_pow_int(cos_theta, shininess);
 }
 
+/* A sample's colour (E5's C): the channel's colour at window position u, lit by tz_phong from
+ * the physical gradient grad_um, or unlit where grad_um is 0 (shading off, additive channels).
+ * One definition for the reference and the one-ray kernel (the packet kernel is its vector form). */
+TZ_INLINE void tz_sample_rgb(TZ_CONSTANT const TzRenderParams* params, TZ_CONSTANT const TzChannelParams* ch,
+                             TZ_GLOBAL const float* color_tables, float u, const float* grad_um, const float dir[3],
+                             float rgb[3]) {
+    float factor = 1.0f, spec = 0.0f;
+    if (grad_um)
+        tz_phong(grad_um, dir, params->ambient, params->diffuse, params->specular, params->shininess,
+                 params->specular_floor, &factor, &spec);
+    float color[3];
+    tz_channel_color(ch, color_tables, u, color);
+    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * factor + spec;
+}
+
 /* Per-sample compositing of all channels (E5, E6), front to back.
  * alpha[l]: step-corrected opacity of channel l at the sample; rgb[l*3..]: its (shaded)
  * colour; tau[l]: its transmittance so far; composite[l*3..]: its image so far.
@@ -709,16 +724,10 @@ inline float tz_iso_surface(global const TZ_SAMPLE_T* voxels, global const uint*
                 lo = mid;
         }
     tz_value_at(voxels, G, H, I, voxel_stride, channel_stride, l, og, dg, hi, last_cell, v, frac);
-    float factor = 1.0f, spec = 0.0f;
-    if (params->shading) {
-        float g[3];
-        tz_physical_gradient(v, frac, inv_spacing, g);
-        tz_phong(g, dir, params->ambient, params->diffuse, params->specular, params->shininess, params->specular_floor,
-                 &factor, &spec);
-    }
-    float color[3];
-    tz_channel_color(ch, color_tables, tz_window(ch->iso_value, ch->window_low, ch->window_high), color);
-    for (int c = 0; c < 3; ++c) rgb[c] = color[c] * factor + spec;
+    float g[3];
+    if (params->shading) tz_physical_gradient(v, frac, inv_spacing, g);
+    tz_sample_rgb(params, ch, color_tables, tz_window(ch->iso_value, ch->window_low, ch->window_high),
+                  params->shading ? g : 0, dir, rgb);
     return hi;
 }
 #endif

@@ -136,16 +136,10 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                             (valueAt(*data, l, og, dg, mid, last_cell, hv, hfrac) >= ch.iso_value ? hi : lo) = mid;
                         }
                     valueAt(*data, l, og, dg, hi, last_cell, hv, hfrac);
-                    float factor = 1.0f, spec = 0.0f;
-                    if (p.shading) {
-                        float g[3];
-                        tz_physical_gradient(hv, hfrac, inv_spacing, g);
-                        tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, p.specular_floor, &factor, &spec);
-                    }
-                    float color[3];
-                    tz_channel_color(&ch, setup.color_tables.data(), tz_window(ch.iso_value, ch.window_low, ch.window_high),
-                                     color);
-                    for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] = color[c] * factor + spec;
+                    float g[3];
+                    if (p.shading) tz_physical_gradient(hv, hfrac, inv_spacing, g);
+                    tz_sample_rgb(&p, &ch, setup.color_tables.data(), tz_window(ch.iso_value, ch.window_low, ch.window_high),
+                                  p.shading ? g : nullptr, dir, ray.composite + 3 * l);
                     ray.tau[l] = 0.0f;
                     iso_depth[l] = hi;
                     continue;
@@ -173,15 +167,10 @@ RayResult castReferenceRay(const Volume& volume, const RenderSetup& setup, const
                 }
 
                 // Additive is emission only, unshaded: fluorescence glows, it does not reflect.
-                float factor = 1.0f, spec = 0.0f;
-                if (p.shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE) {
-                    float g[3];
-                    tz_physical_gradient(v, frac, inv_spacing, g);
-                    tz_phong(g, dir, p.ambient, p.diffuse, p.specular, p.shininess, p.specular_floor, &factor, &spec);
-                }
-                float color[3];
-                tz_channel_color(&ch, setup.color_tables.data(), u, color);
-                for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
+                const bool shaded = p.shading && step_alpha > 0.0f && modes[l] == TZ_MODE_COMPOSITE;
+                float g[3];
+                if (shaded) tz_physical_gradient(v, frac, inv_spacing, g);
+                tz_sample_rgb(&p, &ch, setup.color_tables.data(), u, shaded ? g : nullptr, dir, rgb + 3 * l);
                 if (modes[l] == TZ_MODE_ADDITIVE) {
                     for (int c = 0; c < 3; ++c) ray.composite[3 * l + c] += rgb[3 * l + c] * step_alpha;
                     continue;

@@ -180,6 +180,41 @@ TEST(Shading, TheSpecularFloorIsWhereTheHighlightIsANormalFloat) {
     EXPECT_EQ(tz_specular_floor(0.25f, 0), 0.0f);  // cos θ^0 = 1 everywhere
 }
 
+// tz_sample_rgb, the colour both the reference and the one-ray kernel give a sample: the
+// channel's colour (constant or from its ramp) times tz_phong's factor plus its highlight, or
+// the colour alone without a gradient.
+TEST(Shading, ASamplesColourIsTheChannelsColourLitByPhong) {
+    TzRenderParams params{};
+    params.ambient = 0.3f;
+    params.diffuse = 0.6f;
+    params.specular = 0.25f;
+    params.shininess = 4;
+    params.specular_floor = tz_specular_floor(params.specular, params.shininess);
+    TzChannelParams& ch = params.channels[0];
+    ch.color[0] = 1.0f, ch.color[1] = 0.5f, ch.color[2] = 0.0f;
+    ch.lut_size = 2;
+    const float ramp[6] = {0.0f, 0.0f, 1.0f, 1.0f, 1.0f, 0.0f};  // blue at 0, yellow at 1
+    const float dir[3] = {0, 0, 1};
+    const float oblique[3] = {0, 3, -3};  // cos θ = 1/√2
+    float factor, spec, rgb[3];
+    tz_phong(oblique, dir, 0.3f, 0.6f, 0.25f, 4, params.specular_floor, &factor, &spec);
+    EXPECT_NEAR(factor, 0.3f + 0.6f / std::sqrt(2.0f), 1e-6f);
+    EXPECT_NEAR(spec, 0.25f * 0.25f, 1e-6f);
+    tz_sample_rgb(&params, &ch, ramp, 0.7f, oblique, dir, rgb);
+    EXPECT_FLOAT_EQ(rgb[0], 1.0f * factor + spec);
+    EXPECT_FLOAT_EQ(rgb[1], 0.5f * factor + spec);
+    EXPECT_FLOAT_EQ(rgb[2], spec);  // the highlight is white
+    tz_sample_rgb(&params, &ch, ramp, 0.7f, nullptr, dir, rgb);  // unlit: the colour itself
+    EXPECT_EQ(rgb[0], 1.0f);
+    EXPECT_EQ(rgb[1], 0.5f);
+    EXPECT_EQ(rgb[2], 0.0f);
+    ch.color_ramp = 1;  // the ramp's colour at u = 0.25: 3/4 blue, 1/4 yellow
+    tz_sample_rgb(&params, &ch, ramp, 0.25f, nullptr, dir, rgb);
+    EXPECT_FLOAT_EQ(rgb[0], 0.25f);
+    EXPECT_FLOAT_EQ(rgb[1], 0.25f);
+    EXPECT_FLOAT_EQ(rgb[2], 0.75f);
+}
+
 TEST(Compositing, OneChannelCombinedEqualsChannel) {
     float tau[TZ_MAX_CHANNELS] = {1}, composite[3 * TZ_MAX_CHANNELS] = {}, combined[3] = {};
     const float rgb[3 * TZ_MAX_CHANNELS] = {1.0f, 0.5f, 0.25f};
