@@ -9,6 +9,10 @@ Which renderer goes first rotates camera by camera: a frame cast right after ano
 is slower (the same kernels twice in a fixed order: 1.063-1.111x for the second; rotated: 1.010x),
 so a fixed order flatters the first folder.
 Each folder holds a full set of kernel sources (like kernels/); the first is the yardstick.
+Each folder's line gives the geometric mean of its per-camera ratios to the yardstick with a
+bootstrap 95 % interval. The interval only covers the spread within the run; giving the
+yardstick a second time (as another folder) shows what the run's noise does to identical kernels:
+on this machine such runs have disagreed by 2 % where their intervals did not.
 
     git show HEAD:kernels/raycast_packet.cl > /tmp/base/raycast_packet.cl   # ... and the others
     PYTHONPATH=build/python /usr/bin/python3 bench/kernel_ab.py STACK --scene SCENE /tmp/base kernels
@@ -43,6 +47,18 @@ def orbit(volume, count, radius_factor):
                      centre[1] - radius * math.sin(elevation),
                      centre[2] - radius * math.cos(elevation) * math.cos(theta)])
     return centre, eyes
+
+
+def bootstrap_interval(ratios, resamples=2000):
+    """The 2.5th and 97.5th percentiles of the geometric mean over resamplings of the per-camera
+    ratios (with replacement; a fixed seed, so a run's report is reproducible from its frames).
+    It says how far this run's frames pin the mean down; it cannot see drift between runs, which
+    on this machine reached 2 % (docs/performance.md, "Subnormal highlights"): a yardstick folder
+    given twice measures that."""
+    logs = np.log(np.asarray(ratios, dtype=float))
+    picks = np.random.default_rng(1).integers(0, len(logs), size=(resamples, len(logs)))
+    means = np.exp(logs[picks].mean(axis=1))
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
 
 
 def main():
@@ -100,8 +116,9 @@ def main():
         # With the order rotating, a renderer's ratios alternate between its turns first and
         # second: their geometric mean is the estimate, their median only bounds it.
         mean = math.exp(statistics.fmean(math.log(r) for r in ratios))
+        low, high = bootstrap_interval(ratios)
         line = (f"{folder:40s} median {statistics.median(times[k]):7.1f} ms   per-camera ratio to the first: "
-                f"geometric mean {mean:.3f}, median {statistics.median(ratios):.3f}")
+                f"geometric mean {mean:.3f} (95 % interval {low:.3f}-{high:.3f}), median {statistics.median(ratios):.3f}")
         if args.check and k > 0:
             line += f"   largest difference {worst[k]:g}"
         print(line)
