@@ -44,8 +44,10 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # OpenImageIO module: 3 of 6 runs of Animate.ViewsMoviesAndErrors here, none of 6 with
 # intercept_tls_get_addr=0); under ASan such a process exits 1, which the test sees as a failure,
 # so tests print a failed child's stderr (tests/support/test_cli.h), where this script finds it.
+# The GPU bundle's test is left out too: it checks what a script packs (the sanitized binary
+# would bundle the sanitizers' runtimes), and the binary it runs is tested everywhere else.
 report="$PWD/build-asan/sanitized-junit.xml"
-if ctest --test-dir build-asan --output-on-failure -j2 --output-junit "$report" -E '^viewer_browser_test$' "$@"; then
+if ctest --test-dir build-asan --output-on-failure -j2 --output-junit "$report" -E '^(viewer_browser_test|gpu_bundle_test)$' "$@"; then
   exit 0
 fi
 if ! python3 scripts/lsan_tracer_crashes.py "$report"; then
