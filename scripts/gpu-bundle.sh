@@ -50,7 +50,13 @@ if [[ $device == gpu ]] && ! grep -qs nvidia /etc/OpenCL/vendors/*.icd; then
         vendors=$(mktemp -d)
         echo "$driver" >"$vendors/nvidia.icd"
         export OCL_ICD_VENDORS=$vendors
-        echo "run.sh: NVIDIA's OpenCL driver registered from $driver" | tee "$out/driver.txt"
+        # The driver's own libraries (libcuda and friends) lie beside it, perhaps off the
+        # loader's search path; what it lacks is in driver.txt if it does not load.
+        export LD_LIBRARY_PATH="$LD_LIBRARY_PATH:$(dirname "$driver")"
+        {
+            echo "run.sh: NVIDIA's OpenCL driver registered from $driver"
+            ldd "$driver" 2>&1 | grep 'not found' || true
+        } | tee "$out/driver.txt"
     else
         echo "run.sh: no libnvidia-opencl.so.1 found" | tee "$out/driver.txt"
     fi
