@@ -12,7 +12,8 @@ Each folder holds a full set of kernel sources (like kernels/); the first is the
 Each folder's line gives the geometric mean of its per-camera ratios to the yardstick with a
 bootstrap 95 % interval. The interval only covers the spread within the run; giving the
 yardstick a second time (as another folder) shows what the run's noise does to identical kernels:
-on this machine such runs have disagreed by 2 % where their intervals did not.
+on this machine (2026-12-24) identical kernels measured up to 1.053 against themselves, and the
+same comparison moved by 2-3 % from one run to the next.
 
     git show HEAD:kernels/raycast_packet.cl > /tmp/base/raycast_packet.cl   # ... and the others
     PYTHONPATH=build/python /usr/bin/python3 bench/kernel_ab.py STACK --scene SCENE /tmp/base kernels
@@ -53,8 +54,8 @@ def bootstrap_interval(ratios, resamples=2000):
     """The 2.5th and 97.5th percentiles of the geometric mean over resamplings of the per-camera
     ratios (with replacement; a fixed seed, so a run's report is reproducible from its frames).
     It says how far this run's frames pin the mean down; it cannot see drift between runs, which
-    on this machine reached 2 % (docs/performance.md, "Subnormal highlights"): a yardstick folder
-    given twice measures that."""
+    on this machine reached 2-3 % (docs/performance.md, "Subnormal highlights"): a yardstick
+    folder given twice shows it."""
     logs = np.log(np.asarray(ratios, dtype=float))
     picks = np.random.default_rng(1).integers(0, len(logs), size=(resamples, len(logs)))
     means = np.exp(logs[picks].mean(axis=1))
