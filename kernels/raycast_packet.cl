@@ -102,11 +102,11 @@ inline void tz_read_vertex8(global const TZ_SAMPLE_T* p, uint8 at, int8 take, in
 
 /* For E9's addresses computed by shifts (brick edge 2^shift): the voxels of a row of bricks
  * (Bx·C³) and of a slab of them (Bx·By·C³) on a level. */
-inline int tz_brick_row(constant const TzGridParams* g, int shift) {
-    return (g->padded_size[0] >> shift) << (3 * shift);
+inline uint tz_brick_row(constant const TzGridParams* g, int shift) {
+    return (uint)(g->padded_size[0] >> shift) << (3 * shift);
 }
-inline int tz_brick_slab(constant const TzGridParams* g, int shift) {
-    return tz_brick_row(g, shift) * (g->padded_size[1] >> shift);
+inline uint tz_brick_slab(constant const TzGridParams* g, int shift) {
+    return tz_brick_row(g, shift) * (uint)(g->padded_size[1] >> shift);
 }
 
 /* raycast.cl's empty-space jump, in samples, for eight lanes' free radii. */
@@ -156,26 +156,34 @@ inline void tz_slab8(float origin, float8 dir, float lo, float hi, float8* t0, f
     *t1 = select(fmin(*t1, select(tb, ta, swap)), *t1, parallel);
 }
 
+/* Elements m of the 24 values (r, g, b) (lane j's r, g, b: j, 8 + j, 16 + j). In float8 pieces:
+ * a float16 argument to PoCL's shuffle2 draws an ABI warning without AVX-512. */
+inline float8 tz_pick8(float8 r, float8 g, float8 b, uint8 m) {
+    return select(shuffle2(r, g, m & 15u), shuffle(b, m & 7u), m >= 16u);
+}
+inline float4 tz_pick4(float8 r, float8 g, float8 b, uint4 m) {
+    return select(shuffle2(r, g, m & 15u), shuffle(b, m & 7u), m >= 16u);
+}
+
 /* Eight lanes' RGB into an image of RGB triples, lane j at pixel at[j] (none where negative). */
 inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r, float8 g, float8 b) {
-    const float16 rg = (float16)(r, g), bb = (float16)(b, b); /* lane j's r, g, b: j, 8 + j, 16 + j */
     if (at[0] >= 0 && at[TZ_LANES - 1] == at[0] + TZ_LANES - 1) {
         /* Eight consecutive pixels (an adaptive pass's list): 24 floats in a row. */
         global float* p = image + 3 * at[0];
-        vstore8(shuffle2(rg, bb, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
-        vstore8(shuffle2(rg, bb, (uint8)(18, 3, 11, 19, 4, 12, 20, 5)), 1, p);
-        vstore8(shuffle2(rg, bb, (uint8)(13, 21, 6, 14, 22, 7, 15, 23)), 2, p);
+        vstore8(tz_pick8(r, g, b, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
+        vstore8(tz_pick8(r, g, b, (uint8)(18, 3, 11, 19, 4, 12, 20, 5)), 1, p);
+        vstore8(tz_pick8(r, g, b, (uint8)(13, 21, 6, 14, 22, 7, 15, 23)), 2, p);
         return;
     }
 #if TZ_PACKET_COLUMNS == 4 && TZ_LANES == 8
     if (at[0] >= 0 && at[3] == at[0] + 3 && at[4] >= 0 && at[7] == at[4] + 3) {
         /* A frame's packet inside the image: two rows of four pixels, 12 floats each. */
         global float* p = image + 3 * at[0];
-        vstore8(shuffle2(rg, bb, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
-        vstore4(shuffle2(rg, bb, (uint4)(18, 3, 11, 19)), 2, p);
+        vstore8(tz_pick8(r, g, b, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
+        vstore4(tz_pick4(r, g, b, (uint4)(18, 3, 11, 19)), 2, p);
         global float* q = image + 3 * at[4];
-        vstore8(shuffle2(rg, bb, (uint8)(4, 12, 20, 5, 13, 21, 6, 14)), 0, q);
-        vstore4(shuffle2(rg, bb, (uint4)(22, 7, 15, 23)), 2, q);
+        vstore8(tz_pick8(r, g, b, (uint8)(4, 12, 20, 5, 13, 21, 6, 14)), 0, q);
+        vstore4(tz_pick4(r, g, b, (uint4)(22, 7, 15, 23)), 2, q);
         return;
     }
 #endif
@@ -450,8 +458,8 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     int8 level = -1;
     int8 shift = 0;    /* each lane's tz_lod_shift(level): its samples are every 2^shift-th index */
     int top_shift = 0; /* the largest shift among the lanes: opacity needs that many squarings */
-    int8 voxel_offset = 0, voxel_stride = 1, channel_stride = 1, cells_x = 1, cells_y = 1, cell_offset = 0;
-    int8 table_g = 0, table_h = 0, table_i = 0, brick_row = 0, brick_slab = 0, last_cell[3];
+    uint8 voxel_offset = 0u, voxel_stride = 1u, channel_stride = 1u, brick_row = 0u, brick_slab = 0u;
+    int8 cells_x = 1, cells_y = 1, cell_offset = 0, table_g = 0, table_h = 0, table_i = 0, last_cell[3];
     float8 inv_spacing[3], level_step = step, unit = 1.0f;
     for (int a = 0; a < 3; ++a) {
         last_cell[a] = 0;
@@ -464,8 +472,8 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
      * many squarings of the transmittance as the multi-level kernel's (top_shift). */
     const int top_shift = shift;
     constant const TzGridParams* lg = level_grid;
-    const int voxel_offset = lg->voxel_offset, voxel_stride = lg->voxel_stride;
-    const int channel_stride = lg->channel_stride;
+    const uint voxel_offset = lg->voxel_offset, voxel_stride = (uint)lg->voxel_stride;
+    const uint channel_stride = (uint)lg->channel_stride;
     const int cells_x = lg->cells[0], cells_y = lg->cells[1], cell_offset = lg->cell_offset;
     const int table_g = lg->table_offset[0], table_h = lg->table_offset[1], table_i = lg->table_offset[2];
     const int last_cell[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
@@ -473,7 +481,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     const float level_step = step * (float)(1 << shift), unit = lg->distance_unit_um;
     int level_of_l[TZ_LANES];
     for (int j = 0; j < TZ_LANES; ++j) level_of_l[j] = level;
-    const int brick_row = tz_brick_row(lg, max(brick_shift, 0)), brick_slab = tz_brick_slab(lg, max(brick_shift, 0));
+    const uint brick_row = tz_brick_row(lg, max(brick_shift, 0)), brick_slab = tz_brick_slab(lg, max(brick_shift, 0));
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
@@ -521,8 +529,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
             int changed_l[TZ_LANES], lev_l[TZ_LANES];
             vstore8(changed, 0, changed_l);
             vstore8(lev, 0, lev_l);
-            int voff_l[TZ_LANES], vs_l[TZ_LANES], cs_l[TZ_LANES], cx_l[TZ_LANES], cy_l[TZ_LANES], coff_l[TZ_LANES];
-            int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], row_l[TZ_LANES], slab_l[TZ_LANES], last_l[3][TZ_LANES];
+            uint voff_l[TZ_LANES], vs_l[TZ_LANES], cs_l[TZ_LANES], row_l[TZ_LANES], slab_l[TZ_LANES];
+            int cx_l[TZ_LANES], cy_l[TZ_LANES], coff_l[TZ_LANES];
+            int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], last_l[3][TZ_LANES];
             float inv_l[3][TZ_LANES], step_l[TZ_LANES], unit_l[TZ_LANES];
             vstore8(voxel_offset, 0, voff_l);
             vstore8(voxel_stride, 0, vs_l);
@@ -546,8 +555,8 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 constant const TzGridParams* lg = grid + lev_l[j];
                 level_of_l[j] = lev_l[j];
                 voff_l[j] = lg->voxel_offset;
-                vs_l[j] = lg->voxel_stride;
-                cs_l[j] = lg->channel_stride;
+                vs_l[j] = (uint)lg->voxel_stride;
+                cs_l[j] = (uint)lg->channel_stride;
                 cx_l[j] = lg->cells[0];
                 cy_l[j] = lg->cells[1];
                 coff_l[j] = lg->cell_offset;
@@ -744,41 +753,42 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
             if (tz_any(from_grid)) /* else every entering lane is resident */
 #endif
             {
-                int8 g0, g1, h0, h1, i0, i1;
+                /* Unsigned from here: a level's bricked samples may pass 2^31 (up to 2^32). */
+                uint8 g0, g1, h0, h1, i0, i1;
                 if (brick_shift >= 0) {
                     const int8 x0 = select((int8)0, cell[0], from_grid), y0 = select((int8)0, cell[1], from_grid),
                                z0 = select((int8)0, cell[2], from_grid);
                     const int8 x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
                     const int b = brick_shift;
-                    g0 = ((x0 >> b) << (3 * b)) + (x0 & brick_mask);
-                    g1 = ((x1 >> b) << (3 * b)) + (x1 & brick_mask);
-                    h0 = (y0 >> b) * (int8)brick_row + ((y0 & brick_mask) << b);
-                    h1 = (y1 >> b) * (int8)brick_row + ((y1 & brick_mask) << b);
-                    i0 = (z0 >> b) * (int8)brick_slab + ((z0 & brick_mask) << (2 * b));
-                    i1 = (z1 >> b) * (int8)brick_slab + ((z1 & brick_mask) << (2 * b));
+                    g0 = as_uint8(((x0 >> b) << (3 * b)) + (x0 & brick_mask));
+                    g1 = as_uint8(((x1 >> b) << (3 * b)) + (x1 & brick_mask));
+                    h0 = as_uint8(y0 >> b) * (uint8)brick_row + as_uint8((y0 & brick_mask) << b);
+                    h1 = as_uint8(y1 >> b) * (uint8)brick_row + as_uint8((y1 & brick_mask) << b);
+                    i0 = as_uint8(z0 >> b) * (uint8)brick_slab + as_uint8((z0 & brick_mask) << (2 * b));
+                    i1 = as_uint8(z1 >> b) * (uint8)brick_slab + as_uint8((z1 & brick_mask) << (2 * b));
                 } else {
                     const int8 cx = select((int8)table_g, table_g + cell[0], from_grid);
                     const int8 cy = select((int8)table_h, table_h + cell[1], from_grid);
                     const int8 cz = select((int8)table_i, table_i + cell[2], from_grid);
-                    g0 = tz_gather_uint(brick_tables, cx), g1 = tz_gather_uint(brick_tables, cx + 1);
-                    h0 = tz_gather_uint(brick_tables, cy), h1 = tz_gather_uint(brick_tables, cy + 1);
-                    i0 = tz_gather_uint(brick_tables, cz), i1 = tz_gather_uint(brick_tables, cz + 1);
+                    g0 = as_uint8(tz_gather_uint(brick_tables, cx)), g1 = as_uint8(tz_gather_uint(brick_tables, cx + 1));
+                    h0 = as_uint8(tz_gather_uint(brick_tables, cy)), h1 = as_uint8(tz_gather_uint(brick_tables, cy + 1));
+                    i0 = as_uint8(tz_gather_uint(brick_tables, cz)), i1 = as_uint8(tz_gather_uint(brick_tables, cz + 1));
                 }
-                int8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
-                                   g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
+                const uint8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                                          g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
                 const int8 entered = select((int8)0, index, from_grid);
                 const int8 flags = tz_gather_uint(homogeneous_flags, entered >> 5);
                 homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
                                      from_grid);
-                const int8 lane_base = select((int8)0, (int8)voxel_offset, from_grid);
+                const uint8 lane_base = select((uint8)0u, (uint8)voxel_offset, from_grid);
                 if (interleaved) {
                     #pragma unroll
                     for (int n = 0; n < 8; ++n)
-                        tz_read_vertex8(voxels, as_uint8(lane_base + address[n] * voxel_stride), from_grid, n, values);
+                        tz_read_vertex8(voxels, lane_base + address[n] * (uint8)voxel_stride, from_grid, n, values);
                 } else {
                     for (int n = 0; n < 8; ++n)
                         for (int l = 0; l < TZ_CHANNELS; ++l) {
-                            const int8 i = lane_base + address[n] * voxel_stride + l * channel_stride;
+                            const uint8 i = lane_base + address[n] * (uint8)voxel_stride + (uint)l * (uint8)channel_stride;
                             const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
                                                             voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
                             values[l][n] = select(values[l][n], fetched, from_grid);

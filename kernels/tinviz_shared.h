@@ -172,9 +172,10 @@ typedef struct TzGridParams {
     /* One pyramid level of the buffers (the kernels get an array, one per level): its voxel
      * spacing, where its voxels start in the voxel buffer (samples) and where its cells start
      * in the distance field and channel masks (a multiple of 32: the homogeneous flags' word
-     * is (cell_offset + cell) / 32). Level 0: the volume, offsets 0. */
+     * is (cell_offset + cell) / 32). Level 0: the volume, offsets 0. Voxel offsets and the
+     * samples addressed from them are unsigned: all levels' samples may number up to 2^32. */
     float spacing_um[4];
-    tz_int32 voxel_offset;
+    tz_uint32 voxel_offset;
     tz_int32 cell_offset;
     tz_int32 pad0;
     tz_int32 pad1;

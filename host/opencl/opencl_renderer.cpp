@@ -121,8 +121,10 @@ RayKernel parseRayKernel(const std::string& name) {
     throw Error(fmt::format("ray kernel \"{}\": expected auto, ray or packet", name));
 }
 
-// The kernels address the bricked samples of all levels with 32-bit signed offsets.
-constexpr std::uint64_t kMaxSamples = 0x7fffffff;
+// The kernels address the bricked samples of all levels with 32-bit unsigned offsets, and
+// number the cells of all levels (for the distance field, masks and flags) with signed ones.
+constexpr std::uint64_t kMaxSamples = 0x100000000ull;
+constexpr std::uint64_t kMaxCells = 0x7fffffff;
 
 // The packet kernel's work-item: 8 rays in float8 lanes (TZ_LANES), 4 × 2 pixels of the image
 // (TZ_PACKET_COLUMNS): two rows of four agree more on cells and jumps than eight in a row,
@@ -281,7 +283,7 @@ struct OpenClRenderer::State {
         const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
         const std::uint64_t channels = volume.channels.size();
         const int available = lodLevelCount(volume.size);
-        std::vector<std::uint64_t> voxel_bytes, other_bytes;
+        std::vector<std::uint64_t> voxel_bytes, other_bytes, padded_cells;
         std::array<int, 3> size = volume.size;
         std::array<double, 3> spacing = volume.spacing_um;
         for (int d = 0; d < available; ++d) {
@@ -289,6 +291,7 @@ struct OpenClRenderer::State {
             const std::uint64_t cell_count =
                 std::uint64_t(size[0] - 1) * std::uint64_t(size[1] - 1) * std::uint64_t(size[2] - 1);
             other_bytes.push_back(2 * cell_count + cell_count / 8);  // masks, distance field (a byte each), flags
+            padded_cells.push_back((cell_count + 31) / 32 * 32);             // each level's cells start a flags word
             const auto next_size = coarserSize(size, spacing);
             spacing = coarserSpacing(size, spacing);
             size = next_size;
@@ -301,11 +304,18 @@ struct OpenClRenderer::State {
             for (int d = first; d < first + count; ++d) bytes += voxel_bytes[d] + (with_other ? other_bytes[d] : 0);
             return bytes;
         };
+        const auto cellSum = [&](int first, int count) {
+            std::uint64_t n = 0;
+            for (int d = first; d < first + count; ++d) n += padded_cells[d];
+            return n;
+        };
         for (int first = 0; first < available; ++first) {
             const int count = std::min(std::max(levels, 1), available - first);
-            const std::uint64_t voxels_bytes = sum(first, count, false), all_bytes = sum(first, count, true);
+            const std::uint64_t voxels_bytes = options.leading_voxel_samples * sample_bytes + sum(first, count, false);
+            const std::uint64_t all_bytes = sum(first, count, true);
+            const std::uint64_t cell_total = cellSum(first, count);
             if (voxels_bytes + 8 * sample_bytes <= limit && voxels_bytes / sample_bytes <= kMaxSamples &&
-                all_bytes <= budget) {
+                cell_total <= kMaxCells && all_bytes <= budget) {
                 plan.first = first;
                 plan.count = count;
                 plan.bytes = all_bytes;
@@ -315,11 +325,13 @@ struct OpenClRenderer::State {
                 plan.why_coarser =
                     all_bytes > budget ? fmt::format("it needs {}, over the budget of {}", mib(all_bytes), mib(budget))
                     : voxels_bytes / sample_bytes > kMaxSamples
-                        ? fmt::format("its {} bricked samples exceed the kernels' 2^31", voxels_bytes / sample_bytes)
+                        ? fmt::format("its {} bricked samples exceed the kernels' 2^32", voxels_bytes / sample_bytes)
+                    : cell_total > kMaxCells
+                        ? fmt::format("its {} cells exceed the kernels' 2^31", cell_total)
                         : fmt::format("its voxels need {}, over one buffer's {}", mib(voxels_bytes), mib(limit));
         }
         throw Error(fmt::format("the volume needs {} on the device even at its coarsest level, but {} allows at most "
-                                "{} per buffer and {} in all, and the kernels address 2^31 samples (use --backend "
+                                "{} per buffer and {} in all, and the kernels address 2^32 samples (use --backend "
                                 "reference, or crop the volume)",
                                 mib(sum(available - 1, 1, true)), device.name, mib(limit), mib(budget)));
     }
@@ -333,7 +345,7 @@ struct OpenClRenderer::State {
     template <typename Sample>
     cl::Buffer uploadVoxels(const std::vector<BrickLayout>& layouts) {
         const std::size_t channels = volume.channels.size();
-        std::size_t total = 0;
+        std::size_t total = options.leading_voxel_samples;
         for (const auto& layout : layouts) total += layout.paddedVoxelCount() * channels;
         const std::uint64_t bytes = total * sizeof(Sample);
         if (bytes > device.global_memory)
@@ -412,7 +424,10 @@ struct OpenClRenderer::State {
     VoxelRows levelRows(int level) const {
         if (level > 0 || !voxels_released) return VoxelRows(levelVolume(level));
         const TzGridParams& g = grids[0];
-        return VoxelRows(volume, level0_layout, voxel_memory.data(), std::size_t(g.voxel_stride),
+        const std::size_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+        return VoxelRows(volume, level0_layout,
+                         static_cast<const char*>(voxel_memory.data()) + std::size_t(g.voxel_offset) * sample_bytes,
+                         std::size_t(g.voxel_stride),
                          std::size_t(g.channel_stride));
     }
 
@@ -524,7 +539,7 @@ struct OpenClRenderer::State {
         level_cells.assign(std::size_t(levels), CellGrid{});
         std::vector<BrickLayout> layouts;
         std::vector<std::uint32_t> brick_tables_host, flags;
-        std::size_t voxel_offset = 0, cell_offset = 0;
+        std::size_t voxel_offset = options.leading_voxel_samples, cell_offset = 0;
         for (int level = 0; level < levels; ++level) {
             const Volume& v = levelVolume(level);
             layouts.push_back(BrickLayout::make(v.size, options.brick_edge));
@@ -546,7 +561,7 @@ struct OpenClRenderer::State {
             brick_tables_host.insert(brick_tables_host.end(), layout.i.begin(), layout.i.end());
             g.brick_edge = options.brick_edge;
             g.distance_unit_um = float(std::min({v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]}));
-            g.voxel_offset = int(voxel_offset);
+            g.voxel_offset = std::uint32_t(voxel_offset);
             g.cell_offset = int(cell_offset);
             voxel_offset += layout.paddedVoxelCount() * std::size_t(channels);
             // Each level's cells start at a multiple of 32: its flags start a word.
@@ -558,9 +573,10 @@ struct OpenClRenderer::State {
             cell_offset += (level_cells[std::size_t(level)].count() + 31) / 32 * 32;
             flags.resize(cell_offset / 32, 0u);
         }
-        if (voxel_offset > std::size_t(kMaxSamples))
-            throw Error(fmt::format("the volume and its levels hold {} samples; the kernels address at most 2^31",
-                                    voxel_offset));
+        if (voxel_offset > kMaxSamples || cell_offset > kMaxCells)
+            throw Error(fmt::format("the volume and its levels hold {} samples and {} cells; the kernels address at "
+                                    "most 2^32 and 2^31",
+                                    voxel_offset, cell_offset));
         spdlog::debug("set-up: homogeneous-cell flags of {} level(s) in {:.0f} ms (cpu {:.0f} ms)", levels, flags_ms,
                       flags_cpu_ms);
         grid = grids[0];

@@ -51,6 +51,10 @@ struct OpenClOptions {
     // packet kernel's single-level variant (FrameTimes::first_level); off: by the multi-level
     // one, the same frame bit for bit (for tests and kernel comparisons).
     bool single_level_frames = true;
+    // Unused samples before level 0 in the voxel buffer: tests set 2^31 and more to address a
+    // small volume's samples where a large one's lie, without holding one (the pages are never
+    // touched on a CPU device). 0 otherwise.
+    std::uint64_t leading_voxel_samples = 0;
 };
 
 struct BrickCacheStats;

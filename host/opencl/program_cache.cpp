@@ -133,7 +133,7 @@ BuiltProgram buildProgram(const cl::Context& context, const DeviceInfo& device, 
                 if (binary->empty()) throw Error("header mismatch");
                 cl::Program program(context, {device.device}, cl::Program::Binaries(1, *binary));
                 program.build({device.device}, options.c_str());
-                return {program, msSince(start), true};
+                return {program, msSince(start), true, {}};
             } catch (const std::exception&) {
                 spdlog::warn("program cache entry {} is corrupt or unusable; rebuilding it", entry.string());
             }
@@ -147,11 +147,18 @@ BuiltProgram buildProgram(const cl::Context& context, const DeviceInfo& device, 
         throw Error(fmt::format("kernel {} failed to build on {} with options \"{}\": {}\nbuild log:\n{}", file_name,
                                 device.name, options, clErrorName(e.err()), buildLog(program, device.device)));
     }
+    // The kernels build without warnings (tested); one that appears is said, not swallowed.
+    std::string warnings = buildLog(program, device.device);
+    if (warnings.find("warning") == std::string::npos)
+        warnings.clear();
+    else
+        spdlog::warn("kernel {} built on {} with options \"{}\" with warnings:\n{}", file_name, device.name, options,
+                     warnings);
     if (dir) {
         const auto binaries = program.getInfo<CL_PROGRAM_BINARIES>();
         if (!binaries.empty() && !binaries.front().empty()) writeEntry(entry, key, binaries.front());
     }
-    return {program, msSince(start), false};
+    return {program, msSince(start), false, warnings};
 }
 
 }  // namespace tinviz

@@ -23,6 +23,8 @@ struct BuiltProgram {
     cl::Program program;
     double build_ms = 0;     // wall time to get a usable program (compile, or cache load)
     bool from_cache = false;
+    // A fresh build's log where the compiler warned (also logged as a warning), else empty.
+    std::string warnings;
 };
 
 // Builds (or loads from the cache) `file_name` for one device. A failed build throws

@@ -1033,6 +1033,30 @@ TEST(OpenClHost, KernelSourcesAreCompleteAndBuildErrorsCarryTheLog) {
     }
 }
 
+// Every kernel variant the host builds compiles without a warning (PoCL's compiler printed
+// seven for the packet kernel's float16 shuffles until 2026-12-24).
+TEST(OpenClHost, EveryKernelVariantBuildsWithoutWarnings) {
+    REQUIRE_OPENCL();
+    setenv("TINVIZ_KERNEL_CACHE", "off", 1);
+    const DeviceInfo device = selectDevice(testDevice());
+    cl::Context context(device.device);
+    const std::string packet = " -DTZ_LANES=8 -DTZ_PACKET_COLUMNS=4";
+    const std::vector<std::pair<std::string, std::string>> builds = {
+        {"raycast.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=uchar"},
+        {"raycast.cl", "-DTZ_CHANNELS=2 -DTZ_SAMPLE_T=ushort -DTZ_BRICK_CACHE=1"},
+        {"raycast_packet.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=ushort" + packet + " -DTZ_LOD=0"},
+        {"raycast_packet.cl", "-DTZ_CHANNELS=1 -DTZ_SAMPLE_T=uchar" + packet + " -DTZ_LOD=1"},
+        {"raycast_packet.cl", "-DTZ_CHANNELS=4 -DTZ_SAMPLE_T=uchar" + packet + " -DTZ_LOD=0 -DTZ_BRICK_CACHE=1"},
+        {"preprocess.cl", ""},
+    };
+    for (const auto& [file, options] : builds) {
+        const BuiltProgram built = buildProgram(context, device, file, "-cl-std=CL1.2 " + options);
+        EXPECT_FALSE(built.from_cache);
+        EXPECT_EQ(built.warnings, "") << file << " " << options;
+    }
+    unsetenv("TINVIZ_KERNEL_CACHE");
+}
+
 TEST(OpenClHost, ProgramCacheIsUsedAndCorruptEntriesAreRebuilt) {
     REQUIRE_OPENCL();
     const fs::path dir = fs::path(TINVIZ_TEST_TMP_DIR) / "program-cache";
@@ -1202,6 +1226,80 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         EXPECT_EQ(released.channels[0].voxels, original.channels[0].voxels) << what;
         EXPECT_EQ(giving.render(frames[3].second).combined.rgb, keeping.render(frames[3].second).combined.rgb) << what;
         EXPECT_EQ(giving.voxelsReleased(), cpu) << what;
+    }
+}
+
+// The kernels address samples with unsigned 32-bit offsets (a 2048×2048×171×3 stack has 2.2·10^9
+// bricked samples). A small volume placed past 2^31 in the voxel buffer (the pages before it are
+// never touched) renders every frame as at offset 0: both kernels, both layouts, lod's levels
+// after it, iso surfaces' bisection, rows read back from the bricks, and a brick cache's stand-in.
+TEST(OpenClRenderer, SamplesPastTwoToTheThirtyFirstAreAddressedAsAnyOthers) {
+    REQUIRE_OPENCL();
+    struct Variant {
+        int channels;
+        SampleType type;
+        bool interleave;
+        RayKernel kernel;
+        std::uint64_t budget;  // 0: all of the device
+    };
+    for (const Variant& variant : {Variant{3, SampleType::UInt16, true, RayKernel::Packet, 0},
+                                   Variant{2, SampleType::UInt8, true, RayKernel::PerRay, 0},
+                                   Variant{3, SampleType::UInt16, false, RayKernel::PerRay, 0},
+                                   Variant{1, SampleType::UInt8, false, RayKernel::Packet, 0},
+                                   Variant{3, SampleType::UInt16, true, RayKernel::Packet, 100 * 1024}}) {
+        const std::string what = fmt::format("{} channel(s) {} {} {}{}", variant.channels, sampleTypeName(variant.type),
+                                             variant.interleave ? "interleaved" : "planes", rayKernelName(variant.kernel),
+                                             variant.budget ? ", through a brick cache" : "");
+        const Volume original = blobs(variant.channels, variant.type);
+        Volume released = original;
+        const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
+        Scene scene = rampScene(variant.channels, {0.02 * peak, peak}, 0.4, 45, 31);
+        scene.render.step_um = 0.2;
+        scene.lighting.shading = true;
+        const auto e = original.extentUm();
+        scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
+        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
+        Scene other = scene;
+        for (ChannelSettings& ch : other.channels) ch.window = {0.2 * peak, 0.7 * peak};
+        other.render.mode = RenderMode::Mip;
+        frames.emplace_back("reclassified mip", resolveScene(other, original));
+        Scene iso = scene;
+        iso.render.mode = RenderMode::Iso;
+        frames.emplace_back("iso", resolveScene(iso, original));
+        Scene lod = scene;
+        lod.render.lod = true;
+        lod.render.lod_bias = 2;  // coarser levels from near the eye
+        frames.emplace_back("lod", resolveScene(lod, original));
+        frames.emplace_back("first again", frames.front().second);
+
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = variant.kernel;
+        o.interleave_channels = variant.interleave;
+        o.device_budget_bytes = variant.budget;
+        OpenClRenderer at_zero(original, o);
+        o.leading_voxel_samples = 0xc0000000ull;  // 3 · 2^30
+        OpenClRenderer past(released, o);
+        past.allowReleasingVoxels(released);
+        const bool cached = variant.budget != 0;
+        for (const auto& [name, setup] : frames) {
+            const RenderResult expected = at_zero.render(setup);
+            const RenderResult result = past.render(setup);
+            for (int l = 0; l < variant.channels; ++l)
+                EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << ", " << name << ", channel " << l;
+            EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what << ", " << name;
+            EXPECT_GT(*std::max_element(expected.combined.rgb.begin(), expected.combined.rgb.end()), 0.05f)
+                << what << ", " << name << ": a frame with nothing in it";
+            EXPECT_EQ(past.finestLevel(), at_zero.finestLevel()) << what << ", " << name;
+            EXPECT_EQ(past.brickCache() != nullptr, at_zero.brickCache() != nullptr) << what << ", " << name;
+            if (!cached) {
+                EXPECT_EQ(past.finestLevel(), 0) << what << ", " << name;
+            }
+        }
+        if (cached) {
+            EXPECT_GT(past.finestLevel(), 0) << what << ": the budget left level 0 off the device";
+        }
     }
 }
 
