@@ -1145,32 +1145,56 @@ TEST(OpenClRenderer, AVolumeOverTheDeviceBudgetRendersFromTheLevelThatFits) {
     EXPECT_GT(energy, 1.0) << "level of detail over the budget rendered nothing";
 }
 
+// The layouts and kernels the bricked-voxel tests run: channels, sample type, interleaved or
+// planar channels, the kernel.
+struct BrickedVariant {
+    int channels;
+    SampleType type;
+    bool interleave;
+    RayKernel kernel;
+    std::string name() const {
+        return fmt::format("{} channel(s) {} {} {}", channels, sampleTypeName(type), interleave ? "interleaved" : "planes",
+                           rayKernelName(kernel));
+    }
+};
+const BrickedVariant kBrickedVariants[] = {{3, SampleType::UInt16, true, RayKernel::Packet},
+                                           {2, SampleType::UInt8, true, RayKernel::PerRay},
+                                           {3, SampleType::UInt16, false, RayKernel::PerRay},
+                                           {1, SampleType::UInt8, false, RayKernel::Packet}};
+
+// blobs() shaded from above a corner, ramps from 2 % of the sample type's range.
+Scene shadedBlobsScene(const Volume& v, const BrickedVariant& variant) {
+    const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
+    Scene scene = rampScene(variant.channels, {0.02 * peak, peak}, 0.4, 45, 31);
+    scene.render.step_um = 0.2;
+    scene.lighting.shading = true;
+    const auto e = v.extentUm();
+    scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
+    scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+    return scene;
+}
+
+// Every channel image and the combined one bit for bit, and something in the frame.
+void expectTheSameFrame(const RenderResult& result, const RenderResult& expected, const std::string& what) {
+    ASSERT_EQ(result.channels.size(), expected.channels.size()) << what;
+    for (std::size_t l = 0; l < expected.channels.size(); ++l)
+        EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << ", channel " << l;
+    EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what;
+    EXPECT_GT(*std::max_element(expected.combined.rgb.begin(), expected.combined.rgb.end()), 0.05f)
+        << what << ": a frame with nothing in it";
+}
+
 // One copy of the voxels (issue 12 part 2): a renderer allowed to give the loaded voxels back
 // does so on a CPU device as it bricks them, renders every frame it rendered before, and fills
 // the voxels again exactly.
 TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExactly) {
     REQUIRE_OPENCL();
-    struct Variant {
-        int channels;
-        SampleType type;
-        bool interleave;
-        RayKernel kernel;
-    };
-    for (const Variant& variant : {Variant{3, SampleType::UInt16, true, RayKernel::Packet},
-                                   Variant{2, SampleType::UInt8, true, RayKernel::PerRay},
-                                   Variant{3, SampleType::UInt16, false, RayKernel::PerRay},
-                                   Variant{1, SampleType::UInt8, false, RayKernel::Packet}}) {
-        const std::string what = fmt::format("{} channel(s) {} {} {}", variant.channels, sampleTypeName(variant.type),
-                                             variant.interleave ? "interleaved" : "planes", rayKernelName(variant.kernel));
+    for (const BrickedVariant& variant : kBrickedVariants) {
+        const std::string what = variant.name();
         const Volume original = blobs(variant.channels, variant.type);
         Volume released = original;
         const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
-        Scene scene = rampScene(variant.channels, {0.02 * peak, peak}, 0.4, 45, 31);
-        scene.render.step_um = 0.2;
-        scene.lighting.shading = true;
-        const auto e = original.extentUm();
-        scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
-        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        const Scene scene = shadedBlobsScene(original, variant);
         // The first frame; another classification and mode (read from the bricks); iso
         // surfaces; level of detail and then other reductions (rebuilds: the voxels filled again
         // from the bricks, the pyramid built, level 0 bricked and given back again); the first
@@ -1203,13 +1227,7 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         giving.allowReleasingVoxels(released);
         const bool cpu = (giving.device().device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
         for (const auto& [name, setup] : frames) {
-            const RenderResult expected = keeping.render(setup);
-            const RenderResult result = giving.render(setup);
-            for (int l = 0; l < variant.channels; ++l)
-                EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << ", " << name << ", channel " << l;
-            EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what << ", " << name;
-            EXPECT_GT(*std::max_element(expected.combined.rgb.begin(), expected.combined.rgb.end()), 0.05f)
-                << what << ", " << name << ": a frame with nothing in it";
+            expectTheSameFrame(giving.render(setup), keeping.render(setup), what + ", " + name);
             // On a CPU device the bricks are the only copy; elsewhere they live on the device.
             EXPECT_EQ(giving.voxelsReleased(), cpu) << what << ", " << name;
             for (const Channel& channel : released.channels)
@@ -1235,30 +1253,16 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
 // after it, iso surfaces' bisection, rows read back from the bricks, and a brick cache's stand-in.
 TEST(OpenClRenderer, SamplesPastTwoToTheThirtyFirstAreAddressedAsAnyOthers) {
     REQUIRE_OPENCL();
-    struct Variant {
-        int channels;
-        SampleType type;
-        bool interleave;
-        RayKernel kernel;
-        std::uint64_t budget;  // 0: all of the device
-    };
-    for (const Variant& variant : {Variant{3, SampleType::UInt16, true, RayKernel::Packet, 0},
-                                   Variant{2, SampleType::UInt8, true, RayKernel::PerRay, 0},
-                                   Variant{3, SampleType::UInt16, false, RayKernel::PerRay, 0},
-                                   Variant{1, SampleType::UInt8, false, RayKernel::Packet, 0},
-                                   Variant{3, SampleType::UInt16, true, RayKernel::Packet, 100 * 1024}}) {
-        const std::string what = fmt::format("{} channel(s) {} {} {}{}", variant.channels, sampleTypeName(variant.type),
-                                             variant.interleave ? "interleaved" : "planes", rayKernelName(variant.kernel),
-                                             variant.budget ? ", through a brick cache" : "");
+    // Each layout, and the first through a brick cache (a budget that leaves level 0 off).
+    std::vector<std::pair<BrickedVariant, std::uint64_t>> variants;
+    for (const BrickedVariant& variant : kBrickedVariants) variants.emplace_back(variant, 0);
+    variants.emplace_back(kBrickedVariants[0], 100 * 1024);
+    for (const auto& [variant, budget] : variants) {
+        const std::string what = variant.name() + (budget ? ", through a brick cache" : "");
         const Volume original = blobs(variant.channels, variant.type);
         Volume released = original;
         const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
-        Scene scene = rampScene(variant.channels, {0.02 * peak, peak}, 0.4, 45, 31);
-        scene.render.step_um = 0.2;
-        scene.lighting.shading = true;
-        const auto e = original.extentUm();
-        scene.camera.eye = Vec3{0.5 * e[0], -1.2 * e[1], 1.5 * e[2]};
-        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        const Scene scene = shadedBlobsScene(original, variant);
         std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
         Scene other = scene;
         for (ChannelSettings& ch : other.channels) ch.window = {0.2 * peak, 0.7 * peak};
@@ -1277,20 +1281,14 @@ TEST(OpenClRenderer, SamplesPastTwoToTheThirtyFirstAreAddressedAsAnyOthers) {
         o.device = testDevice();
         o.kernel = variant.kernel;
         o.interleave_channels = variant.interleave;
-        o.device_budget_bytes = variant.budget;
+        o.device_budget_bytes = budget;
         OpenClRenderer at_zero(original, o);
         o.leading_voxel_samples = 0xc0000000ull;  // 3 · 2^30
         OpenClRenderer past(released, o);
         past.allowReleasingVoxels(released);
-        const bool cached = variant.budget != 0;
+        const bool cached = budget != 0;
         for (const auto& [name, setup] : frames) {
-            const RenderResult expected = at_zero.render(setup);
-            const RenderResult result = past.render(setup);
-            for (int l = 0; l < variant.channels; ++l)
-                EXPECT_EQ(result.channels[l].rgb, expected.channels[l].rgb) << what << ", " << name << ", channel " << l;
-            EXPECT_EQ(result.combined.rgb, expected.combined.rgb) << what << ", " << name;
-            EXPECT_GT(*std::max_element(expected.combined.rgb.begin(), expected.combined.rgb.end()), 0.05f)
-                << what << ", " << name << ": a frame with nothing in it";
+            expectTheSameFrame(past.render(setup), at_zero.render(setup), what + ", " + name);
             EXPECT_EQ(past.finestLevel(), at_zero.finestLevel()) << what << ", " << name;
             EXPECT_EQ(past.brickCache() != nullptr, at_zero.brickCache() != nullptr) << what << ", " << name;
             if (!cached) {
