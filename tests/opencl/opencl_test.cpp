@@ -1174,6 +1174,43 @@ Scene shadedBlobsScene(const Volume& v, const BrickedVariant& variant) {
     return scene;
 }
 
+// Frames that read the bricks in every way: the first; another classification and mode (read
+// from the bricks where the loaded voxels were given back); iso surfaces; level of detail, its
+// levels from near the eye (bias 2), and then other reductions (rebuilds: the voxels filled
+// again from the bricks, the pyramid built, level 0 bricked again); the first frame again.
+std::vector<std::pair<std::string, RenderSetup>> framesThatReadTheBricks(const Volume& v,
+                                                                         const BrickedVariant& variant) {
+    const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
+    const Scene scene = shadedBlobsScene(v, variant);
+    std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, v)}};
+    Scene other = scene;
+    for (ChannelSettings& ch : other.channels) {
+        ch.window = {0.2 * peak, 0.7 * peak};
+        ch.transfer = {0.1, 0.6, 0.8};
+    }
+    other.render.mode = RenderMode::Mip;
+    frames.emplace_back("reclassified mip", resolveScene(other, v));
+    Scene iso = scene;
+    iso.render.mode = RenderMode::Iso;
+    frames.emplace_back("iso", resolveScene(iso, v));
+    Scene lod = scene;
+    lod.render.lod = true;
+    lod.render.lod_bias = 2;
+    frames.emplace_back("lod", resolveScene(lod, v));
+    lod.render.mode = RenderMode::Mip;
+    frames.emplace_back("lod mip", resolveScene(lod, v));
+    frames.emplace_back("first again", frames.front().second);
+    return frames;
+}
+
+OpenClOptions brickedOptions(const BrickedVariant& variant) {
+    OpenClOptions o;
+    o.device = testDevice();
+    o.kernel = variant.kernel;
+    o.interleave_channels = variant.interleave;
+    return o;
+}
+
 // Every channel image and the combined one bit for bit, and something in the frame.
 void expectTheSameFrame(const RenderResult& result, const RenderResult& expected, const std::string& what) {
     ASSERT_EQ(result.channels.size(), expected.channels.size()) << what;
@@ -1193,35 +1230,8 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
         const std::string what = variant.name();
         const Volume original = blobs(variant.channels, variant.type);
         Volume released = original;
-        const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
-        const Scene scene = shadedBlobsScene(original, variant);
-        // The first frame; another classification and mode (read from the bricks); iso
-        // surfaces; level of detail and then other reductions (rebuilds: the voxels filled again
-        // from the bricks, the pyramid built, level 0 bricked and given back again); the first
-        // frame again.
-        std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
-        Scene other = scene;
-        for (ChannelSettings& ch : other.channels) {
-            ch.window = {0.2 * peak, 0.7 * peak};
-            ch.transfer = {0.1, 0.6, 0.8};
-        }
-        other.render.mode = RenderMode::Mip;
-        frames.emplace_back("reclassified mip", resolveScene(other, original));
-        Scene iso = scene;
-        iso.render.mode = RenderMode::Iso;
-        frames.emplace_back("iso", resolveScene(iso, original));
-        Scene lod = scene;
-        lod.render.lod = true;
-        frames.emplace_back("lod", resolveScene(lod, original));
-        // Other reductions: another rebuild.
-        lod.render.mode = RenderMode::Mip;
-        frames.emplace_back("lod mip", resolveScene(lod, original));
-        frames.emplace_back("first again", frames.front().second);
-
-        OpenClOptions o;
-        o.device = testDevice();
-        o.kernel = variant.kernel;
-        o.interleave_channels = variant.interleave;
+        const auto frames = framesThatReadTheBricks(original, variant);
+        const OpenClOptions o = brickedOptions(variant);
         OpenClRenderer keeping(original, o);
         OpenClRenderer giving(released, o);
         giving.allowReleasingVoxels(released);
@@ -1261,26 +1271,8 @@ TEST(OpenClRenderer, SamplesPastTwoToTheThirtyFirstAreAddressedAsAnyOthers) {
         const std::string what = variant.name() + (budget ? ", through a brick cache" : "");
         const Volume original = blobs(variant.channels, variant.type);
         Volume released = original;
-        const double peak = variant.type == SampleType::UInt8 ? 250 : 4000;
-        const Scene scene = shadedBlobsScene(original, variant);
-        std::vector<std::pair<std::string, RenderSetup>> frames{{"first", resolveScene(scene, original)}};
-        Scene other = scene;
-        for (ChannelSettings& ch : other.channels) ch.window = {0.2 * peak, 0.7 * peak};
-        other.render.mode = RenderMode::Mip;
-        frames.emplace_back("reclassified mip", resolveScene(other, original));
-        Scene iso = scene;
-        iso.render.mode = RenderMode::Iso;
-        frames.emplace_back("iso", resolveScene(iso, original));
-        Scene lod = scene;
-        lod.render.lod = true;
-        lod.render.lod_bias = 2;  // coarser levels from near the eye
-        frames.emplace_back("lod", resolveScene(lod, original));
-        frames.emplace_back("first again", frames.front().second);
-
-        OpenClOptions o;
-        o.device = testDevice();
-        o.kernel = variant.kernel;
-        o.interleave_channels = variant.interleave;
+        const auto frames = framesThatReadTheBricks(original, variant);
+        OpenClOptions o = brickedOptions(variant);
         o.device_budget_bytes = budget;
         OpenClRenderer at_zero(original, o);
         o.leading_voxel_samples = 0xc0000000ull;  // 3 · 2^30
