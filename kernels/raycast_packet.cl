@@ -269,7 +269,7 @@ inline float8 tz_pow_int8(float8 x, int n) {
 /* The arguments are raycast.cl's (TZ_RAYCAST_ARGUMENTS), so the host drives both kernels alike.
  * Work-item (gx, gy) casts pixels x = 8·gx + j of row gy (frame mode), or entries 8·gx + j of
  * the pixel list (adaptive sampling's passes). */
-kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
+kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_summaries
 #if TZ_BRICK_CACHE
                               , TZ_BRICK_CACHE_ARGUMENTS
 #endif
@@ -475,6 +475,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
     const uint voxel_offset = lg->voxel_offset, voxel_stride = (uint)lg->voxel_stride;
     const uint channel_stride = (uint)lg->channel_stride;
     const int cells_x = lg->cells[0], cells_y = lg->cells[1], cell_offset = lg->cell_offset;
+    const int summary_offset = lg->summary_offset;
+    const int blocks_x = (cells_x + (1 << TZ_SUMMARY_SHIFT) - 1) >> TZ_SUMMARY_SHIFT;
+    const int blocks_y = (cells_y + (1 << TZ_SUMMARY_SHIFT) - 1) >> TZ_SUMMARY_SHIFT;
     const int table_g = lg->table_offset[0], table_h = lg->table_offset[1], table_i = lg->table_offset[2];
     const int last_cell[3] = {lg->cells[0] - 1, lg->cells[1] - 1, lg->cells[2] - 1};
     const float inv_spacing[3] = {1.0f / lg->spacing_um[0], 1.0f / lg->spacing_um[1], 1.0f / lg->spacing_um[2]};
@@ -681,7 +684,25 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
         active = select(active, brick_channels, resident);
 #else
         if (skip_empty) {
+#if !TZ_LOD
+            /* A large volume's cell bytes cost reads from memory as its vertices do: where every
+             * distance in the lane's block of 8³ cells is 0, its summary gives the union of the
+             * block's masks and the cell's bytes are not read (a channel of the union that
+             * cannot show in the cell classifies to 0 there). docs/large-stacks.md, "Block
+             * summaries". */
+            const int8 block = summary_offset + ((cell[2] >> TZ_SUMMARY_SHIFT) * blocks_y +
+                                                 (cell[1] >> TZ_SUMMARY_SHIFT)) * blocks_x +
+                               (cell[0] >> TZ_SUMMARY_SHIFT);
+            const int8 summary = tz_gather_uchar(block_summaries, select((int8)summary_offset, block, located));
+            const int8 unknown = located & (summary == 0);
+            int8 free_cells = 0, cell_masks = summary - 1;
+            if (tz_any(unknown)) {
+                free_cells = select((int8)0, tz_gather_uchar(distance_field, safe_index), unknown);
+                cell_masks = select(cell_masks, tz_gather_uchar(channel_masks, safe_index), unknown);
+            }
+#else
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
+#endif
             /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
 #if !TZ_LOD
             /* The packet jumps by the smallest of its live lanes' jumps; a lane before its
@@ -719,7 +740,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS
                 after = select(after, landed, jumping);
             }
 #endif
+#if !TZ_LOD
+            active = select((int8)0, cell_masks, here & (free_cells == 0));
+#else
             active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));
+#endif
         } else {
             active = select((int8)0, (int8)all_channels, here);
         }

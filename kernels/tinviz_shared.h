@@ -177,9 +177,13 @@ typedef struct TzGridParams {
     float spacing_um[4];
     tz_uint32 voxel_offset;
     tz_int32 cell_offset;
-    tz_int32 pad0;
+    /* Where the level's block summaries start (the packet kernel's, 2^TZ_SUMMARY_SHIFT cells a
+     * block edge, blocks x fastest): 1 + the union of the block's channel masks where every
+     * cell of it has distance 0, else 0 (the cells' own bytes tell). */
+    tz_int32 summary_offset;
     tz_int32 pad1;
 } TzGridParams;
+#define TZ_SUMMARY_SHIFT 3 /* blocks of 8^3 cells */
 
 /* The brick cache (raycast.cl built with TZ_BRICK_CACHE; docs/large-stacks.md): where the volume
  * does not fit the device, level 0 is read brick by brick from a fixed number of slots, and the

@@ -66,6 +66,7 @@ std::vector<DeviceInfo> listDevices() {
             d.compute_units = device.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
             d.global_memory = device.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
             d.max_allocation = device.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
+            d.global_memory_cache = device.getInfo<CL_DEVICE_GLOBAL_MEM_CACHE_SIZE>();
             d.image_support = device.getInfo<CL_DEVICE_IMAGE_SUPPORT>() != CL_FALSE;
             d.device = device;
             devices.push_back(std::move(d));

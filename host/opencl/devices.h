@@ -14,6 +14,7 @@ struct DeviceInfo {
     std::string name, vendor, type, version, driver_version;
     unsigned compute_units = 0;
     std::uint64_t global_memory = 0, max_allocation = 0;
+    std::uint64_t global_memory_cache = 0;  // bytes (PoCL: the CPU's last-level cache)
     bool image_support = false;
     cl::Device device;
 };

@@ -206,6 +206,14 @@ struct OpenClRenderer::State {
     // offsets; the buffers of a CPU device use them in place. Level 0's masks, first, are
     // adaptive sampling's footprint too.
     std::vector<std::uint8_t> masks, fields;
+    // Per level, a byte per block of 8³ cells summarising its masks and field (TzGridParams::
+    // summary_offset), for the packet kernel's single-level variant; rebuilt from `masks` and
+    // `fields` on the first frame after they change.
+    std::vector<std::uint8_t> block_summaries;
+    std::size_t summary_count = 0;  // blocks of all levels built
+    std::size_t uniform_blocks = 0;  // of them, those with every distance 0
+    bool summaries_stale = true;
+    cl::Buffer summary_buffer;
     cl::Buffer voxels, brick_tables, homogeneous, distance, channel_masks, tables, color_tables, params, grid_buffer;
     cl::Buffer channel_images, combined_image;
     std::size_t image_capacity = 0;  // pixels the image buffers hold
@@ -540,6 +548,7 @@ struct OpenClRenderer::State {
         std::vector<BrickLayout> layouts;
         std::vector<std::uint32_t> brick_tables_host, flags;
         std::size_t voxel_offset = options.leading_voxel_samples, cell_offset = 0;
+        summary_count = 0;
         for (int level = 0; level < levels; ++level) {
             const Volume& v = levelVolume(level);
             layouts.push_back(BrickLayout::make(v.size, options.brick_edge));
@@ -563,6 +572,10 @@ struct OpenClRenderer::State {
             g.distance_unit_um = float(std::min({v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]}));
             g.voxel_offset = std::uint32_t(voxel_offset);
             g.cell_offset = int(cell_offset);
+            g.summary_offset = int(summary_count);
+            summary_count += summaryBlocks(level_cells[std::size_t(level)], 0) *
+                             summaryBlocks(level_cells[std::size_t(level)], 1) *
+                             summaryBlocks(level_cells[std::size_t(level)], 2);
             voxel_offset += layout.paddedVoxelCount() * std::size_t(channels);
             // Each level's cells start at a multiple of 32: its flags start a word.
             const PhaseTimer flags_timer;
@@ -594,6 +607,7 @@ struct OpenClRenderer::State {
             fields.resize(cellsOfEveryLevel(), 0);
             distance = uploadInPlace(fields, "the distance field");
             channel_masks = uploadInPlace(masks, "the channel masks");
+            summaries_stale = true;
             classified_levels = 1u;
             fielded_levels &= 1u;
             filled_levels = 1u;
@@ -616,6 +630,75 @@ struct OpenClRenderer::State {
             cache.emplace(volume, *brick_ranges, slots, context, queue, options.brick_cache_fill_in_place && device_is_cpu);
         if (levels > 1)
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
+    }
+
+    // Blocks of 8³ cells along axis a of a level (the last block partial).
+    static std::size_t summaryBlocks(const CellGrid& g, int a) {
+        constexpr int edge = 1 << TZ_SUMMARY_SHIFT;
+        return std::size_t((g.cells[std::size_t(a)] + edge - 1) / edge);
+    }
+
+    // The block summaries of the levels built, from `masks` and `fields`: where every cell of
+    // the block has distance 0, 1 + the union of its cells' masks, else 0. A channel of the
+    // union that cannot show in a cell classifies to opacity 0 there, so sampling it adds
+    // exactly nothing. Where the masks do not cover the levels (no classification yet), all 0:
+    // the kernel reads the cells.
+    void summarise() {
+        constexpr int edge = 1 << TZ_SUMMARY_SHIFT;
+        summary_buffer = cl::Buffer();  // before its memory changes
+        block_summaries.assign(std::max<std::size_t>(summary_count, 1), 0);
+        int summarised_levels = 0;
+        const bool covered = options.block_summaries && levels_built > 0 && masks.size() == cellsOfEveryLevel() &&
+                             fields.size() == masks.size();
+        const PhaseTimer timer;
+        if (covered) {
+            // Tasks: (level, z block), of the levels too large for the device's cache: in a
+            // level the cache holds, the cells' bytes are cheap to read and their masks save
+            // samples (the union costs the phantom 1.19x its frame; measured,
+            // docs/large-stacks.md), so its blocks stay 0.
+            const std::uint64_t least = options.block_summary_min_bytes ? options.block_summary_min_bytes
+                                                                        : device.global_memory_cache;
+            const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+            std::vector<std::pair<int, std::size_t>> tasks;
+            for (int l = 0; l < levels_built; ++l) {
+                const std::uint64_t level_bytes = level_cells[std::size_t(l)].count() * 2 +
+                                                  std::uint64_t(levelVolume(l).voxelCount()) *
+                                                      volume.channels.size() * sample_bytes;
+                if (level_bytes < least) continue;
+                ++summarised_levels;
+                for (std::size_t bz = 0; bz < summaryBlocks(level_cells[std::size_t(l)], 2); ++bz) tasks.emplace_back(l, bz);
+            }
+            parallelTasks(tasks.size(), [&](std::size_t task, std::size_t) {
+                const auto [l, bz] = tasks[task];
+                const CellGrid& g = level_cells[std::size_t(l)];
+                const std::size_t bx_count = summaryBlocks(g, 0), by_count = summaryBlocks(g, 1);
+                const std::uint8_t* level_masks = masks.data() + grids[std::size_t(l)].cell_offset;
+                const std::uint8_t* level_fields = fields.data() + grids[std::size_t(l)].cell_offset;
+                std::uint8_t* out = block_summaries.data() + grids[std::size_t(l)].summary_offset + bz * by_count * bx_count;
+                for (std::size_t by = 0; by < by_count; ++by)
+                    for (std::size_t bx = 0; bx < bx_count; ++bx) {
+                        const int x0 = int(bx) * edge, y0 = int(by) * edge, z0 = int(bz) * edge;
+                        const int x1 = std::min(x0 + edge, g.cells[0]), y1 = std::min(y0 + edge, g.cells[1]),
+                                  z1 = std::min(z0 + edge, g.cells[2]);
+                        std::uint8_t mask = 0, field = 0;
+                        for (int z = z0; z < z1 && field == 0; ++z)
+                            for (int y = y0; y < y1; ++y) {
+                                const std::size_t row = g.index(x0, y, z);
+                                for (int x = 0; x < x1 - x0; ++x) {
+                                    field |= level_fields[row + std::size_t(x)];
+                                    mask |= level_masks[row + std::size_t(x)];
+                                }
+                            }
+                        out[by * bx_count + bx] = field == 0 ? std::uint8_t(mask + 1) : std::uint8_t(0);
+                    }
+            });
+        }
+        summary_buffer = uploadInPlace(block_summaries, "the block summaries");
+        summaries_stale = false;
+        uniform_blocks = std::size_t(
+            std::count_if(block_summaries.begin(), block_summaries.end(), [](std::uint8_t b) { return b != 0; }));
+        spdlog::debug("set-up: block summaries of {} of {} level(s) in {:.0f} ms (cpu {:.0f} ms): {} of {} blocks uniform",
+                      summarised_levels, levels_built, timer.wallMs(), timer.cpuMs(), uniform_blocks, summary_count);
     }
 
     // The cells of the levels built, numbered across them (the masks' and fields' length), and
@@ -709,6 +792,7 @@ struct OpenClRenderer::State {
         fields = std::move(all_fields);
         distance = uploadInPlace(fields, "the distance field");
         channel_masks = uploadInPlace(masks, "the channel masks");
+        summaries_stale = true;
         const std::uint32_t computed = wanted & ~kept;
         if (cache && (computed & 1u)) cache->classify(setup);
         classified = key;
@@ -743,6 +827,8 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         // And one to compare frames on one coarser level through the multi-level kernel.
         if (const char* single = std::getenv("TINVIZ_SINGLE_LEVEL_FRAMES"); single && std::string(single) == "0")
             s.options.single_level_frames = false;
+        if (const char* summaries = std::getenv("TINVIZ_BLOCK_SUMMARIES"); summaries && std::string(summaries) == "0")
+            s.options.block_summaries = false;
         s.device_is_cpu = (s.device.device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
         s.kernel_kind = options.kernel;
         if (s.kernel_kind == RayKernel::Auto)
@@ -777,6 +863,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         s.times.classify_ms = 0;
         s.times.levels_classified = 0;
         s.times.distance_fields_computed = 0;
+        s.times.summary_blocks = s.times.uniform_blocks = 0;
         // Level of detail: the levels the frame may use, reduced as its channels' modes need.
         // A volume too large for the device renders from a coarser level with lod off too.
         const int requested = std::max(1, setup.params.lod_levels);
@@ -912,7 +999,15 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 
         // One pass of the frame: every pixel cast once (adaptive sampling: its passes).
         const auto castFrame = [&]() -> RenderResult {
-        if (cached) s.cache->prepareFrame(kernel, arg + 3);
+        // The packet kernel's block summaries (its single-level variant reads them).
+        const int packet_args = lanes > 1 ? 1 : 0;
+        if (packet_args) {
+            if (s.summaries_stale || !s.summary_buffer()) s.summarise();
+            kernel.setArg(arg + 3, s.summary_buffer);
+            s.times.summary_blocks = s.summary_count;
+            s.times.uniform_blocks = s.uniform_blocks;
+        }
+        if (cached) s.cache->prepareFrame(kernel, arg + 3 + packet_args);
         if (setup.sampling == Sampling::Adaptive) {
             // The refinement is decided on the host (shared with the reference); each pass
             // casts its list of pixels in one 1-D launch, results packed in list order.

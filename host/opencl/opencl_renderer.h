@@ -51,6 +51,13 @@ struct OpenClOptions {
     // packet kernel's single-level variant (FrameTimes::first_level); off: by the multi-level
     // one, the same frame bit for bit (for tests and kernel comparisons).
     bool single_level_frames = true;
+    // The packet kernel's single-level variant skips the cells' distance and mask bytes in
+    // blocks of 8³ cells whose distances are all 0 (a summary byte per block; the frame is the
+    // same); off (or TINVIZ_BLOCK_SUMMARIES=0, a developers' switch): every cell's bytes read.
+    bool block_summaries = true;
+    // Levels whose voxels, masks and distances take fewer bytes than this get no summaries
+    // (their blocks read cell by cell). 0: the device's global memory cache.
+    std::uint64_t block_summary_min_bytes = 0;
     // Unused samples before level 0 in the voxel buffer: tests set 2^31 and more to address a
     // small volume's samples where a large one's lie, without holding one (the pages are never
     // touched on a CPU device). 0 otherwise.
@@ -79,6 +86,9 @@ struct FrameTimes {
     // The levels whose distance fields this frame computed (frames through the brick cache
     // leave the stand-in's out; the next frame that jumps by it computes it).
     std::uint32_t distance_fields_computed = 0;
+    // The packet kernel's block summaries in use (OpenClOptions::block_summaries): blocks of
+    // all levels, and those whose distances are all 0 (the kernel reads no cell bytes there).
+    std::size_t summary_blocks = 0, uniform_blocks = 0;
 };
 
 class OpenClRenderer {

@@ -1257,6 +1257,89 @@ TEST(OpenClRenderer, GivingTheLoadedVoxelsBackKeepsEveryFrameAndTheyComeBackExac
     }
 }
 
+// Block summaries (OpenClOptions::block_summaries): where a block of 8³ cells lies wholly in
+// the dilated set, the packet kernel's single-level variant takes its cells' masks as the
+// block's union and reads no cell bytes. A fog of noise at its ramp's start in half the volume
+// (every cell's mask differs, every distance 0) and blobs in the other half (distances > 0):
+// every frame is bit for bit the frame that reads each cell's bytes.
+TEST(OpenClRenderer, BlockSummariesChangeNoFrame) {
+    REQUIRE_OPENCL();
+    for (const SampleType type : {SampleType::UInt16, SampleType::UInt8}) {
+        Volume v;
+        v.size = {75, 67, 41};
+        v.spacing_um = {0.25, 0.25, 0.6};
+        v.sample_type = type;
+        const double peak = type == SampleType::UInt8 ? 250 : 4000;
+        std::uint32_t seed = 12345;
+        for (int c = 0; c < 3; ++c) {
+            Channel ch;
+            ch.name = fmt::format("c{}", c);
+            ch.voxels.resize(v.voxelCount());
+            for (int z = 0; z < v.size[2]; ++z)
+                for (int y = 0; y < v.size[1]; ++y)
+                    for (int x = 0; x < v.size[0]; ++x) {
+                        seed = seed * 1664525u + 1013904223u;
+                        const double noise = double(seed >> 8) / double(1u << 24);
+                        const double fog = c == 0 && x < 36 ? 0.2 + 0.16 * noise : 0.0;
+                        const double dx = x - 50 - 6 * c, dy = y - 30 - 5 * c, dz = 2.5 * (z - 20);
+                        const double blob = std::exp(-(dx * dx + dy * dy + dz * dz) / 40);
+                        ch.voxels[v.index(x, y, z)] = std::uint16_t(peak * std::max(fog, blob));
+                    }
+            v.channels.push_back(std::move(ch));
+        }
+        Scene scene = rampScene(3, {0.1 * peak, peak}, 0.5, 61, 47);
+        // The ramps start inside the window (from the window's start, every value reads the
+        // ramp's second entry and may show), at 0.28 peak: inside the fog's range.
+        for (ChannelSettings& ch : scene.channels) ch.transfer.from = 0.2;
+        scene.render.step_um = 0.15;
+        scene.lighting.shading = true;
+        const auto e = v.extentUm();
+        scene.camera.eye = Vec3{0.4 * e[0], -1.1 * e[1], 2.2 * e[2]};
+        scene.camera.look_at = Vec3{0.5 * e[0], 0.5 * e[1], 0.5 * e[2]};
+        std::vector<std::pair<std::string, Scene>> scenes{{"composite", scene}};
+        for (RenderMode mode : {RenderMode::Mip, RenderMode::Additive, RenderMode::Iso}) {
+            Scene other = scene;
+            other.render.mode = mode;
+            for (ChannelSettings& ch : other.channels) ch.iso_value = 0.3 * peak;  // inside the fog's range
+            scenes.emplace_back(renderModeName(mode), other);
+        }
+        Scene pre = scene;
+        pre.render.classification = Classification::Pre;
+        scenes.emplace_back("pre-classified", pre);
+        // Level of detail near (levels 0 and up classified), then from afar: that frame is cast
+        // on one coarser level, whose own summaries it must read, not level 0's.
+        Scene near = scene;
+        near.render.lod = true;
+        near.render.lod_bias = 2;
+        scenes.emplace_back("near, level of detail", near);
+        Scene far = scene;
+        far.camera.eye = Vec3{0.5 * e[0], 0.5 * e[1], -1.9 * e[2]};
+        far.render.lod = true;
+        far.render.lod_bias = 2;
+        scenes.emplace_back("far, one coarser level", far);
+
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = RayKernel::Packet;
+        o.block_summary_min_bytes = 1;  // this small volume's levels too
+        OpenClRenderer summarised(v, o);
+        o.block_summaries = false;
+        OpenClRenderer cell_by_cell(v, o);
+        for (const auto& [name, sc] : scenes) {
+            const std::string what = fmt::format("{}, {}", sampleTypeName(type), name);
+            const RenderSetup setup = resolveScene(sc, v);
+            expectTheSameFrame(summarised.render(setup), cell_by_cell.render(setup), what);
+            const FrameTimes& frame = summarised.lastFrame();
+            EXPECT_GT(frame.uniform_blocks, 0u) << what << ": no block is wholly inside the dilated set";
+            EXPECT_LT(frame.uniform_blocks, frame.summary_blocks) << what << ": every block is";
+            EXPECT_EQ(cell_by_cell.lastFrame().uniform_blocks, 0u) << what;
+            if (name == std::string("far, one coarser level")) {
+                EXPECT_GT(frame.first_level, 0) << what;
+            }
+        }
+    }
+}
+
 // The kernels address samples with unsigned 32-bit offsets (a 2048×2048×171×3 stack has 2.2·10^9
 // bricked samples). A small volume placed past 2^31 in the voxel buffer (the pages before it are
 // never touched) renders every frame as at offset 0: both kernels, both layouts, lod's levels
