@@ -595,6 +595,7 @@ struct OpenClRenderer::State {
         grid = grids[0];
         cells = level_cells[0];
         levels_built = levels;
+        summaries_stale = true;  // other levels, other blocks
         if (keep_level0 && slots == 0) {
             // Level 0's region first in the new layout, placeholders after it; the buffers are
             // released before their memory moves.
