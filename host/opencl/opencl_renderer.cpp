@@ -261,6 +261,9 @@ struct OpenClRenderer::State {
                           const_cast<T*>(data.data()));
     }
 
+    // Bytes of one bricked sample.
+    std::size_t sampleBytes() const { return volume.sample_type == SampleType::UInt8 ? 1 : 2; }
+
     // Level l as the kernels number them: the pyramid's level first_level + l.
     const Volume& levelVolume(int l) const {
         const int d = first_level + l;
@@ -288,7 +291,7 @@ struct OpenClRenderer::State {
 
     // `share`: the part of the budget the levels may take (the brick cache takes the rest).
     LevelPlan planLevels(int levels, double share = 1.0) const {
-        const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+        const std::uint64_t sample_bytes = sampleBytes();
         const std::uint64_t channels = volume.channels.size();
         const int available = lodLevelCount(volume.size);
         std::vector<std::uint64_t> voxel_bytes, other_bytes, padded_cells;
@@ -432,7 +435,7 @@ struct OpenClRenderer::State {
     VoxelRows levelRows(int level) const {
         if (level > 0 || !voxels_released) return VoxelRows(levelVolume(level));
         const TzGridParams& g = grids[0];
-        const std::size_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+        const std::size_t sample_bytes = sampleBytes();
         return VoxelRows(volume, level0_layout,
                          static_cast<const char*>(voxel_memory.data()) + std::size_t(g.voxel_offset) * sample_bytes,
                          std::size_t(g.voxel_stride),
@@ -659,7 +662,7 @@ struct OpenClRenderer::State {
             // docs/large-stacks.md), so its blocks stay 0.
             const std::uint64_t least = options.block_summary_min_bytes ? options.block_summary_min_bytes
                                                                         : device.global_memory_cache;
-            const std::uint64_t sample_bytes = volume.sample_type == SampleType::UInt8 ? 1 : 2;
+            const std::uint64_t sample_bytes = sampleBytes();
             std::vector<std::pair<int, std::size_t>> tasks;
             for (int l = 0; l < levels_built; ++l) {
                 const std::uint64_t level_bytes = level_cells[std::size_t(l)].count() * 2 +
