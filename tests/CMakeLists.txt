@@ -47,7 +47,7 @@ tinviz_add_test(animate_test SOURCES cli/animate_test.cpp LIBS tinviz::host PkgC
 # Issue 10's bad-input corpus: every class of bad input, refused by the real executable in
 # bounded time and memory (docs/reliability.md).
 tinviz_add_test(bad_input_test SOURCES cli/bad_input_test.cpp LIBS tinviz::host PNG::PNG)
-tinviz_add_test(session_test SOURCES session/session_test.cpp LIBS tinviz::session)
+tinviz_add_test(session_test SOURCES session/session_test.cpp support/image_compare.cpp LIBS tinviz::session)
 tinviz_add_test(viewer_server_test SOURCES viewer/viewer_server_test.cpp support/image_compare.cpp
   LIBS tinviz::viewer tinviz::opencl PkgConfig::httplib)
 

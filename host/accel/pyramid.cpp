@@ -4,6 +4,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "host/error.h"
 #include "host/parallel_tasks.h"
 
 namespace tinviz {
@@ -139,7 +143,8 @@ int lodFirstLevel(const TzRenderParams& params, const TzCamera& camera, int leve
     return first;
 }
 
-Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions) {
+Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions,
+                     const std::vector<bool>& skipped) {
     Volume out;
     out.size = coarserSize(volume.size, volume.spacing_um);
     out.spacing_um = coarserSpacing(volume.size, volume.spacing_um);
@@ -158,10 +163,13 @@ Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& redu
     std::vector<Taps> tx(static_cast<std::size_t>(out.size[0]));
     for (int i = 0; i < out.size[0]; ++i) tx[std::size_t(i)] = tapsOf(i, volume.size[0], reduced[0]);
     // Tasks are (channel, output section): they write disjoint sections.
+    std::vector<std::size_t> built;
+    for (std::size_t l = 0; l < volume.channels.size(); ++l)
+        if (l >= skipped.size() || !skipped[l]) built.push_back(l);
     const std::size_t sections = std::size_t(out.size[2]);
-    std::vector<std::vector<std::uint32_t>> rows(workerCount(volume.channels.size() * sections));
-    parallelTasks(volume.channels.size() * sections, [&](std::size_t task, std::size_t worker) {
-        const std::size_t l = task / sections;
+    std::vector<std::vector<std::uint32_t>> rows(workerCount(built.size() * sections));
+    parallelTasks(built.size() * sections, [&](std::size_t task, std::size_t worker) {
+        const std::size_t l = built[task / sections];
         const int k = int(task % sections);
         const LodReduction r = l < reductions.size() ? reductions[l] : LodReduction::Average;
         std::uint16_t* dst = out.channels[l].voxels.data() + std::size_t(k) * section;
@@ -184,10 +192,107 @@ std::vector<LodReduction> lodReductions(const RenderSetup& setup) {
     return reductions;
 }
 
-LodPyramid::LodPyramid(const Volume& volume, int levels, const std::vector<LodReduction>& reductions)
+std::optional<std::string> storedLevelMismatch(const StoredPyramid& stored, std::size_t l, const Volume& volume,
+                                               const std::array<int, 3>& size, const std::array<double, 3>& spacing_um) {
+    if (l >= stored.levels.size()) return fmt::format("the input stores {} levels", stored.levels.size());
+    const StoredLevel& base = stored.levels[0];
+    const StoredLevel& level = stored.levels[l];
+    for (std::size_t a = 0; a < 3; ++a) {
+        const char axis = "xyz"[a];
+        if (base.size[a] != std::uint64_t(volume.size[a]))
+            return fmt::format("its level 0 has {} voxels along {}, the volume {}", base.size[a], axis, volume.size[a]);
+        if (size[a] == 1 && level.size[a] == 1) continue;  // a flat axis: no spacing to match
+        // In level 0's voxels: how far apart the level's voxels lie and where its first one is.
+        if (!(base.spacing_um[a] > 0) || !(level.spacing_um[a] > 0))
+            return fmt::format("no spacing along {}", axis);
+        const double factor = spacing_um[a] / volume.spacing_um[a];
+        const double stored_factor = level.spacing_um[a] / base.spacing_um[a];
+        if (std::abs(stored_factor - factor) > 1e-4 * factor)
+            return fmt::format("its voxels lie {:g} of level 0's apart along {}, the pyramid's {:g}", stored_factor, axis,
+                               factor);
+        const double offset = (level.translation_um[a] - base.translation_um[a]) / base.spacing_um[a];
+        if (std::abs(offset) > 1e-3)
+            return fmt::format("its first voxel lies {:g} of level 0's voxels from level 0's along {}", offset, axis);
+        const bool last_past_box = double(size[a] - 1) * factor > double(volume.size[a] - 1) + 1e-6;
+        if (level.size[a] != std::uint64_t(size[a]) && !(last_past_box && level.size[a] + 1 == std::uint64_t(size[a])))
+            return fmt::format("{} voxels along {}, the pyramid's level {}", level.size[a], axis, size[a]);
+    }
+    return std::nullopt;
+}
+
+namespace {
+
+// Channel c of `level` from the stored level's voxels, its last voxel along an axis repeated
+// where the stored level holds one fewer (storedLevelMismatch).
+void copyStoredChannel(const Volume& stored, int c, Volume& level) {
+    const auto& from = stored.channels[std::size_t(c)].voxels;
+    auto& to = level.channels[std::size_t(c)].voxels;
+    const auto [nx, ny, nz] = level.size;
+    const auto [sx, sy, sz] = stored.size;
+    std::size_t i = 0;
+    for (int z = 0; z < nz; ++z)
+        for (int y = 0; y < ny; ++y) {
+            const std::size_t row = (std::size_t(std::min(z, sz - 1)) * std::size_t(sy) + std::size_t(std::min(y, sy - 1))) *
+                                    std::size_t(sx);
+            for (int x = 0; x < nx; ++x) to[i++] = from[row + std::size_t(std::min(x, sx - 1))];
+        }
+}
+
+}  // namespace
+
+LodPyramid::LodPyramid(const Volume& volume, int levels, const std::vector<LodReduction>& reductions,
+                       const StoredPyramid* stored)
     : base_(volume), reductions_(reductions) {
     levels = std::clamp(levels, 1, lodLevelCount(volume.size));
-    for (int l = 1; l < levels; ++l) coarse_.push_back(coarsenVolume(l == 1 ? volume : coarse_.back(), reductions));
+    const std::size_t channels = volume.channels.size();
+    bool unreadable = false;  // a stored level failed: the rest are built (one warning)
+    for (int l = 1; l < levels; ++l) {
+        const Volume& finer = l == 1 ? volume : coarse_.back();
+        // The averaged channels the stored level may stand for.
+        std::vector<bool> take(channels, false);
+        bool any = false;
+        if (stored && stored->reader && !unreadable) {
+            for (std::size_t c = 0; c < channels; ++c) {
+                take[c] = (c >= reductions.size() || reductions[c] == LodReduction::Average) && c < stored->channels.size() &&
+                          stored->channels[c];
+                any = any || take[c];
+            }
+            if (any) {
+                const auto size = coarserSize(finer.size, finer.spacing_um);
+                const auto spacing = coarserSpacing(finer.size, finer.spacing_um);
+                if (const auto mismatch = storedLevelMismatch(*stored, std::size_t(l), volume, size, spacing)) {
+                    spdlog::debug("set-up: pyramid level {} built: the input's level {} does not fit ({})", l, l, *mismatch);
+                    any = false;
+                }
+            }
+        }
+        std::optional<Volume> read;
+        if (any) {
+            try {
+                read = stored->reader->read(std::size_t(l));
+                const auto& recorded = stored->levels[std::size_t(l)].size;
+                if (std::uint64_t(read->size[0]) != recorded[0] || std::uint64_t(read->size[1]) != recorded[1] ||
+                    std::uint64_t(read->size[2]) != recorded[2] || read->channels.size() != channels)
+                    throw Error(fmt::format("stored level {} changed since it was loaded", stored->levels[std::size_t(l)].path));
+            } catch (const Error& error) {
+                spdlog::warn("{}; building the pyramid from level {} on instead", error.what(), l);
+                read.reset();
+                unreadable = true;
+            }
+        }
+        if (!read) std::fill(take.begin(), take.end(), false);
+        Volume level = coarsenVolume(finer, reductions, take);
+        for (std::size_t c = 0; c < channels; ++c)
+            if (take[c]) copyStoredChannel(*read, int(c), level);
+        if (read) spdlog::debug("set-up: pyramid level {} read from the input's level \"{}\"", l, stored->levels[std::size_t(l)].path);
+        coarse_.push_back(std::move(level));
+        from_store_.push_back(std::move(take));
+    }
+}
+
+bool LodPyramid::fromStore(int l, int c) const {
+    return l > 0 && l <= int(from_store_.size()) && c >= 0 && std::size_t(c) < from_store_[std::size_t(l - 1)].size() &&
+           from_store_[std::size_t(l - 1)][std::size_t(c)];
 }
 
 }  // namespace tinviz

@@ -9,8 +9,12 @@
 // render as maximum-intensity projections or iso surfaces, so that a coarse level never loses
 // a bright point or a thin surface (it widens it instead).
 #include <array>
+#include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
+#include "host/io/stack_loader.h"
 #include "host/io/volume.h"
 #include "host/scene/scene.h"
 #include "tinviz_shared.h"
@@ -40,18 +44,44 @@ int lodFirstLevel(const TzRenderParams& params, const TzCamera& camera, int leve
 std::array<int, 3> coarserSize(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
 std::array<double, 3> coarserSpacing(const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
 
+// The levels an input stores (OME-Zarr's multiscales), offered to the pyramid
+// (docs/ome-zarr.md). A stored level whose voxels lie where the pyramid's level puts them
+// (storedLevelMismatch) is read instead of built, for the averaged channels it stands for;
+// maximum channels (MIP, iso) are always built, since no store holds that reduction.
+struct StoredPyramid {
+    std::vector<StoredLevel> levels;  // the loaded level first (InputDescription::levels)
+    std::shared_ptr<const StoredLevelReader> reader;
+    // Per channel of the volume: whether the stored levels show it (its voxels are the loaded
+    // ones, not pre-processed).
+    std::vector<bool> channels;
+};
+
+// Why stored level l cannot be pyramid level l, of `size` voxels of `spacing_um`, for `volume`
+// (level 0); nothing where it can. It can when, in level 0's voxels (so that --spacing changes
+// nothing), its spacing is the pyramid level's, its first voxel lies where level 0's does, and it
+// holds every voxel of the pyramid level that lies in the volume's box: the same count along each
+// axis, or one fewer where the pyramid's last voxel lies past the box's end (that voxel is then
+// the stored edge repeated; the casters clamp to the box).
+std::optional<std::string> storedLevelMismatch(const StoredPyramid& stored, std::size_t l, const Volume& volume,
+                                               const std::array<int, 3>& size, const std::array<double, 3>& spacing_um);
+
 class LodPyramid {
 public:
-    // levels counts level 0; reductions has one entry per channel.
-    LodPyramid(const Volume& volume, int levels, const std::vector<LodReduction>& reductions);
+    // levels counts level 0; reductions has one entry per channel. `stored` (may be null): the
+    // input's own levels, taken where they fit.
+    LodPyramid(const Volume& volume, int levels, const std::vector<LodReduction>& reductions,
+               const StoredPyramid* stored = nullptr);
     int levels() const { return 1 + int(coarse_.size()); }
     const Volume& level(int l) const { return l == 0 ? base_ : coarse_[std::size_t(l - 1)]; }
     const std::vector<LodReduction>& reductions() const { return reductions_; }
+    // Whether channel c of level l was read from the stored levels (else built).
+    bool fromStore(int l, int c) const;
 
 private:
     const Volume& base_;
     std::vector<LodReduction> reductions_;
     std::vector<Volume> coarse_;
+    std::vector<std::vector<bool>> from_store_;  // per coarse level, per channel
 };
 
 // The reduction each channel of the setup needs: the maximum for MIP and iso channels (a peak or
@@ -59,7 +89,8 @@ private:
 // for composite and additive channels (docs/level-of-detail.md).
 std::vector<LodReduction> lodReductions(const RenderSetup& setup);
 
-// The next level of a volume (exposed for tests).
-Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions);
+// The next level of a volume (exposed for tests); channels marked in `skipped` are left zeroed.
+Volume coarsenVolume(const Volume& volume, const std::vector<LodReduction>& reductions,
+                     const std::vector<bool>& skipped = {});
 
 }  // namespace tinviz

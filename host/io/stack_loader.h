@@ -23,6 +23,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -53,12 +54,24 @@ struct LoadOptions {
     LoadProgress progress;  // may be empty
 };
 
-// One resolution level an input stores besides the one loaded (OME-Zarr's multiscales):
-// recorded for the level-of-detail pyramid, which may take it instead of building its own.
+// One resolution level an input stores (OME-Zarr's multiscales), the loaded one among them:
+// recorded for `tinviz info` and for the level-of-detail pyramid, which takes a level whose
+// geometry is its own instead of building it (host/accel/pyramid.h).
 struct StoredLevel {
     std::string path;                 // inside the input (the zarr array's folder)
     std::array<std::uint64_t, 3> size{};  // voxels, x, y, z
     std::array<double, 3> spacing_um{};   // x, y, z; 0 where the file does not say
+    std::array<double, 3> translation_um{};  // where its voxel (0, 0, 0) lies, x, y, z
+};
+
+// Reads an input's stored levels again, on demand: level l of InputDescription::levels as a
+// Volume of the loaded volume's channels and sample type, int16 and float32 samples mapped by
+// the loaded level's ranges (values outside them clamp). Throws Error for a level that cannot
+// be read or does not match the loaded level's channels and samples.
+class StoredLevelReader {
+public:
+    virtual ~StoredLevelReader() = default;
+    virtual Volume read(std::size_t level) const = 0;
 };
 
 // What one input contributed: kept for `tinviz info` and for messages.
@@ -69,6 +82,7 @@ struct InputDescription {
     int channel_count = 0;
     bool spacing_from_file = false;
     std::vector<StoredLevel> levels;  // every level the input stores, the loaded one first; empty for TIFF
+    std::shared_ptr<const StoredLevelReader> level_reader;  // reads `levels`; null where there are none
 };
 
 struct LoadedStacks {

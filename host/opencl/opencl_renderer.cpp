@@ -524,7 +524,7 @@ struct OpenClRenderer::State {
         first_level = plan.first;
         if (plan.first + plan.count > 1) {
             const PhaseTimer timer;
-            pyramid.emplace(volume, plan.first + plan.count, reductions);
+            pyramid.emplace(volume, plan.first + plan.count, reductions, options.stored_levels.get());
             spdlog::debug("set-up: level-of-detail pyramid ({} levels) built in {:.0f} ms (cpu {:.0f} ms)",
                           pyramid->levels(), timer.wallMs(), timer.cpuMs());
         }

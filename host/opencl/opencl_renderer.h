@@ -18,6 +18,8 @@ namespace tinviz {
 // Which ray casting kernel. Auto: the packet kernel on CPU devices, one ray per work-item on
 // every other device (GPUs run work-items in SIMD themselves) — chosen by measurement,
 // docs/performance.md.
+struct StoredPyramid;
+
 enum class RayKernel { Auto, PerRay, Packet };
 
 const char* rayKernelName(RayKernel kernel);  // "auto", "ray", "packet"
@@ -62,6 +64,9 @@ struct OpenClOptions {
     // small volume's samples where a large one's lie, without holding one (the pages are never
     // touched on a CPU device). 0 otherwise.
     std::uint64_t leading_voxel_samples = 0;
+    // The levels the input stores (OME-Zarr), which the level-of-detail pyramid takes where they
+    // fit instead of building them (host/accel/pyramid.h); null: every level is built.
+    std::shared_ptr<const StoredPyramid> stored_levels;
 };
 
 struct BrickCacheStats;

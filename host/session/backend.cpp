@@ -34,7 +34,7 @@ public:
         if (setup.params.lod_levels > 1) {
             const auto reductions = lodReductions(setup);
             if (!pyramid_ || pyramid_->levels() < setup.params.lod_levels || pyramid_->reductions() != reductions)
-                pyramid_.emplace(volume_, setup.params.lod_levels, reductions);
+                pyramid_.emplace(volume_, setup.params.lod_levels, reductions, stored_levels_.get());
             pyramid = &*pyramid_;
         }
         const auto cast_start = std::chrono::steady_clock::now();
@@ -48,12 +48,17 @@ public:
         preprocessReference(volume, channel, pipeline);
     }
     void volumeChanged() override { pyramid_.reset(); }  // the reference reads the voxels directly
+    void useStoredLevels(std::shared_ptr<const StoredPyramid> levels) override {
+        stored_levels_ = std::move(levels);
+        pyramid_.reset();
+    }
     double lastFrameMs() const override { return last_ms_; }
     double lastCastMs() const override { return cast_ms_; }
     std::string describe() const override { return "the reference backend"; }
 
 private:
     const Volume& volume_;
+    std::shared_ptr<const StoredPyramid> stored_levels_;
     std::optional<LodPyramid> pyramid_;
     double last_ms_ = 0, cast_ms_ = 0;
 };
@@ -89,6 +94,13 @@ public:
         // only copy would take it with it.
         if (voxelsReleased()) throw Error("internal: the volume changed while its voxels were released");
         renderer_.reset();
+    }
+    void useStoredLevels(std::shared_ptr<const StoredPyramid> levels) override {
+        if (levels == stored_levels_) return;
+        // The renderer's pyramid was built without them, or from levels that no longer show the voxels.
+        if (voxelsReleased()) renderer_->restoreVoxels();
+        renderer_.reset();
+        stored_levels_ = std::move(levels);
     }
     void forgetHistory() override {
         if (renderer_) renderer_->forgetCachedBricks();
@@ -127,6 +139,7 @@ private:
         o.kernel = kernel_;
         o.device_budget_bytes = budget_bytes_;
         o.brick_cache = brick_cache_;
+        o.stored_levels = stored_levels_;
         return o;
     }
 
@@ -136,6 +149,7 @@ private:
     RayKernel kernel_;
     std::uint64_t budget_bytes_;
     bool brick_cache_;
+    std::shared_ptr<const StoredPyramid> stored_levels_;
     std::unique_ptr<OpenClRenderer> renderer_;
     std::unique_ptr<OpenClPreprocessor> preprocessor_;
     double last_ms_ = 0, cast_ms_ = 0;

@@ -6,6 +6,7 @@
 #include <memory>
 #include <string>
 
+#include "host/accel/pyramid.h"
 #include "host/io/image_io.h"
 #include "host/io/volume.h"
 #include "host/preprocess/preprocess.h"
@@ -42,6 +43,9 @@ public:
     // The voxels of the backend's volume changed, or are about to: whatever was uploaded or
     // derived from them is freed now and rebuilt before the next frame.
     virtual void volumeChanged() = 0;
+    // The levels the volume's input stores, for the level-of-detail pyramid to take where they
+    // fit (null: none, or none that still show the voxels). A pyramid built before is rebuilt.
+    virtual void useStoredLevels(std::shared_ptr<const StoredPyramid> levels) = 0;
     virtual double lastFrameMs() const = 0;
     // The last frame less the set-up before it (levels built, classification): what a frame of
     // its size costs once the volume is ready.

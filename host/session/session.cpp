@@ -27,7 +27,7 @@ LoadedStacks loadInput(const InputSpec& input) {
         if (input.spacing_um) phantom.spacing_um = *input.spacing_um;
         if (input.demo_size) phantom.size = *input.demo_size;
         loaded.volume = makePhantom(phantom);
-        loaded.inputs.push_back({"demo", "phantom", 3, true, {}});
+        loaded.inputs.push_back({"demo", "phantom", 3, true, {}, nullptr});
         return loaded;
     }
     LoadOptions load;
@@ -67,6 +67,7 @@ Session::Session(LoadedStacks loaded, Scene scene, const SessionOptions& options
         backend_->preprocess(volume, c, pipeline);
     }
     if (!scene.channels.empty()) backend_->volumeChanged();
+    backend_->useStoredLevels(storedLevels(scene));
     const PhaseTimer statistics_timer;
     histograms_ = channelHistograms(volume);
     spdlog::debug("set-up: histograms of {} channel(s) in {:.0f} ms (cpu {:.0f} ms)", volume.channels.size(),
@@ -144,9 +145,30 @@ void Session::setScene(Scene scene) {
         }
     }
     // (The backend was told of the change before the first changed channel was computed.)
+    if (!changed.empty()) backend_->useStoredLevels(storedLevels(scene));
     histograms_ = std::move(histograms);
     setup_ = std::move(setup);
     scene_ = std::move(scene);
+}
+
+std::shared_ptr<const StoredPyramid> Session::storedLevels(const Scene& scene) const {
+    // One input that stores levels and gave every channel: its levels are the volume's.
+    if (loaded_.inputs.size() != 1) return nullptr;
+    const InputDescription& input = loaded_.inputs[0];
+    if (!input.level_reader || input.levels.size() < 2 ||
+        std::size_t(input.channel_count) != loaded_.volume.channels.size())
+        return nullptr;
+    auto stored = std::make_shared<StoredPyramid>();
+    stored->levels = input.levels;
+    stored->reader = input.level_reader;
+    bool any = false;
+    for (std::size_t c = 0; c < loaded_.volume.channels.size(); ++c) {
+        // A pre-processed channel is no longer what the stored levels show.
+        const bool raw = c >= scene.channels.size() || scene.channels[c].preprocess.empty();
+        stored->channels.push_back(raw);
+        any = any || raw;
+    }
+    return any ? stored : nullptr;
 }
 
 RenderSetup Session::resolve(const Scene& scene) const { return resolveScene(scene, loaded_.volume, &histograms_); }

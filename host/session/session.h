@@ -88,6 +88,8 @@ public:
 
 private:
     void preprocessChannel(int channel, const Pipeline& pipeline, std::vector<std::uint16_t>& voxels) const;
+    // The levels the input stores, for the channels `scene` does not pre-process (null: none).
+    std::shared_ptr<const StoredPyramid> storedLevels(const Scene& scene) const;
 
     LoadedStacks loaded_;
     Scene scene_;

@@ -23,7 +23,9 @@ nlohmann::ordered_json volumeInfoJson(const Volume& v, const std::vector<InputDe
         for (const StoredLevel& level : in.levels)
             input["levels"].push_back({{"path", level.path},
                                        {"size", {level.size[0], level.size[1], level.size[2]}},
-                                       {"spacing_um", {level.spacing_um[0], level.spacing_um[1], level.spacing_um[2]}}});
+                                       {"spacing_um", {level.spacing_um[0], level.spacing_um[1], level.spacing_um[2]}},
+                                       {"translation_um",
+                                        {level.translation_um[0], level.translation_um[1], level.translation_um[2]}}});
         j["inputs"].push_back(std::move(input));
     }
     for (int c = 0; c < int(v.channels.size()); ++c) {

@@ -117,7 +117,7 @@ LoadedStacks fromNumpy(const py::array& array, const std::array<double, 3>& spac
     volume.size = {int(nx), int(ny), int(nz)};
     volume.spacing_um = spacing_um;
     volume.sample_type = readers::storedType(samples);
-    loaded.inputs.push_back({"array", "numpy", int(channels), true, {}});
+    loaded.inputs.push_back({"array", "numpy", int(channels), true, {}, nullptr});
 
     py::gil_scoped_release unlocked;
     std::vector<unsigned char> gathered(contiguous_sections ? 0 : section * item);

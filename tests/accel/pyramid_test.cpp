@@ -2,12 +2,16 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <functional>
+#include <memory>
 #include <string>
 
 #include <fmt/format.h>
 
 #include "host/accel/pyramid.h"
+#include "host/error.h"
 #include "host/scene/scene.h"
+#include "tests/support/test_volumes.h"
 
 namespace tinviz {
 namespace {
@@ -245,6 +249,154 @@ TEST(LodLevelsReached, CountsEveryLevelASampleReaches) {
     EXPECT_GT(several, 0) << "no camera reached level 2";
     EXPECT_GT(first_above_0, 0) << "no camera began beyond level 0";
     EXPECT_GT(one_coarser, 0) << "no camera's samples all lay on one coarser level";
+}
+
+// ---- Stored levels (OME-Zarr's multiscales) -------------------------------------------------
+
+// What an input stores: level l of `base`'s geometry taken every 2^l-th voxel along the axes
+// the pyramid halves (zarr's [::2], ⌈n/2⌉ voxels), each value `value(c, level, x, y, z)`.
+class FakeLevels final : public StoredLevelReader {
+public:
+    std::vector<Volume> volumes;
+    bool fail = false;
+    mutable int reads = 0;
+    Volume read(std::size_t level) const override {
+        ++reads;
+        if (fail) throw Error("store.zarr: level \"1\": chunk 0.0.0 is truncated");
+        return volumes.at(level);
+    }
+};
+
+struct Stored {
+    std::shared_ptr<FakeLevels> reader = std::make_shared<FakeLevels>();
+    StoredPyramid pyramid;
+};
+
+// Stored levels of `volume`: `sizes[l]` voxels with level l's spacing (factor 2^l along x and
+// y, and z where `halve_z`), first voxels at the origin unless `offset_um` moves them.
+Stored storedLevels(const Volume& volume, const std::vector<std::array<int, 3>>& sizes, bool halve_z,
+                    const std::function<int(int c, int l, int x, int y, int z)>& value,
+                    std::array<double, 3> offset_um = {0, 0, 0}) {
+    Stored s;
+    for (std::size_t l = 0; l < sizes.size(); ++l) {
+        const double f = double(1 << l);
+        const std::array<double, 3> spacing{volume.spacing_um[0] * f, volume.spacing_um[1] * f,
+                                            volume.spacing_um[2] * (halve_z ? f : 1)};
+        Volume v = l == 0 ? volume
+                          : test::makeVolume(sizes[l], spacing, int(volume.channels.size()),
+                                             [&](int c, int x, int y, int z) { return value(c, int(l), x, y, z); },
+                                             volume.sample_type);
+        s.reader->volumes.push_back(v);
+        StoredLevel level{std::to_string(l),
+                          {std::uint64_t(sizes[l][0]), std::uint64_t(sizes[l][1]), std::uint64_t(sizes[l][2])},
+                          spacing,
+                          l == 0 ? std::array<double, 3>{0, 0, 0} : offset_um};
+        s.pyramid.levels.push_back(level);
+    }
+    s.pyramid.reader = s.reader;
+    s.pyramid.channels.assign(volume.channels.size(), true);
+    return s;
+}
+
+int storedValue(int c, int l, int x, int y, int z) { return 200 + 10 * c + 5 * l + (x + 2 * y + 3 * z) % 7; }
+
+// The pyramid's geometry is the rule: a stored level fits where its voxels lie where the
+// pyramid's do, in level 0's voxels, and it holds every one of them inside the box.
+TEST(StoredLevels, FitWhereTheirVoxelsLieWhereThePyramidsDo) {
+    // 24 × 21 × 12 at 0.5 × 0.5 × 1.5 µm: z is not halved at first; x even, y odd.
+    const Volume v = test::makeVolume({24, 21, 12}, {0.5, 0.5, 1.5}, 1, [](int, int x, int, int) { return x; });
+    const auto size1 = coarserSize(v.size, v.spacing_um);
+    const auto spacing1 = coarserSpacing(v.size, v.spacing_um);
+    ASSERT_EQ(size1, (std::array<int, 3>{13, 11, 12}));
+    const auto mismatch = [&](std::array<int, 3> stored_size, std::array<double, 3> offset = {0, 0, 0},
+                              double factor = 2, double z_factor = 1) {
+        Stored s = storedLevels(v, {v.size, stored_size}, false, storedValue, offset);
+        s.pyramid.levels[1].spacing_um = {0.5 * factor, 0.5 * factor, 1.5 * z_factor};
+        return storedLevelMismatch(s.pyramid, 1, v, size1, spacing1);
+    };
+    // zarr's [::2]: ⌈24/2⌉ = 12 along x (the pyramid's 13th voxel lies past the box), ⌈21/2⌉ = 11 along y.
+    EXPECT_EQ(mismatch({12, 11, 12}), std::nullopt);
+    EXPECT_EQ(mismatch({13, 11, 12}), std::nullopt);  // the pyramid's own count
+    // y: the pyramid's last voxel lies on the box's end (2 · 10 = 20): it must be stored.
+    EXPECT_NE(mismatch({12, 10, 12}), std::nullopt);
+    EXPECT_NE(mismatch({14, 11, 12}), std::nullopt);  // more than the pyramid's
+    EXPECT_NE(mismatch({12, 11, 11}), std::nullopt);  // z kept: every section
+    EXPECT_NE(mismatch({12, 11, 6}, {0, 0, 0}, 2, 2), std::nullopt);  // z halved, the pyramid keeps it
+    EXPECT_NE(mismatch({8, 7, 12}, {0, 0, 0}, 3), std::nullopt);  // every third voxel
+    // Averaged over 2 × 2 with the coarse voxel at the pair's centre: half a fine voxel off.
+    const auto off = mismatch({12, 11, 12}, {0.25, 0.25, 0});
+    ASSERT_NE(off, std::nullopt);
+    EXPECT_NE(off->find("0.5 of level 0's voxels"), std::string::npos) << *off;
+    // A level 0 that is not the volume (another input's, or cropped).
+    Stored s = storedLevels(v, {{24, 20, 12}, {12, 10, 12}}, false, storedValue);
+    EXPECT_NE(storedLevelMismatch(s.pyramid, 1, v, size1, spacing1), std::nullopt);
+    EXPECT_NE(storedLevelMismatch(s.pyramid, 2, v, size1, spacing1), std::nullopt);  // no such level
+    // --spacing overrides the file's: the stored levels still fit, as level 0's multiples.
+    Volume respaced = v;
+    respaced.spacing_um = {0.1, 0.1, 0.3};
+    s = storedLevels(v, {v.size, {12, 11, 12}}, false, storedValue);
+    EXPECT_EQ(storedLevelMismatch(s.pyramid, 1, respaced, coarserSize(respaced.size, respaced.spacing_um),
+                                  coarserSpacing(respaced.size, respaced.spacing_um)),
+              std::nullopt);
+}
+
+// The pyramid takes the averaged channels of the levels that fit, their last voxel repeated
+// where they hold one fewer; maximum channels, and channels the stored levels no longer show,
+// are built; a level that cannot be read is built, with a warning.
+TEST(StoredLevels, ThePyramidTakesTheAveragedChannelsOfTheLevelsThatFit) {
+    const Volume v = test::makeVolume({32, 24, 10}, {0.4, 0.4, 0.4}, 3,
+                                      [](int c, int x, int y, int z) { return (x * 3 + y * 5 + z * 7 + c) % 50; }, SampleType::UInt8);
+    // Levels 1 and 2 as [::2] and [::4] (z halved too: its spacing is not coarser); level 3 off by a voxel.
+    ASSERT_EQ(coarserSize(v.size, v.spacing_um), (std::array<int, 3>{17, 13, 6}));
+    Stored s = storedLevels(v, {v.size, {16, 12, 5}, {8, 6, 3}, {4, 3, 2}}, true, storedValue);
+    s.pyramid.levels[3].translation_um = {0.4, 0, 0};
+    const std::vector<LodReduction> reductions{LodReduction::Average, LodReduction::Max, LodReduction::Average};
+    s.pyramid.channels = {true, true, false};  // channel 2 pre-processed
+    const LodPyramid pyramid(v, 4, reductions, &s.pyramid);
+    ASSERT_EQ(pyramid.levels(), 4);
+    const LodPyramid built(v, 4, reductions);
+    for (int l = 1; l < 4; ++l) {
+        const Volume& level = pyramid.level(l);
+        ASSERT_EQ(level.size, built.level(l).size) << l;
+        EXPECT_EQ(level.spacing_um, built.level(l).spacing_um) << l;
+        EXPECT_EQ(pyramid.fromStore(l, 0), l < 3) << l;
+        EXPECT_FALSE(pyramid.fromStore(l, 1)) << l;
+        EXPECT_FALSE(pyramid.fromStore(l, 2)) << l;
+        const Volume& stored = s.reader->volumes[std::size_t(l)];
+        std::size_t wrong = 0;
+        for (int z = 0; z < level.size[2]; ++z)
+            for (int y = 0; y < level.size[1]; ++y)
+                for (int x = 0; x < level.size[0]; ++x) {
+                    if (l == 3) continue;  // built from the stored level 2: below
+                    const int expected =
+                        stored.at(0, std::min(x, stored.size[0] - 1), std::min(y, stored.size[1] - 1), std::min(z, stored.size[2] - 1));
+                    wrong += level.at(0, x, y, z) != expected;
+                }
+        EXPECT_EQ(wrong, 0u) << "level " << l;
+        // Built from the level above, as without a store (the maximum of level 1 is of level 0).
+        EXPECT_EQ(level.channels[1].voxels, coarsenVolume(pyramid.level(l - 1), reductions).channels[1].voxels) << l;
+        EXPECT_EQ(level.channels[2].voxels, coarsenVolume(pyramid.level(l - 1), reductions).channels[2].voxels) << l;
+    }
+    // Level 3 is built from the stored level 2.
+    EXPECT_EQ(pyramid.level(3).channels[0].voxels, coarsenVolume(pyramid.level(2), reductions).channels[0].voxels);
+    EXPECT_NE(pyramid.level(3).channels[0].voxels, built.level(3).channels[0].voxels);
+
+    // A store that cannot be read: every level built, as without one, after one try.
+    s.reader->fail = true;
+    s.reader->reads = 0;
+    const LodPyramid fallback(v, 4, reductions, &s.pyramid);
+    EXPECT_EQ(s.reader->reads, 1);
+    for (int l = 1; l < 4; ++l) {
+        EXPECT_FALSE(fallback.fromStore(l, 0));
+        for (int c = 0; c < 3; ++c) EXPECT_EQ(fallback.level(l).channels[std::size_t(c)].voxels, built.level(l).channels[std::size_t(c)].voxels);
+    }
+    // No averaged channel the store shows: nothing read.
+    s.reader->fail = false;
+    s.reader->reads = 0;
+    s.pyramid.channels = {false, true, false};
+    const LodPyramid none(v, 3, reductions, &s.pyramid);
+    EXPECT_EQ(s.reader->reads, 0);
+    EXPECT_EQ(none.level(1).channels[0].voxels, built.level(1).channels[0].voxels);
 }
 
 }  // namespace

@@ -371,6 +371,103 @@ TEST(Zarr, ChannelLabelsAndLevelsAreRecorded) {
     EXPECT_EQ(levels[0].spacing_um, (std::array<double, 3>{0.5, 0.5, 1}));
 }
 
+// The other levels are read again only when asked (StoredLevelReader), with their translations
+// recorded: every voxel of each level as written, the loaded level's names kept.
+TEST(Zarr, TheStoredLevelsAreReadOnDemandWithTheirPlaces) {
+    StoreSpec spec;
+    spec.shape = {2, 4, 8, 6};
+    spec.chunks = {1, 3, 4, 4};
+    spec.compressor = {{"id", "zstd"}, {"level", 3}};
+    const fs::path store = testDir() / "levels.zarr";
+    writeText(store / ".zgroup", R"({"zarr_format": 2})");
+    json attributes = multiscalesJson("czyx", "nanometer", {{1, 1000, 500, 500}, {1, 1000, 1000, 1000}, {1, 1000, 2000, 2000}});
+    // Level 2 lies a quarter of a µm off level 0 along x (a translation in nm, after its scale).
+    attributes["multiscales"][0]["datasets"][2]["coordinateTransformations"].push_back(
+        {{"type", "translation"}, {"translation", {0, 0, 0, 250}}});
+    attributes["omero"] = {{"channels", {{{"label", "DAPI"}}, {{"label", "GFP"}}}}};
+    writeText(store / ".zattrs", attributes.dump());
+    writeArray(store / "0", spec);
+    StoreSpec half = spec;
+    half.shape = {2, 4, 4, 3};
+    half.value = [](int t, int c, int z, int y, int x) { return 3 + patternValue(t, c, z, 2 * y, 2 * x); };
+    writeArray(store / "1", half);
+    StoreSpec quarter = spec;
+    quarter.shape = {2, 4, 2, 2};
+    writeArray(store / "2", quarter);
+
+    const LoadedStacks loaded = loadStacks({store.string()});
+    const InputDescription& input = loaded.inputs[0];
+    ASSERT_EQ(input.levels.size(), 3u);
+    EXPECT_EQ(input.levels[0].translation_um, (std::array<double, 3>{0, 0, 0}));
+    EXPECT_EQ(input.levels[1].translation_um, (std::array<double, 3>{0, 0, 0}));
+    EXPECT_EQ(input.levels[2].translation_um, (std::array<double, 3>{0.25, 0, 0}));
+    ASSERT_NE(input.level_reader, nullptr);
+    const Volume level1 = input.level_reader->read(1);
+    EXPECT_EQ(level1.size, (std::array<int, 3>{3, 4, 4}));
+    EXPECT_EQ(level1.spacing_um, (std::array<double, 3>{1, 1, 1}));
+    EXPECT_EQ(level1.sample_type, SampleType::UInt16);
+    ASSERT_EQ(level1.channels.size(), 2u);
+    EXPECT_EQ(level1.channels[1].name, "GFP");
+    std::size_t wrong = 0;
+    for (int c = 0; c < 2; ++c)
+        for (int z = 0; z < 4; ++z)
+            for (int y = 0; y < 4; ++y)
+                for (int x = 0; x < 3; ++x)
+                    wrong += level1.at(c, x, y, z) != std::uint16_t(3 + patternValue(0, c, z, 2 * y, 2 * x));
+    EXPECT_EQ(wrong, 0u);
+    EXPECT_EQ(input.level_reader->read(2).size, (std::array<int, 3>{2, 2, 4}));
+    EXPECT_EQ(input.level_reader->read(0).channels[0].voxels, loaded.volume.channels[0].voxels);
+    EXPECT_THROW(input.level_reader->read(3), Error);
+
+    // A level whose channels or samples are not level 0's is refused when read, naming it.
+    StoreSpec other = half;
+    other.shape = {1, 4, 4, 3};
+    writeArray(store / "1", other);
+    try {
+        (void)input.level_reader->read(1);
+        ADD_FAILURE() << "a level of another channel count was read";
+    } catch (const Error& error) {
+        EXPECT_NE(std::string(error.what()).find("level \"1\": 1 channels, but level 0 has 2"), std::string::npos) << error.what();
+    }
+    other = half;
+    other.dtype = "|u1";
+    writeArray(store / "1", other);
+    EXPECT_THROW((void)input.level_reader->read(1), Error);
+
+    // One level: nothing to read.
+    StoreSpec flat = spec;
+    EXPECT_EQ(loadStacks({writeStore(testDir() / "one.zarr", flat, "micrometer", {1, 1, 0.5, 0.5}).string()}).inputs[0].level_reader,
+              nullptr);
+}
+
+// A mapped level (int16, float32) maps by level 0's range, so that a coarse voxel stands for the
+// same value as a fine one; values beyond that range clamp.
+TEST(Zarr, AMappedLevelIsMappedByLevelZerosRange) {
+    StoreSpec spec;
+    spec.axes = "zyx";
+    spec.shape = {2, 4, 4};
+    spec.chunks = {2, 4, 4};
+    spec.dtype = "<i2";
+    spec.value = [](int, int, int z, int y, int x) { return -100.0 + 10 * ((z * 4 + y) * 4 + x); };  // -100 .. 210
+    const fs::path store = testDir() / "mapped_levels.zarr";
+    writeText(store / ".zgroup", R"({"zarr_format": 2})");
+    writeText(store / ".zattrs", multiscalesJson("zyx", "", {{1, 1, 1}, {1, 2, 2}}).dump());
+    writeArray(store / "0", spec);
+    StoreSpec half = spec;
+    half.shape = {2, 2, 2};
+    half.value = [](int, int, int z, int y, int x) { return std::vector<double>{-100, 55, 210, 300, -200, 0, 100, 210}[std::size_t((z * 2 + y) * 2 + x)]; };
+    writeArray(store / "1", half);
+    const LoadedStacks loaded = loadStacks({store.string()});
+    const Volume level1 = loaded.inputs[0].level_reader->read(1);
+    ASSERT_TRUE(level1.channels[0].source.has_value());
+    EXPECT_EQ(level1.channels[0].source->min, -100);
+    EXPECT_EQ(level1.channels[0].source->max, 210);
+    const std::vector<std::uint16_t> expected{0, std::uint16_t(std::lround(155 * 65535.0 / 310)), 65535, 65535, 0,
+                                              std::uint16_t(std::lround(100 * 65535.0 / 310)),
+                                              std::uint16_t(std::lround(200 * 65535.0 / 310)), 65535};
+    EXPECT_EQ(level1.channels[0].voxels, expected);
+}
+
 TEST(Zarr, AStoreLoadsBesideATiffAndAFolderOfSectionsStillLoads) {
     const fs::path dir = testDir();
     StoreSpec spec;
@@ -435,6 +532,8 @@ TEST(ZarrBadInput, BadMetadataIsRefusedNamingTheField) {
         {".zattrs", [](json& j) { j["multiscales"][0]["datasets"][0]["coordinateTransformations"][0]["scale"][2] = -1; }, "scale[2] must be a positive number"},
         {".zattrs", [](json& j) { j["multiscales"][0]["datasets"][0]["coordinateTransformations"][0]["scale"] = {1, 1}; }, "scale must list 4 numbers"},
         {".zattrs", [](json& j) { j["multiscales"][0]["datasets"][0]["coordinateTransformations"][0]["scale"] = {1, 1, 1e-9, 1}; }, "along y is outside"},
+        {".zattrs", [](json& j) { j["multiscales"][0]["datasets"][0]["coordinateTransformations"].push_back({{"type", "translation"}, {"translation", {0, 0, "1", 0}}}); }, "translation[2] must be a number"},
+        {".zattrs", [](json& j) { j["multiscales"][0]["coordinateTransformations"] = {{{"type", "translation"}, {"translation", {0, 1}}}}; }, "translation must list 4 numbers"},
         {"0/.zarray", [](json& j) { j["dtype"] = "<f8"; }, "unsupported dtype \"<f8\""},
         {"0/.zarray", [](json& j) { j["dtype"] = "<u4"; }, "unsupported dtype \"<u4\""},
         {"0/.zarray", [](json& j) { j["order"] = "F"; }, "unsupported order \"F\""},

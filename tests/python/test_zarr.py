@@ -115,6 +115,39 @@ def test_a_store_renders_as_the_same_stack_in_an_imagej_tiff_bit_for_bit(tmp_pat
     np.testing.assert_array_equal(outputs[0], outputs[1])
 
 
+def test_a_stores_own_levels_stand_in_for_the_pyramids_where_they_fit(tmp_path, cli):
+    """Level 1 as zarr's [::2] (here brightened, so a frame shows which level it read) is read
+    for `--lod on` frames instead of built; with its voxels half a voxel off the pyramid's
+    (a translation), it is built, and the frame is the TIFF's bit for bit."""
+    stack = cell_stack(channels=2, z=24, y=40, x=48)
+    spacing = (0.5, 0.5, 0.5)
+    half = np.minimum(stack[:, ::2, ::2, ::2].astype(np.uint32) + 4000, 65535).astype(np.uint16)
+    scales = [[1, 0.5, 0.5, 0.5], [1, 1.0, 1.0, 1.0]]
+    fitting = write_ome_zarr(tmp_path / "fitting.zarr", [stack, half], "czyx", {a: "micrometer" for a in "zyx"},
+                             scales, [numcodecs.Zlib(), numcodecs.Blosc(cname="lz4")])
+    shifted = write_ome_zarr(tmp_path / "shifted.zarr", [stack, half], "czyx", {a: "micrometer" for a in "zyx"},
+                             scales, [numcodecs.Zlib(), numcodecs.Blosc(cname="lz4")])
+    attributes = json.loads((shifted / ".zattrs").read_text())
+    attributes["multiscales"][0]["datasets"][1]["coordinateTransformations"].append(
+        {"type": "translation", "translation": [0, 0.25, 0.25, 0.25]})
+    (shifted / ".zattrs").write_text(json.dumps(attributes))
+    tiff = tmp_path / "cells.tif"
+    write_hyperstack(tiff, stack, spacing)
+
+    images = {}
+    for name, path in (("fitting", fitting), ("shifted", shifted), ("tiff", tiff)):
+        printed = cli("render", path, "--width", 64, "--height", 48, "--backend", "reference", "--lod", "on",
+                      "--lod-bias", 2, "-o", tmp_path / name)
+        assert printed.returncode == 0, printed.stderr
+        images[name] = read_png(tmp_path / name / "combined.png").astype(int)
+    assert images["tiff"].max() > 50
+    assert np.abs(images["fitting"] - images["tiff"]).max() > 20, "the store's level 1 was not read"
+    np.testing.assert_array_equal(images["shifted"], images["tiff"])
+
+    info = json.loads(cli("info", "--json", shifted).stdout)
+    assert info["inputs"][0]["levels"][1]["translation_um"] == pytest.approx([0.25, 0.25, 0.25])
+
+
 def test_a_bad_store_is_one_line_naming_it(tmp_path, cli):
     store = write_ome_zarr(tmp_path / "bad.zarr", [cell_stack(channels=1)[0]], "zyx", {}, [[1, 1, 1]],
                            [numcodecs.Zlib()])

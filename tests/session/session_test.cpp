@@ -1,13 +1,21 @@
 // The session: the per-frame pipeline behind every command and the viewer.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <cstdlib>
 #include <string>
 
+#include <fmt/format.h>
+
 #include "host/error.h"
+#include "host/io/stack_loader.h"
 #include "host/session/load_progress.h"
 #include "host/session/session.h"
+#include "tests/support/image_compare.h"
 #include "tests/support/test_opencl.h"
 #include "tests/support/test_volumes.h"
 
@@ -19,7 +27,7 @@ LoadedStacks stacks() {
     loaded.volume = test::makeVolume({24, 20, 12}, {0.2, 0.2, 0.6}, 2, [](int c, int x, int y, int z) {
         return (x * 11 + y * 7 + z * 5 + c * 3) % 200 + (x > 8 && x < 16 && y > 6 && y < 14 ? 50 : 0);
     });
-    loaded.inputs.push_back({"synthetic", "tiff", 2, true, {}});
+    loaded.inputs.push_back({"synthetic", "tiff", 2, true, {}, nullptr});
     return loaded;
 }
 
@@ -189,6 +197,109 @@ TEST(Session, ReleasingTheVoxelsChangesNoFrameSceneOrPlot) {
     for (std::size_t c = 0; c < plots.size(); ++c) EXPECT_EQ(plots[c].rgb, expected_plots[c].rgb) << c;
     EXPECT_FALSE(given.voxelsReleased());
     EXPECT_EQ(given.volumeWithVoxels().channels[1].voxels, kept.volume().channels[1].voxels);
+}
+
+// An OME-Zarr store of `levels` (uncompressed, one chunk per level and channel axis "c"), each
+// level's scale its spacing in µm.
+std::filesystem::path writeStore(const std::filesystem::path& store, const std::vector<Volume>& levels) {
+    namespace fs = std::filesystem;
+    fs::remove_all(store);
+    fs::create_directories(store);
+    std::ofstream(store / ".zgroup") << R"({"zarr_format": 2})";
+    std::string datasets;
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+        const Volume& v = levels[l];
+        const int c = int(v.channels.size());
+        datasets += fmt::format(R"({}{{"path": "{}", "coordinateTransformations": [{{"type": "scale", "scale": [1, {}, {}, {}]}}]}})",
+                                l ? ", " : "", l, v.spacing_um[2], v.spacing_um[1], v.spacing_um[0]);
+        fs::create_directories(store / std::to_string(l));
+        std::ofstream(store / std::to_string(l) / ".zarray")
+            << fmt::format(R"({{"zarr_format": 2, "shape": [{0}, {1}, {2}, {3}], "chunks": [{0}, {1}, {2}, {3}], "dtype": "|u1",
+                "compressor": null, "fill_value": 0, "order": "C", "filters": null}})",
+                           c, v.size[2], v.size[1], v.size[0]);
+        std::ofstream chunk(store / std::to_string(l) / "0.0.0.0", std::ios::binary);
+        for (const Channel& channel : v.channels)
+            for (std::uint16_t value : channel.voxels) chunk.put(char(value));
+    }
+    std::ofstream(store / ".zattrs") << fmt::format(
+        R"({{"multiscales": [{{"version": "0.4", "axes": [{{"name": "c", "type": "channel"}}, {{"name": "z", "type": "space", "unit": "micrometer"}}, {{"name": "y", "type": "space", "unit": "micrometer"}}, {{"name": "x", "type": "space", "unit": "micrometer"}}], "datasets": [{}]}}]}})",
+        datasets);
+    return store;
+}
+
+// Level `f`-th voxels of `v` (zarr's [::f] along x, y and z), `brighter` added: not what the
+// pyramid would build, so that a frame shows which levels it read.
+Volume everyNth(const Volume& v, int f, int brighter) {
+    const std::array<int, 3> size{(v.size[0] + f - 1) / f, (v.size[1] + f - 1) / f, (v.size[2] + f - 1) / f};
+    return test::makeVolume(size, {v.spacing_um[0] * f, v.spacing_um[1] * f, v.spacing_um[2] * f}, int(v.channels.size()),
+                            [&](int c, int x, int y, int z) { return std::min(255, v.at(c, f * x, f * y, f * z) + brighter); });
+}
+
+double largestDifference(const Image& a, const Image& b) {
+    double largest = 0;
+    for (std::size_t i = 0; i < a.rgb.size(); ++i) largest = std::max(largest, double(std::abs(a.rgb[i] - b.rgb[i])));
+    return largest;
+}
+
+// A store's own levels stand in for the pyramid's (docs/ome-zarr.md) on both backends, which
+// agree on them; a pre-processed channel's are built, since the store's show its raw voxels.
+TEST(Session, TheLevelsAStoreHoldsStandInForThePyramidsOwn) {
+    const Volume volume = test::makeVolume({64, 48, 24}, {0.3, 0.3, 0.3}, 2, [](int c, int x, int y, int z) {
+        const int dx = x - 32, dy = y - 24, dz = z - 12;
+        const int r2 = dx * dx + dy * dy + 4 * dz * dz;
+        return (r2 < (c == 0 ? 300 : 120) ? 160 : 20) + (x * 7 + y * 13 + z * 5 + c) % 23;
+    });
+    const auto store = writeStore(std::filesystem::path(TINVIZ_TEST_TMP_DIR) / "session_stored_levels.zarr",
+                                  {volume, everyNth(volume, 2, 60), everyNth(volume, 4, 60)});
+    Scene scene;
+    scene.render.width = 40;
+    scene.render.height = 30;
+    scene.render.lod = true;
+    scene.render.lod_bias = 2;  // coarser levels from near the box on
+    std::vector<SessionOptions> kinds = {reference()};
+    if (test::openClUnavailable().empty()) {
+        SessionOptions opencl;
+        opencl.backend.device = test::testDevice();
+        opencl.keep_raw = true;
+        kinds.push_back(opencl);
+    }
+    std::vector<RenderResult> stored_frames;
+    for (const SessionOptions& options : kinds) {
+        const char* kind = backendKindName(options.backend.kind);
+        const auto loadWithout = [&] {  // the same stack, its levels not offered
+            LoadedStacks loaded = loadStacks({store.string()});
+            loaded.inputs[0].level_reader = nullptr;
+            return loaded;
+        };
+        Session stored(loadStacks({store.string()}), scene, options);
+        ASSERT_GT(stored.setup().params.lod_levels, 2) << kind;
+        Session built(loadWithout(), scene, options);
+        const RenderResult a = stored.render(), b = built.render();
+        EXPECT_GT(largestDifference(a.combined, b.combined), 0.05) << kind << ": the store's levels were not read";
+        for (int c = 0; c < 2; ++c) EXPECT_GT(largestDifference(a.channels[std::size_t(c)], b.channels[std::size_t(c)]), 0.05) << kind << c;
+        stored_frames.push_back(a);
+
+        // Channel 0 pre-processed: its levels built, channel 1's still the store's.
+        const Scene thresholded = [&] {
+            Scene t = withPipeline(0, {ThresholdStep{30}});
+            t.render = scene.render;
+            return t;
+        }();
+        stored.setScene(thresholded);
+        built.setScene(thresholded);
+        const RenderResult p = stored.render(), q = built.render();
+        EXPECT_EQ(p.channels[0].rgb, q.channels[0].rgb) << kind;
+        EXPECT_GT(largestDifference(p.channels[1], q.channels[1]), 0.05) << kind;
+        // And back to raw: the store's again.
+        stored.setScene(scene);
+        EXPECT_EQ(stored.render().combined.rgb, a.combined.rgb) << kind;
+    }
+    if (stored_frames.size() == 2)
+        for (std::size_t c = 0; c < 2; ++c) {
+            const auto compared = test::compareImages(stored_frames[0].channels[c], stored_frames[1].channels[c],
+                                                      fmt::format("stored_levels_c{}", c));
+            EXPECT_TRUE(compared.passed) << compared.report;
+        }
 }
 
 TEST(Session, InputsAreCheckedBeforeLoading) {

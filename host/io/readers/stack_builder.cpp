@@ -116,9 +116,13 @@ void StackBuilder::setName(std::size_t channel, std::string name) {
     result_.volume.channels[channel].name = std::move(name);
 }
 
+const std::string& StackBuilder::channelName(std::size_t channel) const { return result_.volume.channels[channel].name; }
+
 void StackBuilder::record(const std::string& path, std::string format, std::size_t channels,
-                          const FileSpacing& spacing, std::vector<StoredLevel> levels) {
-    result_.inputs.push_back({path, std::move(format), int(channels), spacing.complete(), std::move(levels)});
+                          const FileSpacing& spacing, std::vector<StoredLevel> levels,
+                          std::shared_ptr<const StoredLevelReader> level_reader) {
+    result_.inputs.push_back(
+        {path, std::move(format), int(channels), spacing.complete(), std::move(levels), std::move(level_reader)});
     spacings_.push_back(spacing);
 }
 

@@ -51,9 +51,12 @@ public:
 
     // Names a channel from the file's own labels (OME-Zarr's omero.channels).
     void setName(std::size_t channel, std::string name);
+    const std::string& channelName(std::size_t channel) const;
 
+    // `levels` and `level_reader`: the levels a multiscale input stores (InputDescription).
     void record(const std::string& path, std::string format, std::size_t channels,
-                const FileSpacing& spacing, std::vector<StoredLevel> levels = {});
+                const FileSpacing& spacing, std::vector<StoredLevel> levels = {},
+                std::shared_ptr<const StoredLevelReader> level_reader = nullptr);
 
     // What to tell as planes are decoded (may be empty).
     const LoadProgress& progress() const { return options_.progress; }

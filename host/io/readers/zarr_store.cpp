@@ -65,7 +65,8 @@ struct Multiscales {
     std::vector<std::optional<double>> um_per_unit;  // per dimension; space axes only
     struct Level {
         std::string path;
-        std::vector<double> scale;  // per dimension, 1 where none is given
+        std::vector<double> scale;        // per dimension, 1 where none is given
+        std::vector<double> translation;  // per dimension, in the axes' units; 0 where none is given
     };
     std::vector<Level> levels;
 };
@@ -194,9 +195,28 @@ Multiscales parseMultiscales(const json& attributes, const std::string& store) {
         }
         return scale;
     };
-    const std::vector<double> image_scale =
-        scaleOf(image.contains("coordinateTransformations") ? image["coordinateTransformations"] : json(),
-                "multiscales[0].coordinateTransformations");
+    // Translations, where given, place a level's first voxel (NGFF: after its scale).
+    const auto translationOf = [&](const json& transforms, const std::string& field) {
+        std::vector<double> translation(axes.size(), 0.0);
+        if (!transforms.is_array()) return translation;  // scaleOf has refused anything else
+        for (const json& transform : transforms) {
+            if (!transform.is_object() || !transform.contains("type") || transform["type"] != "translation") continue;
+            const json& values = transform.contains("translation") ? transform["translation"] : json();
+            if (!values.is_array() || values.size() != axes.size())
+                bad(where, fmt::format("{} translation must list {} numbers, one per axis", field, axes.size()));
+            for (std::size_t i = 0; i < axes.size(); ++i) {
+                if (!values[i].is_number() || !std::isfinite(values[i].get<double>()))
+                    bad(where, fmt::format("{} translation[{}] must be a number, not {}", field, i, values[i].dump()));
+                translation[i] += values[i].get<double>();
+            }
+        }
+        return translation;
+    };
+    const json image_transforms =
+        image.contains("coordinateTransformations") ? image["coordinateTransformations"] : json();
+    const std::vector<double> image_scale = scaleOf(image_transforms, "multiscales[0].coordinateTransformations");
+    const std::vector<double> image_translation =
+        translationOf(image_transforms, "multiscales[0].coordinateTransformations");
     if (!image.contains("datasets") || !image["datasets"].is_array() || image["datasets"].empty())
         bad(where, "multiscales[0].datasets is missing or empty: no level 0 to load");
     const json& datasets = image["datasets"];
@@ -212,9 +232,13 @@ Multiscales parseMultiscales(const json& attributes, const std::string& store) {
         if (level.path.empty() || relative.is_absolute() ||
             std::any_of(relative.begin(), relative.end(), [](const fs::path& part) { return part == ".."; }))
             bad(where, fmt::format("{}.path \"{}\" must name a folder inside the store", field, level.path));
-        level.scale = scaleOf(dataset.contains("coordinateTransformations") ? dataset["coordinateTransformations"] : json(),
-                              field + ".coordinateTransformations");
-        for (std::size_t i = 0; i < axes.size(); ++i) level.scale[i] *= image_scale[i];
+        const json transforms = dataset.contains("coordinateTransformations") ? dataset["coordinateTransformations"] : json();
+        level.scale = scaleOf(transforms, field + ".coordinateTransformations");
+        level.translation = translationOf(transforms, field + ".coordinateTransformations");
+        for (std::size_t i = 0; i < axes.size(); ++i) {
+            level.scale[i] *= image_scale[i];
+            level.translation[i] = level.translation[i] * image_scale[i] + image_translation[i];
+        }
         result.levels.push_back(std::move(level));
     }
     return result;
@@ -466,6 +490,152 @@ std::vector<std::string> channelLabels(const json& attributes) {
     return labels;
 }
 
+// Where a level's voxel (0, 0, 0) lies, µm, x, y, z (0 along an axis the image lacks).
+std::array<double, 3> translationOf(const Multiscales& multiscales, const Multiscales::Level& level) {
+    std::array<double, 3> um{0, 0, 0};
+    for (std::size_t i = 0; i < multiscales.axes.size(); ++i) {
+        const int axis = multiscales.axes[i];
+        if (axis < Z || !multiscales.um_per_unit[i]) continue;
+        um[std::size_t(X - axis)] = level.translation[i] * *multiscales.um_per_unit[i];
+    }
+    return um;
+}
+
+// The chunks of an array's first time point, in key order, and where their rows go.
+class FirstTimePoint {
+public:
+    explicit FirstTimePoint(const ZarrArray& array)
+        : array_(array), width_(bytesPerSample(array.samples)) {
+        const Dims& shape = array.shape;
+        const Dims& size = array.chunks;
+        for (std::uint64_t c = 0; c < chunkCount(shape[C], size[C]); ++c)
+            for (std::uint64_t z = 0; z < chunkCount(shape[Z], size[Z]); ++z)
+                for (std::uint64_t y = 0; y < chunkCount(shape[Y], size[Y]); ++y)
+                    for (std::uint64_t x = 0; x < chunkCount(shape[X], size[X]); ++x) chunks_.push_back({{0, c, z, y, x}});
+        chunk_bytes_ = std::size_t(size[T] * size[C] * size[Z] * size[Y] * size[X]) * width_;
+    }
+
+    // A chunk's rows that lie inside the volume: (channel, z, y) and the run of x from x0.
+    struct Row {
+        std::size_t channel, z, y, x0, length, offset;  // offset: its first sample in the chunk
+    };
+    using Sink = std::function<void(const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw)>;
+
+    void rowsOf(const ChunkIndex& chunk, const std::function<void(const Row&)>& visit) const {
+        const Dims& shape = array_.shape;
+        const Dims& size = array_.chunks;
+        const std::uint64_t c0 = chunk.grid[C] * size[C], z0 = chunk.grid[Z] * size[Z];
+        const std::uint64_t y0 = chunk.grid[Y] * size[Y], x0 = chunk.grid[X] * size[X];
+        const std::uint64_t length = std::min(size[X], shape[X] - x0);
+        for (std::uint64_t c = c0; c < std::min(c0 + size[C], shape[C]); ++c)
+            for (std::uint64_t z = z0; z < std::min(z0 + size[Z], shape[Z]); ++z)
+                for (std::uint64_t y = y0; y < std::min(y0 + size[Y], shape[Y]); ++y)
+                    visit({c, z, y, x0, length, (((c - c0) * size[Z] + (z - z0)) * size[Y] + (y - y0)) * size[X]});
+    }
+
+    // Reads every chunk on the decoding threads (each with its own zstd context and buffers)
+    // and hands it to `sink`; returns how many chunks had no file.
+    std::size_t read(const std::string& path, const LoadProgress& progress, const Sink& sink) const {
+        std::vector<std::size_t> order(chunks_.size());
+        for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+        std::atomic<std::size_t> missing{0};
+        decodePlanes(
+            order,
+            [&]() -> PlaneDecoder {
+                auto zstd = std::shared_ptr<ZSTD_DCtx>(ZSTD_createDCtx(), ZSTD_freeDCtx);
+                auto file_bytes = std::make_shared<std::vector<unsigned char>>();
+                auto raw = std::make_shared<std::vector<unsigned char>>(chunk_bytes_);
+                return [&, zstd, file_bytes, raw](std::size_t i) {
+                    const std::string key = chunkKey(array_, chunks_[i]);
+                    if (!readChunk(array_, key, zstd.get(), *file_bytes, *raw)) missing.fetch_add(1, std::memory_order_relaxed);
+                    sink(chunks_[i], key, *raw);
+                };
+            },
+            path, progress);
+        return missing;
+    }
+
+    const std::vector<ChunkIndex>& chunks() const { return chunks_; }
+    std::size_t index(const ChunkIndex& chunk) const { return std::size_t(&chunk - chunks_.data()); }
+    std::size_t sampleBytes() const { return width_; }
+
+private:
+    const ZarrArray& array_;
+    std::size_t width_;
+    std::vector<ChunkIndex> chunks_;
+    std::size_t chunk_bytes_ = 0;
+};
+
+// Stores the rows of a time point's chunks in the channels' sections (`section(channel, z)`),
+// int16 and float32 samples mapped by `ranges`.
+void storeRows(const FirstTimePoint& chunks, const ChunkIndex& chunk, const std::vector<unsigned char>& raw,
+               FileSamples samples, const std::vector<ValueRange>& ranges, std::size_t nx,
+               const std::function<std::uint16_t*(std::size_t channel, std::size_t z)>& section) {
+    const std::size_t width = chunks.sampleBytes();
+    chunks.rowsOf(chunk, [&](const FirstTimePoint::Row& row) {
+        storeSamples(raw.data() + row.offset * width, row.length, samples, ranges[row.channel],
+                     section(row.channel, row.z) + row.y * nx + row.x0);
+    });
+}
+
+// Reads the store's levels again when the pyramid asks for one (StoredLevelReader).
+class ZarrLevelReader final : public StoredLevelReader {
+public:
+    ZarrLevelReader(fs::path store, Multiscales multiscales, FileSamples samples, std::vector<ValueRange> ranges,
+                    std::vector<Channel> channels)
+        : store_(std::move(store)),
+          multiscales_(std::move(multiscales)),
+          samples_(samples),
+          ranges_(std::move(ranges)),
+          channels_(std::move(channels)) {}
+
+    Volume read(std::size_t level) const override {
+        if (level >= multiscales_.levels.size())
+            throw Error(fmt::format("{}: no level {} (the store has {})", store_.string(), level, multiscales_.levels.size()));
+        const Multiscales::Level& stored = multiscales_.levels[level];
+        const ZarrArray array = readArray(store_, multiscales_, stored.path);
+        const Dims& shape = array.shape;
+        if (shape[C] != channels_.size())
+            bad(array.name, fmt::format("{} channels, but level 0 has {}", shape[C], channels_.size()));
+        if (storedType(array.samples) != storedType(samples_) || isMapped(array.samples) != isMapped(samples_))
+            bad(array.name, fmt::format("{} samples, but level 0's are {}", fileSamplesName(array.samples),
+                                        fileSamplesName(samples_)));
+        if (shape[T] == 0 || shape[X] == 0 || shape[Y] == 0 || shape[Z] == 0) bad(array.name, "zero-sized level");
+        Volume volume;
+        volume.size = {int(shape[X]), int(shape[Y]), int(shape[Z])};
+        const FileSpacing spacing = spacingOf(multiscales_, stored);
+        for (std::size_t a = 0; a < 3; ++a) volume.spacing_um[a] = spacing.um[a].value_or(1.0);
+        volume.sample_type = storedType(samples_);
+        volume.channels = channels_;
+        for (Channel& channel : volume.channels) channel.voxels.assign(volume.voxelCount(), 0);
+        const FirstTimePoint chunks(array);
+        const std::size_t nx = std::size_t(shape[X]), section = nx * std::size_t(shape[Y]);
+        chunks.read(array.name, {}, [&](const ChunkIndex& chunk, const std::string&, const std::vector<unsigned char>& raw) {
+            if (isMapped(array.samples))
+                chunks.rowsOf(chunk, [&](const FirstTimePoint::Row& row) {
+                    widenRangeChecked(array, raw.data() + row.offset * chunks.sampleBytes(), row);
+                });
+            storeRows(chunks, chunk, raw, array.samples, ranges_, nx, [&](std::size_t c, std::size_t z) {
+                return volume.channels[c].voxels.data() + z * section;
+            });
+        });
+        return volume;
+    }
+
+    // A float chunk's NaN or infinity is refused as in level 0 (the mapping has no place for it).
+    static void widenRangeChecked(const ZarrArray& array, const unsigned char* start, const FirstTimePoint::Row& row) {
+        ValueRange unused;
+        widenRange(unused, start, row.length, row.length, array.samples, array.name, "");
+    }
+
+private:
+    fs::path store_;
+    Multiscales multiscales_;
+    FileSamples samples_;
+    std::vector<ValueRange> ranges_;
+    std::vector<Channel> channels_;  // names and mappings, no voxels
+};
+
 }  // namespace
 
 bool isZarrStore(const std::string& folder) {
@@ -493,7 +663,8 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
     builder.admit(store_name, shape[X], shape[Y], shape[Z], shape[C], array.samples);
     if (shape[T] > 1) spdlog::info("{}: a time series of {} time points; loading the first", store_name, shape[T]);
 
-    // The other levels are recorded, not loaded: their sizes and spacings, for the pyramid.
+    // The other levels are recorded, not loaded: their sizes and places, for the pyramid, which
+    // reads those it takes through the level reader below.
     std::vector<StoredLevel> levels;
     for (std::size_t l = 0; l < multiscales.levels.size(); ++l) {
         const Multiscales::Level& level = multiscales.levels[l];
@@ -501,7 +672,8 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
         const FileSpacing spacing = spacingOf(multiscales, level);
         levels.push_back({level.path,
                           {level_array.shape[X], level_array.shape[Y], level_array.shape[Z]},
-                          {spacing.um[0].value_or(0), spacing.um[1].value_or(0), spacing.um[2].value_or(0)}});
+                          {spacing.um[0].value_or(0), spacing.um[1].value_or(0), spacing.um[2].value_or(0)},
+                          translationOf(multiscales, level)});
     }
 
     const std::size_t channels = shape[C];
@@ -513,60 +685,20 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
         spdlog::warn("{}: omero.channels lists {} labels for {} channels; naming the channels by index", store_name,
                      labels.size(), channels);
 
-    // The chunks of the first time point, in key order (so the threads read in file order).
-    std::vector<ChunkIndex> chunks;
-    const Dims& size = array.chunks;
-    for (std::uint64_t c = 0; c < chunkCount(shape[C], size[C]); ++c)
-        for (std::uint64_t z = 0; z < chunkCount(shape[Z], size[Z]); ++z)
-            for (std::uint64_t y = 0; y < chunkCount(shape[Y], size[Y]); ++y)
-                for (std::uint64_t x = 0; x < chunkCount(shape[X], size[X]); ++x)
-                    chunks.push_back({{0, c, z, y, x}});
-    std::vector<std::size_t> order(chunks.size());
-    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-
+    const FirstTimePoint chunks(array);
     const FileSamples samples = array.samples;
-    const std::size_t width = bytesPerSample(samples);
-    const std::size_t chunk_bytes = std::size_t(size[T] * size[C] * size[Z] * size[Y] * size[X]) * width;
-    // A chunk's rows that lie inside the volume: (channel, z, y) and the run of x from x0.
-    struct Row {
-        std::size_t channel, z, y, x0, length, offset;  // offset: its first sample in the chunk
-    };
-    const auto rowsOf = [&](const ChunkIndex& chunk, const std::function<void(const Row&)>& visit) {
-        const std::uint64_t c0 = chunk.grid[C] * size[C], z0 = chunk.grid[Z] * size[Z];
-        const std::uint64_t y0 = chunk.grid[Y] * size[Y], x0 = chunk.grid[X] * size[X];
-        const std::uint64_t length = std::min(size[X], shape[X] - x0);
-        for (std::uint64_t c = c0; c < std::min(c0 + size[C], shape[C]); ++c)
-            for (std::uint64_t z = z0; z < std::min(z0 + size[Z], shape[Z]); ++z)
-                for (std::uint64_t y = y0; y < std::min(y0 + size[Y], shape[Y]); ++y)
-                    visit({c, z, y, x0, length, (((c - c0) * size[Z] + (z - z0)) * size[Y] + (y - y0)) * size[X]});
-    };
-    using ChunkSink = std::function<void(const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw)>;
+    const std::size_t width = chunks.sampleBytes();
     const std::size_t passes = isMapped(samples) ? 2 : 1;
-    std::atomic<std::size_t> missing{0};  // chunks of the last pass without a file
-    const auto readChunks = [&](std::size_t pass, const ChunkSink& sink) {
-        missing = 0;
-        decodePlanes(
-            order,
-            [&]() -> PlaneDecoder {
-                auto zstd = std::shared_ptr<ZSTD_DCtx>(ZSTD_createDCtx(), ZSTD_freeDCtx);
-                auto file_bytes = std::make_shared<std::vector<unsigned char>>();
-                auto raw = std::make_shared<std::vector<unsigned char>>(chunk_bytes);
-                return [&, zstd, file_bytes, raw](std::size_t i) {
-                    const std::string key = chunkKey(array, chunks[i]);
-                    if (!readChunk(array, key, zstd.get(), *file_bytes, *raw)) missing.fetch_add(1, std::memory_order_relaxed);
-                    sink(chunks[i], key, *raw);
-                };
-            },
-            store_name, passProgress(builder.progress(), pass, passes));
-    };
+    std::size_t missing = 0;  // chunks of the last pass without a file
     // Mapped samples (int16, float32) take each channel's whole range first, chunk by chunk,
     // as the TIFF readers take it page by page.
     std::vector<ValueRange> ranges(channels);
     if (isMapped(samples)) {
-        std::vector<std::vector<ValueRange>> chunk_ranges(chunks.size(), std::vector<ValueRange>(channels));
-        readChunks(0, [&](const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw) {
-            const std::size_t i = std::size_t(&chunk - chunks.data());
-            rowsOf(chunk, [&](const Row& row) {
+        std::vector<std::vector<ValueRange>> chunk_ranges(chunks.chunks().size(), std::vector<ValueRange>(channels));
+        chunks.read(store_name, passProgress(builder.progress(), 0, passes),
+                    [&](const ChunkIndex& chunk, const std::string& key, const std::vector<unsigned char>& raw) {
+            const std::size_t i = chunks.index(chunk);
+            chunks.rowsOf(chunk, [&](const FirstTimePoint::Row& row) {
                 const unsigned char* start = raw.data() + row.offset * width;
                 // widenRange names a bad sample by its place in the row it is given; a chunk's row
                 // is part of the volume's, so the place in the volume is found here first.
@@ -593,19 +725,29 @@ void readZarrStore(const std::string& store_name, StackBuilder& builder) {
         for (std::size_t c = 0; c < channels; ++c) builder.setSource(channel0 + c, sourceRangeOf(samples, ranges[c]));
     }
     const std::size_t nx = std::size_t(shape[X]);
-    readChunks(passes - 1, [&](const ChunkIndex& chunk, const std::string&, const std::vector<unsigned char>& raw) {
-        rowsOf(chunk, [&](const Row& row) {
-            storeSamples(raw.data() + row.offset * width, row.length, samples, ranges[row.channel],
-                         builder.section(channel0 + row.channel, row.z) + row.y * nx + row.x0);
-        });
+    missing = chunks.read(store_name, passProgress(builder.progress(), passes - 1, passes),
+                          [&](const ChunkIndex& chunk, const std::string&, const std::vector<unsigned char>& raw) {
+        storeRows(chunks, chunk, raw, samples, ranges, nx,
+                  [&](std::size_t c, std::size_t z) { return builder.section(channel0 + c, z); });
     });
     // Legal (an empty image), but more often chunk files under other names than the metadata's
     // dimension_separator gives them: say so rather than show a blank volume in silence.
-    if (missing == chunks.size())
+    if (missing == chunks.chunks().size())
         spdlog::warn("{}: none of the {} chunk files of level \"{}\" exists (keys like {}); the volume is all "
                      "fill_value",
-                     store_name, chunks.size(), multiscales.levels[0].path, chunkKey(array, chunks.front()));
-    builder.record(store_name, "ome-zarr", channels, spacingOf(multiscales, multiscales.levels[0]), std::move(levels));
+                     store_name, chunks.chunks().size(), multiscales.levels[0].path, chunkKey(array, chunks.chunks().front()));
+
+    std::shared_ptr<const StoredLevelReader> reader;
+    if (levels.size() > 1) {
+        std::vector<Channel> described(channels);
+        for (std::size_t c = 0; c < channels; ++c) {
+            described[c].name = builder.channelName(channel0 + c);
+            if (isMapped(samples)) described[c].source = sourceRangeOf(samples, ranges[c]);
+        }
+        reader = std::make_shared<ZarrLevelReader>(store, multiscales, samples, ranges, std::move(described));
+    }
+    builder.record(store_name, "ome-zarr", channels, spacingOf(multiscales, multiscales.levels[0]), std::move(levels),
+                   std::move(reader));
 }
 
 }  // namespace tinviz::readers
