@@ -194,7 +194,7 @@ std::vector<LodReduction> lodReductions(const RenderSetup& setup) {
 
 std::optional<std::string> storedLevelMismatch(const StoredPyramid& stored, std::size_t l, const Volume& volume,
                                                const std::array<int, 3>& size, const std::array<double, 3>& spacing_um) {
-    if (l >= stored.levels.size()) return fmt::format("the input stores {} levels", stored.levels.size());
+    if (l >= stored.levels.size()) return fmt::format("the input stores levels 0 to {} only", stored.levels.size() - 1);
     const StoredLevel& base = stored.levels[0];
     const StoredLevel& level = stored.levels[l];
     for (std::size_t a = 0; a < 3; ++a) {
@@ -222,20 +222,24 @@ std::optional<std::string> storedLevelMismatch(const StoredPyramid& stored, std:
 
 namespace {
 
-// Channel c of `level` from the stored level's voxels, its last voxel along an axis repeated
-// where the stored level holds one fewer (storedLevelMismatch).
-void copyStoredChannel(const Volume& stored, int c, Volume& level) {
-    const auto& from = stored.channels[std::size_t(c)].voxels;
-    auto& to = level.channels[std::size_t(c)].voxels;
+// Where the stored level held one fewer voxel along an axis than `level` (storedLevelMismatch),
+// channel c's last one is repeated: `stored` is the stored level's size.
+void repeatStoredEdges(const std::array<std::uint64_t, 3>& stored, int c, Volume& level) {
+    auto& voxels = level.channels[std::size_t(c)].voxels;
     const auto [nx, ny, nz] = level.size;
-    const auto [sx, sy, sz] = stored.size;
-    std::size_t i = 0;
-    for (int z = 0; z < nz; ++z)
-        for (int y = 0; y < ny; ++y) {
-            const std::size_t row = (std::size_t(std::min(z, sz - 1)) * std::size_t(sy) + std::size_t(std::min(y, sy - 1))) *
-                                    std::size_t(sx);
-            for (int x = 0; x < nx; ++x) to[i++] = from[row + std::size_t(std::min(x, sx - 1))];
+    const int sx = int(stored[0]), sy = int(stored[1]), sz = int(stored[2]);
+    const std::size_t section = std::size_t(nx) * std::size_t(ny);
+    for (int z = 0; z < sz; ++z)
+        for (int y = 0; y < sy; ++y) {
+            std::uint16_t* row = voxels.data() + std::size_t(z) * section + std::size_t(y) * std::size_t(nx);
+            std::fill(row + sx, row + nx, row[sx - 1]);
         }
+    for (int z = 0; z < sz; ++z)
+        for (int y = sy; y < ny; ++y)
+            std::copy_n(voxels.data() + std::size_t(z) * section + std::size_t(sy - 1) * std::size_t(nx), nx,
+                        voxels.data() + std::size_t(z) * section + std::size_t(y) * std::size_t(nx));
+    for (int z = sz; z < nz; ++z)
+        std::copy_n(voxels.data() + std::size_t(sz - 1) * section, section, voxels.data() + std::size_t(z) * section);
 }
 
 }  // namespace
@@ -266,25 +270,22 @@ LodPyramid::LodPyramid(const Volume& volume, int levels, const std::vector<LodRe
                 }
             }
         }
-        std::optional<Volume> read;
+        // The level: the channels not taken built from the finer level, the rest read into it.
+        if (!any) std::fill(take.begin(), take.end(), false);
+        Volume level = coarsenVolume(finer, reductions, take);
         if (any) {
             try {
-                read = stored->reader->read(std::size_t(l));
-                const auto& recorded = stored->levels[std::size_t(l)].size;
-                if (std::uint64_t(read->size[0]) != recorded[0] || std::uint64_t(read->size[1]) != recorded[1] ||
-                    std::uint64_t(read->size[2]) != recorded[2] || read->channels.size() != channels)
-                    throw Error(fmt::format("stored level {} changed since it was loaded", stored->levels[std::size_t(l)].path));
+                stored->reader->readInto(std::size_t(l), level, take);
+                for (std::size_t c = 0; c < channels; ++c)
+                    if (take[c]) repeatStoredEdges(stored->levels[std::size_t(l)].size, int(c), level);
+                spdlog::debug("set-up: pyramid level {} read from the input's level \"{}\"", l, stored->levels[std::size_t(l)].path);
             } catch (const Error& error) {
                 spdlog::warn("{}; building the pyramid from level {} on instead", error.what(), l);
-                read.reset();
                 unreadable = true;
+                std::fill(take.begin(), take.end(), false);
+                level = coarsenVolume(finer, reductions);
             }
         }
-        if (!read) std::fill(take.begin(), take.end(), false);
-        Volume level = coarsenVolume(finer, reductions, take);
-        for (std::size_t c = 0; c < channels; ++c)
-            if (take[c]) copyStoredChannel(*read, int(c), level);
-        if (read) spdlog::debug("set-up: pyramid level {} read from the input's level \"{}\"", l, stored->levels[std::size_t(l)].path);
         coarse_.push_back(std::move(level));
         from_store_.push_back(std::move(take));
     }

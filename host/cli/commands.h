@@ -36,14 +36,15 @@ void addBackendOptions(CLI::App& command, BackendOptions& options);
 void addDeviceBudgetOption(CLI::App& command, BackendOptions& options);
 BackendChoice backendChoice(const BackendOptions& options);
 
-// --sampling, --adaptive-tolerance, --lod and --lod-bias (render, animate, bench): they
-// override the scene's render.sampling, render.adaptive_tolerance, render.lod and
-// render.lod_bias.
+// --sampling, --adaptive-tolerance, --lod, --lod-bias and --stored-levels (render, animate,
+// bench): they override the scene's render.sampling, render.adaptive_tolerance, render.lod,
+// render.lod_bias and render.stored_levels.
 struct SamplingOptions {
     std::string sampling;  // "", exact or adaptive
     std::optional<double> tolerance;
     std::string lod;       // "", on or off
     std::optional<double> lod_bias;
+    std::string stored_levels;  // "", on or off
 };
 void addSamplingOptions(CLI::App& command, SamplingOptions& options);
 void applySamplingOptions(const SamplingOptions& options, Scene& scene);

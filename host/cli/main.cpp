@@ -124,6 +124,10 @@ void addSamplingOptions(CLI::App& command, SamplingOptions& options) {
     command.add_option("--lod-bias", options.lod_bias,
                        "Level of detail: levels start 2^B times nearer (B > 0: coarser sooner, faster; default 0)")
         ->check(CLI::Range(-kMaxLodBias, kMaxLodBias));
+    command.add_option("--stored-levels", options.stored_levels,
+                       "Level of detail: on (default): an OME-Zarr store's own levels stand in for the pyramid's "
+                       "where they fit; off: every level is built from the volume (docs/ome-zarr.md)")
+        ->check(CLI::IsMember({"on", "off"}));
 }
 
 void addModeOptions(CLI::App& command, ModeOptions& options) {
@@ -181,6 +185,7 @@ void applySamplingOptions(const SamplingOptions& options, Scene& scene) {
     if (options.tolerance) scene.render.adaptive_tolerance = *options.tolerance;
     if (!options.lod.empty()) scene.render.lod = options.lod == "on";
     if (options.lod_bias) scene.render.lod_bias = *options.lod_bias;
+    if (!options.stored_levels.empty()) scene.render.stored_levels = options.stored_levels == "on";
 }
 
 }  // namespace tinviz::cli

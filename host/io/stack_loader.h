@@ -64,14 +64,19 @@ struct StoredLevel {
     std::array<double, 3> translation_um{};  // where its voxel (0, 0, 0) lies, x, y, z
 };
 
-// Reads an input's stored levels again, on demand: level l of InputDescription::levels as a
-// Volume of the loaded volume's channels and sample type, int16 and float32 samples mapped by
-// the loaded level's ranges (values outside them clamp). Throws Error for a level that cannot
-// be read or does not match the loaded level's channels and samples.
+// Reads an input's stored levels again, on demand: level l of InputDescription::levels in the
+// loaded volume's channels and sample type, int16 and float32 samples mapped by the loaded
+// level's ranges (values outside them clamp). Throws Error for a level that cannot be read or
+// does not match the loaded level's channels and samples.
 class StoredLevelReader {
 public:
     virtual ~StoredLevelReader() = default;
+    // The whole level as a volume of its own size and spacing.
     virtual Volume read(std::size_t level) const = 0;
+    // The level's voxels of the channels marked in `channels` into `into` (the loaded volume's
+    // channels and sample type, at least the level's size along each axis; the rest of it is
+    // left as it is): voxel (x, y, z) of the level at (x, y, z) of `into`.
+    virtual void readInto(std::size_t level, Volume& into, const std::vector<bool>& channels) const = 0;
 };
 
 // What one input contributed: kept for `tinviz info` and for messages.

@@ -1118,6 +1118,13 @@ void OpenClRenderer::allowReleasingVoxels(Volume& volume) {
     if (&volume != &state_->volume) throw Error("internal: allowReleasingVoxels was given another volume than the renderer's");
     state_->releasable = &volume;
 }
+void OpenClRenderer::useStoredLevels(std::shared_ptr<const StoredPyramid> levels) {
+    State& s = *state_;
+    if (levels == s.options.stored_levels) return;
+    s.options.stored_levels = std::move(levels);
+    // Coarser levels made from the old ones are set up again (with them, the next frame's).
+    if (s.pyramid) s.levels_requested = 0;
+}
 bool OpenClRenderer::voxelsReleased() const { return state_->voxels_released; }
 void OpenClRenderer::restoreVoxels() { state_->restoreVoxels(); }
 

@@ -129,6 +129,9 @@ public:
     // volume's voxel vectors empty; it reads its bricks wherever it read them since. Elsewhere,
     // or where level 0 is not uploaded whole, nothing is released.
     void allowReleasingVoxels(Volume& volume);
+    // OpenClOptions::stored_levels from now on: coarser levels uploaded before are built again
+    // at the next frame that reads them.
+    void useStoredLevels(std::shared_ptr<const StoredPyramid> levels);
     bool voxelsReleased() const;
     // Fills the volume's voxel vectors again from the bricks (a rebuild of the levels does this
     // itself before it frees them). Nothing to do where they were not released.

@@ -267,6 +267,11 @@ Scene parseScene(const std::string& text, const std::string& origin) {
             else g.fail(g.field("lod"), "expected \"on\" or \"off\", got \"" + *v + "\"");
         }
         if (auto v = g.number("lod_bias", -kMaxLodBias, kMaxLodBias)) s.lod_bias = *v;
+        if (auto v = g.string("stored_levels")) {
+            if (*v == "on") s.stored_levels = true;
+            else if (*v == "off") s.stored_levels = false;
+            else g.fail(g.field("stored_levels"), "expected \"on\" or \"off\", got \"" + *v + "\"");
+        }
         if (auto v = g.string("mode")) s.mode = parseRenderMode(*v, fmt::format("{}: {}", origin, g.field("mode")));
         s.crop = g.numbers<6>("crop", -kHuge, kHuge);
         if (const json* planes = g.find("clip_planes")) s.clip_planes = parseClipPlanes(*planes, g.field("clip_planes"), origin);

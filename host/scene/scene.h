@@ -111,6 +111,9 @@ struct RenderSettings {
     // longer steps, as the pixel footprint grows. Off: every sample reads the volume itself.
     bool lod = false;
     double lod_bias = 0;  // in [−4, 4]: levels start 2^bias times nearer (> 0: coarser sooner)
+    // The levels an input stores (OME-Zarr) stand in for the pyramid's own where they fit
+    // (docs/ome-zarr.md); off: every level is built from the volume.
+    bool stored_levels = true;
     Rgb background{0, 0, 0};
     RenderMode mode = RenderMode::Composite;  // every channel's, unless it sets its own
     // Clipping: samples outside the crop box (X0, Y0, Z0, X1, Y1, Z1 in µm) or on the removed

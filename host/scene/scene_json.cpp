@@ -195,7 +195,8 @@ json sceneToJson(const Scene& scene) {
                    {"sampling", r.sampling == Sampling::Adaptive ? "adaptive" : "exact"},
                    {"adaptive_tolerance", r.adaptive_tolerance},
                    {"lod", r.lod ? "on" : "off"},
-                   {"lod_bias", r.lod_bias}};
+                   {"lod_bias", r.lod_bias},
+                   {"stored_levels", r.stored_levels ? "on" : "off"}};
     if (r.step_um) render["step_um"] = *r.step_um;
     if (r.opacity_unit_um) render["opacity_unit_um"] = *r.opacity_unit_um;
     render["mode"] = renderModeName(r.mode);

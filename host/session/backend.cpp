@@ -96,11 +96,8 @@ public:
         renderer_.reset();
     }
     void useStoredLevels(std::shared_ptr<const StoredPyramid> levels) override {
-        if (levels == stored_levels_) return;
-        // The renderer's pyramid was built without them, or from levels that no longer show the voxels.
-        if (voxelsReleased()) renderer_->restoreVoxels();
-        renderer_.reset();
         stored_levels_ = std::move(levels);
+        if (renderer_) renderer_->useStoredLevels(stored_levels_);
     }
     void forgetHistory() override {
         if (renderer_) renderer_->forgetCachedBricks();

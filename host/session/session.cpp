@@ -145,7 +145,8 @@ void Session::setScene(Scene scene) {
         }
     }
     // (The backend was told of the change before the first changed channel was computed.)
-    if (!changed.empty()) backend_->useStoredLevels(storedLevels(scene));
+    if (!changed.empty() || scene.render.stored_levels != scene_.render.stored_levels)
+        backend_->useStoredLevels(storedLevels(scene));
     histograms_ = std::move(histograms);
     setup_ = std::move(setup);
     scene_ = std::move(scene);
@@ -153,7 +154,7 @@ void Session::setScene(Scene scene) {
 
 std::shared_ptr<const StoredPyramid> Session::storedLevels(const Scene& scene) const {
     // One input that stores levels and gave every channel: its levels are the volume's.
-    if (loaded_.inputs.size() != 1) return nullptr;
+    if (!scene.render.stored_levels || loaded_.inputs.size() != 1) return nullptr;
     const InputDescription& input = loaded_.inputs[0];
     if (!input.level_reader || input.levels.size() < 2 ||
         std::size_t(input.channel_count) != loaded_.volume.channels.size())

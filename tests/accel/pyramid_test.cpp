@@ -265,6 +265,15 @@ public:
         if (fail) throw Error("store.zarr: level \"1\": chunk 0.0.0 is truncated");
         return volumes.at(level);
     }
+    void readInto(std::size_t level, Volume& into, const std::vector<bool>& channels) const override {
+        const Volume v = read(level);
+        for (std::size_t c = 0; c < channels.size(); ++c)
+            if (channels[c])
+                for (int z = 0; z < v.size[2]; ++z)
+                    for (int y = 0; y < v.size[1]; ++y)
+                        for (int x = 0; x < v.size[0]; ++x)
+                            into.channels[c].voxels[into.index(x, y, z)] = v.at(int(c), x, y, z);
+    }
 };
 
 struct Stored {

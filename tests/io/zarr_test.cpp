@@ -415,6 +415,21 @@ TEST(Zarr, TheStoredLevelsAreReadOnDemandWithTheirPlaces) {
                 for (int x = 0; x < 3; ++x)
                     wrong += level1.at(c, x, y, z) != std::uint16_t(3 + patternValue(0, c, z, 2 * y, 2 * x));
     EXPECT_EQ(wrong, 0u);
+    // Into a larger volume (the pyramid's level), one channel of two: the rest left as it was.
+    Volume into = level1;
+    into.size = {4, 5, 4};
+    for (Channel& channel : into.channels) channel.voxels.assign(into.voxelCount(), 7);
+    input.level_reader->readInto(1, into, {false, true});
+    wrong = 0;
+    for (int z = 0; z < 4; ++z)
+        for (int y = 0; y < 5; ++y)
+            for (int x = 0; x < 4; ++x) {
+                wrong += into.at(0, x, y, z) != 7;
+                wrong += into.at(1, x, y, z) != (x < 3 && y < 4 ? level1.at(1, x, y, z) : 7);
+            }
+    EXPECT_EQ(wrong, 0u);
+    into.size = {2, 5, 4};  // smaller than the level
+    EXPECT_THROW(input.level_reader->readInto(1, into, {true, true}), Error);
     EXPECT_EQ(input.level_reader->read(2).size, (std::array<int, 3>{2, 2, 4}));
     EXPECT_EQ(input.level_reader->read(0).channels[0].voxels, loaded.volume.channels[0].voxels);
     EXPECT_THROW(input.level_reader->read(3), Error);

@@ -60,6 +60,7 @@ Scene fullScene() {
     s.render.adaptive_tolerance = 0.04;
     s.render.lod = true;
     s.render.lod_bias = -0.5;
+    s.render.stored_levels = false;
     s.render.background = Rgb{0.1f, 0.2f, 0.3f};
     return s;
 }
@@ -97,7 +98,7 @@ TEST(SceneJson, FullSceneRoundTrips) {
     EXPECT_EQ(j["render"], json::parse(R"({"width": 640, "height": 360, "step_um": 0.125, "opacity_unit_um": 0.3,
                                            "classification": "pre", "early_termination": 0.01, "jitter": true,
                                            "sampling": "adaptive", "adaptive_tolerance": 0.04, "lod": "on",
-                                           "lod_bias": -0.5, "mode": "composite"})"));
+                                           "lod_bias": -0.5, "stored_levels": "off", "mode": "composite"})"));
     EXPECT_EQ(j["lighting"], json::parse(R"({"shading": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.45,
                                              "shininess": 64})"));
 }
@@ -120,7 +121,7 @@ TEST(SceneJson, DefaultSceneRoundTripsAndWritesTheDefaultsExplicitly) {
         "lighting": {"shading": true, "ambient": 0.3, "diffuse": 0.7, "specular": 0.25, "shininess": 20},
         "render": {"width": 512, "height": 512, "classification": "post", "early_termination": 0.001953125,
                    "jitter": false, "sampling": "exact", "adaptive_tolerance": 0.02, "lod": "off", "lod_bias": 0,
-                   "mode": "composite"},
+                   "stored_levels": "on", "mode": "composite"},
         "background": [0, 0, 0]})"));
     Scene one_channel;
     one_channel.channels.emplace_back();
@@ -376,6 +377,10 @@ TEST(SceneJson, LevelOfDetailIsOnOrOffWithABoundedBias) {
               std::string::npos);
     EXPECT_NE(errorOf([] { parseScene(R"({"render": {"lod_bias": 5}})", "s.json"); }).find("s.json: render.lod_bias"),
               std::string::npos);
+    EXPECT_TRUE(Scene{}.render.stored_levels);
+    EXPECT_FALSE(parseScene(R"({"render": {"stored_levels": "off"}})", "s.json").render.stored_levels);
+    EXPECT_EQ(errorOf([] { parseScene(R"({"render": {"stored_levels": "built"}})", "s.json"); }),
+              "s.json: render.stored_levels: expected \"on\" or \"off\", got \"built\"");
 }
 
 }  // namespace tinviz

@@ -292,6 +292,14 @@ TEST(Session, TheLevelsAStoreHoldsStandInForThePyramidsOwn) {
         EXPECT_GT(largestDifference(p.channels[1], q.channels[1]), 0.05) << kind;
         // And back to raw: the store's again.
         stored.setScene(scene);
+        built.setScene(scene);
+        EXPECT_EQ(stored.render().combined.rgb, a.combined.rgb) << kind;
+        // render.stored_levels off: every level built, as for the stack without them; on again.
+        Scene off = scene;
+        off.render.stored_levels = false;
+        stored.setScene(off);
+        EXPECT_EQ(stored.render().combined.rgb, b.combined.rgb) << kind;
+        stored.setScene(scene);
         EXPECT_EQ(stored.render().combined.rgb, a.combined.rgb) << kind;
     }
     if (stored_frames.size() == 2)

@@ -501,14 +501,22 @@ std::array<double, 3> translationOf(const Multiscales& multiscales, const Multis
     return um;
 }
 
-// The chunks of an array's first time point, in key order, and where their rows go.
+// The chunks of an array's first time point, in key order, and where their rows go; with
+// `channels`, only the chunks that hold a channel marked there.
 class FirstTimePoint {
 public:
-    explicit FirstTimePoint(const ZarrArray& array)
+    explicit FirstTimePoint(const ZarrArray& array, const std::vector<bool>* channels = nullptr)
         : array_(array), width_(bytesPerSample(array.samples)) {
         const Dims& shape = array.shape;
         const Dims& size = array.chunks;
+        const auto wanted = [&](std::uint64_t chunk) {
+            if (!channels) return true;
+            for (std::uint64_t c = chunk * size[C]; c < std::min((chunk + 1) * size[C], shape[C]); ++c)
+                if ((*channels)[c]) return true;
+            return false;
+        };
         for (std::uint64_t c = 0; c < chunkCount(shape[C], size[C]); ++c)
+            if (wanted(c))
             for (std::uint64_t z = 0; z < chunkCount(shape[Z], size[Z]); ++z)
                 for (std::uint64_t y = 0; y < chunkCount(shape[Y], size[Y]); ++y)
                     for (std::uint64_t x = 0; x < chunkCount(shape[X], size[X]); ++x) chunks_.push_back({{0, c, z, y, x}});
@@ -590,10 +598,35 @@ public:
           channels_(std::move(channels)) {}
 
     Volume read(std::size_t level) const override {
+        const ZarrArray array = levelArray(level);
+        Volume volume;
+        volume.size = {int(array.shape[X]), int(array.shape[Y]), int(array.shape[Z])};
+        const FileSpacing spacing = spacingOf(multiscales_, multiscales_.levels[level]);
+        for (std::size_t a = 0; a < 3; ++a) volume.spacing_um[a] = spacing.um[a].value_or(1.0);
+        volume.sample_type = storedType(samples_);
+        volume.channels = channels_;
+        for (Channel& channel : volume.channels) channel.voxels.assign(volume.voxelCount(), 0);
+        readArrayInto(array, volume, std::vector<bool>(channels_.size(), true));
+        return volume;
+    }
+
+    void readInto(std::size_t level, Volume& into, const std::vector<bool>& channels) const override {
+        const ZarrArray array = levelArray(level);
+        if (into.channels.size() != channels_.size() || into.size[0] < int(array.shape[X]) ||
+            into.size[1] < int(array.shape[Y]) || into.size[2] < int(array.shape[Z]))
+            bad(array.name, fmt::format("{}x{}x{} voxels of {} channels, more than the {}x{}x{} of {} it stands for (did the "
+                                        "store change since it was loaded?)",
+                                        array.shape[X], array.shape[Y], array.shape[Z], array.shape[C], into.size[0],
+                                        into.size[1], into.size[2], into.channels.size()));
+        readArrayInto(array, into, channels);
+    }
+
+private:
+    // A level's array, checked against level 0's channels and samples.
+    ZarrArray levelArray(std::size_t level) const {
         if (level >= multiscales_.levels.size())
             throw Error(fmt::format("{}: no level {} (the store has {})", store_.string(), level, multiscales_.levels.size()));
-        const Multiscales::Level& stored = multiscales_.levels[level];
-        const ZarrArray array = readArray(store_, multiscales_, stored.path);
+        ZarrArray array = readArray(store_, multiscales_, multiscales_.levels[level].path);
         const Dims& shape = array.shape;
         if (shape[C] != channels_.size())
             bad(array.name, fmt::format("{} channels, but level 0 has {}", shape[C], channels_.size()));
@@ -601,27 +634,27 @@ public:
             bad(array.name, fmt::format("{} samples, but level 0's are {}", fileSamplesName(array.samples),
                                         fileSamplesName(samples_)));
         if (shape[T] == 0 || shape[X] == 0 || shape[Y] == 0 || shape[Z] == 0) bad(array.name, "zero-sized level");
-        Volume volume;
-        volume.size = {int(shape[X]), int(shape[Y]), int(shape[Z])};
-        const FileSpacing spacing = spacingOf(multiscales_, stored);
-        for (std::size_t a = 0; a < 3; ++a) volume.spacing_um[a] = spacing.um[a].value_or(1.0);
-        volume.sample_type = storedType(samples_);
-        volume.channels = channels_;
-        for (Channel& channel : volume.channels) channel.voxels.assign(volume.voxelCount(), 0);
-        const FirstTimePoint chunks(array);
-        const std::size_t nx = std::size_t(shape[X]), section = nx * std::size_t(shape[Y]);
+        return array;
+    }
+
+    // The first time point's chunks that hold a wanted channel, row by row into `into`.
+    void readArrayInto(const ZarrArray& array, Volume& into, const std::vector<bool>& channels) const {
+        const FirstTimePoint chunks(array, &channels);
+        const std::size_t nx = std::size_t(into.size[0]), section = nx * std::size_t(into.size[1]);
         chunks.read(array.name, {}, [&](const ChunkIndex& chunk, const std::string&, const std::vector<unsigned char>& raw) {
             if (isMapped(array.samples))
                 chunks.rowsOf(chunk, [&](const FirstTimePoint::Row& row) {
                     widenRangeChecked(array, raw.data() + row.offset * chunks.sampleBytes(), row);
                 });
-            storeRows(chunks, chunk, raw, array.samples, ranges_, nx, [&](std::size_t c, std::size_t z) {
-                return volume.channels[c].voxels.data() + z * section;
+            chunks.rowsOf(chunk, [&](const FirstTimePoint::Row& row) {
+                if (!channels[row.channel]) return;
+                storeSamples(raw.data() + row.offset * chunks.sampleBytes(), row.length, array.samples, ranges_[row.channel],
+                             into.channels[row.channel].voxels.data() + row.z * section + row.y * nx + row.x0);
             });
         });
-        return volume;
     }
 
+public:
     // A float chunk's NaN or infinity is refused as in level 0 (the mapping has no place for it).
     static void widenRangeChecked(const ZarrArray& array, const unsigned char* start, const FirstTimePoint::Row& row) {
         ValueRange unused;
