@@ -21,6 +21,10 @@ chromium-driver and python3-selenium), and checks with real mouse input:
       background, none becomes lit), flip keeps the other side, a crop box with x from ≥ x to
       is refused by the server and its message is shown, and unticking brings the image back;
       screenshots DIR/viewer-mip.png and DIR/viewer-clip.png;
+  (i) stored levels: the demo shows no "the store's levels" switch; a second viewer on an
+      OME-Zarr store with a coarser level shows it, and with level of detail on, unticking it
+      changes the image (the pyramid built instead of read) and ticking it brings the image back
+      (screenshot DIR/viewer-stored-levels.png);
 plus: a value the server rejects (render width 0) shows its 4xx error in the error line and
 the field is re-synced, and the page raised no script errors.
 Prints what it checked; on any failure one line "FAIL: reason" and exit status 1.
@@ -469,6 +473,8 @@ def run(args):
         # and changes it; off again is the image of before, exactly.
         lod_box = driver.find_element(By.ID, 'r-lod')
         lod_bias = driver.find_element(By.ID, 'r-lod-bias')
+        check(not driver.find_element(By.ID, 'r-stored-levels-tick').is_displayed(),
+              'the demo, which stores no levels, shows the store\'s levels switch')
         scroll_into_view(driver, lod_box)
         image_stats(driver, 'combined', 'before-lod')
         v = scene_version(driver)
@@ -640,6 +646,80 @@ def run(args):
     log(f'PASS in {time.time() - t_start:.1f} s')
 
 
+def write_store(folder):
+    """An OME-Zarr store of two channels, its level 1 zarr's [::2] brightened (so that a frame
+    shows whether it was read), written with Python's zarr."""
+    import numpy as np
+    import zarr
+    # Voxels smaller than a pixel's footprint at 512², so that level of detail reads level 1.
+    z, y, x = np.meshgrid(np.arange(16), np.arange(288), np.arange(384), indexing='ij')
+    r2 = (x - 192) ** 2 + (y - 144) ** 2 + 400 * (z - 8) ** 2
+    stack = np.stack([np.where(r2 < 120 ** 2, 160, 20) + (x * 7 + y * 13 + z * 5) % 23,
+                      np.where(r2 < 60 ** 2, 200, 20) + (x * 5 + y * 3 + z * 11) % 19]).astype(np.uint8)
+    half = np.minimum(stack[:, ::2, ::2, ::2].astype(int) + 60, 255).astype(np.uint8)
+    root = zarr.open_group(folder, mode='w')
+    datasets = []
+    for i, (level, s) in enumerate([(stack, 0.3), (half, 0.6)]):
+        root.create_dataset(str(i), data=level, chunks=(1,) + level.shape[1:])
+        datasets.append({'path': str(i), 'coordinateTransformations': [{'type': 'scale', 'scale': [1, s, s, s]}]})
+    axes = [{'name': 'c', 'type': 'channel'}] + [{'name': a, 'type': 'space', 'unit': 'micrometer'} for a in 'zyx']
+    root.attrs['multiscales'] = [{'version': '0.4', 'axes': axes, 'datasets': datasets}]
+    return folder
+
+
+def run_stored_levels(args):
+    """(i): the store's levels switch, on a viewer of an OME-Zarr store."""
+    store = write_store(os.path.join(args.out, 'stored-levels.zarr'))
+    server = Server(args.tinviz, inputs=(store,))
+    driver = None
+    try:
+        url = server.url(timeout=45)
+        driver = start_browser()
+        driver.get(url)
+        wait_for(driver, 'window.tinviz && window.tinviz.ready', 30, 'the first full frame of the store')
+        settle(driver)
+        tick = driver.find_element(By.ID, 'r-stored-levels-tick')
+        box = driver.find_element(By.ID, 'r-stored-levels')
+        check(tick.is_displayed(), 'a store with a coarser level shows no store\'s levels switch')
+        check(box.is_selected(), 'the store\'s levels switch starts unticked; render.stored_levels is on by default')
+        lod_box = driver.find_element(By.ID, 'r-lod')
+        lod_bias = driver.find_element(By.ID, 'r-lod-bias')
+        scroll_into_view(driver, lod_box)
+        v = scene_version(driver)
+        lod_box.click()
+        settle_after(driver, v, 'the level-of-detail frame of the store')
+        v = scene_version(driver)
+        driver.execute_script('const e = arguments[0]; e.value = "2"; e.dispatchEvent(new Event("change"));', lod_bias)
+        settle_after(driver, v, 'the store at bias 2')
+        image_stats(driver, 'combined', 'stored')
+        screenshot(driver, os.path.join(args.out, 'viewer-stored-levels.png'))
+        v = scene_version(driver)
+        box.click()
+        settle_after(driver, v, 'the frame from the built pyramid')
+        check(get_json(url + 'api/scene')['render'].get('stored_levels') == 'off',
+              'unticking the switch did not set render.stored_levels off')
+        d = image_diff(driver, 'combined', 'stored')
+        check(d['meanAbsDiff'] > 0.1 and d['changedFraction'] > 0.01,
+              f'the built pyramid gave the image of the stored level (mean |diff| {d["meanAbsDiff"]:.3f})')
+        v = scene_version(driver)
+        box.click()
+        settle_after(driver, v, 'the frame from the stored level again')
+        back = image_diff(driver, 'combined', 'stored')
+        check(back['maxDiff'] == 0, f'the store\'s levels again are not the image of before (max |diff| {back["maxDiff"]})')
+        errors = driver.execute_script('return window.tinviz.errors;')
+        check(not errors, f'the page raised script errors on the store: {errors[:3]}')
+        log(f'(i) stored levels: switch shown for the store (hidden for the demo); off changed the image '
+            f'(mean |diff| {d["meanAbsDiff"]:.2f}, {100 * d["changedFraction"]:.1f} % of pixels), on brought it back')
+    finally:
+        if driver is not None:
+            try:
+                driver.quit()
+            except Exception:  # noqa: BLE001
+                pass
+        if server.proc.poll() is None:
+            server.stop(timeout=20)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--tinviz', required=True, help='the tinviz binary')
@@ -647,6 +727,7 @@ def main():
     args = ap.parse_args()
     try:
         run(args)
+        run_stored_levels(args)
     except Failure as e:
         print(f'FAIL: {e}', flush=True)
         sys.exit(1)

@@ -1352,6 +1352,7 @@ const R = {
   early: $('#r-early'), shading: $('#l-shading'), ambient: $('#l-ambient'), diffuse: $('#l-diffuse'),
   specular: $('#l-specular'), shininess: $('#l-shininess'), background: $('#bg-color'),
   sampling: $('#r-sampling'), jitter: $('#r-jitter'), lod: $('#r-lod'), lodBias: $('#r-lod-bias'),
+  storedLevels: $('#r-stored-levels'),
 };
 const DEFAULTS = { width: 512, height: 512, ambient: 0.3, diffuse: 0.7, specular: 0.25, shininess: 20, early: 1 / 512 };
 
@@ -1380,6 +1381,7 @@ function applySceneToRenderFields(scene) {
   R.jitter.checked = r.jitter === true;
   R.lod.checked = r.lod === true || r.lod === 'on';
   set(R.lodBias, r.lod_bias ?? '');
+  R.storedLevels.checked = !(r.stored_levels === false || r.stored_levels === 'off');
   set(R.early, fmtNum(r.early_termination ?? DEFAULTS.early, 6));
   R.shading.checked = l.shading === undefined ? true : l.shading === true || l.shading === 'on';
   set(R.ambient, l.ambient ?? DEFAULTS.ambient);
@@ -1420,6 +1422,7 @@ R.classification.addEventListener('change', () => patchScene({ render: { classif
 R.sampling.addEventListener('change', () => patchScene({ render: { sampling: R.sampling.value } }));
 R.jitter.addEventListener('change', () => patchScene({ render: { jitter: R.jitter.checked } }));
 R.lod.addEventListener('change', () => patchScene({ render: { lod: R.lod.checked ? 'on' : 'off' } }));
+R.storedLevels.addEventListener('change', () => patchScene({ render: { stored_levels: R.storedLevels.checked ? 'on' : 'off' } }));
 R.shading.addEventListener('change', () => patchScene({ lighting: { shading: R.shading.checked } }));
 R.background.addEventListener('input', () => { noteInput(); patchScene({ background: fromHex(R.background.value) }); });
 
@@ -1658,6 +1661,8 @@ async function init() {
   state.diag = vlen(state.extent) || 1;
   state.integerData = !/float/i.test(String(d.dtype || ''));
   $('#volume-info').textContent = describeVolume(d);
+  // The store's levels switch, for an input that stores coarser levels (OME-Zarr).
+  $('#r-stored-levels-tick').hidden = !(Array.isArray(d.inputs) && d.inputs.some((i) => Array.isArray(i.levels) && i.levels.length > 1));
   // `channels` is the count in `tinviz info --json` (names under `stats`); accept a list too.
   const count = Array.isArray(d.channels) ? d.channels.length : Number(d.channels) || (d.stats || []).length;
   document.documentElement.style.setProperty('--columns', String(Math.min(Math.max(count, 1), 4)));
