@@ -291,6 +291,18 @@ def dist(a, b):
 
 # ---- the checks ----
 
+def close(driver, server):
+    """Quits the browser and stops the server (SIGINT); returns the server's exit status."""
+    if driver is not None:
+        try:
+            driver.quit()
+        except Exception:  # noqa: BLE001
+            pass
+    if server.proc.poll() is None:
+        return server.stop(timeout=20)
+    return server.proc.returncode
+
+
 def run(args):
     os.makedirs(args.out, exist_ok=True)
     t_start = time.time()
@@ -631,15 +643,7 @@ def run(args):
         check(not errors, f'the page raised script errors: {errors[:3]}')
         log('page: no script errors')
     finally:
-        if driver is not None:
-            try:
-                driver.quit()
-            except Exception:  # noqa: BLE001
-                pass
-        if server.proc.poll() is None:
-            rc = server.stop(timeout=20)
-        else:
-            rc = server.proc.returncode
+        rc = close(driver, server)
     # (f) clean exit on SIGINT
     check(rc == 0, f'tinviz view exited with status {rc} after SIGINT: ' + ' | '.join(server.output()[-5:]))
     log(f'(f) SIGINT: tinviz view exited 0')
@@ -711,13 +715,7 @@ def run_stored_levels(args):
         log(f'(i) stored levels: switch shown for the store (hidden for the demo); off changed the image '
             f'(mean |diff| {d["meanAbsDiff"]:.2f}, {100 * d["changedFraction"]:.1f} % of pixels), on brought it back')
     finally:
-        if driver is not None:
-            try:
-                driver.quit()
-            except Exception:  # noqa: BLE001
-                pass
-        if server.proc.poll() is None:
-            server.stop(timeout=20)
+        close(driver, server)
 
 
 def main():

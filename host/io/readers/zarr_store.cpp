@@ -177,40 +177,33 @@ Multiscales parseMultiscales(const json& attributes, const std::string& store) {
         if (result.axes[i] <= result.axes[i - 1])
             bad(where, "multiscales[0].axes are out of order: NGFF puts time, then channel, then space axes");
 
-    // A scale for the whole image, if given, multiplies each level's.
-    const auto scaleOf = [&](const json& transforms, const std::string& field) {
-        std::vector<double> scale(axes.size(), 1.0);
-        if (transforms.is_null()) return scale;
+    // The transforms of one type in a list of coordinateTransformations, per axis: scales
+    // (positive) multiply, translations (any finite number; NGFF applies them after the
+    // scale) add. A scale for the whole image, if given, multiplies each level's.
+    const auto transformOf = [&](const json& transforms, const std::string& field, const std::string& type) {
+        const bool scale = type == "scale";
+        std::vector<double> combined(axes.size(), scale ? 1.0 : 0.0);
+        if (transforms.is_null()) return combined;
         if (!transforms.is_array()) bad(where, fmt::format("{} must be a list", field));
         for (const json& transform : transforms) {
-            if (!transform.is_object() || !transform.contains("type") || transform["type"] != "scale") continue;
-            const json& values = transform.contains("scale") ? transform["scale"] : json();
+            if (!transform.is_object() || !transform.contains("type") || transform["type"] != type) continue;
+            const json& values = transform.contains(type) ? transform[type] : json();
             if (!values.is_array() || values.size() != axes.size())
-                bad(where, fmt::format("{} scale must list {} numbers, one per axis", field, axes.size()));
+                bad(where, fmt::format("{} {} must list {} numbers, one per axis", field, type, axes.size()));
             for (std::size_t i = 0; i < axes.size(); ++i) {
-                if (!values[i].is_number() || !(values[i].get<double>() > 0) || !std::isfinite(values[i].get<double>()))
-                    bad(where, fmt::format("{} scale[{}] must be a positive number, not {}", field, i, values[i].dump()));
-                scale[i] *= values[i].get<double>();
+                const bool number = values[i].is_number() && std::isfinite(values[i].get<double>());
+                if (!number || (scale && !(values[i].get<double>() > 0)))
+                    bad(where, fmt::format("{} {}[{}] must be a {}number, not {}", field, type, i, scale ? "positive " : "",
+                                           values[i].dump()));
+                if (scale) combined[i] *= values[i].get<double>();
+                else combined[i] += values[i].get<double>();
             }
         }
-        return scale;
+        return combined;
     };
-    // Translations, where given, place a level's first voxel (NGFF: after its scale).
+    const auto scaleOf = [&](const json& transforms, const std::string& field) { return transformOf(transforms, field, "scale"); };
     const auto translationOf = [&](const json& transforms, const std::string& field) {
-        std::vector<double> translation(axes.size(), 0.0);
-        if (!transforms.is_array()) return translation;  // scaleOf has refused anything else
-        for (const json& transform : transforms) {
-            if (!transform.is_object() || !transform.contains("type") || transform["type"] != "translation") continue;
-            const json& values = transform.contains("translation") ? transform["translation"] : json();
-            if (!values.is_array() || values.size() != axes.size())
-                bad(where, fmt::format("{} translation must list {} numbers, one per axis", field, axes.size()));
-            for (std::size_t i = 0; i < axes.size(); ++i) {
-                if (!values[i].is_number() || !std::isfinite(values[i].get<double>()))
-                    bad(where, fmt::format("{} translation[{}] must be a number, not {}", field, i, values[i].dump()));
-                translation[i] += values[i].get<double>();
-            }
-        }
-        return translation;
+        return transformOf(transforms, field, "translation");
     };
     const json image_transforms =
         image.contains("coordinateTransformations") ? image["coordinateTransformations"] : json();
