@@ -13,6 +13,7 @@ tinviz_add_fuzzer(fuzz_stack_loader stack_loader_fuzzer.cpp tinviz::io spdlog::s
 tinviz_add_fuzzer(fuzz_scene scene_fuzzer.cpp tinviz::host spdlog::spdlog)
 tinviz_add_fuzzer(fuzz_camera_path camera_path_fuzzer.cpp tinviz::host spdlog::spdlog)
 tinviz_add_fuzzer(fuzz_scene_patch scene_patch_fuzzer.cpp tinviz::host spdlog::spdlog)
+tinviz_add_fuzzer(fuzz_zarr_store zarr_store_fuzzer.cpp tinviz::host spdlog::spdlog)
 
 # Writes the TIFF seeds of corpus/stack_loader (run by scripts/make-fuzz-seeds.sh, not by
 # the fuzz run: the seeds are committed). A plain program, not a fuzzer.

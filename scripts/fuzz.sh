@@ -10,7 +10,7 @@ seconds="${1:-60}"
 
 cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DTINVIZ_FUZZ=ON -DTINVIZ_BUILD_TESTS=OFF >/dev/null
-targets=(${FUZZ_TARGETS:-fuzz_stack_loader fuzz_scene fuzz_camera_path fuzz_scene_patch})
+targets=(${FUZZ_TARGETS:-fuzz_stack_loader fuzz_scene fuzz_camera_path fuzz_scene_patch fuzz_zarr_store})
 cmake --build build-fuzz -j2 --target "${targets[@]}"
 
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
