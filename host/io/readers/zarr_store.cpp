@@ -508,11 +508,12 @@ public:
                 if ((*channels)[c]) return true;
             return false;
         };
-        for (std::uint64_t c = 0; c < chunkCount(shape[C], size[C]); ++c)
-            if (wanted(c))
+        for (std::uint64_t c = 0; c < chunkCount(shape[C], size[C]); ++c) {
+            if (!wanted(c)) continue;
             for (std::uint64_t z = 0; z < chunkCount(shape[Z], size[Z]); ++z)
                 for (std::uint64_t y = 0; y < chunkCount(shape[Y], size[Y]); ++y)
                     for (std::uint64_t x = 0; x < chunkCount(shape[X], size[X]); ++x) chunks_.push_back({{0, c, z, y, x}});
+        }
         chunk_bytes_ = std::size_t(size[T] * size[C] * size[Z] * size[Y] * size[X]) * width_;
     }
 
