@@ -689,16 +689,23 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
              * distance in the lane's block of 8³ cells is 0, its summary gives the union of the
              * block's masks and the cell's bytes are not read (a channel of the union that
              * cannot show in the cell classifies to 0 there). docs/large-stacks.md, "Block
-             * summaries". */
-            const int8 block = summary_offset + ((cell[2] >> TZ_SUMMARY_SHIFT) * blocks_y +
-                                                 (cell[1] >> TZ_SUMMARY_SHIFT)) * blocks_x +
-                               (cell[0] >> TZ_SUMMARY_SHIFT);
-            const int8 summary = tz_gather_uchar(block_summaries, select((int8)summary_offset, block, located));
-            const int8 unknown = located & (summary == 0);
-            int8 free_cells = 0, cell_masks = summary - 1;
-            if (tz_any(unknown)) {
-                free_cells = select((int8)0, tz_gather_uchar(distance_field, safe_index), unknown);
-                cell_masks = select(cell_masks, tz_gather_uchar(channel_masks, safe_index), unknown);
+             * summaries". A level without summaries (offset -1: one the cache holds) reads the
+             * distance here and the mask only where the packet does not jump, as before them. */
+            int8 free_cells, cell_masks = 0;
+            if (summary_offset >= 0) {
+                const int8 block = summary_offset + ((cell[2] >> TZ_SUMMARY_SHIFT) * blocks_y +
+                                                     (cell[1] >> TZ_SUMMARY_SHIFT)) * blocks_x +
+                                   (cell[0] >> TZ_SUMMARY_SHIFT);
+                const int8 summary = tz_gather_uchar(block_summaries, select((int8)summary_offset, block, located));
+                const int8 unknown = located & (summary == 0);
+                free_cells = 0;
+                cell_masks = summary - 1;
+                if (tz_any(unknown)) {
+                    free_cells = select((int8)0, tz_gather_uchar(distance_field, safe_index), unknown);
+                    cell_masks = select(cell_masks, tz_gather_uchar(channel_masks, safe_index), unknown);
+                }
+            } else {
+                free_cells = tz_gather_uchar(distance_field, safe_index);
             }
 #else
             const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
@@ -741,6 +748,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
             }
 #endif
 #if !TZ_LOD
+            if (summary_offset < 0) cell_masks = tz_gather_uchar(channel_masks, safe_index);
             active = select((int8)0, cell_masks, here & (free_cells == 0));
 #else
             active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));

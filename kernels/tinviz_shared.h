@@ -179,7 +179,8 @@ typedef struct TzGridParams {
     tz_int32 cell_offset;
     /* Where the level's block summaries start (the packet kernel's, 2^TZ_SUMMARY_SHIFT cells a
      * block edge, blocks x fastest): 1 + the union of the block's channel masks where every
-     * cell of it has distance 0, else 0 (the cells' own bytes tell). */
+     * cell of it has distance 0, else 0 (the cells' own bytes tell); -1 for a level without
+     * summaries. */
     tz_int32 summary_offset;
     tz_int32 pad1;
 } TzGridParams;

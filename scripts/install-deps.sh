@@ -21,7 +21,8 @@ packages=(
   # the Python module (python/) and its tests: pybind11 and Debian's Python 3.11 with numpy,
   # tifffile and Pillow (what the tests write and read stacks and images with)
   pybind11-dev python3-dev python3-numpy python3-pytest python3-tifffile python3-pil python3-venv
-  # the OME-Zarr tests (tests/io/zarr_python_test.py) write their stores with zarr 2.13
+  # the OME-Zarr tests (tests/python/test_zarr.py, the browser test's store) write their stores
+  # with zarr 2.13
   python3-zarr python3-numcodecs
   # napari's tests (tests/napari/, napari itself from PyPI: scripts/napari-venv.sh): a virtual X
   # server with Mesa's OpenGL, and what the Qt of PyQt5's wheel loads for its xcb platform

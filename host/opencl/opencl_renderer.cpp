@@ -210,7 +210,7 @@ struct OpenClRenderer::State {
     // summary_offset), for the packet kernel's single-level variant; rebuilt from `masks` and
     // `fields` on the first frame after they change.
     std::vector<std::uint8_t> block_summaries;
-    std::size_t summary_count = 0;  // blocks of all levels built
+    std::size_t summary_count = 0;  // blocks of the levels that have summaries
     std::size_t uniform_blocks = 0;  // of them, those with every distance 0
     bool summaries_stale = true;
     cl::Buffer summary_buffer;
@@ -575,10 +575,15 @@ struct OpenClRenderer::State {
             g.distance_unit_um = float(std::min({v.spacing_um[0], v.spacing_um[1], v.spacing_um[2]}));
             g.voxel_offset = std::uint32_t(voxel_offset);
             g.cell_offset = int(cell_offset);
-            g.summary_offset = int(summary_count);
-            summary_count += summaryBlocks(level_cells[std::size_t(level)], 0) *
-                             summaryBlocks(level_cells[std::size_t(level)], 1) *
-                             summaryBlocks(level_cells[std::size_t(level)], 2);
+            // Summaries only for levels the device's cache cannot hold (hasSummaries); the
+            // others' -1 tells the kernel to read every cell's bytes without looking for one.
+            g.summary_offset = -1;
+            if (hasSummaries(level)) {
+                g.summary_offset = int(summary_count);
+                summary_count += summaryBlocks(level_cells[std::size_t(level)], 0) *
+                                 summaryBlocks(level_cells[std::size_t(level)], 1) *
+                                 summaryBlocks(level_cells[std::size_t(level)], 2);
+            }
             voxel_offset += layout.paddedVoxelCount() * std::size_t(channels);
             // Each level's cells start at a multiple of 32: its flags start a word.
             const PhaseTimer flags_timer;
@@ -636,39 +641,40 @@ struct OpenClRenderer::State {
             spdlog::debug("level of detail: {} levels uploaded in {:.1f} ms", levels, msSince(start));
     }
 
+    // Whether level l gets block summaries: larger than the device's cache. In a level the
+    // cache holds, the cells' bytes are cheap to read and their masks save samples (the union
+    // of a block's masks costs the phantom 1.19x its frame; measured, docs/large-stacks.md).
+    bool hasSummaries(int l) const {
+        if (!options.block_summaries) return false;
+        const std::uint64_t least =
+            options.block_summary_min_bytes ? options.block_summary_min_bytes : device.global_memory_cache;
+        const std::uint64_t level_bytes = level_cells[std::size_t(l)].count() * 2 +
+                                          std::uint64_t(levelVolume(l).voxelCount()) * volume.channels.size() * sampleBytes();
+        return level_bytes >= least;
+    }
+
     // Blocks of 8³ cells along axis a of a level (the last block partial).
     static std::size_t summaryBlocks(const CellGrid& g, int a) {
         constexpr int edge = 1 << TZ_SUMMARY_SHIFT;
         return std::size_t((g.cells[std::size_t(a)] + edge - 1) / edge);
     }
 
-    // The block summaries of the levels built, from `masks` and `fields`: where every cell of
-    // the block has distance 0, 1 + the union of its cells' masks, else 0. A channel of the
-    // union that cannot show in a cell classifies to opacity 0 there, so sampling it adds
-    // exactly nothing. Where the masks do not cover the levels (no classification yet), all 0:
-    // the kernel reads the cells.
+    // The block summaries of the levels that have them (hasSummaries), from `masks` and
+    // `fields`: where every cell of the block has distance 0, 1 + the union of its cells'
+    // masks, else 0. A channel of the union that cannot show in a cell classifies to opacity 0
+    // there, so sampling it adds exactly nothing. Where the masks do not cover the levels (no
+    // classification yet), all 0: the kernel reads the cells.
     void summarise() {
         constexpr int edge = 1 << TZ_SUMMARY_SHIFT;
         summary_buffer = cl::Buffer();  // before its memory changes
         block_summaries.assign(std::max<std::size_t>(summary_count, 1), 0);
         int summarised_levels = 0;
-        const bool covered = options.block_summaries && levels_built > 0 && masks.size() == cellsOfEveryLevel() &&
-                             fields.size() == masks.size();
+        const bool covered = levels_built > 0 && masks.size() == cellsOfEveryLevel() && fields.size() == masks.size();
         const PhaseTimer timer;
         if (covered) {
-            // Tasks: (level, z block), of the levels too large for the device's cache: in a
-            // level the cache holds, the cells' bytes are cheap to read and their masks save
-            // samples (the union costs the phantom 1.19x its frame; measured,
-            // docs/large-stacks.md), so its blocks stay 0.
-            const std::uint64_t least = options.block_summary_min_bytes ? options.block_summary_min_bytes
-                                                                        : device.global_memory_cache;
-            const std::uint64_t sample_bytes = sampleBytes();
-            std::vector<std::pair<int, std::size_t>> tasks;
+            std::vector<std::pair<int, std::size_t>> tasks;  // (level, z block)
             for (int l = 0; l < levels_built; ++l) {
-                const std::uint64_t level_bytes = level_cells[std::size_t(l)].count() * 2 +
-                                                  std::uint64_t(levelVolume(l).voxelCount()) *
-                                                      volume.channels.size() * sample_bytes;
-                if (level_bytes < least) continue;
+                if (grids[std::size_t(l)].summary_offset < 0) continue;
                 ++summarised_levels;
                 for (std::size_t bz = 0; bz < summaryBlocks(level_cells[std::size_t(l)], 2); ++bz) tasks.emplace_back(l, bz);
             }

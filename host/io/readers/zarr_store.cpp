@@ -648,14 +648,13 @@ private:
         });
     }
 
-public:
-    // A float chunk's NaN or infinity is refused as in level 0 (the mapping has no place for it).
+    // A float chunk's NaN or infinity is refused as in level 0 (the mapping has no place for
+    // it); widenRange is the check, its range is not needed.
     static void widenRangeChecked(const ZarrArray& array, const unsigned char* start, const FirstTimePoint::Row& row) {
         ValueRange unused;
         widenRange(unused, start, row.length, row.length, array.samples, array.name, "");
     }
 
-private:
     fs::path store_;
     Multiscales multiscales_;
     FileSamples samples_;
