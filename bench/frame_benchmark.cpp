@@ -59,6 +59,7 @@ OpenClOptions rendererOptions(const FrameBenchmarkOptions& o, RayKernel kernel, 
     OpenClOptions cl;
     cl.device = o.device;
     cl.kernel = kernel;
+    cl.packet_lanes = o.packet_lanes;
     cl.single_level_frames = single_level_frames;
     return cl;
 }
@@ -70,6 +71,7 @@ struct WarmRenderer {
     const Volume& volume;
     const FrameBenchmarkOptions& options;
     RenderSetup first_frame;
+    BenchmarkResult& result;  // notes the device and the packet kernel's lanes
     OpenClRenderer renderer;
     struct Other {
         bool single_level_frames;
@@ -77,12 +79,13 @@ struct WarmRenderer {
     };
     std::vector<Other> others;
 
-    WarmRenderer(const Volume& v, const FrameBenchmarkOptions& o, const RenderSetup& first, BenchmarkResult& result)
-        : volume(v), options(o), first_frame(first), renderer(v, rendererOptions(o, o.kernel)) {
+    WarmRenderer(const Volume& v, const FrameBenchmarkOptions& o, const RenderSetup& first, BenchmarkResult& r)
+        : volume(v), options(o), first_frame(first), result(r), renderer(v, rendererOptions(o, o.kernel)) {
         if (result.device.empty()) {
             result.device = renderer.device().name;
             result.platform = renderer.device().platform;
         }
+        noteLanes(renderer);
         // First frame: program build (or cache load), classification, upload, lazy driver work.
         renderer.render(first);
     }
@@ -95,7 +98,12 @@ struct WarmRenderer {
         others.push_back({c.single_level_frames, std::make_unique<OpenClRenderer>(
                                                      volume, rendererOptions(options, kernel, c.single_level_frames))});
         others.back().renderer->render(first_frame);
+        noteLanes(*others.back().renderer);
         return *others.back().renderer;
+    }
+
+    void noteLanes(const OpenClRenderer& r) {
+        if (r.kernel() == RayKernel::Packet) result.packet_lanes = r.raysPerWorkItem();
     }
 };
 
@@ -398,8 +406,8 @@ BenchmarkResult runOrbitBenchmark(const std::string& name, const Volume& volume,
 
 void printTableHeader(const BenchmarkResult& r) {
     const bool orbit = r.mode == "orbit";
-    fmt::print("device: {} ({}), {}x{} frames, {}; OpenCL: {} after {} warm-up frames\n", r.device, r.platform,
-               r.width, r.height, orbit ? "the scene's shading, --orbit cameras" : "shading on, orbiting camera",
+    fmt::print("device: {} ({}){}, {}x{} frames, {}; OpenCL: {} after {} warm-up frames\n", r.device, r.platform,
+               r.packet_lanes > 0 ? fmt::format(", packets of {} rays", r.packet_lanes) : std::string(), r.width, r.height, orbit ? "the scene's shading, --orbit cameras" : "shading on, orbiting camera",
                orbit ? fmt::format("one frame per camera, median of {}", r.frames)
                      : fmt::format("median of {} frames", r.frames),
                r.warmup_frames);
@@ -463,6 +471,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
     doc["mode"] = r.mode;
     doc["date"] = r.date_utc;
     doc["device"] = {{"name", r.device}, {"platform", r.platform}};
+    if (r.packet_lanes > 0) doc["device"]["packet_lanes"] = r.packet_lanes;
     doc["width"] = r.width;
     doc["height"] = r.height;
     doc["frames"] = r.frames;

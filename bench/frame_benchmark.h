@@ -71,6 +71,7 @@ struct FrameBenchmarkOptions {
     int warmup_frames = 2;             // untimed OpenCL frames before each configuration
     std::string device;                // --device
     RayKernel kernel = RayKernel::Auto;  // --kernel: of the configurations without a kernel of their own
+    int packet_lanes = 0;              // --packet-lanes: 8 or 16 rays a packet; 0: the device's
     std::vector<std::string> specimens{"phantom", "mesc", "coloc"};
     std::string data_dir = "../shared/data";
     std::vector<std::string> configurations;  // keys of kConfigurations; empty: the mode's default
@@ -139,6 +140,7 @@ struct BenchmarkResult {
     std::string mode;            // "specimens" or "orbit"
     std::string date_utc;        // ISO 8601
     std::string device, platform;
+    int packet_lanes = 0;  // the packet kernel's rays a work-item on this device (0: not run)
     int width = 0, height = 0;
     int frames = 0, reference_frames = 0, warmup_frames = 0;
     std::string sampling;

@@ -19,7 +19,8 @@ same comparison moved by 2-3 % from one run to the next.
     PYTHONPATH=build/python /usr/bin/python3 bench/kernel_ab.py STACK --scene SCENE /tmp/base kernels
 
 A folder may be given as FOLDER@SCENE to render it with another scene (e.g. shading off), which
-times a part of the frame's work rather than a kernel. With --check the frames are compared too
+times a part of the frame's work rather than a kernel, and as FOLDER#LANES (8 or 16) to cast its
+packets with that many rays (TINVIZ_PACKET_LANES; otherwise the device's choice). With --check the frames are compared too
 and any difference is printed (kernel changes meant to be exact must show none).
 """
 import argparse
@@ -86,6 +87,11 @@ def main():
     renderers, scenes = [], []
     for folder in args.folders:
         path, _, scene_file = folder.partition("@")
+        path, _, lanes = path.partition("#")
+        if lanes:
+            os.environ["TINVIZ_PACKET_LANES"] = lanes
+        else:
+            os.environ.pop("TINVIZ_PACKET_LANES", None)
         if not os.path.isfile(os.path.join(path, "raycast_packet.cl")):
             sys.exit(f"{path}: not a kernel folder (no raycast_packet.cl)")
         os.environ["TINVIZ_KERNEL_DIR"] = path

@@ -1,12 +1,12 @@
-/* raycast_packet.cl — the ray casting kernel for CPU devices: a packet of 8 rays per work-item,
- * the rays in the lanes of OpenCL's 8-wide vector types.
+/* raycast_packet.cl — the ray casting kernel for CPU devices: a packet of 8 or 16 rays per
+ * work-item (TZ_LANES), the rays in the lanes of OpenCL's 8- or 16-wide vector types.
  *
  * Why a second kernel: on a CPU, PoCL runs a work-group's work-items as iterations of a loop and
  * vectorises that loop only where all work-items take the same path. In raycast.cl every ray's
  * sample loop has its own trip count (its own entry, exit, jumps and termination), so each ray
  * runs in scalar code. Here the sample loop belongs to the packet: the lanes step together,
  * each lane masked off once its ray has left the volume or terminated, and the per-sample
- * arithmetic is written in float8/int8, which PoCL compiles to AVX2/AVX-512 instructions. (Lane
+ * arithmetic is written in floatL/intL, which PoCL compiles to AVX2/AVX-512 instructions. (Lane
  * loops left to LLVM's auto-vectoriser were not vectorised: PoCL 3.1 reports unknown
  * dependences through the private arrays; docs/performance.md.) Reads of the volume, the tables
  * and the encodings stay per lane (x86 has no byte gathers).
@@ -51,7 +51,33 @@
 
 #include "tinviz_shared.h"
 
+/* Rays per packet: 8 (float8, one AVX2 register) or 16 (float16, one AVX-512 register). The host
+ * takes 16 where the device prefers 16-wide floats: on an AVX-512 CPU 0.95× the frame of 8 lanes,
+ * the same pixels; on AVX2 a float16 is two registers and the 24 vertex vectors would not fit
+ * (docs/performance.md, "Sixteen lanes"). floatL, intL and uintL are the lane vectors, and a
+ * helper's L suffix says it works on them. */
+#ifndef TZ_LANES
 #define TZ_LANES 8
+#endif
+#define TZ_CAT_(a, b) a##b
+#define TZ_CAT(a, b) TZ_CAT_(a, b)
+typedef TZ_CAT(float, TZ_LANES) floatL;
+typedef TZ_CAT(int, TZ_LANES) intL;
+typedef TZ_CAT(uint, TZ_LANES) uintL;
+#define convert_floatL TZ_CAT(convert_float, TZ_LANES)
+#define convert_intL TZ_CAT(convert_int, TZ_LANES)
+#define as_uintL TZ_CAT(as_uint, TZ_LANES)
+#define as_intL TZ_CAT(as_int, TZ_LANES)
+#define vloadL TZ_CAT(vload, TZ_LANES)
+#define vstoreL TZ_CAT(vstore, TZ_LANES)
+/* F(j) for each lane j, comma-separated, j in hexadecimal as OpenCL's .sj names the lanes. */
+#if TZ_LANES == 8
+#define TZ_EACH_LANE(F) F(0), F(1), F(2), F(3), F(4), F(5), F(6), F(7)
+#elif TZ_LANES == 16
+#define TZ_EACH_LANE(F) F(0), F(1), F(2), F(3), F(4), F(5), F(6), F(7), F(8), F(9), F(a), F(b), F(c), F(d), F(e), F(f)
+#else
+#error "TZ_LANES is 8 or 16"
+#endif
 /* A packet's pixels: TZ_PACKET_COLUMNS × (TZ_LANES / TZ_PACKET_COLUMNS), lane j at column
  * j % TZ_PACKET_COLUMNS of row j / TZ_PACKET_COLUMNS. Two rows of four agree more on cells, jumps
  * and stops than eight in a row: 0.93–0.95× the frame, the same pixels (docs/performance.md). The
@@ -65,7 +91,7 @@
 #define TZ_PACKET_ROWS (TZ_LANES / TZ_PACKET_COLUMNS)
 
 /* All channels of one voxel in one load, as 32-bit words: 8-bit samples four to a word, 16-bit
- * ones two (at most 8 channels: 4 words). Eight lanes' voxels are moved into lanes word by word,
+ * ones two (at most 8 channels: 4 words). The lanes' voxels are moved into lanes word by word,
  * one insert per lane, and each channel is then a shift and a mask of its word: converting the
  * samples to floats first and transposing those took three shuffles per lane and channel
  * (docs/decisions.md). The host pads the voxel buffer by 8 samples for the last voxel's
@@ -79,23 +105,26 @@ inline uint4 tz_voxel_words(global const TZ_SAMPLE_T* voxel) {
     return as_uint4(vload16(0, p));
 }
 
-/* One vertex of eight lanes, all channels, from channel-interleaved voxels: `at` is each lane's
+/* One vertex of every lane, all channels, from channel-interleaved voxels: `at` is each lane's
  * voxel in samples from p; where `take`, values[l][n] becomes channel l's sample. */
-inline void tz_read_vertex8(global const TZ_SAMPLE_T* p, uint8 at, int8 take, int n,
-                            float8 values[TZ_CHANNELS][8]) {
-    const uint4 b0 = tz_voxel_words(p + at.s0), b1 = tz_voxel_words(p + at.s1), b2 = tz_voxel_words(p + at.s2),
-                b3 = tz_voxel_words(p + at.s3), b4 = tz_voxel_words(p + at.s4), b5 = tz_voxel_words(p + at.s5),
-                b6 = tz_voxel_words(p + at.s6), b7 = tz_voxel_words(p + at.s7);
-    uint8 words[4];
-    words[0] = (uint8)(b0.x, b1.x, b2.x, b3.x, b4.x, b5.x, b6.x, b7.x);
-    words[1] = TZ_VOXEL_WORDS > 1 ? (uint8)(b0.y, b1.y, b2.y, b3.y, b4.y, b5.y, b6.y, b7.y) : (uint8)0u;
-    words[2] = TZ_VOXEL_WORDS > 2 ? (uint8)(b0.z, b1.z, b2.z, b3.z, b4.z, b5.z, b6.z, b7.z) : (uint8)0u;
-    words[3] = TZ_VOXEL_WORDS > 3 ? (uint8)(b0.w, b1.w, b2.w, b3.w, b4.w, b5.w, b6.w, b7.w) : (uint8)0u;
+inline void tz_read_vertexL(global const TZ_SAMPLE_T* p, uintL at, intL take, int n,
+                            floatL values[TZ_CHANNELS][8]) {
+#define TZ_READ_WORDS(j) b##j = tz_voxel_words(p + at.s##j)
+    const uint4 TZ_EACH_LANE(TZ_READ_WORDS);
+#define TZ_WORD_X(j) b##j.x
+#define TZ_WORD_Y(j) b##j.y
+#define TZ_WORD_Z(j) b##j.z
+#define TZ_WORD_W(j) b##j.w
+    uintL words[4];
+    words[0] = (uintL)(TZ_EACH_LANE(TZ_WORD_X));
+    words[1] = TZ_VOXEL_WORDS > 1 ? (uintL)(TZ_EACH_LANE(TZ_WORD_Y)) : (uintL)0u;
+    words[2] = TZ_VOXEL_WORDS > 2 ? (uintL)(TZ_EACH_LANE(TZ_WORD_Z)) : (uintL)0u;
+    words[3] = TZ_VOXEL_WORDS > 3 ? (uintL)(TZ_EACH_LANE(TZ_WORD_W)) : (uintL)0u;
     const uint mask = (1u << TZ_SAMPLE_BITS) - 1u;
     #pragma unroll
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         const int bit = l * TZ_SAMPLE_BITS;
-        const float8 fetched = convert_float8((words[bit / 32] >> (uint)(bit % 32)) & mask);
+        const floatL fetched = convert_floatL((words[bit / 32] >> (uint)(bit % 32)) & mask);
         values[l][n] = select(values[l][n], fetched, take);
     }
 }
@@ -109,49 +138,59 @@ inline uint tz_brick_slab(constant const TzGridParams* g, int shift) {
     return tz_brick_row(g, shift) * (uint)(g->padded_size[1] >> shift);
 }
 
-/* raycast.cl's empty-space jump, in samples, for eight lanes' free radii. */
-#define TZ_JUMP8(free_cells, unit, step) (convert_int8(ceil(convert_float8(free_cells) * (unit) / (step))) - 1)
+/* raycast.cl's empty-space jump, in samples, for the lanes' free radii. */
+#define TZ_JUMP_L(free_cells, unit, step) (convert_intL(ceil(convert_floatL(free_cells) * (unit) / (step))) - 1)
 
 /* Per-lane reads: p[i] for each lane's index. Lanes masked off must pass a valid index (0). */
-inline float8 tz_gather_float(global const float* p, int8 i) {
-    return (float8)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7]);
-}
-inline int8 tz_gather_uchar(global const uchar* p, int8 i) {
-    return (int8)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7]);
-}
-inline int8 tz_gather_uint(global const uint* p, int8 i) {
-    return (int8)((int)p[i.s0], (int)p[i.s1], (int)p[i.s2], (int)p[i.s3], (int)p[i.s4], (int)p[i.s5],
-                  (int)p[i.s6], (int)p[i.s7]);
-}
+#define TZ_AT(j) p[i.s##j]
+#define TZ_INT_AT(j) (int)p[i.s##j]
+inline floatL tz_gather_float(global const float* p, intL i) { return (floatL)(TZ_EACH_LANE(TZ_AT)); }
+inline intL tz_gather_uchar(global const uchar* p, intL i) { return (intL)(TZ_EACH_LANE(TZ_AT)); }
+inline intL tz_gather_uint(global const uint* p, intL i) { return (intL)(TZ_EACH_LANE(TZ_INT_AT)); }
 
 /* any() of a lane mask without branches: PoCL's any() tests the lanes one by one, each test a
  * branch that depends on the data (measured: docs/performance.md). */
-inline int tz_any(int8 v) {
+inline int tz_any(intL v) {
+#if TZ_LANES == 16
+    const int8 h = v.lo | v.hi;
+    const int4 a = h.lo | h.hi;
+#else
     const int4 a = v.lo | v.hi;
+#endif
     const int2 b = a.lo | a.hi;
     return (b.x | b.y) < 0;
 }
 
-inline int tz_min_lane(int8 v) {
+inline int tz_min_lane(intL v) {
+#if TZ_LANES == 16
+    const int8 h = min(v.lo, v.hi);
+    const int4 a = min(h.lo, h.hi);
+#else
     const int4 a = min(v.lo, v.hi);
+#endif
     const int2 b = min(a.lo, a.hi);
     return min(b.x, b.y);
 }
 
-inline int tz_max_lane(int8 v) {
+inline int tz_max_lane(intL v) {
+#if TZ_LANES == 16
+    const int8 h = max(v.lo, v.hi);
+    const int4 a = max(h.lo, h.hi);
+#else
     const int4 a = max(v.lo, v.hi);
+#endif
     const int2 b = max(a.lo, a.hi);
     return max(b.x, b.y);
 }
 
-/* tz_intersect_slabs' step for one axis, eight rays from one origin: narrows [t0, t1] to the
+/* tz_intersect_slabs' step for one axis, the lanes' rays from one origin: narrows [t0, t1] to the
  * slab [lo, hi]; a ray parallel to it stays as it is, or misses (hit cleared) outside it. */
-inline void tz_slab8(float origin, float8 dir, float lo, float hi, float8* t0, float8* t1, int8* hit) {
-    const int8 parallel = dir == 0.0f;
+inline void tz_slabL(float origin, floatL dir, float lo, float hi, floatL* t0, floatL* t1, intL* hit) {
+    const intL parallel = dir == 0.0f;
     if (origin < lo || origin > hi) *hit &= ~parallel;
-    const float8 inv = 1.0f / dir;
-    const float8 ta = (lo - origin) * inv, tb = (hi - origin) * inv;
-    const int8 swap = ta > tb;
+    const floatL inv = 1.0f / dir;
+    const floatL ta = (lo - origin) * inv, tb = (hi - origin) * inv;
+    const intL swap = ta > tb;
     *t0 = select(fmax(*t0, select(ta, tb, swap)), *t0, parallel);
     *t1 = select(fmin(*t1, select(tb, ta, swap)), *t1, parallel);
 }
@@ -166,8 +205,8 @@ inline float4 tz_pick4(float8 r, float8 g, float8 b, uint4 m) {
 }
 
 /* Eight lanes' RGB into an image of RGB triples, lane j at pixel at[j] (none where negative). */
-inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r, float8 g, float8 b) {
-    if (at[0] >= 0 && at[TZ_LANES - 1] == at[0] + TZ_LANES - 1) {
+inline void tz_store_rgb8(global float* image, const int at[8], float8 r, float8 g, float8 b) {
+    if (at[0] >= 0 && at[7] == at[0] + 7) {
         /* Eight consecutive pixels (an adaptive pass's list): 24 floats in a row. */
         global float* p = image + 3 * at[0];
         vstore8(tz_pick8(r, g, b, (uint8)(0, 8, 16, 1, 9, 17, 2, 10)), 0, p);
@@ -175,7 +214,7 @@ inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r,
         vstore8(tz_pick8(r, g, b, (uint8)(13, 21, 6, 14, 22, 7, 15, 23)), 2, p);
         return;
     }
-#if TZ_PACKET_COLUMNS == 4 && TZ_LANES == 8
+#if TZ_PACKET_COLUMNS == 4
     if (at[0] >= 0 && at[3] == at[0] + 3 && at[4] >= 0 && at[7] == at[4] + 3) {
         /* A frame's packet inside the image: two rows of four pixels, 12 floats each. */
         global float* p = image + 3 * at[0];
@@ -187,48 +226,59 @@ inline void tz_store_rgb8(global float* image, const int at[TZ_LANES], float8 r,
         return;
     }
 #endif
-    float r_l[TZ_LANES], g_l[TZ_LANES], b_l[TZ_LANES];
+    float r_l[8], g_l[8], b_l[8];
     vstore8(r, 0, r_l);
     vstore8(g, 0, g_l);
     vstore8(b, 0, b_l);
-    for (int j = 0; j < TZ_LANES; ++j)
+    for (int j = 0; j < 8; ++j)
         if (at[j] >= 0) vstore3((float3)(r_l[j], g_l[j], b_l[j]), at[j], image);
 }
 
-/* tz_lod_shift for eight lanes' levels (a lane not yet on a level, -1, counts as level 0). */
-inline int8 tz_lod_shift8(int8 level) {
-    return select((int8)0, level + 1, level > 0);
+/* The lanes' RGB: sixteen lanes as two halves of eight (two rows of four pixels each, or eight
+ * consecutive entries of a list). */
+inline void tz_store_rgbL(global float* image, const int at[TZ_LANES], floatL r, floatL g, floatL b) {
+#if TZ_LANES == 16
+    tz_store_rgb8(image, at, r.lo, g.lo, b.lo);
+    tz_store_rgb8(image, at + 8, r.hi, g.hi, b.hi);
+#else
+    tz_store_rgb8(image, at, r, g, b);
+#endif
 }
 
-/* tz_jitter for eight pixels: the same integer hash, lane by lane. */
-inline float8 tz_jitter8(int8 x, int8 y) {
-    uint8 h = as_uint8(x) * 0x8da6b343u + as_uint8(y) * 0xd8163841u + 0x9e3779b9u;
+/* tz_lod_shift for the lanes' levels (a lane not yet on a level, -1, counts as level 0). */
+inline intL tz_lod_shiftL(intL level) {
+    return select((intL)0, level + 1, level > 0);
+}
+
+/* tz_jitter for the lanes' pixels: the same integer hash, lane by lane. */
+inline floatL tz_jitterL(intL x, intL y) {
+    uintL h = as_uintL(x) * 0x8da6b343u + as_uintL(y) * 0xd8163841u + 0x9e3779b9u;
     h ^= h >> 16;
     h *= 0x7feb352du;
     h ^= h >> 15;
     h *= 0x846ca68bu;
     h ^= h >> 16;
-    return convert_float8(h >> 8) * (1.0f / 16777216.0f);
+    return convert_floatL(h >> 8) * (1.0f / 16777216.0f);
 }
 
-/* tz_locate for eight lanes: each lane's cell (clamped to the grid's last) and place in it. */
-inline void tz_locate8(const float8 og[3], const float8 dg[3], float8 t, const int8 last_cell[3], int8 cell[3],
-                       float8 frac[3]) {
+/* tz_locate for every lane: each lane's cell (clamped to the grid's last) and place in it. */
+inline void tz_locateL(const floatL og[3], const floatL dg[3], floatL t, const intL last_cell[3], intL cell[3],
+                       floatL frac[3]) {
     #pragma unroll
     for (int a = 0; a < 3; ++a) {
-        const float8 g = og[a] + t * dg[a];
-        cell[a] = clamp(convert_int8(g), (int8)0, last_cell[a]);
-        frac[a] = fmin(fmax(g - convert_float8(cell[a]), 0.0f), 1.0f);
+        const floatL g = og[a] + t * dg[a];
+        cell[a] = clamp(convert_intL(g), (intL)0, last_cell[a]);
+        frac[a] = fmin(fmax(g - convert_floatL(cell[a]), 0.0f), 1.0f);
     }
 }
 
-/* E3 and E4 for eight lanes (tz_interpolate, tz_trilinear_gradient). */
-inline float8 tz_interpolate8(const float8 v[8], const float8 w[8]) {
+/* E3 and E4 for every lane (tz_interpolate, tz_trilinear_gradient). */
+inline floatL tz_interpolateL(const floatL v[8], const floatL w[8]) {
     return v[0] * w[0] + v[1] * w[1] + v[2] * w[2] + v[3] * w[3] + v[4] * w[4] + v[5] * w[5] +
            v[6] * w[6] + v[7] * w[7];
 }
 
-inline void tz_gradient8(const float8 v[8], float8 x, float8 y, float8 z, float8 g[3]) {
+inline void tz_gradientL(const floatL v[8], floatL x, floatL y, floatL z, floatL g[3]) {
     g[0] = (1.0f - y) * (v[1] - v[0] + z * (v[4] - v[3] + v[0] - v[1])) +
            y * (v[6] - v[2] + z * (v[7] - v[5] + v[2] - v[6]));
     g[1] = (1.0f - x) * (v[2] - v[0] + z * (v[5] - v[3] + v[0] - v[2])) +
@@ -237,27 +287,28 @@ inline void tz_gradient8(const float8 v[8], float8 x, float8 y, float8 z, float8
            x * (v[4] - v[1] + y * (v[7] - v[6] + v[1] - v[4]));
 }
 
-inline float8 tz_window8(float8 value, float low, float high) {
+inline floatL tz_windowL(floatL value, float low, float high) {
     return fmin(fmax((value - low) / (high - low), 0.0f), 1.0f);
 }
 
-/* tz_lookup for eight lanes; u in [0, 1]. */
-inline float8 tz_lookup8(global const float* table, int size, float8 u) {
-    const float8 f = u * (float)(size - 1);
-    const int8 i = clamp(convert_int8(f), 0, size - 2);
-    const float8 w = f - convert_float8(i);
+/* tz_lookup for every lane; u in [0, 1]. */
+inline floatL tz_lookupL(global const float* table, int size, floatL u) {
+    const floatL f = u * (float)(size - 1);
+    const intL i = clamp(convert_intL(f), 0, size - 2);
+    const floatL w = f - convert_floatL(i);
     /* Entries i and i + 1 of each lane in one read. */
-    const float2 e0 = vload2(0, table + i.s0), e1 = vload2(0, table + i.s1), e2 = vload2(0, table + i.s2),
-                 e3 = vload2(0, table + i.s3), e4 = vload2(0, table + i.s4), e5 = vload2(0, table + i.s5),
-                 e6 = vload2(0, table + i.s6), e7 = vload2(0, table + i.s7);
-    const float8 below = (float8)(e0.x, e1.x, e2.x, e3.x, e4.x, e5.x, e6.x, e7.x);
-    const float8 above = (float8)(e0.y, e1.y, e2.y, e3.y, e4.y, e5.y, e6.y, e7.y);
+#define TZ_ENTRIES(j) e##j = vload2(0, table + i.s##j)
+#define TZ_BELOW(j) e##j.x
+#define TZ_ABOVE(j) e##j.y
+    const float2 TZ_EACH_LANE(TZ_ENTRIES);
+    const floatL below = (floatL)(TZ_EACH_LANE(TZ_BELOW));
+    const floatL above = (floatL)(TZ_EACH_LANE(TZ_ABOVE));
     return below * (1.0f - w) + above * w;
 }
 
-/* tz_pow_int for eight lanes: the same multiplications in the same order. */
-inline float8 tz_pow_int8(float8 x, int n) {
-    float8 result = 1.0f;
+/* tz_pow_int for every lane: the same multiplications in the same order. */
+inline floatL tz_pow_intL(floatL x, int n) {
+    floatL result = 1.0f;
     while (n > 0) {
         if (n & 1) result *= x;
         n >>= 1;
@@ -267,8 +318,9 @@ inline float8 tz_pow_int8(float8 x, int n) {
 }
 
 /* The arguments are raycast.cl's (TZ_RAYCAST_ARGUMENTS), so the host drives both kernels alike.
- * Work-item (gx, gy) casts pixels x = 8·gx + j of row gy (frame mode), or entries 8·gx + j of
- * the pixel list (adaptive sampling's passes). */
+ * Work-item (gx, gy) casts a packet of TZ_PACKET_COLUMNS × TZ_PACKET_ROWS pixels at column
+ * TZ_PACKET_COLUMNS·gx and row TZ_PACKET_ROWS·gy (frame mode), or entries TZ_LANES·gx + j of the
+ * pixel list (adaptive sampling's passes). */
 kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_summaries
 #if TZ_BRICK_CACHE
                               , TZ_BRICK_CACHE_ARGUMENTS
@@ -305,11 +357,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     constant const TzGridParams* level_grid = grid + level;
     const float grid_spacing[3] = {level_grid->spacing_um[0], level_grid->spacing_um[1], level_grid->spacing_um[2]};
 #endif
-    /* Ray set-up, the eight lanes at once: done lane by lane it took 14 % of a coloc frame
+    /* Ray set-up, all lanes at once: done lane by lane it took 14 % of a coloc frame
      * (docs/performance.md). The shared scalar functions' formulas (tz_ray_direction,
      * tz_intersect_slabs, tz_clip_interval, tz_jitter, tz_first_sample, tz_grid_ray), operation
      * for operation, so the rays are the same. */
-    int8 px, py, out8;
+    intL px, py, out_lanes;
     if (pixel_count > 0) {
         int x_l[TZ_LANES], y_l[TZ_LANES], o_l[TZ_LANES];
         for (int j = 0; j < TZ_LANES; ++j) {
@@ -319,58 +371,59 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
             y_l[j] = (int)(packed >> 16);
             o_l[j] = i < pixel_count ? i : -1;
         }
-        px = vload8(0, x_l);
-        py = vload8(0, y_l);
-        out8 = vload8(0, o_l);
+        px = vloadL(0, x_l);
+        py = vloadL(0, y_l);
+        out_lanes = vloadL(0, o_l);
     } else {
-        const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+#define TZ_LANE_NUMBER(j) 0x##j
+        const intL lane = (intL)(TZ_EACH_LANE(TZ_LANE_NUMBER));
         px = TZ_PACKET_COLUMNS * (int)get_global_id(0) + lane % TZ_PACKET_COLUMNS;
         py = TZ_PACKET_ROWS * (int)get_global_id(1) + lane / TZ_PACKET_COLUMNS;
-        out8 = select((int8)-1, py * camera.width + px, (px < camera.width) & (py < camera.height));
+        out_lanes = select((intL)-1, py * camera.width + px, (px < camera.width) & (py < camera.height));
     }
-    vstore8(out8, 0, out);
+    vstoreL(out_lanes, 0, out);
     plane = pixel_count > 0 ? pixel_count : camera.width * camera.height;
-    float8 dir[3];
+    floatL dir[3];
     {
-        const float8 sx = 2.0f * (convert_float8(px) + 0.5f) / (float)camera.width - 1.0f;
-        const float8 sy = 1.0f - 2.0f * (convert_float8(py) + 0.5f) / (float)camera.height;
-        float8 len2 = 0.0f;
+        const floatL sx = 2.0f * (convert_floatL(px) + 0.5f) / (float)camera.width - 1.0f;
+        const floatL sy = 1.0f - 2.0f * (convert_floatL(py) + 0.5f) / (float)camera.height;
+        floatL len2 = 0.0f;
         for (int a = 0; a < 3; ++a) {
             dir[a] = camera.forward[a] + sx * camera.right[a] + sy * camera.up[a];
             len2 += dir[a] * dir[a];
         }
-        const float8 inv_len = 1.0f / sqrt(len2);
+        const floatL inv_len = 1.0f / sqrt(len2);
         for (int a = 0; a < 3; ++a) dir[a] *= inv_len;
     }
-    float8 t_enter = -1e30f, t_box_exit = 1e30f, t_low = -1e30f, t_high = 1e30f;
-    int8 hit = -1, kept = -1;
+    floatL t_enter = -1e30f, t_box_exit = 1e30f, t_low = -1e30f, t_high = 1e30f;
+    intL hit = -1, kept = -1;
     for (int a = 0; a < 3; ++a) {
-        tz_slab8(origin[a], dir[a], 0.0f, box_max[a], &t_enter, &t_box_exit, &hit);
-        tz_slab8(origin[a], dir[a], crop_min[a], crop_max[a], &t_low, &t_high, &kept);
+        tz_slabL(origin[a], dir[a], 0.0f, box_max[a], &t_enter, &t_box_exit, &hit);
+        tz_slabL(origin[a], dir[a], crop_min[a], crop_max[a], &t_low, &t_high, &kept);
     }
     hit &= (t_enter <= t_box_exit) & (t_box_exit >= 0.0f);
     kept &= t_low <= t_high;
     for (int i = 0; i < params->clip_plane_count; ++i) {
         const float* q = planes + 4 * i;
         const float at_origin = q[0] * origin[0] + q[1] * origin[1] + q[2] * origin[2] + q[3];
-        const float8 rate = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
+        const floatL rate = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
         if (at_origin < 0.0f) kept &= rate != 0.0f; /* parallel, on the removed side */
-        const float8 t_plane = -at_origin / rate;
+        const floatL t_plane = -at_origin / rate;
         t_low = select(t_low, fmax(t_low, t_plane), rate > 0.0f);
         t_high = select(t_high, fmin(t_high, t_plane), rate < 0.0f);
     }
     kept &= t_low <= t_high;
-    int8 live = hit & kept & (out8 >= 0); /* -1: still sampling (inside the volume, not terminated) */
-    const float8 t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitter8(px, py) * step : (float8)0.0f);
-    const float8 t_exit = fmin(t_box_exit, t_high);
-    int8 first_k = select((int8)0, convert_int8(ceil((t_low - t_start) / step)), t_low > t_start);
+    intL live = hit & kept & (out_lanes >= 0); /* -1: still sampling (inside the volume, not terminated) */
+    const floatL t_start = fmax(t_enter, 0.0f) + (params->jitter ? tz_jitterL(px, py) * step : (floatL)0.0f);
+    const floatL t_exit = fmin(t_box_exit, t_high);
+    intL first_k = select((intL)0, convert_intL(ceil((t_low - t_start) / step)), t_low > t_start);
 #if !TZ_LOD
     /* In the level's samples: the ray begins on it at k_first rounded up (tz_lod_starts). */
     first_k = (first_k + (1 << shift) - 1) >> shift;
 #endif
-    const int8 k_first = select((int8)0x7fffffff, first_k, live); /* each lane's first sample (clipping) */
+    const intL k_first = select((intL)0x7fffffff, first_k, live); /* each lane's first sample (clipping) */
     float og_l[3][TZ_LANES], dg_l[3][TZ_LANES], dir_l[3][TZ_LANES];
-    for (int a = 0; a < 3; ++a) vstore8(dir[a], 0, dir_l[a]);
+    for (int a = 0; a < 3; ++a) vstoreL(dir[a], 0, dir_l[a]);
 #if TZ_LOD
     /* Level of detail (tz_lod_starts): each lane's first sample index per level. */
     const int levels = params->lod_levels > 1 ? params->lod_levels : 1;
@@ -379,18 +432,18 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     {
         float start_l[TZ_LANES];
         int first_l[TZ_LANES];
-        vstore8(t_start, 0, start_l);
-        vstore8(select((int8)0, k_first, live), 0, first_l);
+        vstoreL(t_start, 0, start_l);
+        vstoreL(select((intL)0, k_first, live), 0, first_l);
         for (int j = 0; j < TZ_LANES; ++j) {
             int K[TZ_MAX_LOD_LEVELS];
             tz_lod_starts(levels, params->lod_scale_um, theta, start_l[j], step, first_l[j], K);
             for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_l[l][j] = K[l];
         }
     }
-    int8 K8[TZ_MAX_LOD_LEVELS];
-    for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K8[l] = vload8(0, K_l[l]);
+    intL K_lanes[TZ_MAX_LOD_LEVELS];
+    for (int l = 0; l < TZ_MAX_LOD_LEVELS; ++l) K_lanes[l] = vloadL(0, K_l[l]);
 #endif
-    float8 og[3], dg[3];
+    floatL og[3], dg[3];
     for (int a = 0; a < 3; ++a) {
 #if TZ_LOD
         og[a] = 0.0f; /* set per lane with its level */
@@ -399,15 +452,15 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
         /* Rays in the level's grid (tz_grid_ray); the per-lane copies are the iso surfaces'. */
         og[a] = origin[a] / grid_spacing[a];
         dg[a] = dir[a] / grid_spacing[a];
-        vstore8(og[a], 0, og_l[a]);
-        vstore8(dg[a], 0, dg_l[a]);
+        vstoreL(og[a], 0, og_l[a]);
+        vstoreL(dg[a], 0, dg_l[a]);
 #endif
     }
 #if TZ_BRICK_CACHE
     /* Level 0 at full resolution (the cache's grid), as raycast.cl. */
     const float spacing0[3] = {cache->spacing_um[0], cache->spacing_um[1], cache->spacing_um[2]};
-    float8 og0[3], dg0[3];
-    int8 last_cell0[3];
+    floatL og0[3], dg0[3];
+    intL last_cell0[3];
     float inv_spacing0[3];
     for (int a = 0; a < 3; ++a) {
         og0[a] = origin[a] / spacing0[a];
@@ -417,9 +470,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     }
     const int E = TZ_CACHE_BRICK_EDGE, A = TZ_CACHE_SLOT_EDGE;
     /* Per lane: the brick last entered, the channels that may show in it, its slot. */
-    int8 cached_brick = -1, brick_channels = 0, brick_slot = (int8)(int)TZ_NOT_RESIDENT;
+    intL cached_brick = -1, brick_channels = 0, brick_slot = (intL)(int)TZ_NOT_RESIDENT;
 #endif
-    float8 tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
+    floatL tau[TZ_CHANNELS], composite[3 * TZ_CHANNELS], combined[3];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         tau[l] = 1.0f;
         composite[3 * l] = composite[3 * l + 1] = composite[3 * l + 2] = 0.0f;
@@ -428,7 +481,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     /* The other modes' state (TZ_MODE_*): MIP maxima; iso surfaces met, lane by lane. */
     int modes[TZ_MAX_CHANNELS];
     int any_other_mode = 0;
-    float8 mip_max[TZ_CHANNELS];
+    floatL mip_max[TZ_CHANNELS];
     float iso_rgb_l[TZ_CHANNELS][3][TZ_LANES], iso_depth_l[TZ_CHANNELS][TZ_LANES];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
         modes[l] = params->channels[l].mode;
@@ -455,12 +508,12 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 #if TZ_LOD
     /* Per lane, what depends on its level (TzGridParams of that level): set when the lane's
      * level changes, a few times per ray. */
-    int8 level = -1;
-    int8 shift = 0;    /* each lane's tz_lod_shift(level): its samples are every 2^shift-th index */
+    intL level = -1;
+    intL shift = 0;    /* each lane's tz_lod_shift(level): its samples are every 2^shift-th index */
     int top_shift = 0; /* the largest shift among the lanes: opacity needs that many squarings */
-    uint8 voxel_offset = 0u, voxel_stride = 1u, channel_stride = 1u, brick_row = 0u, brick_slab = 0u;
-    int8 cells_x = 1, cells_y = 1, cell_offset = 0, table_g = 0, table_h = 0, table_i = 0, last_cell[3];
-    float8 inv_spacing[3], level_step = step, unit = 1.0f;
+    uintL voxel_offset = 0u, voxel_stride = 1u, channel_stride = 1u, brick_row = 0u, brick_slab = 0u;
+    intL cells_x = 1, cells_y = 1, cell_offset = 0, table_g = 0, table_h = 0, table_i = 0, last_cell[3];
+    floatL inv_spacing[3], level_step = step, unit = 1.0f;
     for (int a = 0; a < 3; ++a) {
         last_cell[a] = 0;
         inv_spacing[a] = 1.0f;
@@ -488,16 +541,16 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 #endif
 
     /* Per lane, what depends on the cell alone is fetched when the lane enters a new cell. */
-    int8 cached_cell = -1;
-    int8 homogeneous = 0;
-    float8 values[TZ_CHANNELS][8];
+    intL cached_cell = -1;
+    intL homogeneous = 0;
+    floatL values[TZ_CHANNELS][8];
     for (int l = 0; l < TZ_CHANNELS; ++l)
         for (int n = 0; n < 8; ++n) values[l][n] = 0.0f;
 
     /* Each lane's next sample index (an element of its set S, tz_lod_next); the packet
      * visits the smallest over its live lanes, and the lanes whose next sample it is take it. */
 #if TZ_LOD
-    int8 next = K8[0]; /* k_first, or where the lane begins on a coarser level */
+    intL next = K_lanes[0]; /* k_first, or where the lane begins on a coarser level */
 #else
     /* One level: S is every 2^shift-th sample index, and the lanes step together (one k, in
      * the level's samples). */
@@ -506,52 +559,52 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     for (;;) {
 #if TZ_LOD
         if (!tz_any(live)) break;
-        const int k = tz_min_lane(select((int8)0x7fffffff, next, live));
-        const float8 t = t_start + (float)k * step;
-        const int8 at = live & (next == (int8)k);
+        const int k = tz_min_lane(select((intL)0x7fffffff, next, live));
+        const floatL t = t_start + (float)k * step;
+        const intL at = live & (next == (intL)k);
         live &= ~(at & (t > t_exit));
-        const int8 here = at & live;
+        const intL here = at & live;
         if (!tz_any(here)) continue;
-        const int8 located = here;
+        const intL located = here;
 #else
-        const float8 t = t_start + (float)(k << shift) * step; /* the multi-level kernel's t, bit for bit */
+        const floatL t = t_start + (float)(k << shift) * step; /* the multi-level kernel's t, bit for bit */
         live &= t <= t_exit;
         if (!tz_any(live)) break;
-        const int8 started = (int8)k >= k_first; /* past the lane's clipped start */
-        const int8 here = live & started;
-        const int8 located = live; /* a lane before its start still reads its cell's free radius */
+        const intL started = (intL)k >= k_first; /* past the lane's clipped start */
+        const intL here = live & started;
+        const intL located = live; /* a lane before its start still reads its cell's free radius */
 #endif
 
 #if TZ_LOD
         /* tz_lod_level, lane by lane: the count of levels whose first sample is at or before k
          * (K is non-decreasing). */
-        int8 lev = 0;
-        for (int l = 1; l < levels; ++l) lev -= (int8)k >= K8[l];
-        const int8 changed = here & (lev != level);
+        intL lev = 0;
+        for (int l = 1; l < levels; ++l) lev -= (intL)k >= K_lanes[l];
+        const intL changed = here & (lev != level);
         if (tz_any(changed)) {
             int changed_l[TZ_LANES], lev_l[TZ_LANES];
-            vstore8(changed, 0, changed_l);
-            vstore8(lev, 0, lev_l);
+            vstoreL(changed, 0, changed_l);
+            vstoreL(lev, 0, lev_l);
             uint voff_l[TZ_LANES], vs_l[TZ_LANES], cs_l[TZ_LANES], row_l[TZ_LANES], slab_l[TZ_LANES];
             int cx_l[TZ_LANES], cy_l[TZ_LANES], coff_l[TZ_LANES];
             int tg_l[TZ_LANES], th_l[TZ_LANES], ti_l[TZ_LANES], last_l[3][TZ_LANES];
             float inv_l[3][TZ_LANES], step_l[TZ_LANES], unit_l[TZ_LANES];
-            vstore8(voxel_offset, 0, voff_l);
-            vstore8(voxel_stride, 0, vs_l);
-            vstore8(channel_stride, 0, cs_l);
-            vstore8(cells_x, 0, cx_l);
-            vstore8(cells_y, 0, cy_l);
-            vstore8(cell_offset, 0, coff_l);
-            vstore8(table_g, 0, tg_l);
-            vstore8(table_h, 0, th_l);
-            vstore8(table_i, 0, ti_l);
-            vstore8(brick_row, 0, row_l);
-            vstore8(brick_slab, 0, slab_l);
-            vstore8(level_step, 0, step_l);
-            vstore8(unit, 0, unit_l);
+            vstoreL(voxel_offset, 0, voff_l);
+            vstoreL(voxel_stride, 0, vs_l);
+            vstoreL(channel_stride, 0, cs_l);
+            vstoreL(cells_x, 0, cx_l);
+            vstoreL(cells_y, 0, cy_l);
+            vstoreL(cell_offset, 0, coff_l);
+            vstoreL(table_g, 0, tg_l);
+            vstoreL(table_h, 0, th_l);
+            vstoreL(table_i, 0, ti_l);
+            vstoreL(brick_row, 0, row_l);
+            vstoreL(brick_slab, 0, slab_l);
+            vstoreL(level_step, 0, step_l);
+            vstoreL(unit, 0, unit_l);
             for (int a = 0; a < 3; ++a) {
-                vstore8(last_cell[a], 0, last_l[a]);
-                vstore8(inv_spacing[a], 0, inv_l[a]);
+                vstoreL(last_cell[a], 0, last_l[a]);
+                vstoreL(inv_spacing[a], 0, inv_l[a]);
             }
             for (int j = 0; j < TZ_LANES; ++j) {
                 if (!changed_l[j]) continue;
@@ -582,104 +635,104 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
                 }
             }
             level = select(level, lev, changed);
-            shift = tz_lod_shift8(level);
+            shift = tz_lod_shiftL(level);
             top_shift = tz_max_lane(shift);
-            voxel_offset = vload8(0, voff_l);
-            voxel_stride = vload8(0, vs_l);
-            channel_stride = vload8(0, cs_l);
-            cells_x = vload8(0, cx_l);
-            cells_y = vload8(0, cy_l);
-            cell_offset = vload8(0, coff_l);
-            table_g = vload8(0, tg_l);
-            table_h = vload8(0, th_l);
-            table_i = vload8(0, ti_l);
-            brick_row = vload8(0, row_l);
-            brick_slab = vload8(0, slab_l);
-            level_step = vload8(0, step_l);
-            unit = vload8(0, unit_l);
+            voxel_offset = vloadL(0, voff_l);
+            voxel_stride = vloadL(0, vs_l);
+            channel_stride = vloadL(0, cs_l);
+            cells_x = vloadL(0, cx_l);
+            cells_y = vloadL(0, cy_l);
+            cell_offset = vloadL(0, coff_l);
+            table_g = vloadL(0, tg_l);
+            table_h = vloadL(0, th_l);
+            table_i = vloadL(0, ti_l);
+            brick_row = vloadL(0, row_l);
+            brick_slab = vloadL(0, slab_l);
+            level_step = vloadL(0, step_l);
+            unit = vloadL(0, unit_l);
             for (int a = 0; a < 3; ++a) {
-                og[a] = vload8(0, og_l[a]);
-                dg[a] = vload8(0, dg_l[a]);
-                inv_spacing[a] = vload8(0, inv_l[a]);
-                last_cell[a] = vload8(0, last_l[a]);
+                og[a] = vloadL(0, og_l[a]);
+                dg[a] = vloadL(0, dg_l[a]);
+                inv_spacing[a] = vloadL(0, inv_l[a]);
+                last_cell[a] = vloadL(0, last_l[a]);
             }
         }
 #endif
-        /* (Casts to int8 below: a no-op for TZ_LOD's per-lane values, a splat of the scalars.) */
-        const int8 stride = (int8)1 << (int8)shift;
+        /* (Casts to intL below: a no-op for TZ_LOD's per-lane values, a splat of the scalars.) */
+        const intL stride = (intL)1 << (intL)shift;
 
 #if TZ_BRICK_CACHE
         /* raycast.cl's brick step, lane by lane: level 0's cell and brick; the brick's channels
          * and slot when the lane enters it, and a mark that the frame wanted it. */
-        int8 cell0[3];
-        float8 frac0[3];
-        tz_locate8(og0, dg0, t, last_cell0, cell0, frac0);
-        const int8 brick_x = cell0[0] / E, brick_y = cell0[1] / E, brick_z = cell0[2] / E;
-        const int8 brick = (brick_z * cache->bricks[1] + brick_y) * cache->bricks[0] + brick_x;
-        const int8 new_brick = here & (brick != cached_brick);
+        intL cell0[3];
+        floatL frac0[3];
+        tz_locateL(og0, dg0, t, last_cell0, cell0, frac0);
+        const intL brick_x = cell0[0] / E, brick_y = cell0[1] / E, brick_z = cell0[2] / E;
+        const intL brick = (brick_z * cache->bricks[1] + brick_y) * cache->bricks[0] + brick_x;
+        const intL new_brick = here & (brick != cached_brick);
         if (tz_any(new_brick)) {
-            const int8 safe_brick = select((int8)0, brick, new_brick);
+            const intL safe_brick = select((intL)0, brick, new_brick);
             brick_channels = select(brick_channels, tz_gather_uchar(brick_masks, safe_brick), new_brick);
             brick_slot = select(brick_slot, tz_gather_uint(page_table, safe_brick), new_brick);
             cached_brick = select(cached_brick, brick, new_brick);
             /* What the frame touched: the host makes these resident for the next pass. */
             int mark_l[TZ_LANES], brick_l[TZ_LANES];
-            vstore8(new_brick & (brick_channels != 0), 0, mark_l);
-            vstore8(brick, 0, brick_l);
+            vstoreL(new_brick & (brick_channels != 0), 0, mark_l);
+            vstoreL(brick, 0, brick_l);
             for (int j = 0; j < TZ_LANES; ++j)
                 if (mark_l[j]) wanted_bricks[brick_l[j]] = (uchar)1;
         }
-        const int8 empty_brick = here & (brick_channels == 0);
+        const intL empty_brick = here & (brick_channels == 0);
         if (skip_empty && tz_any(empty_brick)) {
             /* A lane in a brick no channel shows in goes on to the brick's far side, as
              * raycast.cl (the last sample before the exit, less one); the packet advances by the
              * smallest step of its live lanes, a lane that samples here taking none. */
-            float8 exit = 1e30f;
-            const int8 b[3] = {brick_x, brick_y, brick_z};
+            floatL exit = 1e30f;
+            const intL b[3] = {brick_x, brick_y, brick_z};
             #pragma unroll
             for (int a = 0; a < 3; ++a) {
-                exit = select(exit, fmin(exit, (convert_float8((b[a] + 1) * E) - og0[a]) / dg0[a]), dg0[a] > 0.0f);
-                exit = select(exit, fmin(exit, (convert_float8(b[a] * E) - og0[a]) / dg0[a]), dg0[a] < 0.0f);
+                exit = select(exit, fmin(exit, (convert_floatL((b[a] + 1) * E) - og0[a]) / dg0[a]), dg0[a] > 0.0f);
+                exit = select(exit, fmin(exit, (convert_floatL(b[a] * E) - og0[a]) / dg0[a]), dg0[a] < 0.0f);
             }
-            const int8 before_exit = convert_int8(ceil((exit - t_start) / step)) - 2;
-            int8 leave_out = select((int8)0, max(before_exit - (int8)k, (int8)0) + 1, empty_brick);
-            leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
-            const int advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+            const intL before_exit = convert_intL(ceil((exit - t_start) / step)) - 2;
+            intL leave_out = select((intL)0, max(before_exit - (intL)k, (intL)0) + 1, empty_brick);
+            leave_out = select(max(leave_out, k_first - (intL)k), leave_out, started);
+            const int advance = tz_min_lane(select((intL)0x7fffffff, leave_out, live));
             if (advance > 0) {
                 k += advance;
                 continue;
             }
         }
         /* Lanes whose brick shows: from its slot where resident, else from the stand-in. */
-        const int8 resident = here & (brick_channels != 0) & (brick_slot != (int8)(int)TZ_NOT_RESIDENT);
-        const int8 standin = here & (brick_channels != 0) & ~resident;
+        const intL resident = here & (brick_channels != 0) & (brick_slot != (intL)(int)TZ_NOT_RESIDENT);
+        const intL standin = here & (brick_channels != 0) & ~resident;
 #endif
 
-        int8 cell[3];
-        float8 frac[3];
+        intL cell[3];
+        floatL frac[3];
         {
-            const int8 last[3] = {(int8)last_cell[0], (int8)last_cell[1], (int8)last_cell[2]};
-            tz_locate8(og, dg, t, last, cell, frac);
+            const intL last[3] = {(intL)last_cell[0], (intL)last_cell[1], (intL)last_cell[2]};
+            tz_locateL(og, dg, t, last, cell, frac);
         }
         /* Cells are numbered across the levels (cell_offset), as raycast.cl. */
-        const int8 index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
+        const intL index = cell_offset + (cell[2] * cells_y + cell[1]) * cells_x + cell[0];
 #if TZ_BRICK_CACHE
         for (int a = 0; a < 3; ++a) frac[a] = select(frac[a], frac0[a], resident);
         /* The stand-in's distance field says nothing of level 0's bricks within its radius: no
          * jump, only the sample is left out (raycast.cl). */
-        const int8 safe_index = select((int8)0, index, standin);
+        const intL safe_index = select((intL)0, index, standin);
 #else
-        const int8 safe_index = select((int8)0, index, located); /* valid for idle lanes too */
+        const intL safe_index = select((intL)0, index, located); /* valid for idle lanes too */
 #endif
 
-        int8 active; /* channels that may contribute at each lane's sample */
-        int8 after = (int8)k + stride; /* each lane's next sample after this one */
+        intL active; /* channels that may contribute at each lane's sample */
+        intL after = (intL)k + stride; /* each lane's next sample after this one */
 #if TZ_BRICK_CACHE
         if (skip_empty) {
-            const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
-            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), standin & (free_cells == 0));
+            const intL free_cells = tz_gather_uchar(distance_field, safe_index);
+            active = select((intL)0, tz_gather_uchar(channel_masks, safe_index), standin & (free_cells == 0));
         } else {
-            active = select((int8)0, (int8)all_channels, standin);
+            active = select((intL)0, (intL)all_channels, standin);
         }
         active = select(active, brick_channels, resident);
 #else
@@ -691,24 +744,24 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
              * cannot show in the cell classifies to 0 there). docs/large-stacks.md, "Block
              * summaries". A level without summaries (offset -1: one the cache holds) reads the
              * distance here and the mask only where the packet does not jump, as before them. */
-            int8 free_cells, cell_masks = 0;
+            intL free_cells, cell_masks = 0;
             if (summary_offset >= 0) {
-                const int8 block = summary_offset + ((cell[2] >> TZ_SUMMARY_SHIFT) * blocks_y +
+                const intL block = summary_offset + ((cell[2] >> TZ_SUMMARY_SHIFT) * blocks_y +
                                                      (cell[1] >> TZ_SUMMARY_SHIFT)) * blocks_x +
                                    (cell[0] >> TZ_SUMMARY_SHIFT);
-                const int8 summary = tz_gather_uchar(block_summaries, select((int8)summary_offset, block, located));
-                const int8 unknown = located & (summary == 0);
+                const intL summary = tz_gather_uchar(block_summaries, select((intL)summary_offset, block, located));
+                const intL unknown = located & (summary == 0);
                 free_cells = 0;
                 cell_masks = summary - 1;
                 if (tz_any(unknown)) {
-                    free_cells = select((int8)0, tz_gather_uchar(distance_field, safe_index), unknown);
+                    free_cells = select((intL)0, tz_gather_uchar(distance_field, safe_index), unknown);
                     cell_masks = select(cell_masks, tz_gather_uchar(channel_masks, safe_index), unknown);
                 }
             } else {
                 free_cells = tz_gather_uchar(distance_field, safe_index);
             }
 #else
-            const int8 free_cells = tz_gather_uchar(distance_field, safe_index);
+            const intL free_cells = tz_gather_uchar(distance_field, safe_index);
 #endif
             /* raycast.cl's jump, lane by lane, to the first element of S past it (tz_lod_next). */
 #if !TZ_LOD
@@ -716,32 +769,32 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
              * clipped start takes no sample until then anyway. Where every live lane has
              * started (always, unless clipping moved a start), that is the jump of the smallest
              * free radius, since the jump grows with the radius: one scalar division instead
-             * of eight. */
+             * of one per lane. */
             int advance;
             if (!tz_any(live & ~started)) {
-                const int smallest = tz_min_lane(select((int8)0x7fffffff, free_cells, live));
+                const int smallest = tz_min_lane(select((intL)0x7fffffff, free_cells, live));
                 advance = smallest > 0 ? 1 + max((int)ceil((float)smallest * unit / level_step) - 1, 0) : 0;
             } else {
-                const int8 jump = TZ_JUMP8(free_cells, unit, level_step);
-                int8 leave_out = select((int8)0, 1 + max(jump, (int8)0), free_cells > 0);
-                leave_out = select(max(leave_out, k_first - (int8)k), leave_out, started);
-                advance = tz_min_lane(select((int8)0x7fffffff, leave_out, live));
+                const intL jump = TZ_JUMP_L(free_cells, unit, level_step);
+                intL leave_out = select((intL)0, 1 + max(jump, (intL)0), free_cells > 0);
+                leave_out = select(max(leave_out, k_first - (intL)k), leave_out, started);
+                advance = tz_min_lane(select((intL)0x7fffffff, leave_out, live));
             }
             if (advance > 0) {
                 k += advance;
                 continue;
             }
 #else
-            const int8 jump = TZ_JUMP8(free_cells, unit, level_step);
-            const int8 jumping = here & (free_cells > 0) & (jump > 0);
+            const intL jump = TZ_JUMP_L(free_cells, unit, level_step);
+            const intL jumping = here & (free_cells > 0) & (jump > 0);
             if (tz_any(jumping)) {
                 /* tz_lod_jump: not past the start of the lane's next level. */
-                int8 landed = (int8)k + ((1 + max(jump, (int8)0)) << shift);
-                for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K8[l]), (int8)level + 1 == (int8)l);
+                intL landed = (intL)k + ((1 + max(jump, (intL)0)) << shift);
+                for (int l = 1; l < levels; ++l) landed = select(landed, min(landed, K_lanes[l]), (intL)level + 1 == (intL)l);
                 for (int i = 0; i < levels; ++i) {
-                    int8 l8 = 0;
-                    for (int l = 1; l < levels; ++l) l8 -= landed >= K8[l];
-                    const int8 m = ((int8)1 << tz_lod_shift8(l8)) - 1;
+                    intL l8 = 0;
+                    for (int l = 1; l < levels; ++l) l8 -= landed >= K_lanes[l];
+                    const intL m = ((intL)1 << tz_lod_shiftL(l8)) - 1;
                     landed = (landed + m) & ~m;
                 }
                 after = select(after, landed, jumping);
@@ -749,18 +802,18 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 #endif
 #if !TZ_LOD
             if (summary_offset < 0) cell_masks = tz_gather_uchar(channel_masks, safe_index);
-            active = select((int8)0, cell_masks, here & (free_cells == 0));
+            active = select((intL)0, cell_masks, here & (free_cells == 0));
 #else
-            active = select((int8)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));
+            active = select((intL)0, tz_gather_uchar(channel_masks, safe_index), here & (free_cells == 0));
 #endif
         } else {
-            active = select((int8)0, (int8)all_channels, here);
+            active = select((intL)0, (intL)all_channels, here);
         }
 #endif
 #if TZ_LOD
         next = select(next, after, here);
 #endif
-        const int8 sampling = active != 0;
+        const intL sampling = active != 0;
         if (!tz_any(sampling)) {
 #if !TZ_LOD
             ++k;
@@ -771,14 +824,14 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
         /* Lanes in a new cell read its flag and the vertex values of every channel (E9). */
 #if TZ_BRICK_CACHE
         /* A lane's cell: the stand-in's index, or for a resident lane (negative) level 0's. */
-        const int8 index0 = (cell0[2] * cache->cells[1] + cell0[1]) * cache->cells[0] + cell0[0];
-        const int8 cell_key = select(index, -2 - index0, resident);
-        const int8 entering = sampling & (cell_key != cached_cell);
-        const int8 from_grid = entering & ~resident;
+        const intL index0 = (cell0[2] * cache->cells[1] + cell0[1]) * cache->cells[0] + cell0[0];
+        const intL cell_key = select(index, -2 - index0, resident);
+        const intL entering = sampling & (cell_key != cached_cell);
+        const intL from_grid = entering & ~resident;
 #else
-        const int8 cell_key = index;
-        const int8 entering = sampling & (index != cached_cell);
-        const int8 from_grid = entering;
+        const intL cell_key = index;
+        const intL entering = sampling & (index != cached_cell);
+        const intL from_grid = entering;
 #endif
         if (tz_any(entering)) {
             cached_cell = select(cached_cell, cell_key, entering);
@@ -787,75 +840,75 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 #endif
             {
                 /* Unsigned from here: a level's bricked samples may pass 2^31 (up to 2^32). */
-                uint8 g0, g1, h0, h1, i0, i1;
+                uintL g0, g1, h0, h1, i0, i1;
                 if (brick_shift >= 0) {
-                    const int8 x0 = select((int8)0, cell[0], from_grid), y0 = select((int8)0, cell[1], from_grid),
-                               z0 = select((int8)0, cell[2], from_grid);
-                    const int8 x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
+                    const intL x0 = select((intL)0, cell[0], from_grid), y0 = select((intL)0, cell[1], from_grid),
+                               z0 = select((intL)0, cell[2], from_grid);
+                    const intL x1 = x0 + 1, y1 = y0 + 1, z1 = z0 + 1;
                     const int b = brick_shift;
-                    g0 = as_uint8(((x0 >> b) << (3 * b)) + (x0 & brick_mask));
-                    g1 = as_uint8(((x1 >> b) << (3 * b)) + (x1 & brick_mask));
-                    h0 = as_uint8(y0 >> b) * (uint8)brick_row + as_uint8((y0 & brick_mask) << b);
-                    h1 = as_uint8(y1 >> b) * (uint8)brick_row + as_uint8((y1 & brick_mask) << b);
-                    i0 = as_uint8(z0 >> b) * (uint8)brick_slab + as_uint8((z0 & brick_mask) << (2 * b));
-                    i1 = as_uint8(z1 >> b) * (uint8)brick_slab + as_uint8((z1 & brick_mask) << (2 * b));
+                    g0 = as_uintL(((x0 >> b) << (3 * b)) + (x0 & brick_mask));
+                    g1 = as_uintL(((x1 >> b) << (3 * b)) + (x1 & brick_mask));
+                    h0 = as_uintL(y0 >> b) * (uintL)brick_row + as_uintL((y0 & brick_mask) << b);
+                    h1 = as_uintL(y1 >> b) * (uintL)brick_row + as_uintL((y1 & brick_mask) << b);
+                    i0 = as_uintL(z0 >> b) * (uintL)brick_slab + as_uintL((z0 & brick_mask) << (2 * b));
+                    i1 = as_uintL(z1 >> b) * (uintL)brick_slab + as_uintL((z1 & brick_mask) << (2 * b));
                 } else {
-                    const int8 cx = select((int8)table_g, table_g + cell[0], from_grid);
-                    const int8 cy = select((int8)table_h, table_h + cell[1], from_grid);
-                    const int8 cz = select((int8)table_i, table_i + cell[2], from_grid);
-                    g0 = as_uint8(tz_gather_uint(brick_tables, cx)), g1 = as_uint8(tz_gather_uint(brick_tables, cx + 1));
-                    h0 = as_uint8(tz_gather_uint(brick_tables, cy)), h1 = as_uint8(tz_gather_uint(brick_tables, cy + 1));
-                    i0 = as_uint8(tz_gather_uint(brick_tables, cz)), i1 = as_uint8(tz_gather_uint(brick_tables, cz + 1));
+                    const intL cx = select((intL)table_g, table_g + cell[0], from_grid);
+                    const intL cy = select((intL)table_h, table_h + cell[1], from_grid);
+                    const intL cz = select((intL)table_i, table_i + cell[2], from_grid);
+                    g0 = as_uintL(tz_gather_uint(brick_tables, cx)), g1 = as_uintL(tz_gather_uint(brick_tables, cx + 1));
+                    h0 = as_uintL(tz_gather_uint(brick_tables, cy)), h1 = as_uintL(tz_gather_uint(brick_tables, cy + 1));
+                    i0 = as_uintL(tz_gather_uint(brick_tables, cz)), i1 = as_uintL(tz_gather_uint(brick_tables, cz + 1));
                 }
-                const uint8 address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
+                const uintL address[8] = {g0 + h0 + i0, g1 + h0 + i0, g0 + h1 + i0, g0 + h0 + i1,
                                           g1 + h0 + i1, g0 + h1 + i1, g1 + h1 + i0, g1 + h1 + i1};
-                const int8 entered = select((int8)0, index, from_grid);
-                const int8 flags = tz_gather_uint(homogeneous_flags, entered >> 5);
-                homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (int8)0,
+                const intL entered = select((intL)0, index, from_grid);
+                const intL flags = tz_gather_uint(homogeneous_flags, entered >> 5);
+                homogeneous = select(homogeneous, use_homogeneous ? -((flags >> (entered & 31)) & 1) : (intL)0,
                                      from_grid);
-                const uint8 lane_base = select((uint8)0u, (uint8)voxel_offset, from_grid);
+                const uintL lane_base = select((uintL)0u, (uintL)voxel_offset, from_grid);
                 if (interleaved) {
                     #pragma unroll
                     for (int n = 0; n < 8; ++n)
-                        tz_read_vertex8(voxels, lane_base + address[n] * (uint8)voxel_stride, from_grid, n, values);
+                        tz_read_vertexL(voxels, lane_base + address[n] * (uintL)voxel_stride, from_grid, n, values);
                 } else {
                     for (int n = 0; n < 8; ++n)
                         for (int l = 0; l < TZ_CHANNELS; ++l) {
-                            const uint8 i = lane_base + address[n] * (uint8)voxel_stride + (uint)l * (uint8)channel_stride;
-                            const float8 fetched = (float8)(voxels[i.s0], voxels[i.s1], voxels[i.s2], voxels[i.s3],
-                                                            voxels[i.s4], voxels[i.s5], voxels[i.s6], voxels[i.s7]);
+                            const uintL i = lane_base + address[n] * (uintL)voxel_stride + (uint)l * (uintL)channel_stride;
+#define TZ_VOXEL_AT(j) voxels[i.s##j]
+                            const floatL fetched = (floatL)(TZ_EACH_LANE(TZ_VOXEL_AT));
                             values[l][n] = select(values[l][n], fetched, from_grid);
                         }
                 }
             }
 #if TZ_BRICK_CACHE
-            const int8 from_slot = entering & resident;
+            const intL from_slot = entering & resident;
             if (tz_any(from_slot)) {
                 /* raycast.cl's read of a resident cell: its eight vertices in the brick's slot, all
                  * channels; homogeneous where they agree in every channel (the flags' definition),
                  * so that a frame with every brick resident is the uncapped frame bit for bit. */
                 const int C = TZ_CHANNELS, dx = C, dy = A * C, dz = A * A * C;
                 const int offsets[8] = {0, dx, dy, dz, dx + dz, dy + dz, dx + dy, dx + dy + dz};
-                const int8 in_brick =
+                const intL in_brick =
                     (((cell0[2] - brick_z * E) * A + cell0[1] - brick_y * E) * A + cell0[0] - brick_x * E) * C;
                 /* Unsigned: the slots may hold more than 2^31 samples (their offsets are 32-bit). */
-                const uint8 slot_base =
-                    select((uint8)0u, as_uint8(brick_slot) * (uint)cache->slot_samples + as_uint8(in_brick), from_slot);
+                const uintL slot_base =
+                    select((uintL)0u, as_uintL(brick_slot) * (uint)cache->slot_samples + as_uintL(in_brick), from_slot);
                 #pragma unroll
-                for (int n = 0; n < 8; ++n) tz_read_vertex8(cache_voxels, slot_base + (uint)offsets[n], from_slot, n, values);
-                int8 equal = -1;
+                for (int n = 0; n < 8; ++n) tz_read_vertexL(cache_voxels, slot_base + (uint)offsets[n], from_slot, n, values);
+                intL equal = -1;
                 for (int l = 0; l < TZ_CHANNELS; ++l)
                     for (int n = 1; n < 8; ++n) equal &= values[l][n] == values[l][0];
-                homogeneous = select(homogeneous, use_homogeneous ? equal : (int8)0, from_slot);
+                homogeneous = select(homogeneous, use_homogeneous ? equal : (intL)0, from_slot);
             }
 #endif
         }
 
-        float8 weights[8]; /* tz_trilinear_weights, shared by all channels */
+        floatL weights[8]; /* tz_trilinear_weights, shared by all channels */
         {
-            const float8 x = frac[0], y = frac[1], z = frac[2];
-            const float8 ix = 1.0f - x, iy = 1.0f - y, iz = 1.0f - z;
-            const float8 ixiy = ix * iy, xiy = x * iy, ixy = ix * y, xy = x * y;
+            const floatL x = frac[0], y = frac[1], z = frac[2];
+            const floatL ix = 1.0f - x, iy = 1.0f - y, iz = 1.0f - z;
+            const floatL ixiy = ix * iy, xiy = x * iy, ixy = ix * y, xy = x * y;
             weights[0] = ixiy * iz;
             weights[1] = xiy * iz;
             weights[2] = ixy * iz;
@@ -866,38 +919,38 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
             weights[7] = xy * z;
         }
         /* The gradient's cells per µm: the lane's grid's (tz_physical_gradient). */
-        float8 gradient_scale[3];
+        floatL gradient_scale[3];
         for (int a = 0; a < 3; ++a) {
             gradient_scale[a] = inv_spacing[a];
 #if TZ_BRICK_CACHE
-            gradient_scale[a] = select(gradient_scale[a], (float8)inv_spacing0[a], resident);
+            gradient_scale[a] = select(gradient_scale[a], (floatL)inv_spacing0[a], resident);
 #endif
         }
         const int any_homogeneous = tz_any(homogeneous & sampling);
         const int any_general = tz_any(~homogeneous & sampling);
 
-        float8 alpha[TZ_CHANNELS], rgb[3 * TZ_CHANNELS];
+        floatL alpha[TZ_CHANNELS], rgb[3 * TZ_CHANNELS];
         #pragma unroll
         for (int l = 0; l < TZ_CHANNELS; ++l) {
-            int8 on = ((active >> l) & 1) != 0;
+            intL on = ((active >> l) & 1) != 0;
             alpha[l] = 0.0f;
             rgb[3 * l] = rgb[3 * l + 1] = rgb[3 * l + 2] = 0.0f;
             constant const TzChannelParams* ch = &params->channels[l];
             const float low = ch->window_low, high = ch->window_high;
-            const float8* v = values[l];
+            const floatL* v = values[l];
             if (modes[l] == TZ_MODE_ISO) {
                 on &= tau[l] != 0.0f; /* not yet at its surface */
-                const int8 crossing = on & (tz_interpolate8(v, weights) >= ch->iso_value);
+                const intL crossing = on & (tz_interpolateL(v, weights) >= ch->iso_value);
                 if (!tz_any(crossing)) continue;
                 int crossing_l[TZ_LANES], start_l_k[TZ_LANES];
                 float t_l[TZ_LANES];
-                vstore8(crossing, 0, crossing_l);
+                vstoreL(crossing, 0, crossing_l);
 #if TZ_LOD
-                vstore8(K8[0], 0, start_l_k);
+                vstoreL(K_lanes[0], 0, start_l_k);
 #else
-                vstore8(k_first, 0, start_l_k);
+                vstoreL(k_first, 0, start_l_k);
 #endif
-                vstore8(t, 0, t_l);
+                vstoreL(t, 0, t_l);
                 for (int j = 0; j < TZ_LANES; ++j) {
                     if (!crossing_l[j]) continue;
                     /* The lane's level, as raycast.cl's iso surface reads it. */
@@ -925,7 +978,7 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
                         lane_last, lane_inv, surface);
                     for (int c = 0; c < 3; ++c) iso_rgb_l[l][c][j] = surface[c];
                 }
-                tau[l] = select(tau[l], (float8)0.0f, crossing);
+                tau[l] = select(tau[l], (floatL)0.0f, crossing);
                 continue;
             }
             if (modes[l] == TZ_MODE_MIP) {
@@ -933,9 +986,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
                 if (skip_empty && tz_any(on)) {
                     /* A cell whose vertices all lie at or below the running maximum cannot
                      * raise it (trilinear values stay within their vertices'). */
-                    float8 top = v[0];
+                    floatL top = v[0];
                     for (int n = 1; n < 8; ++n) top = fmax(top, v[n]);
-                    on &= tz_window8(top, low, high) > mip_max[l];
+                    on &= tz_windowL(top, low, high) > mip_max[l];
                 }
             }
             if (!tz_any(on)) continue;
@@ -943,31 +996,31 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 
             /* Classification, as raycast.cl: homogeneous cells from one vertex, the rest by
              * the scene's classification order. */
-            float8 step_alpha = 0.0f, u = 0.0f;
+            floatL step_alpha = 0.0f, u = 0.0f;
             if (any_general) {
                 if (params->classification == TZ_PRE_CLASSIFICATION) {
-                    float8 a8[8];
-                    for (int n = 0; n < 8; ++n) a8[n] = tz_lookup8(table, ch->lut_size, tz_window8(v[n], low, high));
-                    step_alpha = tz_interpolate8(a8, weights);
-                    if (ch->color_ramp) u = tz_window8(tz_interpolate8(v, weights), low, high);
+                    floatL a8[8];
+                    for (int n = 0; n < 8; ++n) a8[n] = tz_lookupL(table, ch->lut_size, tz_windowL(v[n], low, high));
+                    step_alpha = tz_interpolateL(a8, weights);
+                    if (ch->color_ramp) u = tz_windowL(tz_interpolateL(v, weights), low, high);
                 } else {
-                    u = tz_window8(tz_interpolate8(v, weights), low, high);
-                    step_alpha = tz_lookup8(table, ch->lut_size, u);
+                    u = tz_windowL(tz_interpolateL(v, weights), low, high);
+                    step_alpha = tz_lookupL(table, ch->lut_size, u);
                 }
             }
             if (any_homogeneous) {
-                const float8 u_flat = tz_window8(v[0], low, high);
+                const floatL u_flat = tz_windowL(v[0], low, high);
                 u = select(u, u_flat, homogeneous);
-                step_alpha = select(step_alpha, tz_lookup8(table, ch->lut_size, u_flat), homogeneous);
+                step_alpha = select(step_alpha, tz_lookupL(table, ch->lut_size, u_flat), homogeneous);
             }
-            step_alpha = select((float8)0.0f, step_alpha, on);
+            step_alpha = select((floatL)0.0f, step_alpha, on);
             if (top_shift > 0) {
                 /* tz_lod_alpha, lane by lane: the same squarings. */
-                float8 transmit = 1.0f - step_alpha;
-                for (int i = 0; i < top_shift; ++i) transmit = select(transmit, transmit * transmit, (int8)i < (int8)shift);
-                step_alpha = select(step_alpha, 1.0f - transmit, (int8)shift > 0);
+                floatL transmit = 1.0f - step_alpha;
+                for (int i = 0; i < top_shift; ++i) transmit = select(transmit, transmit * transmit, (intL)i < (intL)shift);
+                step_alpha = select(step_alpha, 1.0f - transmit, (intL)shift > 0);
             }
-            const int8 visible = step_alpha > 0.0f;
+            const intL visible = step_alpha > 0.0f;
             if (modes[l] == TZ_MODE_MIP) {
                 /* The opacity table gates which samples count. */
                 mip_max[l] = select(mip_max[l], fmax(mip_max[l], u), visible);
@@ -976,54 +1029,54 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
             if (!tz_any(visible)) continue;
 
             /* tz_phong, lane by lane; a homogeneous cell has no gradient, hence no normal. */
-            float8 factor = 1.0f, spec = 0.0f;
+            floatL factor = 1.0f, spec = 0.0f;
             if (params->shading && modes[l] == TZ_MODE_COMPOSITE) { /* additive: unshaded */
-                float8 grad[3];
-                tz_gradient8(v, frac[0], frac[1], frac[2], grad);
-                for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * gradient_scale[a], (float8)0.0f, homogeneous);
-                const float8 len2 = grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2];
-                const int8 has_normal = len2 > 1e-20f;
-                const float8 inv_len = 1.0f / sqrt(select((float8)1.0f, len2, has_normal));
-                const float8 cos_theta =
+                floatL grad[3];
+                tz_gradientL(v, frac[0], frac[1], frac[2], grad);
+                for (int a = 0; a < 3; ++a) grad[a] = select(grad[a] * gradient_scale[a], (floatL)0.0f, homogeneous);
+                const floatL len2 = grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2];
+                const intL has_normal = len2 > 1e-20f;
+                const floatL inv_len = 1.0f / sqrt(select((floatL)1.0f, len2, has_normal));
+                const floatL cos_theta =
                     fmin(fabs((grad[0] * dir[0] + grad[1] * dir[1] + grad[2] * dir[2]) * inv_len), 1.0f);
-                factor = select((float8)(params->ambient + params->diffuse), params->ambient + params->diffuse * cos_theta,
+                factor = select((floatL)(params->ambient + params->diffuse), params->ambient + params->diffuse * cos_theta,
                                 has_normal);
                 /* Lanes below the floor (tz_phong) take 0, and their power is taken of 0: a
                  * subnormal in any lane would cost the whole instruction an assist. */
-                const int8 highlight = has_normal & (cos_theta >= params->specular_floor);
-                const float8 power = tz_pow_int8(select((float8)0.0f, cos_theta, highlight), params->shininess);
-                spec = select((float8)0.0f, params->specular * power, highlight);
+                const intL highlight = has_normal & (cos_theta >= params->specular_floor);
+                const floatL power = tz_pow_intL(select((floatL)0.0f, cos_theta, highlight), params->shininess);
+                spec = select((floatL)0.0f, params->specular * power, highlight);
             }
-            float8 color[3] = {ch->color[0], ch->color[1], ch->color[2]};
+            floatL color[3] = {ch->color[0], ch->color[1], ch->color[2]};
             if (ch->color_ramp) {
                 /* tz_lookup_color */
                 global const float* ramp = color_tables + 3 * ch->lut_offset;
-                const float8 f = u * (float)(ch->lut_size - 1);
-                const int8 i = clamp(convert_int8(f), 0, ch->lut_size - 2);
-                const float8 w = f - convert_float8(i);
+                const floatL f = u * (float)(ch->lut_size - 1);
+                const intL i = clamp(convert_intL(f), 0, ch->lut_size - 2);
+                const floatL w = f - convert_floatL(i);
                 for (int c = 0; c < 3; ++c)
                     color[c] = tz_gather_float(ramp, 3 * i + c) * (1.0f - w) + tz_gather_float(ramp, 3 * (i + 1) + c) * w;
             }
             for (int c = 0; c < 3; ++c) rgb[3 * l + c] = color[c] * factor + spec;
             if (modes[l] == TZ_MODE_ADDITIVE) {
-                for (int c = 0; c < 3; ++c) composite[3 * l + c] += select((float8)0.0f, rgb[3 * l + c] * step_alpha, visible);
+                for (int c = 0; c < 3; ++c) composite[3 * l + c] += select((floatL)0.0f, rgb[3 * l + c] * step_alpha, visible);
                 continue;
             }
             alpha[l] = step_alpha;
         }
 
         /* tz_composite_sample, lane by lane. */
-        float8 alpha_sum = 0.0f;
+        floatL alpha_sum = 0.0f;
         for (int l = 0; l < TZ_CHANNELS; ++l) alpha_sum += alpha[l];
         if (tz_any(alpha_sum > 0.0f)) {
-            const float8 inv_sum = 1.0f / alpha_sum;
+            const floatL inv_sum = 1.0f / alpha_sum;
             #pragma unroll
             for (int l = 0; l < TZ_CHANNELS; ++l) {
-                const int8 adds = alpha[l] > 0.0f;
-                const float8 weight = alpha[l] * tau[l];
-                const float8 percentage = alpha[l] * inv_sum;
+                const intL adds = alpha[l] > 0.0f;
+                const floatL weight = alpha[l] * tau[l];
+                const floatL percentage = alpha[l] * inv_sum;
                 for (int c = 0; c < 3; ++c) {
-                    const float8 contribution = rgb[3 * l + c] * weight;
+                    const floatL contribution = rgb[3 * l + c] * weight;
                     composite[3 * l + c] = select(composite[3 * l + c], composite[3 * l + c] + contribution, adds);
                     combined[c] = select(combined[c], combined[c] + contribution * percentage, adds);
                 }
@@ -1031,10 +1084,10 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
             }
         }
         /* tz_channel_done for every channel, lane by lane: a lane stops when all are. */
-        int8 done = -1;
+        intL done = -1;
         #pragma unroll
         for (int l = 0; l < TZ_CHANNELS; ++l) {
-            if (modes[l] == TZ_MODE_COMPOSITE) done &= termination > 0.0f ? tau[l] < termination : (int8)0;
+            if (modes[l] == TZ_MODE_COMPOSITE) done &= termination > 0.0f ? tau[l] < termination : (intL)0;
             else if (modes[l] == TZ_MODE_ISO) done &= tau[l] == 0.0f;
             else if (modes[l] == TZ_MODE_MIP) done &= mip_max[l] >= 1.0f;
             else done = 0;
@@ -1047,9 +1100,9 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
 
     const float background[3] = {params->background[0], params->background[1], params->background[2]};
     if (!any_other_mode) {
-        /* Composite channels alone: tz_ray_coverage and tz_composite_background for the eight
+        /* Composite channels alone: tz_ray_coverage and tz_composite_background for all the
          * lanes at once, then the stores (lane by lane, this tail took 11 % of a coloc frame). */
-        float8 coverage = 0.0f, min_tau = 1.0f;
+        floatL coverage = 0.0f, min_tau = 1.0f;
         for (int l = 0; l < TZ_CHANNELS; ++l) {
             coverage = fmax(coverage, 1.0f - tau[l]);
             min_tau = fmin(min_tau, tau[l]);
@@ -1057,11 +1110,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
         }
         for (int c = 0; c < 3; ++c) combined[c] += background[c] * min_tau;
         for (int l = 0; l < TZ_CHANNELS; ++l)
-            tz_store_rgb8(channel_images + 3 * l * plane, out, composite[3 * l], composite[3 * l + 1], composite[3 * l + 2]);
-        tz_store_rgb8(combined_image, out, combined[0], combined[1], combined[2]);
+            tz_store_rgbL(channel_images + 3 * l * plane, out, composite[3 * l], composite[3 * l + 1], composite[3 * l + 2]);
+        tz_store_rgbL(combined_image, out, combined[0], combined[1], combined[2]);
         if (pixel_count > 0) {
             float coverage_l[TZ_LANES];
-            vstore8(coverage, 0, coverage_l);
+            vstoreL(coverage, 0, coverage_l);
             for (int j = 0; j < TZ_LANES; ++j)
                 if (out[j] >= 0) opacity_image[out[j]] = coverage_l[j];
         }
@@ -1071,11 +1124,11 @@ kernel void tz_raycast_packet(TZ_RAYCAST_ARGUMENTS, global const uchar* block_su
     float tau_l[TZ_CHANNELS][TZ_LANES], composite_l[3 * TZ_CHANNELS][TZ_LANES], combined_l[3][TZ_LANES];
     float mip_l[TZ_CHANNELS][TZ_LANES];
     for (int l = 0; l < TZ_CHANNELS; ++l) {
-        vstore8(tau[l], 0, tau_l[l]);
-        vstore8(mip_max[l], 0, mip_l[l]);
-        for (int c = 0; c < 3; ++c) vstore8(composite[3 * l + c], 0, composite_l[3 * l + c]);
+        vstoreL(tau[l], 0, tau_l[l]);
+        vstoreL(mip_max[l], 0, mip_l[l]);
+        for (int c = 0; c < 3; ++c) vstoreL(composite[3 * l + c], 0, composite_l[3 * l + c]);
     }
-    for (int c = 0; c < 3; ++c) vstore8(combined[c], 0, combined_l[c]);
+    for (int c = 0; c < 3; ++c) vstoreL(combined[c], 0, combined_l[c]);
     for (int j = 0; j < TZ_LANES; ++j) {
         if (out[j] < 0) continue;
         float lane_tau[TZ_MAX_CHANNELS], lane_composite[3 * TZ_MAX_CHANNELS], lane_combined[3];

@@ -126,6 +126,10 @@ void addBenchCommand(CLI::App& app) {
                     "'ray kernel' and 'packet kernel' columns always run their own")
         ->check(CLI::IsMember({"auto", "ray", "packet"}))
         ->capture_default_str();
+    cmd->add_option("--packet-lanes", b.packet_lanes,
+                    "Rays a packet of the packet kernel: 8 or 16 (default: 16 where the device prefers 16-wide "
+                    "floats, AVX-512; else 8)")
+        ->check(CLI::IsMember({8, 16}));
     o->specimens_flag = cmd->add_option("--specimens", b.specimens, "Which of phantom, mesc, coloc")
                             ->delimiter(',')
                             ->allow_extra_args(false)

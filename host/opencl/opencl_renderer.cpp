@@ -126,10 +126,23 @@ RayKernel parseRayKernel(const std::string& name) {
 constexpr std::uint64_t kMaxSamples = 0x100000000ull;
 constexpr std::uint64_t kMaxCells = 0x7fffffff;
 
-// The packet kernel's work-item: 8 rays in float8 lanes (TZ_LANES), 4 × 2 pixels of the image
-// (TZ_PACKET_COLUMNS): two rows of four agree more on cells and jumps than eight in a row,
-// 0.93–0.95× the frame (docs/performance.md).
-constexpr int kPacketLanes = 8, kPacketColumns = 4;
+// The packet kernel's work-item: 8 or 16 rays in vector lanes (TZ_LANES), four pixels a row
+// (TZ_PACKET_COLUMNS), 4 × 2 or 4 × 4 pixels of the image: two rows of four agree more on cells
+// and jumps than eight in a row, 0.93–0.95× the frame (docs/performance.md).
+constexpr int kPacketColumns = 4;
+
+namespace {
+// 16 lanes where the device's float vectors are 16 wide (PoCL on AVX-512: one register; 0.95×
+// the frame of 8 there, docs/performance.md "Sixteen lanes"), else 8 (AVX2: a float16 is two
+// registers, and the packet's 24 vertex vectors alone fill AVX2's 16).
+int packetLanes(const OpenClOptions& options, const cl::Device& device) {
+    int lanes = options.packet_lanes;
+    if (const char* env = std::getenv("TINVIZ_PACKET_LANES"); env && *env) lanes = std::atoi(env);
+    if (lanes == 0) lanes = device.getInfo<CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT>() >= 16 ? 16 : 8;
+    if (lanes != 8 && lanes != 16) throw Error(fmt::format("packet lanes {}: expected 8 or 16", lanes));
+    return lanes;
+}
+}  // namespace
 
 struct OpenClRenderer::State {
     const Volume& volume;
@@ -844,7 +857,7 @@ OpenClRenderer::OpenClRenderer(const Volume& volume, const OpenClOptions& option
         if (s.kernel_kind == RayKernel::Auto)
             s.kernel_kind = s.device_is_cpu ? RayKernel::Packet : RayKernel::PerRay;
         if (s.kernel_kind == RayKernel::Packet) {
-            s.lanes = kPacketLanes;
+            s.lanes = packetLanes(options, s.device.device);
         }
         s.kernelFor(1, false);
 
@@ -1109,6 +1122,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
 void OpenClRenderer::setAccelerations(unsigned accelerations) { state_->options.accelerations = accelerations; }
 const DeviceInfo& OpenClRenderer::device() const { return state_->device; }
 RayKernel OpenClRenderer::kernel() const { return state_->kernel_kind; }
+int OpenClRenderer::raysPerWorkItem() const { return state_->lanes; }
 double OpenClRenderer::programBuildMs() const { return state_->build_ms; }
 bool OpenClRenderer::programFromCache() const { return state_->from_cache; }
 int OpenClRenderer::finestLevel() const { return state_->first_level; }

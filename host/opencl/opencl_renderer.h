@@ -35,6 +35,9 @@ struct OpenClOptions {
     // Pixels per work-group of the packet kernel (32 packets of 4 × 2): 0.93–0.98× the frame of
     // 8 × 8 on four stacks (docs/performance.md).
     std::array<int, 2> packet_local_size{16, 16};
+    // Rays per packet (TZ_LANES): 8 or 16; 0: the device's (packetLanes: 16 where it prefers
+    // 16-wide floats, AVX-512; else 8). TINVIZ_PACKET_LANES overrides it (a developers' switch).
+    int packet_lanes = 0;
     std::uint64_t max_buffer_bytes = 0;  // 0: the device's own limit; smaller caps test the guard
     // Device memory the volume's levels, masks and distance field may take (0: the device's
     // global memory). Where the volume does not fit, the finest pyramid level that does is
@@ -110,6 +113,7 @@ public:
     void setAccelerations(unsigned accelerations);
     const DeviceInfo& device() const;
     RayKernel kernel() const;          // the kernel in use (never Auto)
+    int raysPerWorkItem() const;       // the packet kernel's lanes (8 or 16); 1 for the per-ray kernel
     double programBuildMs() const;     // the programs built so far: compile or cache load
                                        // (the level-of-detail variant on its first frame)
     bool programFromCache() const;     // all of them loaded from the cache

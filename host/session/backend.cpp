@@ -123,8 +123,10 @@ public:
                                 cache->wanted - cache->missed, cache->wanted, finest);
         else if (finest > 0)
             scale = fmt::format(", from pyramid level {} (too large for the device)", finest);
-        return fmt::format("OpenCL on {}, {} kernel (program {} in {:.0f} ms){}", renderer_->device().name,
+        const int lanes = renderer_->raysPerWorkItem();
+        return fmt::format("OpenCL on {}, {} kernel{} (program {} in {:.0f} ms){}", renderer_->device().name,
                            rayKernelName(renderer_->kernel()),
+                           lanes > 1 ? fmt::format(" of {} rays a work-item", lanes) : std::string(),
                            renderer_->programFromCache() ? "loaded from cache" : "compiled",
                            renderer_->programBuildMs(), scale);
     }

@@ -805,6 +805,55 @@ TEST(OpenClRenderer, ThePacketKernelCastsEveryPixelOfImagesOfAnySize) {
     }
 }
 
+// Packets of 8 and of 16 rays (TZ_LANES) cast the same frames bit for bit: a lane computes what
+// its ray alone would, whatever its neighbours (the packet jumps only over free cells, which add
+// nothing). Every mode, pre-classified, adaptive, clipped, jittered, level of detail over several
+// levels and from one coarser level; 8-bit, 16-bit and five-channel voxels (one, two and three
+// words a voxel). The conformance matrix holds the device's choice to the reference.
+TEST(OpenClRenderer, PacketsOfEightAndOfSixteenRaysCastTheSameFrames) {
+    REQUIRE_OPENCL();
+    for (const char* name : {"phantom", "blobs1", "blobs5"}) {
+        const Specimen* s = specimen(name);
+        OpenClOptions o;
+        o.device = testDevice();
+        o.kernel = RayKernel::Packet;
+        o.packet_lanes = 8;
+        OpenClRenderer eight(s->volume, o);
+        o.packet_lanes = 16;
+        OpenClRenderer sixteen(s->volume, o);
+        ASSERT_EQ(eight.raysPerWorkItem(), 8);
+        ASSERT_EQ(sixteen.raysPerWorkItem(), 16);
+        const Classification post = Classification::Post;
+        std::vector<Case> cases;
+        for (View v : {View::Outside, View::Grazing, View::Inside})
+            for (RenderMode m : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive, RenderMode::Iso})
+                cases.push_back({name, v, post, true, Sampling::Exact, RayKernel::Packet, m});
+        cases.push_back({name, View::Outside, Classification::Pre, false, Sampling::Exact, RayKernel::Packet});
+        cases.push_back({name, View::Outside, post, true, Sampling::Adaptive, RayKernel::Packet});
+        cases.push_back({name, View::Inside, post, true, Sampling::Exact, RayKernel::Packet, RenderMode::Composite, true});
+        cases.push_back({name, View::Outside, post, true, Sampling::Exact, RayKernel::Packet, RenderMode::Composite, false,
+                         true, 2});
+        cases.push_back({name, View::Far, post, true, Sampling::Exact, RayKernel::Packet, RenderMode::Composite, false,
+                         true, 0});
+        for (const Case& c : cases)
+            for (bool jitter : {false, true}) {
+                RenderSetup setup = setupFor(*s, c);
+                setup.params.jitter = jitter ? 1 : 0;
+                const std::string what = caseName(c) + (jitter ? "_jittered" : "");
+                const RenderResult a = eight.render(setup);
+                const RenderResult b = sixteen.render(setup);
+                if (c.lod) {
+                    EXPECT_GT(eight.lastFrame().levels_reached, 1) << what;
+                    EXPECT_EQ(sixteen.lastFrame().levels_reached, eight.lastFrame().levels_reached) << what;
+                }
+                expectSameFrame(a, b, what);
+                double energy = 0;
+                for (float x : a.combined.rgb) energy += x;
+                EXPECT_GT(energy, 1.0) << what << ": an empty frame proves nothing";
+            }
+    }
+}
+
 TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
     REQUIRE_OPENCL();
     // Auto: packets where the work-items of a group run as a loop on one core (CPU devices),
@@ -815,6 +864,16 @@ TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
     OpenClRenderer renderer(s->volume, o);
     const bool cpu = (renderer.device().device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) != 0;
     EXPECT_EQ(renderer.kernel(), cpu ? RayKernel::Packet : RayKernel::PerRay) << renderer.device().name;
+    // A packet's rays: 16 where the device's floats are 16 wide (AVX-512), else 8.
+    const bool wide = renderer.device().device.getInfo<CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT>() >= 16;
+    EXPECT_EQ(renderer.raysPerWorkItem(), !cpu ? 1 : wide ? 16 : 8) << renderer.device().name;
+    o.packet_lanes = 12;
+    try {
+        OpenClRenderer twelve(s->volume, o);
+        if (cpu) ADD_FAILURE() << "packets of 12 rays were accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("packet lanes 12: expected 8 or 16"), std::string::npos) << e.what();
+    }
     EXPECT_EQ(parseRayKernel("packet"), RayKernel::Packet);
     EXPECT_EQ(parseRayKernel("ray"), RayKernel::PerRay);
     try {
@@ -1041,7 +1100,7 @@ TEST(OpenClHost, EveryKernelVariantBuildsWithoutWarnings) {
     const DeviceInfo device = selectDevice(testDevice());
     cl::Context context(device.device);
     const std::string packet = " -DTZ_LANES=8 -DTZ_PACKET_COLUMNS=4";
-    const std::vector<std::pair<std::string, std::string>> builds = {
+    std::vector<std::pair<std::string, std::string>> builds = {
         {"raycast.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=uchar"},
         {"raycast.cl", "-DTZ_CHANNELS=2 -DTZ_SAMPLE_T=ushort -DTZ_BRICK_CACHE=1"},
         {"raycast_packet.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=ushort" + packet + " -DTZ_LOD=0"},
@@ -1049,6 +1108,15 @@ TEST(OpenClHost, EveryKernelVariantBuildsWithoutWarnings) {
         {"raycast_packet.cl", "-DTZ_CHANNELS=4 -DTZ_SAMPLE_T=uchar" + packet + " -DTZ_LOD=0 -DTZ_BRICK_CACHE=1"},
         {"preprocess.cl", ""},
     };
+    // Packets of 16 where the host takes them (a float16 is one register; elsewhere PoCL warns
+    // that such arguments change the ABI).
+    if (device.device.getInfo<CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT>() >= 16) {
+        const std::string packet16 = " -DTZ_LANES=16 -DTZ_PACKET_COLUMNS=4";
+        builds.push_back({"raycast_packet.cl", "-DTZ_CHANNELS=3 -DTZ_SAMPLE_T=ushort" + packet16 + " -DTZ_LOD=0"});
+        builds.push_back({"raycast_packet.cl", "-DTZ_CHANNELS=5 -DTZ_SAMPLE_T=uchar" + packet16 + " -DTZ_LOD=1"});
+        builds.push_back(
+            {"raycast_packet.cl", "-DTZ_CHANNELS=2 -DTZ_SAMPLE_T=uchar" + packet16 + " -DTZ_LOD=0 -DTZ_BRICK_CACHE=1"});
+    }
     for (const auto& [file, options] : builds) {
         const BuiltProgram built = buildProgram(context, device, file, "-cl-std=CL1.2 " + options);
         EXPECT_FALSE(built.from_cache);
@@ -1447,12 +1515,13 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
     };
     const Viewpoint views[] = {{"inside", {0.3 * e[0], 0.4 * e[1], 0.5 * e[2]}, {0.9 * e[0], 0.7 * e[1], 0.6 * e[2]}},
                           {"outside", {0.5 * e[0], -1.2 * e[1], 1.5 * e[2]}, {0.5 * e[0], 0.5 * e[1], 0.5 * e[2]}}};
-    for (RayKernel kernel : {RayKernel::PerRay, RayKernel::Packet})
+    // The per-ray kernel, and packets of 8 and of 16 rays.
+    for (const auto& [kernel, lanes] : {std::pair{RayKernel::PerRay, 0}, {RayKernel::Packet, 8}, {RayKernel::Packet, 16}})
     for (const Viewpoint& view : views)
         for (RenderMode mode : {RenderMode::Composite, RenderMode::Mip, RenderMode::Additive})
             for (unsigned accelerations : {0xffu, 0u}) {
-                const std::string what = fmt::format("{} kernel, {}, {}, accelerations {}", rayKernelName(kernel),
-                                                     view.name, renderModeName(mode), accelerations ? "on" : "off");
+                const std::string what = fmt::format("{} kernel ({} lanes), {}, {}, accelerations {}", rayKernelName(kernel),
+                                                     lanes, view.name, renderModeName(mode), accelerations ? "on" : "off");
                 scene.camera.eye = view.eye;
                 scene.camera.look_at = view.look_at;
                 scene.camera.fov_deg = 70;
@@ -1461,6 +1530,7 @@ TEST(OpenClRenderer, TheBrickCacheRendersTheUncappedFrameOnceEveryWantedBrickIsR
                 OpenClOptions o;
                 o.device = testDevice();
                 o.kernel = kernel;
+                o.packet_lanes = lanes;
                 OpenClRenderer uncapped(v, o);
                 uncapped.setAccelerations(accelerations ? o.accelerations : 0u);
                 const RenderResult full = uncapped.render(setup);

@@ -30,9 +30,9 @@ def test_an_identical_copy_gives_the_same_frames_and_an_altered_one_does_not(tmp
     shutil.copytree(REPO / "kernels", altered)
     packet = altered / "raycast_packet.cl"
     text = packet.read_text()
-    line = "step_alpha = select((float8)0.0f, step_alpha, on);"
+    line = "step_alpha = select((floatL)0.0f, step_alpha, on);"
     assert line in text
-    packet.write_text(text.replace(line, "step_alpha = select((float8)0.0f, 0.5f * step_alpha, on);"))
+    packet.write_text(text.replace(line, "step_alpha = select((floatL)0.0f, 0.5f * step_alpha, on);"))
 
     lines = run_ab(tmp_path, REPO / "kernels", same, altered)
     assert len(lines) == 3
