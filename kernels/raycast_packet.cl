@@ -106,20 +106,41 @@ inline uint4 tz_voxel_words(global const TZ_SAMPLE_T* voxel) {
 }
 
 /* One vertex of every lane, all channels, from channel-interleaved voxels: `at` is each lane's
- * voxel in samples from p; where `take`, values[l][n] becomes channel l's sample. */
+ * voxel in samples from p; where `take`, values[l][n] becomes channel l's sample.
+ * Sixteen lanes on AVX-512 read each word of the sixteen voxels with one gather
+ * (vpgatherdd): 0.84–0.89× the frame of the loads and inserts on a Zen 4 (AVX2's 8-lane
+ * gathers gained nothing on Zen 3 or Zen 4, nor did gathers for the tables and the cell bytes;
+ * docs/performance.md, "Sixteen lanes"). A gather's indices are signed 32-bit: from p + 2^31
+ * samples, at − 2^31 reaches all 2^32 of the kernels' samples. */
+#if TZ_LANES == 16 && defined(__AVX512F__)
+#define TZ_GATHER_VOXELS 1
+#else
+#define TZ_GATHER_VOXELS 0
+#endif
 inline void tz_read_vertexL(global const TZ_SAMPLE_T* p, uintL at, intL take, int n,
                             floatL values[TZ_CHANNELS][8]) {
+    uintL words[4];
+#if TZ_GATHER_VOXELS
+    const intL from_middle = as_intL(at ^ 0x80000000u);
+    const size_t middle = (size_t)p + ((size_t)1 << 31) * sizeof(TZ_SAMPLE_T);
+    #pragma unroll
+    for (int w = 0; w < 4; ++w)
+        words[w] = w < TZ_VOXEL_WORDS ? as_uintL(__builtin_ia32_gathersiv16si((intL)0, (const void*)(middle + 4 * w),
+                                                                               from_middle, (ushort)0xffff,
+                                                                               (int)sizeof(TZ_SAMPLE_T)))
+                                      : (uintL)0u;
+#else
 #define TZ_READ_WORDS(j) b##j = tz_voxel_words(p + at.s##j)
     const uint4 TZ_EACH_LANE(TZ_READ_WORDS);
 #define TZ_WORD_X(j) b##j.x
 #define TZ_WORD_Y(j) b##j.y
 #define TZ_WORD_Z(j) b##j.z
 #define TZ_WORD_W(j) b##j.w
-    uintL words[4];
     words[0] = (uintL)(TZ_EACH_LANE(TZ_WORD_X));
     words[1] = TZ_VOXEL_WORDS > 1 ? (uintL)(TZ_EACH_LANE(TZ_WORD_Y)) : (uintL)0u;
     words[2] = TZ_VOXEL_WORDS > 2 ? (uintL)(TZ_EACH_LANE(TZ_WORD_Z)) : (uintL)0u;
     words[3] = TZ_VOXEL_WORDS > 3 ? (uintL)(TZ_EACH_LANE(TZ_WORD_W)) : (uintL)0u;
+#endif
     const uint mask = (1u << TZ_SAMPLE_BITS) - 1u;
     #pragma unroll
     for (int l = 0; l < TZ_CHANNELS; ++l) {

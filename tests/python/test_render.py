@@ -105,7 +105,9 @@ def test_preprocess_returns_a_new_volume_and_leaves_the_old_one():
 def test_other_threads_run_while_a_frame_renders():
     volume = tinviz.Volume.from_numpy(cell_stack(channels=3, z=40, y=64, x=64), spacing_um=(1, 1, 1))
     renderer = tinviz.Renderer("reference")
-    scene = {"render": {"width": 160, "height": 160, "early_termination": 0}}
+    # 320² frames: long enough (about 0.25 s on a fast core) that a busy machine's scheduling
+    # hiccups stay short beside them.
+    scene = {"render": {"width": 320, "height": 320, "early_termination": 0}}
     renderer.render(volume, scene)  # warm: the session exists, the next call is the frame alone
     ticks, stop = [], threading.Event()
 
