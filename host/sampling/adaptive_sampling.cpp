@@ -17,7 +17,6 @@ std::vector<int> gridPositions(int size, int spacing) {
 
 struct Block {
     int x0, y0, x1, y1;  // corner pixels, all cast; x0 <= x1, y0 <= y1
-    int spacing;         // the level's corner spacing: 4, then 2 (1: every pixel cast)
 };
 
 // The frame being built: every pixel's results, and which pixels were cast.
@@ -44,9 +43,15 @@ public:
         const std::size_t n = batch.size();
         if (n == 0) return;
         batch.channels = channels_;
-        std::sort(batch.pixels.begin(), batch.pixels.end(), [](std::uint32_t a, std::uint32_t b) {
-            return (a >> 16) != (b >> 16) ? (a >> 16) < (b >> 16) : (a & 0xffffu) < (b & 0xffffu);
-        });
+        // In tiles of the grid's spacing, row by row within each: a refined block's pixels come
+        // one after the other, so a packet's lanes are neighbours (in row order a packet of the
+        // list spanned a strip across blocks: docs/performance.md, "Adaptive sampling in tiles").
+        const auto tileOrder = [](std::uint32_t p) {
+            const std::uint64_t x = p & 0xffffu, y = p >> 16, s = kAdaptiveGridSpacing;
+            return (y / s) << 48 | (x / s) << 32 | y << 16 | x;
+        };
+        std::sort(batch.pixels.begin(), batch.pixels.end(),
+                  [&](std::uint32_t a, std::uint32_t b) { return tileOrder(a) < tileOrder(b); });
         batch.channel_rgb.assign(n * 3 * std::size_t(channels_), 0.0f);
         batch.combined.assign(n * 3, 0.0f);
         batch.opacity.assign(n, 0.0f);
@@ -63,7 +68,7 @@ public:
     }
 
     // Levoy's test on a block, made on every ray cast in it so far: its four corners, and
-    // whatever a finer neighbour cast on the shared edges or a refined pass inside. Refine
+    // whatever a refined neighbour cast on the shared edges. Refine
     // when the corners differ by more than the tolerance in any image and component, when
     // another cast ray differs from the corners' bilinear interpolation by more, when the
     // cast rays disagree on meeting material, or when all met none but the material's
@@ -228,51 +233,32 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
     for (std::size_t j = 0; j + 1 < ys.size() || (ys.size() == 1 && j == 0); ++j)
         for (std::size_t i = 0; i + 1 < xs.size() || (xs.size() == 1 && i == 0); ++i) {
             const int x1 = xs.size() == 1 ? xs[0] : xs[i + 1], y1 = ys.size() == 1 ? ys[0] : ys[j + 1];
-            pending.push_back({xs[i], ys[j], x1, y1, kAdaptiveGridSpacing});
+            pending.push_back({xs[i], ys[j], x1, y1});
         }
 
-    // Refinement in passes, so that each pass's new rays are cast in one batch. A block left
-    // unrefined becomes a leaf; when no block is pending the leaves are tested again on the
-    // rays their refined neighbours cast since (on the shared edges), and those that now
-    // fail go back into refinement, until none changes. Then the leaves are interpolated.
+    // Refinement in passes, so that each pass's new rays are cast in one batch. A block that
+    // fails the test has every pixel cast (corners at spacing 2 first, as until 2026-12-24,
+    // saved 1 % of the rays for a pass of their own: docs/performance.md); one that passes
+    // becomes a leaf. The leaves are then tested again on the rays their refined neighbours
+    // cast since (on the shared edges), and those that now fail are cast too, until none
+    // changes. Then the leaves are interpolated.
     std::vector<Block> leaves;
     while (!pending.empty()) {
-        std::vector<Block> next;
         for (const Block& b : pending) {
             if (b.x1 - b.x0 <= 1 && b.y1 - b.y0 <= 1) continue;  // every pixel is a corner
             if (!frame.needsRefinement(b, tol)) {
                 leaves.push_back(b);
                 continue;
             }
-            const int half = b.spacing / 2;
-            if (half <= 1) {  // the finest level: cast every pixel of the block
-                for (int y = b.y0; y <= b.y1; ++y)
-                    for (int x = b.x0; x <= b.x1; ++x) frame.request(x, y, batch);
-                continue;
-            }
-            int sx[3], sy[3], nx = 0, ny = 0;
-            sx[nx++] = b.x0;
-            if (b.x0 + half < b.x1) sx[nx++] = b.x0 + half;
-            if (b.x1 != b.x0) sx[nx++] = b.x1;
-            sy[ny++] = b.y0;
-            if (b.y0 + half < b.y1) sy[ny++] = b.y0 + half;
-            if (b.y1 != b.y0) sy[ny++] = b.y1;
-            for (int j = 0; j < ny; ++j)
-                for (int i = 0; i < nx; ++i) frame.request(sx[i], sy[j], batch);
-            for (int j = 0; j + 1 < std::max(ny, 2); ++j)
-                for (int i = 0; i + 1 < std::max(nx, 2); ++i)
-                    next.push_back({sx[i], sy[j], sx[std::min(i + 1, nx - 1)], sy[std::min(j + 1, ny - 1)], half});
+            for (int y = b.y0; y <= b.y1; ++y)
+                for (int x = b.x0; x <= b.x1; ++x) frame.request(x, y, batch);
         }
         frame.castBatch(batch, cast);
-        pending = std::move(next);
-        if (pending.empty()) {
-            std::vector<Block> kept;
-            for (const Block& b : leaves) (frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
-            leaves = std::move(kept);
-        }
+        pending.clear();
+        std::vector<Block> kept;
+        for (const Block& b : leaves) (frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
+        leaves = std::move(kept);
     }
-    // Coarsest first: where leaves share an edge, the finer one's interpolation stands.
-    std::stable_sort(leaves.begin(), leaves.end(), [](const Block& a, const Block& b) { return a.spacing > b.spacing; });
     for (const Block& b : leaves) frame.interpolate(b);
     return frame.take();
 }

@@ -3,11 +3,11 @@
 // coarse grid (every kAdaptiveGridSpacing-th pixel in x and y, plus the last column and row);
 // a block whose corner rays differ by more than the tolerance — in any channel image or in the
 // combined image, any RGB component — or whose rays disagree on whether they met material
-// (some accumulated opacity in any channel), or whose other cast rays (a finer neighbour's, on
+// (some accumulated opacity in any channel), or whose other cast rays (a refined neighbour's, on
 // the shared edges) stray from the corners' interpolation, or over which material projects
-// although none of its rays met any, is subdivided: corners at spacing 2, then every pixel
-// cast. The pixels of blocks that need no refinement are interpolated bilinearly from their
-// block's corner rays, per channel image and for the combined image.
+// although none of its rays met any, has every pixel cast (until 2026-12-24 through corners at
+// spacing 2 first). The pixels of blocks that need no refinement are interpolated bilinearly
+// from their block's corner rays, per channel image and for the combined image.
 //
 // The refinement is decided and interpolated here, once, for both casters: each supplies only
 // a function that casts a list of pixels (the reference ray by ray, the OpenCL renderer one
