@@ -406,8 +406,9 @@ BenchmarkResult runOrbitBenchmark(const std::string& name, const Volume& volume,
 
 void printTableHeader(const BenchmarkResult& r) {
     const bool orbit = r.mode == "orbit";
+    const std::string lanes = r.packet_lanes > 0 ? fmt::format(", packets of {} rays", r.packet_lanes) : "";
     fmt::print("device: {} ({}){}, {}x{} frames, {}; OpenCL: {} after {} warm-up frames\n", r.device, r.platform,
-               r.packet_lanes > 0 ? fmt::format(", packets of {} rays", r.packet_lanes) : std::string(), r.width, r.height, orbit ? "the scene's shading, --orbit cameras" : "shading on, orbiting camera",
+               lanes, r.width, r.height, orbit ? "the scene's shading, --orbit cameras" : "shading on, orbiting camera",
                orbit ? fmt::format("one frame per camera, median of {}", r.frames)
                      : fmt::format("median of {} frames", r.frames),
                r.warmup_frames);

@@ -132,12 +132,18 @@ constexpr std::uint64_t kMaxCells = 0x7fffffff;
 constexpr int kPacketColumns = 4;
 
 namespace {
-// 16 lanes where the device's float vectors are 16 wide (PoCL on AVX-512: one register; 0.95×
-// the frame of 8 there, docs/performance.md "Sixteen lanes"), else 8 (AVX2: a float16 is two
-// registers, and the packet's 24 vertex vectors alone fill AVX2's 16).
+// 16 lanes where the device's float vectors are 16 wide (PoCL on AVX-512: one register, and a
+// gather reads a vertex word of all 16 lanes; 0.79–0.94× the frame of 8 there, docs/performance.md
+// "Sixteen lanes and AVX-512 gathers"), else 8 (AVX2: a float16 is two registers, and the
+// packet's 24 vertex vectors alone fill AVX2's 16).
 int packetLanes(const OpenClOptions& options, const cl::Device& device) {
     int lanes = options.packet_lanes;
-    if (const char* env = std::getenv("TINVIZ_PACKET_LANES"); env && *env) lanes = std::atoi(env);
+    if (const char* env = std::getenv("TINVIZ_PACKET_LANES"); env && *env) {
+        const std::string value = env;
+        if (value != "8" && value != "16")
+            throw Error(fmt::format("TINVIZ_PACKET_LANES={}: expected 8 or 16", value));
+        lanes = std::stoi(value);
+    }
     if (lanes == 0) lanes = device.getInfo<CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT>() >= 16 ? 16 : 8;
     if (lanes != 8 && lanes != 16) throw Error(fmt::format("packet lanes {}: expected 8 or 16", lanes));
     return lanes;

@@ -32,8 +32,9 @@ struct OpenClOptions {
     unsigned accelerations = TZ_SKIP_EMPTY_SPACE | TZ_HOMOGENEOUS_CELLS | TZ_EARLY_TERMINATION;
     RayKernel kernel = RayKernel::Auto;
     std::array<int, 2> local_size{8, 8};  // pixels per work-group of the per-ray kernel
-    // Pixels per work-group of the packet kernel (32 packets of 4 × 2): 0.93–0.98× the frame of
-    // 8 × 8 on four stacks (docs/performance.md).
+    // Pixels per work-group of the packet kernel (32 packets of 4 × 2, or 16 of 4 × 4): 0.93–0.98×
+    // the frame of 8 × 8 on four stacks with 8 lanes; 32 × 16 to 64 × 16 no better with 16
+    // (docs/performance.md).
     std::array<int, 2> packet_local_size{16, 16};
     // Rays per packet (TZ_LANES): 8 or 16; 0: the device's (packetLanes: 16 where it prefers
     // 16-wide floats, AVX-512; else 8). TINVIZ_PACKET_LANES overrides it (a developers' switch).

@@ -874,6 +874,20 @@ TEST(OpenClRenderer, TheKernelIsChosenByDeviceType) {
     } catch (const Error& e) {
         EXPECT_NE(std::string(e.what()).find("packet lanes 12: expected 8 or 16"), std::string::npos) << e.what();
     }
+    // The developers' switch overrides the option, and a value that is not 8 or 16 is refused.
+    o.packet_lanes = 0;
+    setenv("TINVIZ_PACKET_LANES", "8", 1);
+    if (cpu) {
+        EXPECT_EQ(OpenClRenderer(s->volume, o).raysPerWorkItem(), 8);
+    }
+    setenv("TINVIZ_PACKET_LANES", "16x", 1);
+    try {
+        OpenClRenderer garbled(s->volume, o);
+        if (cpu) ADD_FAILURE() << "TINVIZ_PACKET_LANES=16x was accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("TINVIZ_PACKET_LANES=16x: expected 8 or 16"), std::string::npos) << e.what();
+    }
+    unsetenv("TINVIZ_PACKET_LANES");
     EXPECT_EQ(parseRayKernel("packet"), RayKernel::Packet);
     EXPECT_EQ(parseRayKernel("ray"), RayKernel::PerRay);
     try {
