@@ -19,7 +19,7 @@
  *  - Each lane's sample reads all channels of a vertex in one load (channels interleaved per
  *    voxel, TzGridParams.channel_stride == 1; the host pads the voxel buffer for the last
  *    voxel's over-read). Planar channels are read one by one.
- * Rays of a packet are neighbours, 4 × 2 pixels, so they mostly agree on cells and jumps.
+ * Rays of a packet are neighbours, 4 × 2 or 4 × 4 pixels, so they mostly agree on cells and jumps.
  *
  * On GPUs the one-ray-per-work-item kernel stays: there the hardware runs work-items in SIMD.
  *
@@ -52,10 +52,11 @@
 #include "tinviz_shared.h"
 
 /* Rays per packet: 8 (float8, one AVX2 register) or 16 (float16, one AVX-512 register). The host
- * takes 16 where the device prefers 16-wide floats: on an AVX-512 CPU 0.95× the frame of 8 lanes,
- * the same pixels; on AVX2 a float16 is two registers and the 24 vertex vectors would not fit
- * (docs/performance.md, "Sixteen lanes"). floatL, intL and uintL are the lane vectors, and a
- * helper's L suffix says it works on them. */
+ * takes 16 where the device prefers 16-wide floats: on an AVX-512 CPU, with the vertex gathers
+ * (tz_read_vertexL), 0.79–0.94× the frame of 8 lanes, the same pixels; on AVX2 a float16 is two
+ * registers and the 24 vertex vectors would not fit (docs/performance.md, "Sixteen lanes and
+ * AVX-512 gathers"). floatL, intL and uintL are the lane vectors, and a helper's L suffix says it
+ * works on them. */
 #ifndef TZ_LANES
 #define TZ_LANES 8
 #endif
