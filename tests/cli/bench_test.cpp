@@ -240,6 +240,24 @@ TEST(Bench, BadFlagsAreRefusedInOneLine) {
     expectRefused(runCli("bench --configurations opencl,packet", dir), "--configurations");
     expectRefused(runCli("bench --layouts --json", dir), "--layouts");
     expectRefused(runCli("bench " + (dir / "missing.tif").string() + " --orbit 2", dir), "missing.tif");
+    expectRefused(runCli("bench --packet-lanes 12", dir), "--packet-lanes");
+}
+
+// The packet kernel's rays a work-item are in the document: the device's choice (8 or 16), or
+// what --packet-lanes asks for.
+TEST(Bench, JsonNamesThePacketsLanes) {
+    const fs::path dir = scratch("lanes");
+    const std::string common = "bench --json --specimens phantom --width 32 --height 24 --frames 1 --warmup 0 "
+                               "--configurations packet_kernel";
+    const auto chosen = runCli(common, dir);
+    ASSERT_EQ(chosen.exit_code, 0) << chosen.err;
+    const int lanes = json::parse(chosen.out).at("device").at("packet_lanes").get<int>();
+    EXPECT_TRUE(lanes == 8 || lanes == 16) << lanes;
+    for (int asked : {8, 16}) {
+        const auto r = runCli(common + " --packet-lanes " + std::to_string(asked), dir);
+        ASSERT_EQ(r.exit_code, 0) << r.err;
+        EXPECT_EQ(json::parse(r.out).at("device").at("packet_lanes").get<int>(), asked);
+    }
 }
 
 }  // namespace
