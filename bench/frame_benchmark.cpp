@@ -17,6 +17,7 @@
 #include "host/accel/pyramid.h"
 #include "host/error.h"
 #include "host/opencl/opencl_renderer.h"
+#include "host/sampling/adaptive_sampling.h"
 #include "host/scene/phantom.h"
 #include "host/io/stack_loader.h"
 #include "reference/reference_caster.h"
@@ -148,6 +149,12 @@ void measureOpenCl(const std::vector<const Configuration*>& configurations, Warm
         setup.sampling = r.sampling;
         if (c.lod) setup.params.lod_levels = *c.lod ? lodLevelCount(warm.volume.size) : 1;
         renderer.setAccelerations(c.accelerations);
+        if (c.perfect_refinement) {
+            RenderSetup exact = setup;
+            exact.sampling = Sampling::Exact;
+            setup.adaptive_pixels =
+                std::make_shared<const std::vector<std::uint32_t>>(perfectRefinement(renderer.render(exact)));
+        }
         RenderResult frame = renderer.render(setup);
         renderer.setAccelerations(kAllAccelerations);
         return std::tuple{frame.rays_cast, renderer.lastFrame(), std::move(frame.combined), setup.params.lod_levels};
@@ -433,6 +440,9 @@ void printTableRow(const BenchmarkResult& r, const SpecimenResult& s) {
     if (!shown) shown = s.find("opencl");
     if (shown) fmt::print(" {:>8.3f} {:>10.1f}\n", shown->median_rays_per_pixel, shown->median_kernel_ms);
     else fmt::print(" {:>8} {:>10}\n", "-", "-");
+    if (const ConfigurationResult* bound = s.find("adaptive_bound"))
+        fmt::print("  adaptive bound: {:.3f} rays/px, kernel {:.1f} ms (the exact frame's: {})\n", bound->median_rays_per_pixel,
+                   bound->median_kernel_ms, s.find("opencl") ? fmt::format("{:.1f} ms", s.find("opencl")->median_kernel_ms) : "-");
     if (const auto& d = s.lod_difference)
         fmt::print("  lod vs opencl, first frame: pixels within 1/255 {:.4f}, 2/255 {:.4f}, 4/255 {:.4f}, 8/255 {:.4f}; "
                    "worst {:.0f}/255\n",
@@ -460,7 +470,9 @@ void printTableNotes(const BenchmarkResult& r) {
                "kernel time of its passes (the rest: host decisions, footprint, transfers).\n"
                "lod ms: OpenCL with level of detail on (docs/level-of-detail.md); lod multi-level (only with "
                "--configurations):\n"
-               "the same, frames on one coarser level through the multi-level kernel.\n",
+               "the same, frames on one coarser level through the multi-level kernel.\n"
+               "adaptive bound (only with --configurations): adaptive frames casting what a perfect refinement would,\n"
+               "knowing each camera's exact frame: the least any refinement of the 4x4 grid casts at issue 9's bound.\n",
                r.adaptive_tolerance);
 }
 

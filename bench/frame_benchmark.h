@@ -41,6 +41,10 @@ struct Configuration {
     // multi-level kernel (what the single-level kernel saves there).
     bool single_level_frames = true;
     bool in_default_table = true;  // else only where --configurations names it
+    // Adaptive frames whose pixels are what a perfect refinement casts (perfectRefinement of
+    // the same camera's exact frame, rendered first and untimed): a bound on what any
+    // refinement of the 4×4 grid can save at issue 9's error bound, not a way to render.
+    bool perfect_refinement = false;
 };
 
 inline constexpr Configuration kConfigurations[] = {
@@ -58,6 +62,8 @@ inline constexpr Configuration kConfigurations[] = {
     {"lod", "lod ms", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt, true},
     {"lod_multi_level", "lod multi-level", Caster::OpenCl, kAllAccelerations, std::nullopt, std::nullopt, true, false,
      false},
+    {"adaptive_bound", "adaptive bound", Caster::OpenCl, kAllAccelerations, Sampling::Adaptive, std::nullopt,
+     std::nullopt, true, false, true},
 };
 
 // The configuration named `key`, or nullptr.

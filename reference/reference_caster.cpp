@@ -214,9 +214,7 @@ RenderResult renderReference(const Volume& volume, const RenderSetup& setup, con
     const int channels = setup.channel_count();
     if (setup.sampling == Sampling::Adaptive) {
         // The same refinement as the OpenCL renderer's (host/sampling/adaptive_sampling.cpp).
-        const std::array<int, 3> cells{setup.params.size[0] - 1, setup.params.size[1] - 1, setup.params.size[2] - 1};
-        const auto footprint = materialFootprint(occupiedCells(volume, setup), cells, setup.params.spacing_um, setup.camera);
-        return renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
+        const CastPixels cast = [&](PixelBatch& batch) {
             const std::size_t n = batch.size();
             for (std::size_t i = 0; i < n; ++i) {
                 const RayResult ray =
@@ -226,7 +224,11 @@ RenderResult renderReference(const Volume& volume, const RenderSetup& setup, con
                 std::copy_n(ray.combined, 3, &batch.combined[i * 3]);
                 batch.opacity[i] = ray.coverage;
             }
-        }, &footprint);
+        };
+        if (setup.adaptive_pixels) return renderListed(w, h, channels, *setup.adaptive_pixels, cast);
+        const std::array<int, 3> cells{setup.params.size[0] - 1, setup.params.size[1] - 1, setup.params.size[2] - 1};
+        const auto footprint = materialFootprint(occupiedCells(volume, setup), cells, setup.params.spacing_um, setup.camera);
+        return renderAdaptive(w, h, channels, setup.adaptive_tolerance, cast, &footprint);
     }
     RenderResult result;
     result.channels.assign(std::size_t(channels), Image(w, h));

@@ -1040,8 +1040,7 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
         if (setup.sampling == Sampling::Adaptive) {
             // The refinement is decided on the host (shared with the reference); each pass
             // casts its list of pixels in one 1-D launch, results packed in list order.
-            const auto footprint = materialFootprint(s.masks, s.cells.cells, s.grid.spacing_um, setup.camera);
-            RenderResult result = renderAdaptive(w, h, channels, setup.adaptive_tolerance, [&](PixelBatch& batch) {
+            const CastPixels cast = [&](PixelBatch& batch) {
                 const std::size_t n = batch.size();
                 ensureList(n);
                 s.queue.enqueueWriteBuffer(s.pixel_list, CL_FALSE, 0, n * sizeof(std::uint32_t), batch.pixels.data());
@@ -1061,8 +1060,10 @@ RenderResult OpenClRenderer::render(const RenderSetup& setup) {
                 s.queue.enqueueReadBuffer(s.opacity_image, CL_TRUE, 0, n * sizeof(float), batch.opacity.data());
                 s.times.kernel_ms += kernelMs(event);
                 spdlog::debug("adaptive pass: {} rays, kernel {:.1f} ms", n, kernelMs(event));
-            }, &footprint);
-            return result;
+            };
+            if (setup.adaptive_pixels) return renderListed(w, h, channels, *setup.adaptive_pixels, cast);
+            const auto footprint = materialFootprint(s.masks, s.cells.cells, s.grid.spacing_um, setup.camera);
+            return renderAdaptive(w, h, channels, setup.adaptive_tolerance, cast, &footprint);
         }
 
         ensureList(1);

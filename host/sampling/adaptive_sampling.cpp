@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include <fmt/format.h>
+
+#include "host/error.h"
+
 namespace tinviz {
 
 namespace {
@@ -18,6 +22,18 @@ std::vector<int> gridPositions(int size, int spacing) {
 struct Block {
     int x0, y0, x1, y1;  // corner pixels, all cast; x0 <= x1, y0 <= y1
 };
+
+// The coarse grid's blocks in row-major order (a frame one pixel wide or high: one block per
+// grid position along the other axis).
+std::vector<Block> coarseBlocks(const std::vector<int>& xs, const std::vector<int>& ys) {
+    std::vector<Block> blocks;
+    for (std::size_t j = 0; j + 1 < ys.size() || (ys.size() == 1 && j == 0); ++j)
+        for (std::size_t i = 0; i + 1 < xs.size() || (xs.size() == 1 && i == 0); ++i) {
+            const int x1 = xs.size() == 1 ? xs[0] : xs[i + 1], y1 = ys.size() == 1 ? ys[0] : ys[j + 1];
+            blocks.push_back({xs[i], ys[j], x1, y1});
+        }
+    return blocks;
+}
 
 // The frame being built: every pixel's results, and which pixels were cast.
 class Frame {
@@ -229,12 +245,7 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
     for (int y : ys)
         for (int x : xs) frame.request(x, y, batch);
     frame.castBatch(batch, cast);
-    std::vector<Block> pending;
-    for (std::size_t j = 0; j + 1 < ys.size() || (ys.size() == 1 && j == 0); ++j)
-        for (std::size_t i = 0; i + 1 < xs.size() || (xs.size() == 1 && i == 0); ++i) {
-            const int x1 = xs.size() == 1 ? xs[0] : xs[i + 1], y1 = ys.size() == 1 ? ys[0] : ys[j + 1];
-            pending.push_back({xs[i], ys[j], x1, y1});
-        }
+    std::vector<Block> pending = coarseBlocks(xs, ys);
 
     // Refinement in passes, so that each pass's new rays are cast in one batch. A block that
     // fails the test has every pixel cast (corners at spacing 2 first, as until 2026-12-24,
@@ -260,6 +271,89 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
         leaves = std::move(kept);
     }
     for (const Block& b : leaves) frame.interpolate(b);
+    return frame.take();
+}
+
+std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const AdaptiveErrorBound& bound) {
+    const int w = exact.combined.width, h = exact.combined.height;
+    std::vector<const Image*> images;
+    for (const Image& image : exact.channels) images.push_back(&image);
+    images.push_back(&exact.combined);
+    const std::vector<int> xs = gridPositions(w, kAdaptiveGridSpacing), ys = gridPositions(h, kAdaptiveGridSpacing);
+    const std::vector<Block> blocks = coarseBlocks(xs, ys);
+
+    // Per block and image: the pixels its interpolation leaves beyond bound.within, and whether
+    // any lies beyond bound.worst (Frame::bilinear's arithmetic, pixelDifference's measure).
+    struct Cost {
+        std::vector<int> beyond;  // per image
+        int total = 0;
+        bool allowed = true;      // nothing beyond bound.worst
+    };
+    const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
+    std::vector<Cost> costs(blocks.size());
+    for (std::size_t k = 0; k < blocks.size(); ++k) {
+        const Block& b = blocks[k];
+        Cost& cost = costs[k];
+        cost.beyond.assign(images.size(), 0);
+        const float dx = float(std::max(b.x1 - b.x0, 1)), dy = float(std::max(b.y1 - b.y0, 1));
+        for (std::size_t m = 0; m < images.size(); ++m)
+            for (int y = b.y0; y <= b.y1; ++y)
+                for (int x = b.x0; x <= b.x1; ++x) {
+                    float value[3];
+                    Frame::bilinear(*images[m], b, float(x - b.x0) / dx, float(y - b.y0) / dy, value);
+                    double e = 0;
+                    for (int c = 0; c < 3; ++c)
+                        e = std::max(e, std::abs(clamp(value[c]) - clamp(images[m]->pixel(x, y)[c])) * 255);
+                    if (e > bound.within) ++cost.beyond[m], ++cost.total;
+                    if (e > bound.worst) cost.allowed = false;
+                }
+    }
+    // Free blocks first (none beyond bound.within), then the cheapest, while every image keeps
+    // its share. A pixel on a shared edge is counted in both blocks: the count can only be high.
+    std::vector<std::size_t> order;
+    for (std::size_t k = 0; k < blocks.size(); ++k)
+        if (costs[k].allowed) order.push_back(k);
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return costs[a].total < costs[b].total; });
+    const double budget = (1 - bound.share_within) * double(w) * double(h);
+    std::vector<double> spent(images.size(), 0);
+    std::vector<std::uint8_t> interpolated(blocks.size(), 0);
+    for (std::size_t k : order) {
+        bool fits = true;
+        for (std::size_t m = 0; m < images.size(); ++m) fits = fits && spent[m] + costs[k].beyond[m] <= budget;
+        if (!fits) continue;
+        for (std::size_t m = 0; m < images.size(); ++m) spent[m] += costs[k].beyond[m];
+        interpolated[k] = 1;
+    }
+    std::vector<std::uint8_t> cast(std::size_t(w) * std::size_t(h), 0);
+    for (int y : ys)
+        for (int x : xs) cast[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+    for (std::size_t k = 0; k < blocks.size(); ++k)
+        if (!interpolated[k])
+            for (int y = blocks[k].y0; y <= blocks[k].y1; ++y)
+                for (int x = blocks[k].x0; x <= blocks[k].x1; ++x) cast[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+    std::vector<std::uint32_t> pixels;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+            if (cast[std::size_t(y) * std::size_t(w) + std::size_t(x)]) pixels.push_back(PixelBatch::pack(x, y));
+    return pixels;
+}
+
+RenderResult renderListed(int width, int height, int channels, const std::vector<std::uint32_t>& pixels,
+                          const CastPixels& cast) {
+    Frame frame(width, height, channels, nullptr);
+    PixelBatch batch;
+    for (std::uint32_t p : pixels) {
+        const int x = PixelBatch::x(p), y = PixelBatch::y(p);
+        if (x >= width || y >= height) throw Error(fmt::format("renderListed: pixel ({}, {}) outside the {}x{} frame", x, y, width, height));
+        frame.request(x, y, batch);
+    }
+    const std::vector<int> xs = gridPositions(width, kAdaptiveGridSpacing), ys = gridPositions(height, kAdaptiveGridSpacing);
+    for (int y : ys)
+        for (int x : xs)
+            if (!frame.isCast(x, y))
+                throw Error(fmt::format("renderListed: the list lacks the coarse grid's pixel ({}, {})", x, y));
+    frame.castBatch(batch, cast);
+    for (const Block& b : coarseBlocks(xs, ys)) frame.interpolate(b);
     return frame.take();
 }
 

@@ -60,4 +60,26 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
 // The rays of the coarse grid alone: what a frame with nothing to refine costs.
 std::int64_t adaptiveCoarseRayCount(int width, int height);
 
+// Issue 9's bound on an adaptive frame against the exact one, in every channel image and in the
+// combined image (per pixel the largest RGB difference of values clamped to [0, 1], as
+// pixelDifference measures it, in 1/255): at least `share_within` of the pixels within
+// `within`, none beyond `worst`.
+struct AdaptiveErrorBound {
+    double within = 2, worst = 16, share_within = 0.99;
+};
+
+// The least any refinement of the coarse grid must cast (the bench's adaptive_bound column):
+// knowing the exact frame, which no refinement does, a block is left to interpolation where
+// its corners' bilinear interpolation meets `bound` — every block whose pixels all stay within
+// bound.within, then, fewest pixels beyond it first, those whose pixels stay within bound.worst
+// while every image keeps its share — and every pixel of the other blocks is cast. Returns the
+// coarse grid and those pixels (PixelBatch::pack). The refinement's own tests can only cast
+// more: they see the corners, not the pixels in between.
+std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const AdaptiveErrorBound& bound = {});
+
+// Casts `pixels` (which hold the coarse grid) in one pass and interpolates every other pixel
+// from its block's corners, as renderAdaptive interpolates its leaves.
+RenderResult renderListed(int width, int height, int channels, const std::vector<std::uint32_t>& pixels,
+                          const CastPixels& cast);
+
 }  // namespace tinviz

@@ -7,6 +7,7 @@
 // RenderSetup that both casters consume. docs/scene-format.md describes the JSON.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -157,6 +158,11 @@ struct RenderSetup {
     std::vector<std::string> channel_names;
     Sampling sampling = Sampling::Exact;  // host side only: both casters drive the passes
     float adaptive_tolerance = float(kDefaultAdaptiveTolerance);
+    // With adaptive sampling, a measurement in place of the refinement: cast exactly these
+    // pixels (PixelBatch::pack, the coarse grid among them) in one pass and interpolate the rest
+    // from their blocks' corners (renderListed; the bench's adaptive_bound column). Null: the
+    // refinement decides.
+    std::shared_ptr<const std::vector<std::uint32_t>> adaptive_pixels;
     // Where the backend holds another classification than this setup's (occupancy and distance
     // field, rebuilt when transfer functions, windows or modes change), cast this frame without
     // empty-space skipping instead of classifying first. The image is the same (skipping only

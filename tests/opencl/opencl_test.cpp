@@ -8,8 +8,10 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
+#include <set>
 
 #include <fmt/format.h>
 
@@ -484,6 +486,128 @@ TEST(AdaptiveSampling, AnEmptySceneCastsOnlyTheCoarseGrid) {
     const RenderResult kernel = rendererFor("phantom", s->volume).render(setup);
     EXPECT_EQ(kernel.rays_cast, 16 * 13);
     expectBackground(kernel);
+}
+
+// ---- The bound on any refinement (perfectRefinement, renderListed; the bench's adaptive_bound) ----
+
+// A synthetic exact frame: one channel image and the combined image, both `value(x, y)`.
+RenderResult syntheticFrame(int w, int h, const std::function<float(int, int)>& value) {
+    RenderResult r;
+    r.channels.assign(1, Image(w, h));
+    r.combined = Image(w, h);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+            for (int c = 0; c < 3; ++c) r.channels[0].pixel(x, y)[c] = r.combined.pixel(x, y)[c] = value(x, y);
+    return r;
+}
+
+// A caster that "casts" a pixel by reading it from `exact`.
+CastPixels castFrom(const RenderResult& exact) {
+    return [&exact](PixelBatch& batch) {
+        const std::size_t n = batch.size();
+        for (std::size_t i = 0; i < n; ++i) {
+            const int x = PixelBatch::x(batch.pixels[i]), y = PixelBatch::y(batch.pixels[i]);
+            for (std::size_t l = 0; l < exact.channels.size(); ++l)
+                std::copy_n(exact.channels[l].pixel(x, y), 3, &batch.channel_rgb[(l * n + i) * 3]);
+            std::copy_n(exact.combined.pixel(x, y), 3, &batch.combined[i * 3]);
+            batch.opacity[i] = 1;
+        }
+    };
+}
+
+TEST(AdaptiveBound, ASmoothFrameNeedsOnlyTheCoarseGrid) {
+    // Bilinear in x and y: the corners' interpolation reproduces it to float rounding.
+    const RenderResult exact = syntheticFrame(37, 29, [](int x, int y) { return 0.1f + 0.01f * float(x) + 0.02f * float(y); });
+    const auto pixels = perfectRefinement(exact);
+    EXPECT_EQ(std::int64_t(pixels.size()), adaptiveCoarseRayCount(37, 29));
+    const RenderResult listed = renderListed(37, 29, 1, pixels, castFrom(exact));
+    EXPECT_EQ(listed.rays_cast, adaptiveCoarseRayCount(37, 29));
+    EXPECT_LT(pixelDifference(exact.combined, listed.combined).worst, 0.01);
+}
+
+TEST(AdaptiveBound, APunctumBetweenTheCornersHasItsBlockCast) {
+    // One bright pixel inside the block with corners (4, 4) and (8, 8): 255/255 off if
+    // interpolated, beyond the bound's worst, so its 21 pixels besides the corners are cast.
+    const RenderResult exact = syntheticFrame(37, 29, [](int x, int y) { return x == 6 && y == 5 ? 1.0f : 0.0f; });
+    const auto pixels = perfectRefinement(exact);
+    EXPECT_EQ(std::int64_t(pixels.size()), adaptiveCoarseRayCount(37, 29) + 21);
+    EXPECT_NE(std::find(pixels.begin(), pixels.end(), PixelBatch::pack(6, 5)), pixels.end());
+    const RenderResult listed = renderListed(37, 29, 1, pixels, castFrom(exact));
+    EXPECT_EQ(listed.combined.rgb, exact.combined.rgb) << "the punctum's block cast, the rest exactly 0";
+}
+
+TEST(AdaptiveBound, PixelsBetweenTwoAndSixteenOffAreInterpolatedUpToOnePercent) {
+    // 37 × 29 pixels: 9 × 7 blocks; the 1 % the bound lets lie beyond 2/255 is 10.73 pixels.
+    // Thirty blocks of one checkerboard colour (they share corners only) each hold one pixel
+    // 10/255 off at its centre: ten of them are interpolated, twenty cast.
+    std::set<std::pair<int, int>> offsets;
+    for (int by = 0; by < 7; ++by)
+        for (int bx = 0; bx < 9; ++bx)
+            if ((bx + by) % 2 == 0 && offsets.size() < 30) offsets.insert({4 * bx + 2, 4 * by + 2});
+    ASSERT_EQ(offsets.size(), 30u);
+    const RenderResult exact = syntheticFrame(37, 29, [&](int x, int y) { return offsets.count({x, y}) ? 10.0f / 255 : 0.0f; });
+    const auto pixels = perfectRefinement(exact);
+    EXPECT_EQ(std::int64_t(pixels.size()), adaptiveCoarseRayCount(37, 29) + 20 * 21);
+    const RenderResult listed = renderListed(37, 29, 1, pixels, castFrom(exact));
+    const PixelDifference d = pixelDifference(exact.combined, listed.combined);
+    EXPECT_NEAR(d.within2 * 37 * 29, 37 * 29 - 10, 1e-6) << "ten pixels 10/255 off";
+    EXPECT_NEAR(d.worst, 10.0, 1e-4);
+    EXPECT_GE(d.within2, 0.99);
+}
+
+TEST(AdaptiveBound, AListWithoutTheCoarseGridIsRefused) {
+    const RenderResult exact = syntheticFrame(9, 9, [](int, int) { return 0.5f; });
+    std::vector<std::uint32_t> pixels = perfectRefinement(exact);
+    pixels.erase(std::find(pixels.begin(), pixels.end(), PixelBatch::pack(4, 4)));
+    try {
+        renderListed(9, 9, 1, pixels, castFrom(exact));
+        FAIL() << "a list without the coarse grid's pixel (4, 4) was rendered";
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "renderListed: the list lacks the coarse grid's pixel (4, 4)");
+    }
+}
+
+// On the real stacks at 512², through the OpenCL renderer: the bound's frames meet issue 9's
+// bound against exact, cast at most what Levoy's refinement casts, and their cast pixels are
+// the exact frame's bit for bit.
+TEST(AdaptiveBound, OnTheRealStacksItMeetsTheBoundAndCastsNoMoreThanTheRefinement) {
+    REQUIRE_OPENCL();
+    for (const char* name : {"phantom", "mesc", "coloc"}) {
+        const Specimen* s = specimen(name);
+        if (!s) GTEST_SKIP() << "real stacks not found in " << TINVIZ_SHARED_DATA_DIR;
+        OpenClRenderer& r = rendererFor(name, s->volume, RayKernel::Packet);
+        RenderSetup setup = resolveScene(s->scene, s->volume);
+        const RenderResult exact = r.render(setup);
+        setup.sampling = Sampling::Adaptive;
+        const RenderResult adaptive = r.render(setup);
+        const auto pixels = perfectRefinement(exact);
+        setup.adaptive_pixels = std::make_shared<const std::vector<std::uint32_t>>(pixels);
+        const RenderResult bound = r.render(setup);
+        EXPECT_EQ(bound.rays_cast, std::int64_t(pixels.size())) << name;
+        EXPECT_LE(bound.rays_cast, adaptive.rays_cast) << name;
+        for (std::size_t l = 0; l <= exact.channels.size(); ++l) {
+            const Image& e = l < exact.channels.size() ? exact.channels[l] : exact.combined;
+            const Image& b = l < exact.channels.size() ? bound.channels[l] : bound.combined;
+            const PixelDifference d = pixelDifference(e, b);
+            EXPECT_GE(d.within2, 0.99) << name << " image " << l;
+            EXPECT_LE(d.worst, 16.0) << name << " image " << l;
+            for (std::uint32_t p : pixels)
+                for (int c = 0; c < 3; ++c)
+                    ASSERT_EQ(b.pixel(PixelBatch::x(p), PixelBatch::y(p))[c], e.pixel(PixelBatch::x(p), PixelBatch::y(p))[c])
+                        << name << " image " << l << " pixel " << PixelBatch::x(p) << "," << PixelBatch::y(p);
+        }
+        fmt::print("{}: rays/px exact-knowing bound {:.3f}, refinement {:.3f}\n", name,
+                   double(bound.rays_cast) / (512.0 * 512.0), double(adaptive.rays_cast) / (512.0 * 512.0));
+        // The reference renders the same list to the same frame (within the conformance tolerance).
+        if (std::string(name) == "coloc") {
+            RenderSetup small = setup;
+            small.camera = viewingPyramid(setup.view, 64, 48);
+            RenderSetup small_exact = small;
+            small_exact.sampling = Sampling::Exact;
+            small.adaptive_pixels = std::make_shared<const std::vector<std::uint32_t>>(perfectRefinement(renderReference(s->volume, small_exact)));
+            expectConforms(renderReference(s->volume, small), r.render(small), "coloc_adaptive_bound");
+        }
+    }
 }
 
 // Level of detail off is the volume alone, bit for bit, also once the pyramid is on the device.
