@@ -505,6 +505,7 @@ std::string benchmarkJson(const BenchmarkResult& r) {
             j["kernel"] = rayKernelName(c->kernel.value_or(RayKernel::Auto));  // auto: --kernel, else the device's
             j["lod"] = c->lod ? json(*c->lod) : json(nullptr);  // null: --lod, else the scene's
             j["single_level_frames"] = c->single_level_frames;
+            j["perfect_refinement"] = c->perfect_refinement;  // the adaptive_bound column
         }
         j["sampling"] = c->sampling ? json(samplingName(*c->sampling)) : json(r.sampling);
         configs.push_back(j);

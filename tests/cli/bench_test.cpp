@@ -260,4 +260,39 @@ TEST(Bench, JsonNamesThePacketsLanes) {
     }
 }
 
+// --configurations adaptive_bound: adaptive frames of the pixels a refinement knowing the exact
+// frame casts (host/sampling's perfectRefinement), in the document and under the table row.
+TEST(Bench, AdaptiveBoundIsItsOwnListOfPixels) {
+    const fs::path dir = scratch("adaptive-bound");
+    if (!haveOpenCl(dir)) GTEST_SKIP() << "no OpenCL device on this machine";
+    const std::string common = "bench --specimens phantom --width 64 --height 48 --frames 3 --warmup 0 "
+                               "--configurations opencl,adaptive,adaptive_bound";
+    const auto r = runCli(common + " --json", dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const json doc = json::parse(r.out);
+    ASSERT_EQ(doc.at("configurations").size(), 3u);
+    const json& c = doc["configurations"][2];
+    EXPECT_EQ(c.at("key"), "adaptive_bound");
+    EXPECT_EQ(c.at("sampling"), "adaptive");
+    EXPECT_EQ(c.at("perfect_refinement"), true);
+    EXPECT_EQ(doc["configurations"][1].at("perfect_refinement"), false);
+    const json& results = doc["specimens"][0].at("results");
+    expectConsistentResult(results.at("adaptive_bound"), 3, "adaptive_bound");
+    // x: 0, 4, ..., 60 and 63 (17 columns); y: 0, 4, ..., 44 and 47 (13 rows).
+    const double coarse = 17.0 * 13.0 / (64.0 * 48.0);
+    const auto bound = results.at("adaptive_bound").at("rays_per_pixel").get<std::vector<double>>();
+    const auto adaptive = results.at("adaptive").at("rays_per_pixel").get<std::vector<double>>();
+    for (double x : bound) {
+        EXPECT_GE(x, coarse);
+        EXPECT_LT(x, 1.0);
+    }
+    EXPECT_NE(bound, adaptive) << "the bound's frames cast the refinement's pixels";
+
+    const auto table = runCli(common, dir);
+    ASSERT_EQ(table.exit_code, 0) << table.err;
+    EXPECT_NE(table.out.find("adaptive bound"), std::string::npos) << table.out;
+    EXPECT_TRUE(std::regex_search(table.out, std::regex(R"(  adaptive bound: 0\.\d{3} rays/px, kernel \d+\.\d ms)")))
+        << table.out;
+}
+
 }  // namespace
