@@ -62,12 +62,24 @@ public:
         // In tiles of the grid's spacing, row by row within each: a refined block's pixels come
         // one after the other, so a packet's lanes are neighbours (in row order a packet of the
         // list spanned a strip across blocks: docs/performance.md, "Adaptive sampling in tiles").
-        const auto tileOrder = [](std::uint32_t p) {
-            const std::uint64_t x = p & 0xffffu, y = p >> 16, s = kAdaptiveGridSpacing;
-            return (y / s) << 48 | (x / s) << 32 | y << 16 | x;
-        };
-        std::sort(batch.pixels.begin(), batch.pixels.end(),
-                  [&](std::uint32_t a, std::uint32_t b) { return tileOrder(a) < tileOrder(b); });
+        // Two stable counting sorts (least significant key first): by the place in the tile,
+        // then by the tile. A comparison sort of the list took 2 % of an adaptive frame.
+        {
+            constexpr int s = kAdaptiveGridSpacing;
+            const int tiles_x = (w_ + s - 1) / s, tiles = tiles_x * ((h_ + s - 1) / s);
+            const auto place = [](std::uint32_t p) { return int(PixelBatch::y(p) % s) * s + int(PixelBatch::x(p) % s); };
+            const auto tile = [&](std::uint32_t p) { return (PixelBatch::y(p) / s) * tiles_x + PixelBatch::x(p) / s; };
+            std::vector<std::uint32_t> sorted(n);
+            const auto countingSort = [&](int keys, const auto& key, std::vector<std::uint32_t>& from,
+                                          std::vector<std::uint32_t>& to) {
+                std::vector<std::size_t> start(std::size_t(keys) + 1, 0);
+                for (std::uint32_t p : from) ++start[std::size_t(key(p)) + 1];
+                for (int k = 0; k < keys; ++k) start[std::size_t(k) + 1] += start[std::size_t(k)];
+                for (std::uint32_t p : from) to[start[std::size_t(key(p))]++] = p;
+            };
+            countingSort(s * s, place, batch.pixels, sorted);
+            countingSort(tiles, tile, sorted, batch.pixels);
+        }
         batch.channel_rgb.assign(n * 3 * std::size_t(channels_), 0.0f);
         batch.combined.assign(n * 3, 0.0f);
         batch.opacity.assign(n, 0.0f);
@@ -180,6 +192,12 @@ std::vector<std::uint8_t> materialFootprint(const std::vector<std::uint8_t>& cel
                                             const float spacing_um[3], const TzCamera& camera) {
     const int w = camera.width, h = camera.height;
     std::vector<std::uint8_t> mask(std::size_t(w) * std::size_t(h), 0);
+    // The rectangles are summed into a difference array (+1 at a rectangle's top-left corner,
+    // −1 past its right and bottom edges, +1 past both), whose prefix sums count the rectangles
+    // over each pixel: one pass over the frame, where filling each rectangle cost a group's
+    // whole screen area (3.5 % of an adaptive frame's samples, docs/performance.md).
+    const std::size_t dw = std::size_t(w) + 1;
+    std::vector<std::int32_t> cover(dw * (std::size_t(h) + 1), 0);
     constexpr int kGroup = 8;
     const float f[3] = {camera.forward[0], camera.forward[1], camera.forward[2]};
     const float* right = camera.right;
@@ -227,9 +245,20 @@ std::vector<std::uint8_t> materialFootprint(const std::vector<std::uint8_t>& cel
                 const int x1 = std::min(int(std::ceil(clampPx(max_x, w))) + 1, w - 1);
                 const int y0 = std::max(int(std::floor(clampPx(min_y, h))) - 1, 0);
                 const int y1 = std::min(int(std::ceil(clampPx(max_y, h))) + 1, h - 1);
-                for (int y = y0; y <= y1; ++y)
-                    for (int x = x0; x <= x1; ++x) mask[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+                if (x0 > x1 || y0 > y1) continue;  // wholly off the frame
+                cover[std::size_t(y0) * dw + std::size_t(x0)] += 1;
+                cover[std::size_t(y0) * dw + std::size_t(x1) + 1] -= 1;
+                cover[(std::size_t(y1) + 1) * dw + std::size_t(x0)] -= 1;
+                cover[(std::size_t(y1) + 1) * dw + std::size_t(x1) + 1] += 1;
             }
+    // Prefix sums along each row, then down each column: cover becomes the count of rectangles.
+    for (int y = 0; y < h; ++y) {
+        std::int32_t* row = &cover[std::size_t(y) * dw];
+        for (int x = 1; x < w; ++x) row[x] += row[x - 1];
+        if (y > 0)
+            for (int x = 0; x < w; ++x) row[x] += row[x - std::ptrdiff_t(dw)];
+        for (int x = 0; x < w; ++x) mask[std::size_t(y) * std::size_t(w) + std::size_t(x)] = row[x] > 0;
+    }
     return mask;
 }
 

@@ -488,6 +488,41 @@ TEST(AdaptiveSampling, AnEmptySceneCastsOnlyTheCoarseGrid) {
     expectBackground(kernel);
 }
 
+// The material footprint (materialFootprint): the union of the occupied 8×8×8 groups' screen
+// rectangles, each one pixel wider; a group off the frame adds nothing, one that reaches past
+// its edge is cut there.
+TEST(AdaptiveSampling, TheMaterialFootprintIsTheUnionOfTheOccupiedGroupsRectangles) {
+    const std::array<int, 3> cells{64, 64, 16};
+    const float spacing[3] = {1.0f, 1.0f, 1.0f};
+    const auto footprint = [&](std::initializer_list<std::array<int, 3>> occupied, double eye_z) {
+        std::vector<std::uint8_t> masks(static_cast<std::size_t>(cells[0] * cells[1] * cells[2]), 0);
+        for (const auto& c : occupied) masks[(std::size_t(c[2]) * cells[1] + c[1]) * cells[0] + c[0]] = 1;
+        const TzCamera camera = viewingPyramid(Camera::lookAt({32, 32, eye_z}, {32, 32, 8}, {0, -1, 0}, 30, "test"), 61, 47);
+        return materialFootprint(masks, cells, spacing, camera);
+    };
+    const auto count = [](const std::vector<std::uint8_t>& m) { return std::count(m.begin(), m.end(), 1); };
+    const auto a = footprint({{10, 20, 4}}, -100), b = footprint({{40, 30, 12}}, -100);
+    const auto edge = footprint({{40, 60, 4}}, -100);  // its group reaches past the frame's bottom
+    ASSERT_GT(count(a), 0);
+    ASSERT_GT(count(b), 0);
+    ASSERT_GT(count(edge), 0);
+    EXPECT_LT(count(a), 61 * 47 / 4);
+    const auto both = footprint({{10, 20, 4}, {40, 30, 12}, {40, 60, 4}}, -100);
+    for (std::size_t i = 0; i < both.size(); ++i)
+        ASSERT_EQ(both[i], a[i] | b[i] | edge[i]) << "pixel " << i % 61 << "," << i / 61;
+    // The edge group's rectangle reaches the last row: the cut rectangle, not nothing.
+    EXPECT_TRUE(std::any_of(edge.end() - 61, edge.end(), [](std::uint8_t v) { return v == 1; }));
+    // Closer, groups project wholly below the frame, and wholly right of it.
+    EXPECT_EQ(count(footprint({{40, 62, 4}}, -20)), 0);
+    EXPECT_EQ(count(footprint({{60, 32, 4}}, -20)), 0);
+    // The rectangle is one: its rows are intervals, and its extent a rectangle's.
+    int x0 = 61, x1 = -1, y0 = 47, y1 = -1;
+    for (int y = 0; y < 47; ++y)
+        for (int x = 0; x < 61; ++x)
+            if (a[std::size_t(y) * 61 + x]) x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+    EXPECT_EQ(count(a), (x1 - x0 + 1) * (y1 - y0 + 1));
+}
+
 // ---- The bound on any refinement (perfectRefinement, renderListed; the bench's adaptive_bound) ----
 
 // A synthetic exact frame: one channel image and the combined image, both `value(x, y)`.
