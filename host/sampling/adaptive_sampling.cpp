@@ -47,11 +47,19 @@ public:
 
     bool isCast(int x, int y) const { return cast_[index(x, y)] != 0; }
 
+    // Whether the last pass cast any of the block's pixels: only then can its test change.
+    bool castInLastPass(const Block& b) const {
+        for (int y = b.y0; y <= b.y1; ++y)
+            for (int x = b.x0; x <= b.x1; ++x)
+                if (cast_[index(x, y)] == passes_) return true;
+        return false;
+    }
+
     // Queues a pixel for the next pass unless it was cast or queued already.
     void request(int x, int y, PixelBatch& batch) {
-        std::uint8_t& state = cast_[index(x, y)];
+        std::uint16_t& state = cast_[index(x, y)];
         if (state) return;
-        state = 1;
+        state = std::uint16_t(passes_ + 1);
         batch.pixels.push_back(PixelBatch::pack(x, y));
     }
 
@@ -93,6 +101,7 @@ public:
         }
         result_.rays_cast += static_cast<long long>(n);
         batch.pixels.clear();
+        ++passes_;
     }
 
     // Levoy's test on a block, made on every ray cast in it so far: its four corners, and
@@ -175,7 +184,8 @@ private:
     std::size_t index(int x, int y) const { return std::size_t(y) * std::size_t(w_) + std::size_t(x); }
 
     int w_, h_, channels_;
-    std::vector<std::uint8_t> cast_;  // 1: cast (or queued for the current pass)
+    std::vector<std::uint16_t> cast_;  // the pass that cast the pixel (or will), from 1; 0: not cast
+    std::uint16_t passes_ = 0;         // passes cast so far
     std::vector<float> opacity_;
     const std::vector<std::uint8_t>* footprint_;
     RenderResult result_;
@@ -296,7 +306,8 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
         frame.castBatch(batch, cast);
         pending.clear();
         std::vector<Block> kept;
-        for (const Block& b : leaves) (frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
+        // A leaf the pass cast no ray in would pass its test again (it passed on the same rays).
+        for (const Block& b : leaves) (frame.castInLastPass(b) && frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
         leaves = std::move(kept);
     }
     for (const Block& b : leaves) frame.interpolate(b);
