@@ -440,9 +440,12 @@ void printTableRow(const BenchmarkResult& r, const SpecimenResult& s) {
     if (!shown) shown = s.find("opencl");
     if (shown) fmt::print(" {:>8.3f} {:>10.1f}\n", shown->median_rays_per_pixel, shown->median_kernel_ms);
     else fmt::print(" {:>8} {:>10}\n", "-", "-");
-    if (const ConfigurationResult* bound = s.find("adaptive_bound"))
-        fmt::print("  adaptive bound: {:.3f} rays/px, kernel {:.1f} ms (the exact frame's: {})\n", bound->median_rays_per_pixel,
-                   bound->median_kernel_ms, s.find("opencl") ? fmt::format("{:.1f} ms", s.find("opencl")->median_kernel_ms) : "-");
+    if (const ConfigurationResult* bound = s.find("adaptive_bound")) {
+        const ConfigurationResult* exact = s.find("opencl");
+        fmt::print("  adaptive bound: {:.3f} rays/px, kernel {:.1f} ms (the exact frame's: {})\n",
+                   bound->median_rays_per_pixel, bound->median_kernel_ms,
+                   exact ? fmt::format("{:.1f} ms", exact->median_kernel_ms) : "-");
+    }
     if (const auto& d = s.lod_difference)
         fmt::print("  lod vs opencl, first frame: pixels within 1/255 {:.4f}, 2/255 {:.4f}, 4/255 {:.4f}, 8/255 {:.4f}; "
                    "worst {:.0f}/255\n",
@@ -471,8 +474,9 @@ void printTableNotes(const BenchmarkResult& r) {
                "lod ms: OpenCL with level of detail on (docs/level-of-detail.md); lod multi-level (only with "
                "--configurations):\n"
                "the same, frames on one coarser level through the multi-level kernel.\n"
-               "adaptive bound (only with --configurations): adaptive frames casting what a perfect refinement would,\n"
-               "knowing each camera's exact frame: the least any refinement of the 4x4 grid casts at issue 9's bound.\n",
+               "adaptive bound (only with --configurations): adaptive frames casting what a perfect refinement\n"
+               "would, knowing each camera's exact frame: about the least any refinement of the 4x4 grid casts\n"
+               "at issue 9's error bound.\n",
                r.adaptive_tolerance);
 }
 

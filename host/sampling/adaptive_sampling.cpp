@@ -307,7 +307,8 @@ RenderResult renderAdaptive(int width, int height, int channels, double toleranc
         pending.clear();
         std::vector<Block> kept;
         // A leaf the pass cast no ray in would pass its test again (it passed on the same rays).
-        for (const Block& b : leaves) (frame.castInLastPass(b) && frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
+        for (const Block& b : leaves)
+            (frame.castInLastPass(b) && frame.needsRefinement(b, tol) ? pending : kept).push_back(b);
         leaves = std::move(kept);
     }
     for (const Block& b : leaves) frame.interpolate(b);
@@ -353,7 +354,8 @@ std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const Ad
     std::vector<std::size_t> order;
     for (std::size_t k = 0; k < blocks.size(); ++k)
         if (costs[k].allowed) order.push_back(k);
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return costs[a].total < costs[b].total; });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return costs[a].total < costs[b].total; });
     const double budget = (1 - bound.share_within) * double(w) * double(h);
     std::vector<double> spent(images.size(), 0);
     std::vector<std::uint8_t> interpolated(blocks.size(), 0);
@@ -365,16 +367,17 @@ std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const Ad
         interpolated[k] = 1;
     }
     std::vector<std::uint8_t> cast(std::size_t(w) * std::size_t(h), 0);
+    const auto at = [w](int x, int y) { return std::size_t(y) * std::size_t(w) + std::size_t(x); };
     for (int y : ys)
-        for (int x : xs) cast[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+        for (int x : xs) cast[at(x, y)] = 1;
     for (std::size_t k = 0; k < blocks.size(); ++k)
         if (!interpolated[k])
             for (int y = blocks[k].y0; y <= blocks[k].y1; ++y)
-                for (int x = blocks[k].x0; x <= blocks[k].x1; ++x) cast[std::size_t(y) * std::size_t(w) + std::size_t(x)] = 1;
+                for (int x = blocks[k].x0; x <= blocks[k].x1; ++x) cast[at(x, y)] = 1;
     std::vector<std::uint32_t> pixels;
     for (int y = 0; y < h; ++y)
         for (int x = 0; x < w; ++x)
-            if (cast[std::size_t(y) * std::size_t(w) + std::size_t(x)]) pixels.push_back(PixelBatch::pack(x, y));
+            if (cast[at(x, y)]) pixels.push_back(PixelBatch::pack(x, y));
     return pixels;
 }
 
@@ -384,10 +387,12 @@ RenderResult renderListed(int width, int height, int channels, const std::vector
     PixelBatch batch;
     for (std::uint32_t p : pixels) {
         const int x = PixelBatch::x(p), y = PixelBatch::y(p);
-        if (x >= width || y >= height) throw Error(fmt::format("renderListed: pixel ({}, {}) outside the {}x{} frame", x, y, width, height));
+        if (x >= width || y >= height)
+            throw Error(fmt::format("renderListed: pixel ({}, {}) outside the {}x{} frame", x, y, width, height));
         frame.request(x, y, batch);
     }
-    const std::vector<int> xs = gridPositions(width, kAdaptiveGridSpacing), ys = gridPositions(height, kAdaptiveGridSpacing);
+    const std::vector<int> xs = gridPositions(width, kAdaptiveGridSpacing);
+    const std::vector<int> ys = gridPositions(height, kAdaptiveGridSpacing);
     for (int y : ys)
         for (int x : xs)
             if (!frame.isCast(x, y))

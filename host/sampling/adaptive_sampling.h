@@ -73,8 +73,10 @@ struct AdaptiveErrorBound {
 // its corners' bilinear interpolation meets `bound` — every block whose pixels all stay within
 // bound.within, then, fewest pixels beyond it first, those whose pixels stay within bound.worst
 // while every image keeps its share — and every pixel of the other blocks is cast. Returns the
-// coarse grid and those pixels (PixelBatch::pack). The refinement's own tests can only cast
-// more: they see the corners, not the pixels in between.
+// coarse grid and those pixels (PixelBatch::pack). A refinement that meets the bound must cast
+// nearly all of them: each block left here has a pixel beyond bound.worst, or more pixels
+// beyond bound.within than the share left allows (spent greedily, cheapest blocks first, so
+// the list is close to the least, not proven the least).
 std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const AdaptiveErrorBound& bound = {});
 
 // Casts `pixels` (which hold the coarse grid) in one pass and interpolates every other pixel

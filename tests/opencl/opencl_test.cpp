@@ -497,7 +497,8 @@ TEST(AdaptiveSampling, TheMaterialFootprintIsTheUnionOfTheOccupiedGroupsRectangl
     const auto footprint = [&](std::initializer_list<std::array<int, 3>> occupied, double eye_z) {
         std::vector<std::uint8_t> masks(static_cast<std::size_t>(cells[0] * cells[1] * cells[2]), 0);
         for (const auto& c : occupied) masks[(std::size_t(c[2]) * cells[1] + c[1]) * cells[0] + c[0]] = 1;
-        const TzCamera camera = viewingPyramid(Camera::lookAt({32, 32, eye_z}, {32, 32, 8}, {0, -1, 0}, 30, "test"), 61, 47);
+        const Camera view = Camera::lookAt({32, 32, eye_z}, {32, 32, 8}, {0, -1, 0}, 30, "test");
+        const TzCamera camera = viewingPyramid(view, 61, 47);
         return materialFootprint(masks, cells, spacing, camera);
     };
     const auto count = [](const std::vector<std::uint8_t>& m) { return std::count(m.begin(), m.end(), 1); };
@@ -519,7 +520,10 @@ TEST(AdaptiveSampling, TheMaterialFootprintIsTheUnionOfTheOccupiedGroupsRectangl
     int x0 = 61, x1 = -1, y0 = 47, y1 = -1;
     for (int y = 0; y < 47; ++y)
         for (int x = 0; x < 61; ++x)
-            if (a[std::size_t(y) * 61 + x]) x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+            if (a[std::size_t(y) * 61 + x]) {
+                x0 = std::min(x0, x), x1 = std::max(x1, x);
+                y0 = std::min(y0, y), y1 = std::max(y1, y);
+            }
     EXPECT_EQ(count(a), (x1 - x0 + 1) * (y1 - y0 + 1));
 }
 
@@ -552,7 +556,8 @@ CastPixels castFrom(const RenderResult& exact) {
 
 TEST(AdaptiveBound, ASmoothFrameNeedsOnlyTheCoarseGrid) {
     // Bilinear in x and y: the corners' interpolation reproduces it to float rounding.
-    const RenderResult exact = syntheticFrame(37, 29, [](int x, int y) { return 0.1f + 0.01f * float(x) + 0.02f * float(y); });
+    const RenderResult exact =
+        syntheticFrame(37, 29, [](int x, int y) { return 0.1f + 0.01f * float(x) + 0.02f * float(y); });
     const auto pixels = perfectRefinement(exact);
     EXPECT_EQ(std::int64_t(pixels.size()), adaptiveCoarseRayCount(37, 29));
     const RenderResult listed = renderListed(37, 29, 1, pixels, castFrom(exact));
@@ -580,7 +585,8 @@ TEST(AdaptiveBound, PixelsBetweenTwoAndSixteenOffAreInterpolatedUpToOnePercent) 
         for (int bx = 0; bx < 9; ++bx)
             if ((bx + by) % 2 == 0 && offsets.size() < 30) offsets.insert({4 * bx + 2, 4 * by + 2});
     ASSERT_EQ(offsets.size(), 30u);
-    const RenderResult exact = syntheticFrame(37, 29, [&](int x, int y) { return offsets.count({x, y}) ? 10.0f / 255 : 0.0f; });
+    const RenderResult exact =
+        syntheticFrame(37, 29, [&](int x, int y) { return offsets.count({x, y}) ? 10.0f / 255 : 0.0f; });
     const auto pixels = perfectRefinement(exact);
     EXPECT_EQ(std::int64_t(pixels.size()), adaptiveCoarseRayCount(37, 29) + 20 * 21);
     const RenderResult listed = renderListed(37, 29, 1, pixels, castFrom(exact));
@@ -626,10 +632,11 @@ TEST(AdaptiveBound, OnTheRealStacksItMeetsTheBoundAndCastsNoMoreThanTheRefinemen
             const PixelDifference d = pixelDifference(e, b);
             EXPECT_GE(d.within2, 0.99) << name << " image " << l;
             EXPECT_LE(d.worst, 16.0) << name << " image " << l;
-            for (std::uint32_t p : pixels)
+            for (std::uint32_t p : pixels) {
+                const int x = PixelBatch::x(p), y = PixelBatch::y(p);
                 for (int c = 0; c < 3; ++c)
-                    ASSERT_EQ(b.pixel(PixelBatch::x(p), PixelBatch::y(p))[c], e.pixel(PixelBatch::x(p), PixelBatch::y(p))[c])
-                        << name << " image " << l << " pixel " << PixelBatch::x(p) << "," << PixelBatch::y(p);
+                    ASSERT_EQ(b.pixel(x, y)[c], e.pixel(x, y)[c]) << name << " image " << l << " pixel " << x << "," << y;
+            }
         }
         fmt::print("{}: rays/px exact-knowing bound {:.3f}, refinement {:.3f}\n", name,
                    double(bound.rays_cast) / (512.0 * 512.0), double(adaptive.rays_cast) / (512.0 * 512.0));
@@ -639,7 +646,8 @@ TEST(AdaptiveBound, OnTheRealStacksItMeetsTheBoundAndCastsNoMoreThanTheRefinemen
             small.camera = viewingPyramid(setup.view, 64, 48);
             RenderSetup small_exact = small;
             small_exact.sampling = Sampling::Exact;
-            small.adaptive_pixels = std::make_shared<const std::vector<std::uint32_t>>(perfectRefinement(renderReference(s->volume, small_exact)));
+            small.adaptive_pixels = std::make_shared<const std::vector<std::uint32_t>>(
+                perfectRefinement(renderReference(s->volume, small_exact)));
             expectConforms(renderReference(s->volume, small), r.render(small), "coloc_adaptive_bound");
         }
     }
