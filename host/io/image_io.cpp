@@ -50,15 +50,20 @@ Image mosaic(const std::vector<const Image*>& views, const std::vector<std::stri
     return out;
 }
 
+double pixelError(const float* a, const float* b) {
+    const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
+    double e = 0;
+    for (int c = 0; c < 3; ++c) e = std::max(e, std::abs(clamp(a[c]) - clamp(b[c])) * 255);
+    return e;
+}
+
 PixelDifference pixelDifference(const Image& a, const Image& b) {
     if (a.width != b.width || a.height != b.height)
         throw Error(fmt::format("pixelDifference: images of {}x{} and {}x{}", a.width, a.height, b.width, b.height));
     PixelDifference d;
     const std::size_t n = a.rgb.size() / 3;
-    const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
     for (std::size_t i = 0; i < n; ++i) {
-        double e = 0;
-        for (std::size_t c = 0; c < 3; ++c) e = std::max(e, std::abs(clamp(a.rgb[3 * i + c]) - clamp(b.rgb[3 * i + c])) * 255);
+        const double e = pixelError(&a.rgb[3 * i], &b.rgb[3 * i]);
         d.within1 += e <= 1;
         d.within2 += e <= 2;
         d.within4 += e <= 4;

@@ -42,6 +42,9 @@ struct PixelDifference {
     double within1 = 0, within2 = 0, within4 = 0, within8 = 0, worst = 0;
 };
 PixelDifference pixelDifference(const Image& a, const Image& b);
+// What pixelDifference measures at one pixel: the largest |a − b| over R, G, B of values clamped
+// to [0, 1], in 1/255.
+double pixelError(const float* a, const float* b);
 
 // Writes several images so that either all of them appear or none does: each goes to a
 // temporary name in its folder, and only when all are written are they renamed. The format

@@ -330,7 +330,6 @@ std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const Ad
         int total = 0;
         bool allowed = true;      // nothing beyond bound.worst
     };
-    const auto clamp = [](float v) { return std::min(std::max(double(v), 0.0), 1.0); };
     std::vector<Cost> costs(blocks.size());
     for (std::size_t k = 0; k < blocks.size(); ++k) {
         const Block& b = blocks[k];
@@ -342,9 +341,7 @@ std::vector<std::uint32_t> perfectRefinement(const RenderResult& exact, const Ad
                 for (int x = b.x0; x <= b.x1; ++x) {
                     float value[3];
                     Frame::bilinear(*images[m], b, float(x - b.x0) / dx, float(y - b.y0) / dy, value);
-                    double e = 0;
-                    for (int c = 0; c < 3; ++c)
-                        e = std::max(e, std::abs(clamp(value[c]) - clamp(images[m]->pixel(x, y)[c])) * 255);
+                    const double e = pixelError(value, images[m]->pixel(x, y));
                     if (e > bound.within) ++cost.beyond[m], ++cost.total;
                     if (e > bound.worst) cost.allowed = false;
                 }
